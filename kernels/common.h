@@ -1,0 +1,118 @@
+/* pyphongcl common definitions: precision-mode types and the numerics shared by every kernel.
+ *
+ * The host (pyphongcl/variants.py) defines exactly one PRECISION_* macro and the kernel's
+ * feature flags; build options for each mode are pinned there, nothing here adds any.
+ *
+ * Layout: every work-item shades LANES consecutive pixels held in explicit vector registers
+ * (float16 / double8 = one 512-bit register), reading a planar G-buffer. PoCL's work-group
+ * vectoriser never vectorises a kernel with a light loop, so the width is written out here.
+ *
+ * No built-in function is called inside a light loop: PoCL 3.0 (the PyPI build) does not inline
+ * built-ins, and pow/exp2/log2 are out-of-line scalar calls on every PoCL. Helpers below use
+ * only operators, vector ternaries and as_type reinterpretation, all of which lower to plain
+ * LLVM IR.
+ */
+#ifndef PYPHONGCL_COMMON_H
+#define PYPHONGCL_COMMON_H
+
+#include "pow_poly.h"
+
+#if defined(PRECISION_FLOAT64)
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+#define LANES 8
+typedef double real;
+typedef double8 realv;
+typedef long8 intv;            /* comparison result type of realv */
+#define R(x) ((real)(x))
+#define VLOAD(ptr, g) (((__global const double8 *)(ptr))[g])
+#define VSTORE(ptr, g, v) (((__global double8 *)(ptr))[g] = (v))
+#elif defined(PRECISION_FLOAT32) || defined(PRECISION_FAST)
+#define LANES 16
+typedef float real;
+typedef float16 realv;
+typedef int16 intv;
+#define R(x) ((real)(x))
+#define VLOAD(ptr, g) (((__global const float16 *)(ptr))[g])
+#define VSTORE(ptr, g, v) (((__global float16 *)(ptr))[g] = (v))
+#else
+#error "exactly one PRECISION_* macro must be defined by the host"
+#endif
+
+/* Vector ternary with a vector condition is an element-wise select in OpenCL C (6.3.i); clang
+ * lowers it to an IR select, unlike the select() built-in, which PoCL 3.0 calls out of line. */
+#define WHERE(cond, a, b) ((cond) ? (a) : (b))
+#define POS(x) WHERE((x) > R(0), (x), R(0))   /* max(x, 0); NaN -> 0 (comparison is false) */
+
+/* ---- reciprocal square root ------------------------------------------------------------- */
+#if defined(PRECISION_FAST)
+/* Bit-trick seed (Lomont's constant 0x5f375a86, max rel. error 1.75e-3) + two Newton steps:
+ * max rel. error 4.7e-6 (each step squares the error: 1.5 * e^2). Input must be normal or
+ * +0; +0 gives a huge finite value (not inf), which the callers mask via their own tests. */
+inline realv rsqrt_fast(realv x) {
+    realv y = as_float16((int16)0x5f375a86 - (as_int16(x) >> 1));
+    realv hx = R(0.5) * x;
+    y = y * (R(1.5) - hx * y * y);
+    y = y * (R(1.5) - hx * y * y);
+    return y;
+}
+#define RSQRT(x) rsqrt_fast(x)
+#else
+/* IEEE: correctly rounded sqrt and division (two roundings, rel. error <= 1 ulp + 0.5 ulp). */
+#define RSQRT(x) (R(1) / sqrt(x))
+#endif
+
+/* ---- polynomials for log2/exp2: coefficients by bench/fit_pow.py, Horner form ----------- */
+#if defined(PRECISION_FAST)
+/* bounds: see pow_poly.h (FAST_/F32_LOG2_REL_ERR, _EXP2_REL_ERR) */
+#define LOG2_Q(u) (FAST_LOG2_Q(u))
+#define EXP2_P(f) (FAST_EXP2_P(f))
+#elif defined(PRECISION_FLOAT32)
+#define LOG2_Q(u) (F32_LOG2_Q(u))
+#define EXP2_P(f) (F32_EXP2_P(f))
+#endif
+
+/* ---- int <-> float without convert_* built-ins (exact for |i| < 2^22) ------------------------
+ * Magic-number trick: adding 1.5 * 2^23 puts an integer-valued float's value in the low
+ * mantissa bits. Valid only without reassociation (-cl-unsafe-math-optimizations would fold
+ * (y + C) - C to y): no precision mode passes that option. */
+#if !defined(PRECISION_FLOAT64)
+#define MAGIC_F 12582912.0f          /* 1.5 * 2^23 */
+#define MAGIC_I 0x4B400000           /* as_int(MAGIC_F) */
+
+/* log2(x) for x in [0, 1], x normal or 0 (subnormals are flushed by -cl-denorms-are-zero).
+ * Range reduction x = 2^e * m with m in [sqrt(1/2), sqrt(2)): subtracting the bits of sqrt(1/2)
+ * before the shift moves the exponent boundary there, so no select is needed.
+ * log2(m) = u * Q(u), u = m - 1 in [-0.2929, 0.4142]; Q is a least-squares fit on Chebyshev
+ * nodes (bench/fit_pow.py) with max relative error LOG2_REL_ERR on that interval.
+ * x = 0 gives e = -127, m = 1: log2 = -127 (finite; callers mask x == 0). */
+inline realv log2_poly(realv x) {
+    intv bits = as_int16(x);
+    intv e = (bits - (intv)0x3F3504F3) >> 23;           /* arithmetic shift: floor */
+    realv m = as_float16(bits - (e << 23));
+    realv u = m - R(1);
+    realv ef = as_float16(e + (intv)MAGIC_I) - MAGIC_F; /* exact int -> float */
+    return ef + u * LOG2_Q(u);
+}
+
+/* exp2(y) for y <= 0. y is clamped to [-127, 0]: 2^-127 and below come out as exactly 0
+ * (biased exponent 0). y = r + f with r = rint(y), f in [-0.5, 0.5]; 2^f = P(f), a least-
+ * squares fit with max relative error EXP2_REL_ERR; 2^r is built in the exponent field. */
+inline realv exp2_poly(realv y) {
+    y = WHERE(y > R(-127), y, R(-127));
+    realv t = y + MAGIC_F;
+    intv r = as_int16(t) - (intv)MAGIC_I;
+    realv f = y - (t - MAGIC_F);
+    realv scale = as_float16((r + (intv)127) << 23);
+    return EXP2_P(f) * scale;
+}
+
+/* x^n for x in [0, 1] and n >= 0, as exp2(n * log2(x)). x == 0 gives 0 (n > 0) or 1 (n = 0),
+ * matching pow(0, n) (C99 F.9.4.4). Relative error <= ln2 * |n log2 x| * LOG2_REL_ERR +
+ * EXP2_REL_ERR + the float32 rounding of n * log2 x (<= |n log2 x| * 2^-24 * ln 2). */
+inline realv pow_poly(realv x, realv n) {
+    realv p = exp2_poly(n * log2_poly(x));
+    return WHERE(x > R(0), p, WHERE(n > R(0), R(0), R(1)));
+}
+#endif
+
+#endif /* PYPHONGCL_COMMON_H */

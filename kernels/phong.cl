@@ -1,0 +1,255 @@
+/* Deferred Phong / Blinn-Phong shading of a planar G-buffer with many lights.
+ *
+ *   I = Ia*ka + sum_k Ik * (kd * max(N.L_k, 0) + ks * S_k),   S_k = 0 where N.L_k <= 0
+ *   Phong:        S = max(R.V, 0)^n,  R.V = 2 (N.L)(N.V) - L.V          (Phong 1975)
+ *   Blinn-Phong:  S = max(N.H, 0)^n,  N.H = (N.L + N.V) / |L + V|,
+ *                 |L + V| = sqrt(2 + 2 L.V)                             (Blinn 1977)
+ *   Energy conserving (ENERGY_CONSERVING): kd/pi * N.L and ks * c(n) * S * N.L, with
+ *   c(n) = (n+2)/(2 pi) for Phong (Lewis 1994) and the exact Blinn-Phong factor
+ *   (n+2)(n+4) / (8 pi (2^(-n/2) + n)) (Giesen 2009), computed per material by the host
+ *   (pyphongcl/materials.py) or per pixel here.
+ *
+ * Parameters (all planar: plane c of a buffer starts at c * plane; plane is a multiple of LANES):
+ *   position      3 planes, camera-relative (the host subtracts a float64 origin)
+ *   normal        3 planes, any non-negative length (normalised here; 0 = unlit)
+ *   view          3 planes toward the viewer (VIEW_PER_PIXEL), else V = normalize(-position)
+ *   material_id   1 plane, -1 = background (NEEDS_ID)
+ *   pixel_material planes ka(3) kd(3) ks(3) n(1), only those whose *_SRC is SRC_PIXEL, in order
+ *   material_table 11 fields (ka rgb, kd rgb, ks rgb, n, c(n)) of n_materials entries each
+ *   ambient_light 3 planes of per-pixel Ia (AMBIENT_PER_PIXEL)
+ *   point_lights  6 planes of n_point: position xyz (camera-relative), intensity rgb
+ *   dir_lights    6 planes of n_dir: unit vector toward the light xyz, intensity rgb
+ *   uniforms      Ia rgb, background rgb
+ *   out           interleaved rgb per pixel
+ * Unused buffers are bound to a 1-element dummy: the signature never changes between variants.
+ *
+ * Feature flags (pyphongcl/variants.py canonicalises them; one #if per choice):
+ *   MODEL_PHONG | MODEL_BLINN; HAS_POINT, HAS_DIRECTIONAL; HAS_DIFFUSE, HAS_SPECULAR;
+ *   KA_SRC, KD_SRC, KS_SRC, N_SRC in {SRC_CONST, SRC_TABLE, SRC_PIXEL}; SHININESS_INT (a
+ *   compile-time integer exponent: repeated squaring); AMBIENT_PER_PIXEL; NEEDS_ID;
+ *   HAS_BACKGROUND; VIEW_PER_PIXEL; ENERGY_CONSERVING.
+ */
+#include "common.h"
+
+#define SRC_CONST 0
+#define SRC_TABLE 1
+#define SRC_PIXEL 2
+
+/* plane offsets inside pixel_material, derived from which channels are per pixel */
+#define OFF_KA 0
+#define OFF_KD (OFF_KA + 3 * (KA_SRC == SRC_PIXEL))
+#define OFF_KS (OFF_KD + 3 * (KD_SRC == SRC_PIXEL))
+#define OFF_N  (OFF_KS + 3 * (KS_SRC == SRC_PIXEL))
+
+#define TABLE_N 9
+#define TABLE_NORM 10
+
+#if LANES == 16
+#define GATHER(t, id) ((realv)(t[id.s0], t[id.s1], t[id.s2], t[id.s3], t[id.s4], t[id.s5],   \
+    t[id.s6], t[id.s7], t[id.s8], t[id.s9], t[id.sa], t[id.sb], t[id.sc], t[id.sd], t[id.se], \
+    t[id.sf]))
+typedef int16 idv;
+#define ID_LOAD(ptr, g) (((__global const int16 *)(ptr))[g])
+#else
+#define GATHER(t, id) ((realv)(t[id.s0], t[id.s1], t[id.s2], t[id.s3], t[id.s4], t[id.s5],   \
+    t[id.s6], t[id.s7]))
+typedef int8 idv;
+#define ID_LOAD(ptr, g) (((__global const int8 *)(ptr))[g])
+#endif
+
+/* One material field for the LANES pixels, by source: FIELD_0 a constant (material 0),
+ * FIELD_1 a table lookup by id (background ids were clamped to 0), FIELD_2 a per-pixel plane.
+ * The host passes each *_SRC as a literal digit, so FIELD pastes it into the macro name. */
+#define FIELD_0(field, pix_plane) ((realv)(material_table[(field) * n_materials]))
+#define FIELD_1(field, pix_plane) GATHER((material_table + (field) * n_materials), mid)
+#define FIELD_2(field, pix_plane) VLOAD(pixel_material + (pix_plane) * plane, g)
+#define FIELD_(SRC, field, pix_plane) FIELD_##SRC(field, pix_plane)
+#define FIELD(SRC, field, pix_plane) FIELD_(SRC, field, pix_plane)
+
+/* x^n for base x in [0, 1] */
+#if defined(SHININESS_INT)
+/* n is a compile-time integer 0..4096: binary powering, fully unrolled by the #if chain.
+ * Exact up to one rounding per multiply (<= 13 squarings + 12 products). */
+inline realv spec_pow(realv x, realv unused) {
+    realv r = (realv)(R(1));
+    realv p = x;
+#define POW_BIT(b) if ((SHININESS_INT >> (b)) & 1) r *= p; if ((SHININESS_INT >> ((b) + 1)) != 0) p *= p;
+    POW_BIT(0) POW_BIT(1) POW_BIT(2) POW_BIT(3) POW_BIT(4) POW_BIT(5) POW_BIT(6)
+    POW_BIT(7) POW_BIT(8) POW_BIT(9) POW_BIT(10) POW_BIT(11) POW_BIT(12)
+#undef POW_BIT
+    return r;
+}
+#elif defined(PRECISION_FLOAT64)
+/* float64 with a non-integer exponent: the built-in pow (accurate; slow on PoCL). */
+inline realv spec_pow(realv x, realv n) { return pow(x, n); }
+#else
+inline realv spec_pow(realv x, realv n) { return pow_poly(x, n); }
+#endif
+
+__kernel void shade(const int n_groups, const int plane,
+                    __global const real *position, __global const real *normal,
+                    __global const real *view, __global const int *material_id,
+                    __global const real *pixel_material, __global const real *material_table,
+                    const int n_materials, __global const real *ambient_light,
+                    __global const real *point_lights, const int n_point,
+                    __global const real *dir_lights, const int n_dir,
+                    __global const real *uniforms, __global real *out)
+{
+    const int g = get_global_id(0);
+    if (g >= n_groups) return;
+
+    const realv px = VLOAD(position, g);
+    const realv py = VLOAD(position + plane, g);
+    const realv pz = VLOAD(position + 2 * plane, g);
+
+    /* N: robust normalise. The host pre-scales normals by a power of two so that |N|^2 neither
+     * under- nor overflows; a zero normal stays zero (no light reaches it). */
+    realv nx = VLOAD(normal, g), ny = VLOAD(normal + plane, g), nz = VLOAD(normal + 2 * plane, g);
+    {
+        realv n2 = nx * nx + ny * ny + nz * nz;
+        realv inv = WHERE(n2 > R(0), RSQRT(n2), R(0));
+        nx *= inv; ny *= inv; nz *= inv;
+    }
+#if defined(VIEW_PER_PIXEL)
+    realv vx = VLOAD(view, g), vy = VLOAD(view + plane, g), vz = VLOAD(view + 2 * plane, g);
+#else
+    realv vx = -px, vy = -py, vz = -pz;   /* camera at the origin of the shifted frame */
+#endif
+    {
+        realv v2 = vx * vx + vy * vy + vz * vz;
+        realv inv = WHERE(v2 > R(0), RSQRT(v2), R(0));
+        vx *= inv; vy *= inv; vz *= inv;
+    }
+    const realv ndv = nx * vx + ny * vy + nz * vz;
+
+#if defined(NEEDS_ID)
+    const idv id = ID_LOAD(material_id, g);
+    const idv mid = WHERE(id >= 0, id, 0);
+#endif
+
+#if defined(HAS_SPECULAR) && !defined(SHININESS_INT)
+    const realv n = FIELD(N_SRC, TABLE_N, OFF_N);
+#else
+    const realv n = (realv)(R(0));
+#endif
+
+    realv dr = R(0), dg = R(0), db = R(0);   /* sum Ik * max(N.L, 0) */
+    realv sr = R(0), sg = R(0), sb = R(0);   /* sum Ik * S_k (times N.L if energy conserving) */
+
+    /* Accumulate one light given N.L and L.V (L unit length). NaN from degenerate geometry
+     * (L = 0) fails the N.L > 0 test and is masked to an exact 0. */
+#if defined(MODEL_PHONG)
+#define SPEC_BASE(ndl, ldv) (R(2) * (ndl) * ndv - (ldv))
+#else
+    /* |L+V|^2 = 2 + 2 L.V clamped at 0: rounding can make it slightly negative near L = -V */
+#define SPEC_BASE(ndl, ldv) (((ndl) + ndv) * RSQRT(POS(R(2) + R(2) * (ldv))))
+#endif
+#if defined(ENERGY_CONSERVING)
+#define SPEC_WEIGHT(s, ndl) ((s) * (ndl))
+#else
+#define SPEC_WEIGHT(s, ndl) (s)
+#endif
+#if defined(HAS_DIFFUSE)
+#define ADD_DIFFUSE(ir, ig, ib, dif) dr += (ir) * (dif); dg += (ig) * (dif); db += (ib) * (dif);
+#else
+#define ADD_DIFFUSE(ir, ig, ib, dif)
+#endif
+#if defined(HAS_SPECULAR)
+/* base clamped to [0, 1]: rounding can push R.V or N.H above 1, and S must never exceed 1 */
+#define ADD_SPECULAR(ir, ig, ib, ndl, ldv, lit)                                              \
+    {                                                                                        \
+        realv base = POS(SPEC_BASE(ndl, ldv));                                               \
+        base = WHERE(base < R(1), base, R(1));                                               \
+        realv s = WHERE(lit, SPEC_WEIGHT(spec_pow(base, n), ndl), R(0));                     \
+        sr += (ir) * s; sg += (ig) * s; sb += (ib) * s;                                      \
+    }
+#else
+#define ADD_SPECULAR(ir, ig, ib, ndl, ldv, lit)
+#endif
+#define ADD_LIGHT(ir, ig, ib, ndl, ldv)                                                      \
+    {                                                                                        \
+        intv lit = (ndl) > R(0);                                                             \
+        realv dif = WHERE(lit, (ndl), R(0));                                                 \
+        ADD_DIFFUSE(ir, ig, ib, dif)                                                         \
+        ADD_SPECULAR(ir, ig, ib, ndl, ldv, lit)                                              \
+    }
+
+#if defined(HAS_POINT)
+    for (int k = 0; k < n_point; ++k) {
+        const real lx = point_lights[k], ly = point_lights[n_point + k];
+        const real lz = point_lights[2 * n_point + k];
+        const realv ux = lx - px, uy = ly - py, uz = lz - pz;   /* unnormalised L */
+        const realv inv = RSQRT(ux * ux + uy * uy + uz * uz);
+        const realv ndl = (nx * ux + ny * uy + nz * uz) * inv;
+        const realv ldv = (ux * vx + uy * vy + uz * vz) * inv;
+        ADD_LIGHT(point_lights[3 * n_point + k], point_lights[4 * n_point + k],
+                  point_lights[5 * n_point + k], ndl, ldv)
+    }
+#endif
+#if defined(HAS_DIRECTIONAL)
+    for (int k = 0; k < n_dir; ++k) {
+        const real lx = dir_lights[k], ly = dir_lights[n_dir + k], lz = dir_lights[2 * n_dir + k];
+        const realv ndl = nx * lx + ny * ly + nz * lz;
+        const realv ldv = lx * vx + ly * vy + lz * vz;
+        ADD_LIGHT(dir_lights[3 * n_dir + k], dir_lights[4 * n_dir + k],
+                  dir_lights[5 * n_dir + k], ndl, ldv)
+    }
+#endif
+
+    /* ---- combine with the material ---- */
+#if defined(AMBIENT_PER_PIXEL)
+    const realv iar = VLOAD(ambient_light, g), iag = VLOAD(ambient_light + plane, g);
+    const realv iab = VLOAD(ambient_light + 2 * plane, g);
+#else
+    const realv iar = (realv)(uniforms[0]), iag = (realv)(uniforms[1]), iab = (realv)(uniforms[2]);
+#endif
+    realv cr = iar * FIELD(KA_SRC, 0, OFF_KA);
+    realv cg = iag * FIELD(KA_SRC, 1, OFF_KA + 1);
+    realv cb = iab * FIELD(KA_SRC, 2, OFF_KA + 2);
+#if defined(HAS_DIFFUSE)
+#if defined(ENERGY_CONSERVING)
+    const real dscale = R(0.318309886183790671538);   /* Lambert BRDF kd / pi */
+#else
+    const real dscale = R(1);
+#endif
+    cr += dscale * FIELD(KD_SRC, 3, OFF_KD) * dr;
+    cg += dscale * FIELD(KD_SRC, 4, OFF_KD + 1) * dg;
+    cb += dscale * FIELD(KD_SRC, 5, OFF_KD + 2) * db;
+#endif
+#if defined(HAS_SPECULAR)
+#if defined(ENERGY_CONSERVING) && (N_SRC == SRC_PIXEL)
+    /* c(n) per pixel: outside the light loop, so built-ins are fine here */
+#if defined(MODEL_PHONG)
+    const realv sscale = (n + R(2)) * R(0.159154943091895335769);
+#else
+    const realv sscale = (n + R(2)) * (n + R(4)) * R(0.0397887357729738339423) / (exp2(R(-0.5) * n) + n);
+#endif
+#elif defined(ENERGY_CONSERVING)
+    const realv sscale = FIELD(N_SRC, TABLE_NORM, 0);
+#else
+    const real sscale = R(1);
+#endif
+    cr += sscale * FIELD(KS_SRC, 6, OFF_KS) * sr;
+    cg += sscale * FIELD(KS_SRC, 7, OFF_KS + 1) * sg;
+    cb += sscale * FIELD(KS_SRC, 8, OFF_KS + 2) * sb;
+#endif
+#if defined(HAS_BACKGROUND)
+    cr = WHERE(id >= 0, cr, (realv)(uniforms[3]));
+    cg = WHERE(id >= 0, cg, (realv)(uniforms[4]));
+    cb = WHERE(id >= 0, cb, (realv)(uniforms[5]));
+#endif
+
+    /* interleave rgb for LANES pixels into 3 vectors: out is (pixels, 3), row-major */
+#if LANES == 16
+    VSTORE(out, 3 * g, ((realv)(cr.s0, cg.s0, cb.s0, cr.s1, cg.s1, cb.s1, cr.s2, cg.s2, cb.s2,
+                                cr.s3, cg.s3, cb.s3, cr.s4, cg.s4, cb.s4, cr.s5)));
+    VSTORE(out, 3 * g + 1, ((realv)(cg.s5, cb.s5, cr.s6, cg.s6, cb.s6, cr.s7, cg.s7, cb.s7,
+                                    cr.s8, cg.s8, cb.s8, cr.s9, cg.s9, cb.s9, cr.sa, cg.sa)));
+    VSTORE(out, 3 * g + 2, ((realv)(cb.sa, cr.sb, cg.sb, cb.sb, cr.sc, cg.sc, cb.sc, cr.sd,
+                                    cg.sd, cb.sd, cr.se, cg.se, cb.se, cr.sf, cg.sf, cb.sf)));
+#else
+    VSTORE(out, 3 * g, ((realv)(cr.s0, cg.s0, cb.s0, cr.s1, cg.s1, cb.s1, cr.s2, cg.s2)));
+    VSTORE(out, 3 * g + 1, ((realv)(cb.s2, cr.s3, cg.s3, cb.s3, cr.s4, cg.s4, cb.s4, cr.s5)));
+    VSTORE(out, 3 * g + 2, ((realv)(cg.s5, cb.s5, cr.s6, cg.s6, cb.s6, cr.s7, cg.s7, cb.s7)));
+#endif
+}
