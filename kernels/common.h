@@ -26,6 +26,7 @@ typedef long8 intv;            /* comparison result type of realv */
 #define R(x) ((real)(x))
 #define VLOAD(ptr, g) (((__global const double8 *)(ptr))[g])
 #define VSTORE(ptr, g, v) (((__global double8 *)(ptr))[g] = (v))
+#define INT_MASK(m) convert_long8(m)   /* int8 comparison mask -> mask for double8 selects */
 #elif defined(PRECISION_FLOAT32) || defined(PRECISION_FAST)
 #define LANES 16
 typedef float real;
@@ -34,6 +35,7 @@ typedef int16 intv;
 #define R(x) ((real)(x))
 #define VLOAD(ptr, g) (((__global const float16 *)(ptr))[g])
 #define VSTORE(ptr, g, v) (((__global float16 *)(ptr))[g] = (v))
+#define INT_MASK(m) (m)
 #else
 #error "exactly one PRECISION_* macro must be defined by the host"
 #endif

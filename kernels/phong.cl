@@ -80,8 +80,13 @@ inline realv spec_pow(realv x, realv unused) {
     return r;
 }
 #elif defined(PRECISION_FLOAT64)
-/* float64 with a non-integer exponent: the built-in pow (accurate; slow on PoCL). */
-inline realv spec_pow(realv x, realv n) { return pow(x, n); }
+/* float64 with a non-integer exponent: built-in exp2/log2 (accurate; slow, out of line on
+ * PoCL). Not pow(): PoCL 3.0 and 3.1 return inf for some lanes of pow(double8, double8) in
+ * this loop. x == 0 is masked as in pow_poly: 0 for n > 0, 1 for n = 0. */
+inline realv spec_pow(realv x, realv n) {
+    realv p = exp2(n * log2(x));
+    return WHERE(x > R(0), p, WHERE(n > R(0), R(0), R(1)));
+}
 #else
 inline realv spec_pow(realv x, realv n) { return pow_poly(x, n); }
 #endif
@@ -234,9 +239,10 @@ __kernel void shade(const int n_groups, const int plane,
     cb += sscale * FIELD(KS_SRC, 8, OFF_KS + 2) * sb;
 #endif
 #if defined(HAS_BACKGROUND)
-    cr = WHERE(id >= 0, cr, (realv)(uniforms[3]));
-    cg = WHERE(id >= 0, cg, (realv)(uniforms[4]));
-    cb = WHERE(id >= 0, cb, (realv)(uniforms[5]));
+    const intv shaded = INT_MASK(id >= 0);
+    cr = WHERE(shaded, cr, (realv)(uniforms[3]));
+    cg = WHERE(shaded, cg, (realv)(uniforms[4]));
+    cb = WHERE(shaded, cb, (realv)(uniforms[5]));
 #endif
 
     /* interleave rgb for LANES pixels into 3 vectors: out is (pixels, 3), row-major */

@@ -1,0 +1,78 @@
+/* G-buffer preparation: interleaved (pixels, C) inputs -> the planar layout phong.cl reads.
+ *
+ * Runs once per upload (pyphongcl/shader.py, Shader.upload), never per frame. Built per
+ * (IN_T, OUT_T) pair: -DIN_T=float|double -DOUT_T=float|double (-DUSE_FP64 when either is
+ * double).
+ *
+ * counters (int[4], zeroed by the host):
+ *   [0] non-finite values on valid pixels   [1] negative values on valid pixels
+ *   [2] planarize: 1 if any value on a valid pixel is > 0;
+ *       resolve_ids: 1 if any real (unpadded) pixel is background
+ *   [3] resolve_ids: max material id (atomic_max)
+ */
+#if defined(USE_FP64)
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+#endif
+
+/* material ids: copy (or 0 where no id buffer is given), pad with -1, track the max id */
+__kernel void resolve_ids(__global const int *src, const int has_src, const int npix,
+                          const int plane, __global int *ids, __global int *counters)
+{
+    const int i = get_global_id(0);
+    if (i >= plane) return;
+    int id = -1;
+    if (i < npix) id = has_src ? src[i] : 0;
+    ids[i] = id;
+    if (id >= 0) atomic_max(&counters[3], id);
+    else if (i < npix) counters[2] = 1;
+}
+
+/* C channels per pixel -> C planes, minus `origin` (positions only, else 0). scale_pow2: divide
+ * each pixel's vector by a power of two, exactly, so that its largest component is in [1, 2):
+ * |v|^2 can then neither under- nor overflow in the shading kernel (normals of length 1e-20
+ * or 1e20 are still normalised correctly). `bad` marks pixels with a non-finite value. */
+__kernel void planarize(__global const IN_T *src, const int channels, const int npix,
+                        const int plane, const IN_T ox, const IN_T oy, const IN_T oz,
+                        const int scale_pow2, __global const int *ids,
+                        __global OUT_T *dst, const int dst_offset, __global uchar *bad, __global int *counters)
+{
+    const int i = get_global_id(0);
+    if (i >= plane) return;
+    OUT_T v[3] = {0, 0, 0};
+    const int valid = i < npix && ids[i] >= 0;
+    if (i < npix) {
+        const IN_T origin[3] = {ox, oy, oz};
+        int finite = 1, negative = 0, positive = 0;
+        for (int c = 0; c < channels; ++c) {
+            IN_T x = src[i * channels + c];
+            finite &= isfinite(x);
+            negative |= x < 0;
+            positive |= x > 0;
+            v[c] = (OUT_T)(x - origin[c]);
+        }
+        if (scale_pow2 && finite) {
+            OUT_T m = fmax(fabs(v[0]), fmax(fabs(v[1]), fabs(v[2])));
+            if (m > 0) {
+                int e = ilogb(m);
+                for (int c = 0; c < channels; ++c) v[c] = ldexp(v[c], -e);
+            }
+        }
+        if (!finite) {
+            bad[i] = 1;
+            for (int c = 0; c < channels; ++c) v[c] = 0;
+        }
+        if (valid) {
+            if (!finite) atomic_inc(&counters[0]);
+            if (negative) atomic_inc(&counters[1]);
+            if (positive) counters[2] = 1;
+        }
+    }
+    for (int c = 0; c < channels; ++c) dst[dst_offset + c * plane + i] = v[c];
+}
+
+/* pixels marked bad become background (GBuffer nonfinite="background") */
+__kernel void apply_bad(__global const uchar *bad, const int npix, __global int *ids)
+{
+    const int i = get_global_id(0);
+    if (i < npix && bad[i]) ids[i] = -1;
+}

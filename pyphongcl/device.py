@@ -1,0 +1,135 @@
+"""OpenCL platform/device choice, deterministic whatever order the ICD loader reports.
+
+Devices are listed platform by platform, platforms sorted by name and then by version, newest
+first (two PoCL builds installed side by side always come out in the same order); devices keep
+their platform's order. `PYPHONGCL_DEVICE` selects one:
+
+    PYPHONGCL_DEVICE=1:0        platform index 1, device index 0 (indices of `pyphongcl devices`)
+    PYPHONGCL_DEVICE=1          platform 1, its first device
+    PYPHONGCL_DEVICE=gpu        the first GPU (also: cpu, accelerator)
+    PYPHONGCL_DEVICE="pocl 3.1" the first device whose "platform name, platform version, device
+                                name" contains every word, case-insensitively
+
+Unset, the first GPU is taken, else the first CPU, else the first device.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+
+import pyopencl as cl
+
+ENV_VAR = "PYPHONGCL_DEVICE"
+
+
+@dataclasses.dataclass(frozen=True)
+class DeviceEntry:
+    platform_index: int
+    device_index: int
+    platform: object
+    device: object
+
+    @property
+    def description(self):
+        p, d = self.platform, self.device
+        return f"{p.name.strip()} | {p.version.strip()} | {d.name.strip()}"
+
+    @property
+    def kind(self):
+        t = self.device.type
+        if t & cl.device_type.GPU:
+            return "gpu"
+        if t & cl.device_type.CPU:
+            return "cpu"
+        if t & cl.device_type.ACCELERATOR:
+            return "accelerator"
+        return "other"
+
+
+def _version_key(text):
+    """Natural sort key of a version string, newest first ('3.10' > '3.9')."""
+    return tuple(-int(x) for x in re.findall(r"\d+", text))
+
+
+def platform_sort_key(name, version):
+    return (name.strip().lower(), _version_key(version), version)
+
+
+def list_devices():
+    """Every OpenCL device, as DeviceEntry, in pyphongcl's deterministic order."""
+    try:
+        platforms = cl.get_platforms()
+    except cl.Error:  # e.g. no ICD at all (PLATFORM_NOT_FOUND_KHR)
+        platforms = []
+    platforms = sorted(platforms, key=lambda p: platform_sort_key(p.name, p.version))
+    entries = []
+    for pi, p in enumerate(platforms):
+        try:
+            devices = p.get_devices()
+        except cl.Error:
+            devices = []
+        entries.extend(DeviceEntry(pi, di, p, d) for di, d in enumerate(devices))
+    return entries
+
+
+def select(entries, spec):
+    """The entry `spec` (PYPHONGCL_DEVICE syntax, or None for the default rule) selects."""
+    if not entries:
+        raise RuntimeError("no OpenCL device found: install a driver, e.g. "
+                           "`pip install 'pyphongcl[pocl]'` for the PoCL CPU device")
+    if spec is None or not spec.strip():
+        for kind in ("gpu", "cpu"):
+            for e in entries:
+                if e.kind == kind:
+                    return e
+        return entries[0]
+    spec = spec.strip()
+    m = re.fullmatch(r"(\d+)(?::(\d+))?", spec)
+    if m:
+        pi, di = int(m.group(1)), int(m.group(2) or 0)
+        for e in entries:
+            if (e.platform_index, e.device_index) == (pi, di):
+                return e
+    elif spec.lower() in ("gpu", "cpu", "accelerator"):
+        for e in entries:
+            if e.kind == spec.lower():
+                return e
+    else:
+        words = spec.lower().split()
+        for e in entries:
+            if all(w in e.description.lower() for w in words):
+                return e
+    listing = "\n".join(f"  {e.platform_index}:{e.device_index}  {e.description}"
+                        for e in entries)
+    raise RuntimeError(f"{ENV_VAR}={spec!r} matches no OpenCL device; devices are:\n{listing}")
+
+
+def choose_device(spec=None):
+    """The pyopencl Device for `spec`; None reads PYPHONGCL_DEVICE, then the default rule."""
+    if spec is None:
+        spec = os.environ.get(ENV_VAR)
+    return select(list_devices(), spec).device
+
+
+def describe_devices(spec=None):
+    """Text for `pyphongcl devices`: every device, the chosen one marked with '*'."""
+    if spec is None:
+        spec = os.environ.get(ENV_VAR)
+    entries = list_devices()
+    lines = []
+    try:
+        chosen = select(entries, spec)
+    except RuntimeError as exc:
+        chosen = None
+        lines.append(f"warning: {exc}".splitlines()[0])
+    for e in entries:
+        mark = "*" if chosen is not None and e == chosen else " "
+        fp64 = "fp64" if "cl_khr_fp64" in e.device.extensions else "no-fp64"
+        lines.append(f"{mark} {e.platform_index}:{e.device_index}  [{e.kind}, "
+                     f"{e.device.max_compute_units} CU, {fp64}]  {e.description}")
+    if not entries:
+        lines.append("no OpenCL device found")
+    lines.append(f"{ENV_VAR}={spec!r}" if spec else f"{ENV_VAR} unset: first GPU, else first CPU")
+    return "\n".join(lines)

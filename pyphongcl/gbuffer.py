@@ -1,0 +1,224 @@
+"""GBuffer: the per-pixel inputs of deferred shading, validated once, here.
+
+Arrays are (H, W, ...) row-major, row 0 at the top:
+
+    position       (H, W, 3) float32 or float64, world coordinates
+    normal         (H, W, 3) float, any length (normalised by the kernel); 0 = unlit
+    camera_position (3,)  -- or --  view (H, W, 3): directions toward the viewer (any length)
+    material_id    (H, W) int, -1 = background; omitted = material 0 everywhere
+    ambient, diffuse, specular   optional (H, W, 3) per-pixel ka, kd, ks (uint8 = value/255)
+    shininess      optional (H, W) per-pixel exponent n >= 0
+    ambient_light  optional (H, W, 3) per-pixel ambient intensity, replacing the uniform Ia
+
+Any of these may be a pyopencl Array instead of a NumPy array (same shape); such a G-buffer is
+checked on its device when it is uploaded (`Shader.upload`), and never copied to the host.
+
+Background pixels are not read for shading: their position/normal may hold anything, NaN
+included. On the other pixels NaN or Inf raises ValueError, unless `nonfinite="background"`,
+which turns such pixels into background and counts them in `nonfinite_count`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._validate import as_float_array, require_finite, require_nonnegative
+
+try:  # pyopencl is a hard dependency, but keep this module importable for the reference alone
+    import pyopencl.array as cl_array
+except ImportError:  # pragma: no cover
+    cl_array = None
+
+_FLOAT_CHANNELS = ("position", "normal", "view", "ambient", "diffuse", "specular",
+                   "ambient_light")
+COLOUR_CHANNELS = ("ambient", "diffuse", "specular")
+
+
+def is_device_array(value):
+    return cl_array is not None and isinstance(value, cl_array.Array)
+
+
+class GBuffer:
+    """Per-pixel shading inputs (see the module docstring for the arrays and their meaning)."""
+
+    def __init__(self, position, normal, camera_position=None, view=None, material_id=None,
+                 ambient=None, diffuse=None, specular=None, shininess=None,
+                 ambient_light=None, nonfinite="raise"):
+        if nonfinite not in ("raise", "background"):
+            raise ValueError(f"nonfinite: expected 'raise' or 'background', got {nonfinite!r}")
+        self.nonfinite_policy = nonfinite
+        if (camera_position is None) == (view is None):
+            raise ValueError("camera_position / view: give exactly one of them (the viewer "
+                             "position, or per-pixel directions toward the viewer)")
+        inputs = dict(position=position, normal=normal, view=view, ambient=ambient,
+                      diffuse=diffuse, specular=specular, ambient_light=ambient_light)
+        self.on_device = any(is_device_array(v) for v in
+                             list(inputs.values()) + [material_id, shininess])
+        if self.on_device:
+            self._init_device(inputs, camera_position, material_id, shininess)
+            return
+
+        self.position = self._float_image("position", position)
+        self.height, self.width = self.position.shape[:2]
+        self.normal = self._float_image("normal", normal)
+        self.view = self._float_image("view", view) if view is not None else None
+        if camera_position is not None:
+            cam = as_float_array("camera_position", camera_position)
+            if cam.shape != (3,):
+                raise ValueError(f"camera_position: expected shape (3,), got {cam.shape}")
+            require_finite("camera_position", cam)
+            self.camera_position = cam
+        else:
+            self.camera_position = None
+
+        self.material_id = self._ids(material_id)
+        valid = self.material_id >= 0 if self.material_id is not None else None
+
+        self.ambient, self.diffuse, self.specular = (
+            self._colour_image(name, v) for name, v in
+            (("ambient", ambient), ("diffuse", diffuse), ("specular", specular)))
+        self.ambient_light = self._colour_image("ambient_light", ambient_light)
+        self.shininess = None
+        if shininess is not None:
+            n = as_float_array("shininess", shininess, ndim=2)
+            self._check_hw("shininess", n)
+            self.shininess = n
+
+        # non-finite values on pixels that are shaded
+        checked = [(c, getattr(self, c)) for c in _FLOAT_CHANNELS + ("shininess",)
+                   if getattr(self, c) is not None]
+        bad = np.zeros((self.height, self.width), dtype=bool)
+        for _, arr in checked:
+            fin = np.isfinite(arr)
+            bad |= ~(fin.all(axis=-1) if arr.ndim == 3 else fin)
+        if valid is not None:
+            bad &= valid
+        self.nonfinite_count = int(np.count_nonzero(bad))
+        if self.nonfinite_count:
+            if nonfinite == "raise":
+                for name, arr in checked:
+                    require_finite(name, arr, mask=valid)
+            ids = (self.material_id.copy() if self.material_id is not None
+                   else np.zeros((self.height, self.width), np.int32))
+            ids[bad] = -1
+            self.material_id = ids
+            valid = ids >= 0
+        for name in COLOUR_CHANNELS + ("ambient_light", "shininess"):
+            arr = getattr(self, name)
+            if arr is not None:
+                require_nonnegative(name, arr, mask=valid)
+
+    # -- host-side helpers -------------------------------------------------------------------
+    def _float_image(self, name, value):
+        if value is None:
+            raise TypeError(f"{name}: expected an (H, W, 3) array, got None")
+        arr = np.asarray(value)
+        if arr.dtype not in (np.float32, np.float64):
+            raise TypeError(f"{name}: expected float32 or float64, got dtype {arr.dtype}")
+        if arr.ndim != 3 or arr.shape[2] != 3:
+            raise ValueError(f"{name}: expected shape (H, W, 3), got {arr.shape}")
+        if arr.shape[0] == 0 or arr.shape[1] == 0:
+            raise ValueError(f"{name}: image is empty, shape {arr.shape}")
+        if name != "position":
+            self._check_hw(name, arr)
+        return arr
+
+    def _colour_image(self, name, value):
+        if value is None:
+            return None
+        arr = as_float_array(name, value, allow_uint8=True)
+        if arr.ndim != 3 or arr.shape[2] != 3:
+            raise ValueError(f"{name}: expected shape (H, W, 3), got {arr.shape}")
+        self._check_hw(name, arr)
+        return arr
+
+    def _check_hw(self, name, arr):
+        if tuple(arr.shape[:2]) != (self.height, self.width):
+            raise ValueError(f"{name}: image is {arr.shape[0]}x{arr.shape[1]} (HxW) but position "
+                             f"is {self.height}x{self.width}")
+
+    def _ids(self, material_id):
+        if material_id is None:
+            return None
+        ids = np.asarray(material_id)
+        if not (np.issubdtype(ids.dtype, np.integer)):
+            raise TypeError(f"material_id: expected an integer array, got dtype {ids.dtype}")
+        if ids.ndim != 2:
+            raise ValueError(f"material_id: expected shape (H, W), got {ids.shape}")
+        self._check_hw("material_id", ids)
+        if ids.size and ids.min() < -1:
+            raise ValueError(f"material_id: ids must be >= -1 (-1 = background), got "
+                             f"{int(ids.min())}")
+        if ids.size and ids.max() > np.iinfo(np.int32).max:
+            raise ValueError("material_id: ids must fit in int32")
+        return ids.astype(np.int32, copy=False)
+
+    # -- device-resident inputs ---------------------------------------------------------------
+    def _init_device(self, inputs, camera_position, material_id, shininess):
+        """All array inputs must then be pyopencl Arrays on one context (checked at upload)."""
+        pos = inputs["position"]
+        if not is_device_array(pos):
+            raise TypeError("position: with device-resident inputs, position must be a "
+                            "pyopencl Array too")
+        if pos.dtype not in (np.float32, np.float64) or pos.ndim != 3 or pos.shape[2] != 3:
+            raise ValueError(f"position: expected a float32/float64 (H, W, 3) array, got "
+                             f"{pos.dtype} {pos.shape}")
+        self.height, self.width = pos.shape[:2]
+        for name, value in list(inputs.items()) + [("material_id", material_id),
+                                                   ("shininess", shininess)]:
+            if value is None:
+                setattr(self, name, None)
+                continue
+            if not is_device_array(value):
+                raise TypeError(f"{name}: mix of NumPy and pyopencl arrays; give all "
+                                "per-pixel inputs on the device, or none")
+            want = (self.height, self.width) + (() if name in ("material_id", "shininess")
+                                                else (3,))
+            if tuple(value.shape) != want:
+                raise ValueError(f"{name}: expected shape {want}, got {tuple(value.shape)}")
+            if name == "material_id":
+                if value.dtype != np.int32:
+                    raise TypeError(f"material_id: device arrays must be int32, got "
+                                    f"{value.dtype}")
+            elif value.dtype not in (np.float32, np.float64):
+                raise TypeError(f"{name}: device arrays must be float32 or float64, got "
+                                f"{value.dtype}")
+            if not value.flags.c_contiguous:
+                raise ValueError(f"{name}: device arrays must be C-contiguous")
+            setattr(self, name, value)
+        if camera_position is not None:
+            cam = as_float_array("camera_position", camera_position)
+            if cam.shape != (3,):
+                raise ValueError(f"camera_position: expected shape (3,), got {cam.shape}")
+            require_finite("camera_position", cam)
+        self.camera_position = None if camera_position is None else cam
+        self.nonfinite_count = None  # known after upload
+
+    # -- conveniences ---------------------------------------------------------------------------
+    @property
+    def shape(self):
+        return (self.height, self.width)
+
+    def valid_mask(self):
+        """(H, W) bool: pixels that are shaded (not background). Host G-buffers only."""
+        if self.material_id is None:
+            return np.ones(self.shape, dtype=bool)
+        ids = self.material_id.get() if is_device_array(self.material_id) else self.material_id
+        return ids >= 0
+
+    def to_host(self):
+        """A host copy of a device-resident GBuffer (used by the reference and tests)."""
+        if not self.on_device:
+            return self
+        get = lambda a: None if a is None else a.get()  # noqa: E731
+        return GBuffer(position=get(self.position), normal=get(self.normal),
+                       camera_position=self.camera_position, view=get(self.view),
+                       material_id=get(self.material_id), ambient=get(self.ambient),
+                       diffuse=get(self.diffuse), specular=get(self.specular),
+                       shininess=get(self.shininess), ambient_light=get(self.ambient_light))
+
+    def __repr__(self):
+        extras = [c for c in COLOUR_CHANNELS + ("shininess", "ambient_light", "material_id")
+                  if getattr(self, c) is not None]
+        where = "device" if self.on_device else "host"
+        return f"GBuffer({self.height}x{self.width}, {where}, channels={extras})"

@@ -1,0 +1,83 @@
+"""Materials: the Phong constants ka, kd, ks (linear RGB, 1.0 = 255) and the exponent n.
+
+A material table is a list of Material; a G-buffer's material_id indexes it (-1 = background).
+Energy-conserving normalisation factors for the specular lobe (used when
+`energy_conserving=True`), both multiplying S * (N.L):
+
+- Phong:       c(n) = (n + 2) / (2 pi)                               (Lewis 1994, "Making
+  Shaders More Physically Plausible", Computer Graphics Forum 13(2))
+- Blinn-Phong: c(n) = (n + 2)(n + 4) / (8 pi (2^(-n/2) + n))         (Giesen 2009, "Derivation
+  of Phong and Blinn-Phong BRDF normalization factors"); the popular (n + 8) / (8 pi) is an
+  approximation of it that over-reflects by up to ~7.5%.
+
+Diffuse is kd / pi (Lambert).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._validate import as_float_array, require_finite, rgb
+
+#: the table layout the kernel reads: 11 fields of n_materials entries (kernels/phong.cl)
+TABLE_FIELDS = 11
+
+
+def specular_normalisation(n, model):
+    """c(n) of the energy-conserving specular lobe for `model` ("phong" or "blinn-phong")."""
+    n = np.asarray(n, dtype=np.float64)
+    if model == "phong":
+        return (n + 2.0) / (2.0 * math.pi)
+    return (n + 2.0) * (n + 4.0) / (8.0 * math.pi * (np.exp2(-0.5 * n) + n))
+
+
+class Material:
+    """One Phong material. Colours are (r, g, b) linear floats (uint8 arrays mean value/255)."""
+
+    def __init__(self, ambient=(0.0, 0.0, 0.0), diffuse=(0.8, 0.8, 0.8),
+                 specular=(0.0, 0.0, 0.0), shininess=32.0):
+        self.ambient = rgb("Material.ambient", ambient)
+        self.diffuse = rgb("Material.diffuse", diffuse)
+        self.specular = rgb("Material.specular", specular)
+        n = as_float_array("Material.shininess", shininess)
+        if n.shape != ():
+            raise ValueError(f"Material.shininess: expected a scalar, got shape {n.shape}")
+        require_finite("Material.shininess", n)
+        if n < 0:
+            raise ValueError(f"Material.shininess: must be >= 0, got {float(n)}")
+        self.shininess = float(n)
+
+    def __repr__(self):
+        return (f"Material(ambient={tuple(self.ambient)}, diffuse={tuple(self.diffuse)}, "
+                f"specular={tuple(self.specular)}, shininess={self.shininess})")
+
+
+def collect_materials(materials):
+    """`materials` (None, one Material or a sequence) as a list of Material (possibly empty)."""
+    if materials is None:
+        return []
+    if isinstance(materials, Material):
+        return [materials]
+    if not isinstance(materials, (list, tuple)):
+        raise TypeError(f"materials: expected a Material or a list of them, got "
+                        f"{type(materials).__name__}")
+    for i, m in enumerate(materials):
+        if not isinstance(m, Material):
+            raise TypeError(f"materials[{i}]: expected a Material, got {type(m).__name__}")
+    return list(materials)
+
+
+def material_table(materials, model):
+    """The kernel's table: float64 (11, M): ka rgb, kd rgb, ks rgb, n, c(n). M >= 1."""
+    if not materials:
+        materials = [Material()]  # unused fields still need a valid address
+    table = np.empty((TABLE_FIELDS, len(materials)))
+    for j, m in enumerate(materials):
+        table[0:3, j] = m.ambient
+        table[3:6, j] = m.diffuse
+        table[6:9, j] = m.specular
+        table[9, j] = m.shininess
+    table[10] = specular_normalisation(table[9], model)
+    return table

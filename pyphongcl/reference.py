@@ -1,0 +1,141 @@
+"""The NumPy float64 twin of kernels/phong.cl: small, batched over pixels and lights, and the
+yardstick of every kernel test.
+
+    I = Ia*ka + sum_k Ik * (kd * max(N.L_k, 0) + ks * S_k),    S_k = 0 where N.L_k <= 0
+    Phong:       S = max(R.V, 0)^n with R = 2 (N.L) N - L (the explicit reflection vector;
+                 the kernel uses the identity R.V = 2 (N.L)(N.V) - L.V)
+    Blinn-Phong: S = max(N.H, 0)^n with H = normalize(L + V) (the kernel uses
+                 N.H = (N.L + N.V) / sqrt(2 + 2 L.V))
+
+Conventions shared with the kernel (documented in the README):
+- bases R.V and N.H are clamped to [0, 1] before the power; 0^0 = 1;
+- a zero normal, a zero view vector, a light exactly at the shaded point (L = 0), or L = -V in
+  Blinn-Phong give no diffuse/specular from that light (exact 0), never NaN;
+- energy_conserving: kd/pi * N.L and ks * c(n) * S * N.L (pyphongcl.materials).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .gbuffer import GBuffer
+from .lights import collect_lights
+from .materials import Material, collect_materials, material_table, specular_normalisation
+from ._validate import rgb
+
+#: lights evaluated together: bounds memory to pixels * LIGHT_BATCH float64 temporaries
+LIGHT_BATCH = 32
+
+
+def _normalise(v):
+    """v / |v| along the last axis; zero vectors stay zero. Scaled first by the largest
+    component, so lengths of 1e-200 or 1e200 neither underflow nor overflow."""
+    v = np.asarray(v, dtype=np.float64)
+    m = np.max(np.abs(v), axis=-1, keepdims=True)
+    safe = np.where(m > 0, m, 1.0)
+    u = v / safe
+    length = np.linalg.norm(u, axis=-1, keepdims=True)
+    out = np.where(length > 0, u / np.where(length > 0, length, 1.0), 0.0)
+    assert np.all(np.isfinite(out))
+    return out
+
+
+def _pixel_materials(gbuf, materials, model):
+    """Per-pixel ka, kd, ks (P, 3), n (P,) and c(n) (P,) for the flattened valid pixels."""
+    mats = collect_materials(materials) or [Material()]
+    table = material_table(mats, model)
+    npx = gbuf.height * gbuf.width
+    ids = (np.zeros(npx, dtype=np.int64) if gbuf.material_id is None
+           else gbuf.material_id.reshape(-1).astype(np.int64))
+    needs_table = any(getattr(gbuf, c) is None for c in ("ambient", "diffuse", "specular",
+                                                         "shininess"))
+    if needs_table and ids.max(initial=0) >= table.shape[1]:
+        raise ValueError(f"material_id: ids go up to {ids.max()} but {table.shape[1]} "
+                         "material(s) were given")
+    safe = np.clip(ids, 0, table.shape[1] - 1)
+
+    def channel(name, rows):
+        arr = getattr(gbuf, name)
+        if arr is not None:
+            return np.asarray(arr, np.float64).reshape(npx, -1)
+        return table[rows][:, safe].T
+
+    ka, kd, ks = channel("ambient", slice(0, 3)), channel("diffuse", slice(3, 6)), \
+        channel("specular", slice(6, 9))
+    n = channel("shininess", slice(9, 10))[:, 0]
+    return ka, kd, ks, n, specular_normalisation(n, model)
+
+
+def shade(gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0), model="phong",
+          background=(0.0, 0.0, 0.0), energy_conserving=False):
+    """Float64 reference image (H, W, 3) for the same arguments as Shader.shade."""
+    if not isinstance(gbuffer, GBuffer):
+        raise TypeError(f"gbuffer: expected a GBuffer, got {type(gbuffer).__name__}")
+    if model not in ("phong", "blinn-phong"):
+        raise ValueError(f"model: expected 'phong' or 'blinn-phong', got {model!r}")
+    gbuf = gbuffer.to_host()
+    h, w = gbuf.height, gbuf.width
+    npx = h * w
+    ia = rgb("ambient_light", ambient_light)
+    bg = rgb("background", background)
+
+    valid = gbuf.valid_mask().reshape(npx)
+    P_ = np.asarray(gbuf.position, np.float64).reshape(npx, 3)[valid]
+    N_ = _normalise(np.asarray(gbuf.normal, np.float64).reshape(npx, 3)[valid])
+    if gbuf.view is not None:
+        V_ = _normalise(np.asarray(gbuf.view, np.float64).reshape(npx, 3)[valid])
+    else:
+        V_ = _normalise(gbuf.camera_position[None, :] - P_)
+    ka, kd, ks, n, c_n = _pixel_materials(gbuf, materials, model)
+    Ia = (np.broadcast_to(ia, (npx, 3)) if gbuf.ambient_light is None
+          else np.asarray(gbuf.ambient_light, np.float64).reshape(npx, 3))
+
+    (pp, pi), (dl, di) = collect_lights(lights)
+    diffuse_sum = np.zeros((npx, 3))
+    specular_sum = np.zeros((npx, 3))
+    n_ = n[valid]
+
+    def accumulate(L, intensity):
+        """L: (p, k, 3) unit vectors toward the lights (0 where undefined); intensity (k, 3)."""
+        ndl = np.einsum("pkc,pc->pk", L, N_)
+        lit = ndl > 0
+        if model == "phong":
+            R = 2.0 * ndl[..., None] * N_[:, None, :] - L
+            base = np.einsum("pkc,pc->pk", R, V_)
+        else:
+            H = _normalise(L + V_[:, None, :])
+            base = np.einsum("pkc,pc->pk", H, N_)
+            base = np.where(np.linalg.norm(L + V_[:, None, :], axis=-1) > 0, base, 0.0)
+        base = np.clip(base, 0.0, 1.0)
+        S = np.where(lit, np.power(base, n_[:, None]), 0.0)
+        dif = np.where(lit, ndl, 0.0)
+        if energy_conserving:
+            S = S * dif
+        assert np.all(np.isfinite(S)) and np.all((S >= 0) & (S <= 1.0))
+        d = dif @ intensity
+        s = S @ intensity
+        return d, s
+
+    dsum = np.zeros((P_.shape[0], 3))
+    ssum = np.zeros((P_.shape[0], 3))
+    for start in range(0, len(pp), LIGHT_BATCH):
+        lp, li = pp[start:start + LIGHT_BATCH], pi[start:start + LIGHT_BATCH]
+        L = _normalise(lp[None, :, :] - P_[:, None, :])  # L = 0 where the light is at P
+        d, s = accumulate(L, li)
+        dsum += d
+        ssum += s
+    for start in range(0, len(dl), LIGHT_BATCH):
+        ld, li = dl[start:start + LIGHT_BATCH], di[start:start + LIGHT_BATCH]
+        L = np.broadcast_to(ld[None, :, :], (P_.shape[0], len(ld), 3))
+        d, s = accumulate(L, li)
+        dsum += d
+        ssum += s
+    diffuse_sum[valid] = dsum
+    specular_sum[valid] = ssum
+
+    kd_eff = kd / np.pi if energy_conserving else kd
+    ks_eff = ks * c_n[:, None] if energy_conserving else ks
+    image = Ia * ka + kd_eff * diffuse_sum + ks_eff * specular_sum
+    image[~valid] = bg
+    assert image.shape == (npx, 3)
+    return image.reshape(h, w, 3)

@@ -1,0 +1,103 @@
+"""Scene features -> a canonical kernel variant -> OpenCL build options. The one place for both.
+
+A `Variant` is a small frozen set of feature flags. `Variant.canonical()` drops what cannot
+matter (e.g. the exponent source when nothing is specular), so that equivalent scenes share one
+compiled program; `build_options()` turns it into `-D` defines plus the precision mode's pinned
+options from PRECISION_OPTIONS. Nothing else in pyphongcl adds build options.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+#: Build options per precision mode, pinned here and only here.
+#: -cl-denorms-are-zero: PoCL sets flush-to-zero only with it; without it, (R.V)^n underflowing
+#:   into subnormals makes the light loop ~4x slower. float32 therefore flushes single-precision
+#:   subnormals (results below 1.2e-38) to zero; documented in the README.
+#: -cl-mad-enable (fast): lets a*b+c contract to one FMA (one rounding instead of two).
+#: Never -cl-fast-relaxed-math / -cl-unsafe-math-optimizations: the kernels' int<->float
+#:   magic-number tricks rely on (y + C) - C not being reassociated, and NaN masking on
+#:   comparisons needs IEEE NaN semantics (-cl-finite-math-only would break it).
+PRECISION_OPTIONS = {
+    "float64": (),
+    "float32": ("-cl-denorms-are-zero",),
+    "fast": ("-cl-denorms-are-zero", "-cl-mad-enable"),
+}
+PRECISIONS = tuple(PRECISION_OPTIONS)
+MODELS = ("phong", "blinn-phong")
+
+# where a material channel comes from (kernels/phong.cl SRC_*)
+SRC_CONST, SRC_TABLE, SRC_PIXEL = 0, 1, 2
+#: largest exponent compiled as repeated squaring (13 bits, kernels/phong.cl spec_pow)
+MAX_INT_SHININESS = 4096
+
+
+@dataclasses.dataclass(frozen=True)
+class Variant:
+    precision: str = "float32"
+    model: str = "phong"
+    has_point: bool = False
+    has_directional: bool = False
+    has_diffuse: bool = True
+    has_specular: bool = True
+    ka_src: int = SRC_CONST
+    kd_src: int = SRC_CONST
+    ks_src: int = SRC_CONST
+    n_src: int = SRC_CONST
+    shininess_int: int | None = None    # compile-time integer exponent (repeated squaring)
+    ambient_per_pixel: bool = False
+    has_background: bool = False
+    view_per_pixel: bool = False
+    energy_conserving: bool = False
+
+    def canonical(self):
+        """The equivalent variant with every flag that cannot change the result normalised."""
+        if self.precision not in PRECISION_OPTIONS:
+            raise ValueError(f"precision: expected one of {PRECISIONS}, got {self.precision!r}")
+        if self.model not in MODELS:
+            raise ValueError(f"model: expected one of {MODELS}, got {self.model!r}")
+        v = self
+        if not (v.has_point or v.has_directional):
+            v = dataclasses.replace(v, has_diffuse=False, has_specular=False)
+        if not v.has_diffuse:
+            v = dataclasses.replace(v, kd_src=SRC_CONST)
+        if not v.has_specular:
+            v = dataclasses.replace(v, ks_src=SRC_CONST, n_src=SRC_CONST, shininess_int=None,
+                                    model="phong")
+        if not (v.has_diffuse or v.has_specular):
+            v = dataclasses.replace(v, energy_conserving=False)
+        if v.shininess_int is not None:
+            if v.n_src == SRC_PIXEL or not 0 <= v.shininess_int <= MAX_INT_SHININESS:
+                v = dataclasses.replace(v, shininess_int=None)
+        return v
+
+    @property
+    def needs_id(self):
+        return self.has_background or SRC_TABLE in (self.ka_src, self.kd_src, self.ks_src,
+                                                    self.n_src)
+
+    def build_options(self):
+        """OpenCL build options: the precision mode's pinned options, then the -D flags."""
+        v = self.canonical()
+        opts = list(PRECISION_OPTIONS[v.precision])
+        opts.append("-DPRECISION_" + v.precision.upper())
+        opts.append("-DMODEL_PHONG" if v.model == "phong" else "-DMODEL_BLINN")
+        for flag, on in (("HAS_POINT", v.has_point), ("HAS_DIRECTIONAL", v.has_directional),
+                         ("HAS_DIFFUSE", v.has_diffuse), ("HAS_SPECULAR", v.has_specular),
+                         ("AMBIENT_PER_PIXEL", v.ambient_per_pixel),
+                         ("NEEDS_ID", v.needs_id), ("HAS_BACKGROUND", v.has_background),
+                         ("VIEW_PER_PIXEL", v.view_per_pixel),
+                         ("ENERGY_CONSERVING", v.energy_conserving)):
+            if on:
+                opts.append("-D" + flag)
+        for name, src in (("KA_SRC", v.ka_src), ("KD_SRC", v.kd_src), ("KS_SRC", v.ks_src),
+                          ("N_SRC", v.n_src)):
+            opts.append(f"-D{name}={int(src)}")
+        if v.shininess_int is not None:
+            opts.append(f"-DSHININESS_INT={int(v.shininess_int)}")
+        return tuple(opts)
+
+    @property
+    def lanes(self):
+        """Pixels per work-item (kernels/common.h LANES)."""
+        return 8 if self.precision == "float64" else 16
