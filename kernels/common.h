@@ -62,6 +62,9 @@ inline realv rsqrt_fast(realv x) {
 /* IEEE: correctly rounded sqrt and division (two roundings, rel. error <= 1 ulp + 0.5 ulp). */
 #define RSQRT(x) (R(1) / sqrt(x))
 #endif
+/* Once per pixel (outside light loops) every mode normalises with IEEE sqrt and division:
+ * the cost is negligible there and N, V then carry no approximation error into each light. */
+#define RSQRT_PIXEL(x) (R(1) / sqrt(x))
 
 /* ---- polynomials for log2/exp2: coefficients by bench/fit_pow.py, Horner form ----------- */
 #if defined(PRECISION_FAST)

@@ -112,7 +112,7 @@ __kernel void shade(const int n_groups, const int plane,
     realv nx = VLOAD(normal, g), ny = VLOAD(normal + plane, g), nz = VLOAD(normal + 2 * plane, g);
     {
         realv n2 = nx * nx + ny * ny + nz * nz;
-        realv inv = WHERE(n2 > R(0), RSQRT(n2), R(0));
+        realv inv = WHERE(n2 > R(0), RSQRT_PIXEL(n2), R(0));
         nx *= inv; ny *= inv; nz *= inv;
     }
 #if defined(VIEW_PER_PIXEL)
@@ -122,7 +122,7 @@ __kernel void shade(const int n_groups, const int plane,
 #endif
     {
         realv v2 = vx * vx + vy * vy + vz * vz;
-        realv inv = WHERE(v2 > R(0), RSQRT(v2), R(0));
+        realv inv = WHERE(v2 > R(0), RSQRT_PIXEL(v2), R(0));
         vx *= inv; vy *= inv; vz *= inv;
     }
     const realv ndv = nx * vx + ny * vy + nz * vz;

@@ -1,0 +1,141 @@
+"""Scenes: a pinhole Camera and the built-in analytic demo scene (spheres on a plane).
+
+The demo's G-buffer is ray-cast exactly in NumPy (float64), so it needs no mesh file and no
+rasteriser: `demo_gbuffer` is also the benchmark's structured scene.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._validate import as_float_array, require_finite
+from .gbuffer import GBuffer
+from .lights import DirectionalLights, PointLights
+from .materials import Material
+
+
+class Camera:
+    """Pinhole camera: position, look_at, up, vertical field of view in degrees, image size.
+    Pixel centres are at +0.5; row 0 is the top of the image."""
+
+    def __init__(self, position, look_at, up=(0.0, 1.0, 0.0), fov_y=45.0, width=640,
+                 height=480):
+        self.position = as_float_array("Camera.position", position, ndim=1)
+        self.look_at = as_float_array("Camera.look_at", look_at, ndim=1)
+        self.up = as_float_array("Camera.up", up, ndim=1)
+        for name, v in (("position", self.position), ("look_at", self.look_at),
+                        ("up", self.up)):
+            if v.shape != (3,):
+                raise ValueError(f"Camera.{name}: expected shape (3,), got {v.shape}")
+            require_finite(f"Camera.{name}", v)
+        if not 0.0 < float(fov_y) < 180.0:
+            raise ValueError(f"Camera.fov_y: expected degrees in (0, 180), got {fov_y}")
+        for name, v in (("width", width), ("height", height)):
+            if int(v) != v or int(v) < 1:
+                raise ValueError(f"Camera.{name}: expected a positive integer, got {v}")
+        self.fov_y, self.width, self.height = float(fov_y), int(width), int(height)
+        forward = self.look_at - self.position
+        if not np.linalg.norm(forward) > 0:
+            raise ValueError("Camera.look_at: must differ from Camera.position")
+        self.forward = forward / np.linalg.norm(forward)
+        right = np.cross(self.forward, self.up)
+        if not np.linalg.norm(right) > 1e-12:
+            raise ValueError("Camera.up: must not be parallel to the viewing direction")
+        self.right = right / np.linalg.norm(right)
+        self.true_up = np.cross(self.right, self.forward)
+
+    def ray_directions(self):
+        """(H, W, 3) unit ray directions through the pixel centres."""
+        t = np.tan(np.radians(self.fov_y) / 2.0)
+        aspect = self.width / self.height
+        xs = ((np.arange(self.width) + 0.5) / self.width * 2.0 - 1.0) * t * aspect
+        ys = (1.0 - (np.arange(self.height) + 0.5) / self.height * 2.0) * t
+        d = (self.forward[None, None, :] + xs[None, :, None] * self.right[None, None, :]
+             + ys[:, None, None] * self.true_up[None, None, :])
+        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def _sphere_grid(count, seed):
+    rng = np.random.default_rng(seed)
+    centres, radii = [], []
+    side = int(np.ceil(np.sqrt(count)))
+    for i in range(count):
+        gx, gz = i % side, i // side
+        r = rng.uniform(0.35, 0.75)
+        x = (gx - (side - 1) / 2) * 2.0 + rng.uniform(-0.3, 0.3)
+        z = -(gz * 2.0) - 1.0 + rng.uniform(-0.3, 0.3)
+        centres.append((x, r, z))
+        radii.append(r)
+    return np.array(centres), np.array(radii)
+
+
+def demo_materials():
+    """Plane (0) and five sphere materials, from chalky to glossy."""
+    return [
+        Material(ambient=(0.20, 0.20, 0.20), diffuse=(0.55, 0.55, 0.52),
+                 specular=(0.05, 0.05, 0.05), shininess=8.0),
+        Material(ambient=(0.25, 0.05, 0.05), diffuse=(0.75, 0.12, 0.10),
+                 specular=(0.50, 0.50, 0.50), shininess=64.0),
+        Material(ambient=(0.05, 0.20, 0.05), diffuse=(0.15, 0.65, 0.20),
+                 specular=(0.30, 0.30, 0.30), shininess=16.0),
+        Material(ambient=(0.05, 0.07, 0.25), diffuse=(0.12, 0.25, 0.80),
+                 specular=(0.80, 0.80, 0.80), shininess=128.0),
+        Material(ambient=(0.20, 0.18, 0.05), diffuse=(0.80, 0.70, 0.20),
+                 specular=(0.60, 0.55, 0.40), shininess=32.0),
+        Material(ambient=(0.18, 0.18, 0.18), diffuse=(0.70, 0.70, 0.70),
+                 specular=(0.90, 0.90, 0.90), shininess=256.0),
+    ]
+
+
+def demo_gbuffer(width=640, height=400, spheres=9, seed=0, camera=None):
+    """Ray-cast spheres on the plane y = 0 into a GBuffer (material ids index demo_materials;
+    -1 = sky)."""
+    centres, radii = _sphere_grid(spheres, seed)
+    if camera is None:
+        depth = centres[:, 2].min() if spheres else -4.0
+        camera = Camera(position=(0.0, 3.2, 4.5), look_at=(0.0, 0.3, 0.5 * depth - 0.5),
+                        fov_y=50.0, width=width, height=height)
+    o = camera.position
+    d = camera.ray_directions()
+    t_hit = np.full(d.shape[:2], np.inf)
+    normal = np.zeros(d.shape)
+    mat = np.full(d.shape[:2], -1, dtype=np.int32)
+    # plane y = 0, seen from above
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -o[1] / d[..., 1]
+    hit = (t > 1e-6) & np.isfinite(t)
+    t_hit[hit] = t[hit]
+    normal[hit] = (0.0, 1.0, 0.0)
+    mat[hit] = 0
+    for i, (c, r) in enumerate(zip(centres, radii)):
+        oc = o - c
+        b = d @ oc
+        disc = b * b - (oc @ oc - r * r)
+        with np.errstate(invalid="ignore"):
+            t = -b - np.sqrt(disc)
+        hit = (disc > 0) & (t > 1e-6) & (t < t_hit)
+        t_hit[hit] = t[hit]
+        p = o + t[hit][:, None] * d[hit]
+        normal[hit] = (p - c) / r
+        mat[hit] = 1 + i % 5
+    position = o + np.where(np.isfinite(t_hit), t_hit, 0.0)[..., None] * d
+    return GBuffer(position=position, normal=normal, camera_position=o, material_id=mat), camera
+
+
+def demo_lights(count=8, seed=0, spread=6.0, total_intensity=2.2):
+    """`count` coloured point lights above the scene, and one dim directional light."""
+    rng = np.random.default_rng(seed)
+    pos = np.column_stack([rng.uniform(-spread, spread, count), rng.uniform(1.2, 4.0, count),
+                           rng.uniform(-2 * spread, 2.0, count)])
+    hue = rng.uniform(0.0, 1.0, count)
+    colour = 0.5 + 0.5 * np.cos(2 * np.pi * (hue[:, None] + np.array([0.0, 1 / 3, 2 / 3])))
+    colour = colour / colour.sum(axis=1, keepdims=True) * 3.0
+    intensity = colour * (total_intensity / max(count, 1))
+    sun = DirectionalLights(direction=[(-0.3, -1.0, -0.4)], intensity=[(0.25, 0.25, 0.28)])
+    return [PointLights(position=pos, intensity=intensity), sun]
+
+
+def demo_scene(width=640, height=400, lights=8, spheres=9, seed=0):
+    """(gbuffer, materials, lights, camera) of the built-in demo."""
+    gbuf, camera = demo_gbuffer(width, height, spheres, seed)
+    return gbuf, demo_materials(), demo_lights(lights, seed), camera

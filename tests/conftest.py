@@ -1,0 +1,107 @@
+"""Shared fixtures: one Shader per session, seeded random G-buffers and lights, and the
+per-mode tolerances every kernel test uses (documented in the README).
+
+Tolerance model. Every term of the sum is >= 0, so the error is judged relative to the
+reference pixel itself:  |kernel - ref| <= ATOL + (RTOL + n_max * N_RTOL) * ref,
+component-wise. The n_max term is the exponent's amplification: a relative error e in the
+base R.V (or N.H) becomes about n * e in base^n.
+- float64: the image is returned as float32, so RTOL is float32 rounding (6e-8) with margin.
+- float32: inputs are rounded to float32 (position, normal: 6e-8 each), a handful of
+  roundings per dot product and the correctly rounded 1/sqrt: ~1e-6 relative per light term,
+  a few e-7 per unit of n on the base.
+- fast: in the light loop, rsqrt by two Newton steps (4.7e-6 rel.) for L and, in Blinn-Phong,
+  for H: the base carries up to ~1e-5 relative error, hence N_RTOL = 2e-5 (2x margin); the
+  polynomial pow adds log2 7.5e-6 and exp2 2.7e-6 rel. (kernels/pow_poly.h). N and V are
+  normalised with IEEE sqrt in every mode (once per pixel).
+ATOL absorbs float32 rounding of results near 0 (denormals flushed) and of background colours.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+import pyphongcl as pp
+
+TOLERANCES = {
+    # mode: (ATOL, RTOL, N_RTOL)
+    "float64": (1e-7, 2e-7, 0.0),
+    "float32": (1e-6, 1e-5, 1e-6),
+    "fast": (1e-5, 1e-4, 2e-5),
+}
+PRECISIONS = tuple(TOLERANCES)
+
+
+@pytest.fixture(scope="session")
+def shader():
+    return pp.Shader()
+
+
+def assert_close(img, ref, precision, n_max=0.0, what=""):
+    """Assert the per-mode tolerance; the message reports the worst pixel."""
+    atol, rtol, n_rtol = TOLERANCES[precision]
+    img = np.asarray(img, np.float64)
+    ref = np.asarray(ref, np.float64)
+    assert img.shape == ref.shape, (img.shape, ref.shape)
+    assert np.all(np.isfinite(img)), f"{what}: non-finite output"
+    bound = atol + (rtol + n_max * n_rtol) * np.abs(ref)
+    err = np.abs(img - ref)
+    worst = np.unravel_index(np.argmax(err - bound), err.shape)
+    assert np.all(err <= bound), (
+        f"{what} [{precision}]: error {err[worst]:.3g} > bound {bound[worst]:.3g} at {worst} "
+        f"(kernel {img[worst]:.9g}, reference {ref[worst]:.9g}); max abs error {err.max():.3g}")
+
+
+def random_gbuffer(rng, h=23, w=37, *, background=0.15, n_materials=1, per_pixel=(),
+                   view=False, ambient_light=False, dtype=np.float64):
+    """A seeded random G-buffer: positions in a slab in front of the camera, normals of random
+    length (unnormalised), some background pixels, optional per-pixel channels."""
+    pos = np.dstack([rng.uniform(-2, 2, (h, w)), rng.uniform(-2, 2, (h, w)),
+                     rng.uniform(-6, -3, (h, w))])
+    nrm = rng.normal(size=(h, w, 3))
+    nrm[..., 2] = np.abs(nrm[..., 2])  # mostly facing the camera, many grazing
+    nrm *= rng.uniform(0.05, 20.0, (h, w, 1))
+    ids = rng.integers(0, n_materials, (h, w)).astype(np.int32)
+    if background:
+        ids[rng.uniform(size=(h, w)) < background] = -1
+    kw = dict(position=pos.astype(dtype), normal=nrm.astype(dtype), material_id=ids)
+    if view:
+        v = rng.normal(size=(h, w, 3))
+        v[..., 2] = np.abs(v[..., 2]) + 0.2
+        kw["view"] = v * rng.uniform(0.1, 10, (h, w, 1))
+    else:
+        kw["camera_position"] = np.array([0.3, -0.2, 1.0])
+    if "ambient" in per_pixel:
+        kw["ambient"] = rng.uniform(0, 0.3, (h, w, 3))
+    if "diffuse" in per_pixel:
+        kw["diffuse"] = rng.uniform(0, 1, (h, w, 3))
+    if "specular" in per_pixel:
+        kw["specular"] = rng.uniform(0, 1, (h, w, 3))
+    if "shininess" in per_pixel:
+        kw["shininess"] = rng.uniform(0, 100, (h, w))
+    if ambient_light:
+        kw["ambient_light"] = rng.uniform(0, 0.5, (h, w, 3))
+    return pp.GBuffer(**kw)
+
+
+def random_materials(rng, count, integer_n=True):
+    mats = []
+    for _ in range(count):
+        n = float(rng.integers(1, 129)) if integer_n else float(rng.uniform(0.5, 128))
+        mats.append(pp.Material(ambient=rng.uniform(0, 0.3, 3), diffuse=rng.uniform(0, 1, 3),
+                                specular=rng.uniform(0, 1, 3), shininess=n))
+    return mats
+
+
+def random_lights(rng, n_point, n_dir):
+    sets = []
+    if n_point:
+        p = np.column_stack([rng.uniform(-6, 6, n_point), rng.uniform(-6, 6, n_point),
+                             rng.uniform(-8, 3, n_point)])
+        sets.append(pp.PointLights(p, rng.uniform(0, 2.0 / n_point, (n_point, 3))))
+    if n_dir:
+        sets.append(pp.DirectionalLights(rng.normal(size=(n_dir, 3)),
+                                         rng.uniform(0, 1.0 / n_dir, (n_dir, 3))))
+    return sets
