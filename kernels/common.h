@@ -99,8 +99,8 @@ inline realv log2_poly(realv x) {
     return ef + u * LOG2_Q(u);
 }
 
-/* exp2(y) for y <= 0. y is clamped to [-127, 0]: 2^-127 and below come out as exactly 0
- * (biased exponent 0). y = r + f with r = rint(y), f in [-0.5, 0.5]; 2^f = P(f), a least-
+/* exp2(y) for y <= 0. y is clamped to [-127, 0] so that the exponent field cannot wrap;
+ * results below FLT_MIN (2^-126) are flushed to exactly 0 (biased exponent 0, or FTZ). y = r + f with r = rint(y), f in [-0.5, 0.5]; 2^f = P(f), a least-
  * squares fit with max relative error EXP2_REL_ERR; 2^r is built in the exponent field. */
 inline realv exp2_poly(realv y) {
     y = WHERE(y > R(-127), y, R(-127));

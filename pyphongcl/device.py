@@ -7,8 +7,9 @@ their platform's order. `PYPHONGCL_DEVICE` selects one:
     PYPHONGCL_DEVICE=1:0        platform index 1, device index 0 (indices of `pyphongcl devices`)
     PYPHONGCL_DEVICE=1          platform 1, its first device
     PYPHONGCL_DEVICE=gpu        the first GPU (also: cpu, accelerator)
-    PYPHONGCL_DEVICE="pocl 3.1" the first device whose "platform name, platform version, device
-                                name" contains every word, case-insensitively
+    PYPHONGCL_DEVICE="pocl 3.1" the first device whose "platform name | platform version |
+                                device name" contains the text (case-insensitive), else the
+                                first that contains each of its words
 
 Unset, the first GPU is taken, else the first CPU, else the first device.
 """
@@ -97,10 +98,11 @@ def select(entries, spec):
             if e.kind == spec.lower():
                 return e
     else:
-        words = spec.lower().split()
-        for e in entries:
-            if all(w in e.description.lower() for w in words):
-                return e
+        phrase, words = " ".join(spec.lower().split()), spec.lower().split()
+        for match in (lambda d: phrase in d, lambda d: all(w in d for w in words)):
+            for e in entries:
+                if match(" ".join(e.description.lower().split())):
+                    return e
     listing = "\n".join(f"  {e.platform_index}:{e.device_index}  {e.description}"
                         for e in entries)
     raise RuntimeError(f"{ENV_VAR}={spec!r} matches no OpenCL device; devices are:\n{listing}")

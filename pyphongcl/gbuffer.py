@@ -114,7 +114,12 @@ class GBuffer:
             raise TypeError(f"{name}: expected an (H, W, 3) array, got None")
         arr = np.asarray(value)
         if arr.dtype not in (np.float32, np.float64):
-            raise TypeError(f"{name}: expected float32 or float64, got dtype {arr.dtype}")
+            # other real types (ints, float16) are converted; bool, complex, objects are not
+            if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.integer)
+                                         or np.issubdtype(arr.dtype, np.floating)):
+                raise TypeError(f"{name}: expected a float32 or float64 array, got dtype "
+                                f"{arr.dtype}")
+            arr = arr.astype(np.float64)
         if arr.ndim != 3 or arr.shape[2] != 3:
             raise ValueError(f"{name}: expected shape (H, W, 3), got {arr.shape}")
         if arr.shape[0] == 0 or arr.shape[1] == 0:

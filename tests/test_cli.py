@@ -1,0 +1,49 @@
+"""The `pyphongcl` command: render the demo, list devices, report errors with exit codes."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+
+from pyphongcl import cli
+from pyphongcl.io import read_image
+
+
+def test_render_demo_png(tmp_path, capsys):
+    out = tmp_path / "demo.png"
+    assert cli.main(["render", "-o", str(out), "--width", "96", "--height", "64",
+                     "--lights", "5"]) == 0
+    img = read_image(out)
+    assert img.shape == (64, 96, 3)
+    # not blank: lit spheres and plane, a darker background, and some colour variation
+    assert img.std() > 0.02 and img.max() > 0.5
+    assert "wrote" in capsys.readouterr().out
+
+
+def test_render_exr_is_linear_float(tmp_path):
+    out = tmp_path / "demo.exr"
+    assert cli.main(["render", "-o", str(out), "--width", "32", "--height", "16", "-q",
+                     "--precision", "fast", "--model", "phong"]) == 0
+    img = read_image(out)
+    assert img.dtype == np.float32 and img.shape == (16, 32, 3)
+
+
+def test_bad_options_exit_codes(tmp_path, capsys):
+    assert cli.main(["render", "-o", str(tmp_path / "x.txt"), "--width", "8",
+                     "--height", "8"]) == 1
+    assert "extension" in capsys.readouterr().err
+    try:
+        cli.main(["render", "--width", "0"])
+    except SystemExit as exc:
+        assert exc.code == 2
+    else:
+        raise AssertionError("--width 0 accepted")
+
+
+def test_devices_command_via_module():
+    res = subprocess.run([sys.executable, "-m", "pyphongcl", "devices"], capture_output=True,
+                         text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert "*" in res.stdout and "PYPHONGCL_DEVICE" in res.stdout

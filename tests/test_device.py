@@ -1,0 +1,75 @@
+"""pyphongcl.device: deterministic choice among platforms, PYPHONGCL_DEVICE syntax."""
+
+from __future__ import annotations
+
+import random
+from types import SimpleNamespace
+
+import pyopencl as cl
+import pytest
+
+from pyphongcl import device as dm
+
+
+def fake(platforms):
+    """DeviceEntry list as list_devices builds it, from (name, version, [(dev, type)])."""
+    plats = []
+    for name, version, devs in platforms:
+        p = SimpleNamespace(name=name, version=version)
+        p.devices = [SimpleNamespace(name=d, type=t, platform=p, extensions="cl_khr_fp64",
+                                     max_compute_units=2) for d, t in devs]
+        plats.append(p)
+    ordered = sorted(plats, key=lambda p: dm.platform_sort_key(p.name, p.version))
+    return [dm.DeviceEntry(pi, di, p, d) for pi, p in enumerate(ordered)
+            for di, d in enumerate(p.devices)]
+
+
+CPU, GPU = cl.device_type.CPU, cl.device_type.GPU
+POCLS = [("Portable Computing Language", "OpenCL 3.0 PoCL 3.0-rc2 Linux", [("cpu-a", CPU)]),
+         ("Portable Computing Language", "OpenCL 3.0 PoCL 3.1+debian Linux", [("cpu-b", CPU)]),
+         ("NVIDIA CUDA", "OpenCL 3.0 CUDA 12.4", [("H100", GPU)])]
+
+
+def test_order_is_independent_of_icd_order():
+    orders = set()
+    for seed in range(6):
+        plats = POCLS[:]
+        random.Random(seed).shuffle(plats)
+        orders.add(tuple(e.device.name for e in fake(plats)))
+    assert orders == {("H100", "cpu-b", "cpu-a")}  # by name; the newer PoCL first
+
+
+def test_default_prefers_gpu_then_cpu():
+    assert dm.select(fake(POCLS), None).device.name == "H100"
+    assert dm.select(fake(POCLS[:2]), None).device.name == "cpu-b"
+
+
+@pytest.mark.parametrize("spec, name", [("2:0", "cpu-a"), ("1", "cpu-b"), ("cpu", "cpu-b"),
+                                        ("gpu", "H100"), ("pocl 3.0", "cpu-a"),
+                                        ("PORTABLE cpu-a", "cpu-a"), ("  nvidia ", "H100")])
+def test_selection_syntax(spec, name):
+    assert dm.select(fake(POCLS), spec).device.name == name
+
+
+@pytest.mark.parametrize("spec", ["5:0", "0:3", "amd", "accelerator"])
+def test_no_match_lists_devices(spec):
+    with pytest.raises(RuntimeError, match="matches no OpenCL device") as err:
+        dm.select(fake(POCLS), spec)
+    assert "cpu-a" in str(err.value)
+
+
+def test_no_devices_at_all():
+    with pytest.raises(RuntimeError, match="no OpenCL device"):
+        dm.select([], None)
+
+
+def test_real_listing_and_env(monkeypatch):
+    entries = dm.list_devices()
+    assert entries, "tests need an OpenCL device (pip install '.[pocl]')"
+    monkeypatch.setenv(dm.ENV_VAR, f"{entries[-1].platform_index}:{entries[-1].device_index}")
+    assert dm.choose_device() == entries[-1].device
+    text = dm.describe_devices()
+    assert "* " in text and dm.ENV_VAR in text
+    monkeypatch.setenv(dm.ENV_VAR, "no-such-device")
+    with pytest.raises(RuntimeError):
+        dm.choose_device()

@@ -1,0 +1,159 @@
+"""The NumPy reference itself, on closed forms (not only against the kernel)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import pyphongcl as pp
+
+
+def one_pixel(normal=(0, 0, 1), position=(0, 0, 0), camera=(0, 0, 5), **kw):
+    return pp.GBuffer(position=np.array([[position]], float), normal=np.array([[normal]], float),
+                      camera_position=camera, **kw)
+
+
+MAT = pp.Material(ambient=(0.1, 0.2, 0.3), diffuse=(0.5, 0.25, 0.125),
+                  specular=(0.25, 0.5, 1.0), shininess=20.0)
+
+
+def test_light_along_the_normal_gives_kd_times_intensity_plus_specular():
+    # light and viewer on the normal: N.L = 1 and R = N = V, so S = 1
+    lights = pp.PointLights([(0, 0, 3)], [(1.0, 2.0, 0.5)])
+    img = pp.reference.shade(one_pixel(), [MAT], lights)
+    np.testing.assert_allclose(img[0, 0], (MAT.diffuse + MAT.specular) * (1.0, 2.0, 0.5),
+                               rtol=1e-14)
+
+
+def test_light_along_the_normal_viewer_off_mirror():
+    # viewer at 90 degrees to the mirror direction: R.V = 0, S = 0, only kd * I remains
+    lights = pp.DirectionalLights([(0, 0, -1)], [(2.0, 2.0, 2.0)])
+    img = pp.reference.shade(one_pixel(camera=(5, 0, 0)), [MAT], lights)
+    np.testing.assert_allclose(img[0, 0], MAT.diffuse * 2.0, rtol=1e-14, atol=1e-15)
+
+
+@pytest.mark.parametrize("model", ["phong", "blinn-phong"])
+def test_mirror_direction_gives_ks_times_intensity(model):
+    # L at 60 degrees from N, V its mirror image: R = V (Phong) and H = N (Blinn): S = 1
+    theta = np.radians(60)
+    L = np.array([np.sin(theta), 0, np.cos(theta)])
+    V = np.array([-np.sin(theta), 0, np.cos(theta)])
+    lights = pp.DirectionalLights([-L], [(1, 1, 1)])
+    img = pp.reference.shade(one_pixel(camera=V * 7), [MAT], lights, model=model)
+    np.testing.assert_allclose(img[0, 0], MAT.diffuse * np.cos(theta) + MAT.specular,
+                               rtol=1e-12)
+
+
+@pytest.mark.parametrize("model", ["phong", "blinn-phong"])
+@pytest.mark.parametrize("z", [0.0, -0.3, -1.0])
+def test_light_behind_the_surface_gives_nothing(model, z):
+    # N.L <= 0: no diffuse and no specular, even when the viewer sits on the mirror direction
+    lights = pp.DirectionalLights([(0.3, 0, -z if z else 0.0) if z else (1.0, 0, 0)],
+                                  [(1, 1, 1)])
+    mat = pp.Material(ambient=(0, 0, 0), diffuse=(1, 1, 1), specular=(1, 1, 1), shininess=0)
+    img = pp.reference.shade(one_pixel(camera=(-5, 0, 0.01)), [mat], lights, model=model)
+    assert np.all(img == 0.0)
+
+
+def test_phong_exponent_closed_form():
+    # L on the normal, V at angle a from it: R = N, S = cos(a)^n
+    a, n = np.radians(25), 13.5
+    V = np.array([np.sin(a), 0, np.cos(a)])
+    mat = pp.Material(diffuse=(0, 0, 0), specular=(1, 1, 1), shininess=n)
+    img = pp.reference.shade(one_pixel(camera=4 * V), [mat],
+                             pp.DirectionalLights([(0, 0, -1)], [(1, 1, 1)]))
+    np.testing.assert_allclose(img[0, 0], np.cos(a) ** n, rtol=1e-12)
+
+
+def test_blinn_exponent_closed_form():
+    # L on the normal, V at angle a: H is at a/2 from N, S = cos(a/2)^n
+    a, n = np.radians(50), 7.0
+    V = np.array([np.sin(a), 0, np.cos(a)])
+    mat = pp.Material(diffuse=(0, 0, 0), specular=(1, 1, 1), shininess=n)
+    img = pp.reference.shade(one_pixel(camera=3 * V), [mat],
+                             pp.DirectionalLights([(0, 0, -1)], [(1, 1, 1)]),
+                             model="blinn-phong")
+    np.testing.assert_allclose(img[0, 0], np.cos(a / 2) ** n, rtol=1e-12)
+
+
+def test_ambient_background_and_unnormalised_normal():
+    g = pp.GBuffer(position=np.zeros((1, 2, 3)), normal=np.array([[[0, 0, 1e-3], [0, 0, 9.0]]]),
+                   camera_position=(0, 0, 1), material_id=np.array([[0, -1]]))
+    lights = pp.DirectionalLights([(0, 0, -1)], [(1, 1, 1)])
+    img = pp.reference.shade(g, [MAT], lights, ambient_light=(2, 2, 2), background=(7, 8, 9))
+    np.testing.assert_allclose(img[0, 0], 2 * MAT.ambient + MAT.diffuse + MAT.specular)
+    np.testing.assert_array_equal(img[0, 1], (7, 8, 9))
+
+
+def test_zero_normal_and_light_at_the_point_are_unlit():
+    g = pp.GBuffer(position=np.zeros((1, 2, 3)), normal=np.array([[[0, 0, 0], [0, 0, 1]]]),
+                   camera_position=(0, 0, 1))
+    lights = pp.PointLights([(0, 0, 0)], [(1, 1, 1)])  # exactly at both shaded points
+    img = pp.reference.shade(g, [MAT], lights, ambient_light=(1, 1, 1))
+    np.testing.assert_allclose(img[0], [MAT.ambient, MAT.ambient])
+
+
+def test_many_lights_sum_linearly():
+    rng = np.random.default_rng(0)
+    g = pp.GBuffer(position=rng.normal(size=(3, 4, 3)), normal=rng.normal(size=(3, 4, 3)),
+                   camera_position=(0, 0, 9))
+    a = pp.PointLights(rng.normal(size=(5, 3)) * 4, rng.uniform(size=(5, 3)))
+    b = pp.DirectionalLights(rng.normal(size=(3, 3)), rng.uniform(size=(3, 3)))
+    mat = pp.Material(ambient=(0, 0, 0), diffuse=(0.3, 0.4, 0.5), specular=(1, 1, 1),
+                      shininess=9.5)
+    both = pp.reference.shade(g, [mat], [a, b])
+    np.testing.assert_allclose(both, pp.reference.shade(g, [mat], a)
+                               + pp.reference.shade(g, [mat], b), rtol=1e-12)
+
+
+@pytest.mark.parametrize("model", ["phong", "blinn-phong"])
+def test_normalisation_factors(model):
+    n = np.array([0.0, 1.0, 32.0, 1000.0])
+    c = pp.specular_normalisation(n, model)
+    if model == "phong":
+        np.testing.assert_allclose(c, (n + 2) / (2 * np.pi))
+    else:
+        # exact factor tends to the (n + 8)/(8 pi) approximation from below for large n
+        approx = (n + 8) / (8 * np.pi)
+        assert np.all(approx >= c * 0.999)
+        np.testing.assert_allclose(c[-1], approx[-1], rtol=0.01)
+
+
+def _albedo(model, n, theta_l, mat, samples=256):
+    """Reflected/incident flux for a directional light at theta_l, integrating the outgoing
+    radiance times cos(theta_v) over the hemisphere of view directions (midpoint rule in
+    cos(theta_v) and phi, which is uniform in solid angle)."""
+    mu = (np.arange(samples) + 0.5) / samples          # cos(theta_v)
+    phi = (np.arange(2 * samples) + 0.5) / (2 * samples) * 2 * np.pi
+    M, PH = np.meshgrid(mu, phi, indexing="ij")
+    s = np.sqrt(1 - M ** 2)
+    V = np.stack([s * np.cos(PH), s * np.sin(PH), M], axis=-1)
+    h, w = V.shape[:2]
+    g = pp.GBuffer(position=np.zeros((h, w, 3)), normal=np.broadcast_to([0, 0, 1.0], (h, w, 3)),
+                   view=V)
+    L = np.array([np.sin(theta_l), 0, np.cos(theta_l)])
+    img = pp.reference.shade(g, [mat], pp.DirectionalLights([-L], [(1, 1, 1)]), model=model,
+                             energy_conserving=True)
+    d_omega = (1.0 / samples) * (2 * np.pi / (2 * samples))
+    reflected = np.sum(img[..., 0] * M) * d_omega
+    return reflected / np.cos(theta_l)  # incident irradiance is I * cos(theta_l)
+
+
+@pytest.mark.parametrize("model", ["phong", "blinn-phong"])
+@pytest.mark.parametrize("n", [1.0, 10.0, 100.0])
+@pytest.mark.parametrize("theta_deg", [0.0, 45.0, 80.0])
+def test_white_energy_conserving_surface_reflects_at_most_what_it_receives(model, n,
+                                                                          theta_deg):
+    theta = np.radians(theta_deg)
+    diffuse = pp.Material(diffuse=(1, 1, 1), specular=(0, 0, 0), shininess=n)
+    specular = pp.Material(diffuse=(0, 0, 0), specular=(1, 1, 1), shininess=n)
+    a_d = _albedo(model, n, theta, diffuse)
+    a_s = _albedo(model, n, theta, specular)
+    # Lambert: exactly 1 (up to quadrature error); a normalised lobe: <= 1, and close to 1
+    # at normal incidence where the normalisation is derived
+    assert a_d == pytest.approx(1.0, abs=2e-3)
+    assert a_s <= 1.0 + 2e-3
+    if theta_deg == 0.0:
+        assert a_s == pytest.approx(1.0, abs=0.02)
+    mixed = pp.Material(diffuse=(0.5, 0.5, 0.5), specular=(0.5, 0.5, 0.5), shininess=n)
+    assert _albedo(model, n, theta, mixed) <= 1.0 + 2e-3

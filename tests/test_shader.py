@@ -1,0 +1,153 @@
+"""Shader: construction, program memoisation, device-resident G-buffers, events."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyopencl as cl
+import pyopencl.array as cla
+import pytest
+
+import pyphongcl as pp
+import pyphongcl.shader as shader_mod
+from conftest import assert_close, random_gbuffer, random_lights, random_materials
+
+
+def test_shader_accepts_device_context_and_queue(shader):
+    assert pp.Shader(shader.device).device == shader.device
+    s = pp.Shader(shader.context)
+    assert s.context is shader.context
+    s = pp.Shader(shader.queue)
+    assert s.queue is shader.queue
+    with pytest.raises(TypeError, match="device"):
+        pp.Shader(42)
+
+
+def test_programs_are_built_once_per_context_and_variant(shader, monkeypatch):
+    rng = np.random.default_rng(0)
+    gbuf = random_gbuffer(rng)
+    mats = random_materials(rng, 1)
+    shader.shade(gbuf, mats, random_lights(rng, 3, 0))  # warm
+    built = []
+    real_build = cl.Program.build
+    monkeypatch.setattr(cl.Program, "build",
+                        lambda self, *a, **k: built.append(1) or real_build(self, *a, **k))
+    for _ in range(3):
+        shader.shade(gbuf, mats, random_lights(rng, 3, 0))
+    other = pp.Shader(shader.context)  # same context: shares the programs
+    other.shade(gbuf, mats, random_lights(rng, 5, 0))
+    assert built == []
+
+
+def test_equivalent_scenes_share_one_variant(shader):
+    rng = np.random.default_rng(1)
+    gbuf = random_gbuffer(rng, n_materials=3)
+    dev = shader.upload(gbuf)
+    lights = random_lights(rng, 4, 0)
+    same = pp.Material(diffuse=(0.5, 0.5, 0.5), specular=(0, 0, 0), shininess=10)
+    a = shader.variant(dev, [same] * 3, lights)
+    # a table whose entries only differ in shininess, with no specular anywhere: constants
+    b = shader.variant(dev, [same, pp.Material(diffuse=(0.5, 0.5, 0.5), specular=(0, 0, 0),
+                                               shininess=77.5), same], lights)
+    assert a == b and a.build_options() == b.build_options()
+    assert not a.has_specular and a.kd_src == pp.variants.SRC_CONST
+    # zero-intensity lights are left out entirely
+    dark = pp.PointLights(np.ones((5, 3)), np.zeros((5, 3)))
+    v = shader.variant(dev, [same] * 3, dark)
+    assert not v.has_point and not v.has_diffuse
+
+
+def test_upload_once_then_only_lights_change(shader):
+    rng = np.random.default_rng(2)
+    gbuf = random_gbuffer(rng, n_materials=2, per_pixel=("diffuse",))
+    mats = random_materials(rng, 2)
+    dev = shader.upload(gbuf)
+    uploads = shader.upload_count
+    planes = dict(dev.planes(np.float32))
+    for frame in range(4):
+        lights = random_lights(rng, 5 + frame, 1)
+        img = shader.shade(dev, mats, lights, precision="float32")
+        assert_close(img, pp.reference.shade(gbuf, mats, lights), "float32", 128)
+    assert shader.upload_count == uploads, "shading a DeviceGBuffer uploaded the G-buffer again"
+    assert all(dev.planes(np.float32)[k] is v for k, v in planes.items())
+    # float64 planes are made on first use, once
+    shader.shade(dev, mats, lights, precision="float64")
+    after = shader.upload_count
+    shader.shade(dev, mats, lights, precision="float64")
+    assert shader.upload_count == after
+
+
+def test_device_gbuffer_belongs_to_its_shader(shader):
+    rng = np.random.default_rng(3)
+    dev = shader.upload(random_gbuffer(rng))
+    other = pp.Shader(shader.device)
+    with pytest.raises(ValueError, match="another Shader"):
+        other.shade(dev, pp.Material(), None)
+
+
+def test_pyopencl_arrays_are_used_in_place(shader):
+    rng = np.random.default_rng(4)
+    host = random_gbuffer(rng, n_materials=2, per_pixel=("specular",), dtype=np.float32)
+    q = shader.queue
+    dev_arrays = dict(position=cla.to_device(q, host.position),
+                      normal=cla.to_device(q, host.normal),
+                      material_id=cla.to_device(q, host.material_id),
+                      specular=cla.to_device(q, host.specular.astype(np.float32)))
+    g = pp.GBuffer(camera_position=host.camera_position, **dev_arrays)
+    assert g.on_device
+    before = shader.upload_count
+    mats = random_materials(rng, 2)
+    lights = random_lights(rng, 9, 2)
+    img = shader.shade(g, mats, lights)
+    assert shader.upload_count == before, "device arrays were copied from the host"
+    assert_close(img, pp.reference.shade(host, mats, lights), "float32", 128)
+
+
+def test_pyopencl_arrays_are_checked_on_the_device(shader):
+    q = shader.queue
+    pos = np.zeros((4, 4, 3), np.float32)
+    nrm = np.ones((4, 4, 3), np.float32)
+    nrm[2, 2, 0] = np.nan
+    g = pp.GBuffer(position=cla.to_device(q, pos), normal=cla.to_device(q, nrm),
+                   camera_position=(0, 0, 1))
+    with pytest.raises(ValueError, match="normal"):
+        shader.shade(g, pp.Material(), None)
+    g = pp.GBuffer(position=cla.to_device(q, pos), normal=cla.to_device(q, nrm),
+                   camera_position=(0, 0, 1), nonfinite="background")
+    dev = shader.upload(g)
+    assert dev.nonfinite_count == 1 and dev.has_background
+    spec = cla.to_device(q, -np.ones((4, 4, 3), np.float32))
+    g = pp.GBuffer(position=cla.to_device(q, pos), normal=cla.to_device(q, np.ones_like(pos)),
+                   camera_position=(0, 0, 1), specular=spec)
+    with pytest.raises(ValueError, match="specular"):
+        shader.upload(g)
+    with pytest.raises(TypeError, match="mix"):
+        pp.GBuffer(position=cla.to_device(q, pos), normal=np.ones_like(pos),
+                   camera_position=(0, 0, 1))
+
+
+def test_enqueue_returns_event_and_respects_wait_for(shader):
+    rng = np.random.default_rng(5)
+    gbuf = random_gbuffer(rng)
+    mats = random_materials(rng, 1)
+    lights = random_lights(rng, 4, 0)
+    dev = shader.upload(gbuf)
+    user = cl.UserEvent(shader.context)
+    event, image = shader.enqueue_shade(dev, mats, lights, wait_for=[user])
+    assert isinstance(event, cl.Event)
+    assert event.command_execution_status != cl.command_execution_status.COMPLETE
+    user.set_status(cl.command_execution_status.COMPLETE)
+    event.wait()
+    np.testing.assert_array_equal(image.get(), shader.shade(dev, mats, lights))
+
+
+def test_float64_on_a_device_without_doubles_is_an_error(shader, monkeypatch):
+    monkeypatch.setattr(pp.Shader, "has_fp64", property(lambda self: False))
+    rng = np.random.default_rng(6)
+    with pytest.raises(ValueError, match="float64"):
+        shader.shade(random_gbuffer(rng), pp.Material(), None, precision="float64")
+
+
+def test_kernel_sources_inline_their_headers():
+    src = shader_mod.load_source("phong.cl")
+    assert '#include "' not in src
+    assert "PYPHONGCL_COMMON_H" in src and "FAST_LOG2_Q" in src
