@@ -112,7 +112,8 @@ def test_pow_poly_error_bound(evaluate, precision, n):
     assert np.all(np.abs(got[big] - exact[big]) <= bound[big] * exact[big])
     assert np.all(np.abs(got[~big]) <= 1e-30)
     assert got[0] == (1.0 if n == 0 else 0.0)  # pow(0, n), including 0^0 = 1
-    assert np.all(got <= 1.0 + bound)
+    assert np.all(got <= 1.0)  # P(0) = 1 exactly and log2(x) <= 0: S never exceeds 1
+    assert got[x == 1.0].min() == 1.0
 
 
 @pytest.mark.parametrize("precision", MODES)
