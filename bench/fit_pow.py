@@ -120,10 +120,30 @@ def header():
     return "\n".join(lines) + "\n"
 
 
+def rsqrt_fast_error():
+    """Exhaustive float32 error range of kernels/common.h rsqrt_fast over [1, 4) (both
+    exponent parities, so every input has the same relative error as one of these)."""
+    x = np.arange(0x3F800000, 0x40800000, dtype=np.uint32).view(np.float32)
+    y = (np.uint32(0x5F375A86) - (x.view(np.uint32) >> 1)).view(np.float32)
+    hx = np.float32(0.5) * x
+    for _ in range(2):
+        y = (y * (np.float32(1.5) - hx * y * y)).astype(np.float32)
+    raw = y.astype(np.float64) * np.sqrt(x.astype(np.float64)) - 1.0
+    centred = (y * np.float32(1.0000023)).astype(np.float64) * np.sqrt(x.astype(np.float64)) - 1
+    return (raw.min(), raw.max()), (centred.min(), centred.max())
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--write", action="store_true", help="rewrite kernels/pow_poly.h")
+    parser.add_argument("--rsqrt", action="store_true",
+                        help="print the error range of the fast rsqrt instead")
     args = parser.parse_args(argv)
+    if args.rsqrt:
+        (lo, hi), (clo, chi) = rsqrt_fast_error()
+        print(f"two Newton steps: rel. error {lo:.3e} .. {hi:.3e}; centred by 1.0000023: "
+              f"{clo:.3e} .. {chi:.3e}")
+        return
     text = header()
     if args.write:
         path = Path(__file__).resolve().parent.parent / "kernels" / "pow_poly.h"

@@ -47,15 +47,18 @@ typedef int16 intv;
 
 /* ---- reciprocal square root ------------------------------------------------------------- */
 #if defined(PRECISION_FAST)
-/* Bit-trick seed (Lomont's constant 0x5f375a86, max rel. error 1.75e-3) + two Newton steps:
- * max rel. error 4.7e-6 (each step squares the error: 1.5 * e^2). Input must be normal or
- * +0; +0 gives a huge finite value (not inf), which the callers mask via their own tests. */
+/* Bit-trick seed (Lomont's constant 0x5f375a86) + two Newton steps, whose error is one-sided
+ * (-4.73e-6 .. +1.4e-7, exhaustive over [1, 4) in float32); the final factor 1.0000023
+ * centres it: max rel. error 2.46e-6 (bench/fit_pow.py --rsqrt re-derives it). Centred, a
+ * base of 1 (H = N) is as often rounded up (then clamped to 1) as down, so S = base^n loses
+ * at most ~n * 2.5e-6 instead of n * 4.7e-6. Input must be normal or +0; +0 gives a huge
+ * finite value, which the callers mask by their own tests. */
 inline realv rsqrt_fast(realv x) {
     realv y = as_float16((int16)0x5f375a86 - (as_int16(x) >> 1));
     realv hx = R(0.5) * x;
     y = y * (R(1.5) - hx * y * y);
     y = y * (R(1.5) - hx * y * y);
-    return y;
+    return y * R(1.0000023);
 }
 #define RSQRT(x) rsqrt_fast(x)
 #else

@@ -27,7 +27,8 @@
  *   MODEL_PHONG | MODEL_BLINN; HAS_POINT, HAS_DIRECTIONAL; HAS_DIFFUSE, HAS_SPECULAR;
  *   KA_SRC, KD_SRC, KS_SRC, N_SRC in {SRC_CONST, SRC_TABLE, SRC_PIXEL}; SHININESS_INT (a
  *   compile-time integer exponent: repeated squaring); AMBIENT_PER_PIXEL; NEEDS_ID;
- *   HAS_BACKGROUND; VIEW_PER_PIXEL; ENERGY_CONSERVING.
+ *   HAS_BACKGROUND; VIEW_PER_PIXEL; ENERGY_CONSERVING; LIGHT_BLOCK (summation block length,
+ *   0 = one block).
  */
 #include "common.h"
 
@@ -141,8 +142,10 @@ __kernel void shade(const int n_groups, const int plane,
     realv dr = R(0), dg = R(0), db = R(0);   /* sum Ik * max(N.L, 0) */
     realv sr = R(0), sg = R(0), sb = R(0);   /* sum Ik * S_k (times N.L if energy conserving) */
 
-    /* Accumulate one light given N.L and L.V (L unit length). NaN from degenerate geometry
-     * (L = 0) fails the N.L > 0 test and is masked to an exact 0. */
+    /* Accumulate one light given N.L and L.V (L unit length) into the block sums. NaN from
+     * degenerate geometry (L = 0) fails the N.L > 0 test and is masked to an exact 0. N.L is
+     * clamped to 1: a light closer than float precision can resolve (|L|^2 flushed to 0 while
+     * L is not) gives an inf or huge N.L; clamped, its contribution stays within Ik*(kd + ks). */
 #if defined(MODEL_PHONG)
 #define SPEC_BASE(ndl, ldv) (R(2) * (ndl) * ndv - (ldv))
 #else
@@ -150,37 +153,56 @@ __kernel void shade(const int n_groups, const int plane,
 #define SPEC_BASE(ndl, ldv) (((ndl) + ndv) * RSQRT(POS(R(2) + R(2) * (ldv))))
 #endif
 #if defined(ENERGY_CONSERVING)
-#define SPEC_WEIGHT(s, ndl) ((s) * (ndl))
+#define SPEC_WEIGHT(s, dif) ((s) * (dif))
 #else
-#define SPEC_WEIGHT(s, ndl) (s)
+#define SPEC_WEIGHT(s, dif) (s)
 #endif
 #if defined(HAS_DIFFUSE)
-#define ADD_DIFFUSE(ir, ig, ib, dif) dr += (ir) * (dif); dg += (ig) * (dif); db += (ib) * (dif);
+#define ADD_DIFFUSE(ir, ig, ib, dif) bdr += (ir) * (dif); bdg += (ig) * (dif); bdb += (ib) * (dif);
 #else
 #define ADD_DIFFUSE(ir, ig, ib, dif)
 #endif
 #if defined(HAS_SPECULAR)
 /* base clamped to [0, 1]: rounding can push R.V or N.H above 1, and S must never exceed 1 */
-#define ADD_SPECULAR(ir, ig, ib, ndl, ldv, lit)                                              \
+#define ADD_SPECULAR(ir, ig, ib, ndl, ldv, lit, dif)                                         \
     {                                                                                        \
         realv base = POS(SPEC_BASE(ndl, ldv));                                               \
         base = WHERE(base < R(1), base, R(1));                                               \
-        realv s = WHERE(lit, SPEC_WEIGHT(spec_pow(base, n), ndl), R(0));                     \
-        sr += (ir) * s; sg += (ig) * s; sb += (ib) * s;                                      \
+        realv s = WHERE(lit, SPEC_WEIGHT(spec_pow(base, n), dif), R(0));                     \
+        bsr += (ir) * s; bsg += (ig) * s; bsb += (ib) * s;                                   \
     }
 #else
-#define ADD_SPECULAR(ir, ig, ib, ndl, ldv, lit)
+#define ADD_SPECULAR(ir, ig, ib, ndl, ldv, lit, dif)
 #endif
 #define ADD_LIGHT(ir, ig, ib, ndl, ldv)                                                      \
     {                                                                                        \
         intv lit = (ndl) > R(0);                                                             \
-        realv dif = WHERE(lit, (ndl), R(0));                                                 \
+        realv dif = WHERE(lit, WHERE((ndl) < R(1), (ndl), R(1)), R(0));                      \
         ADD_DIFFUSE(ir, ig, ib, dif)                                                         \
-        ADD_SPECULAR(ir, ig, ib, ndl, ldv, lit)                                              \
+        ADD_SPECULAR(ir, ig, ib, ndl, ldv, lit, dif)                                         \
+    }
+
+    /* Blocked summation: lights are summed in blocks of LIGHT_BLOCK, each block's sum then
+     * added to the total. The float32 rounding error of a sum of K positive terms drops from
+     * ~K ulp (one long chain) to ~(LIGHT_BLOCK + K / LIGHT_BLOCK) ulp, at the cost of six
+     * additions per block. LIGHT_BLOCK = 0 (the host's choice) means one block. */
+#if LIGHT_BLOCK > 0
+#define BLOCK_LEN LIGHT_BLOCK
+#else
+#define BLOCK_LEN 0x40000000
+#endif
+#define BLOCKS_BEGIN(count)                                                                  \
+    for (int k0 = 0; k0 < (count); k0 += BLOCK_LEN) {                                        \
+        const int k1 = ((count) - k0 < BLOCK_LEN) ? (count) : k0 + BLOCK_LEN;                \
+        realv bdr = R(0), bdg = R(0), bdb = R(0), bsr = R(0), bsg = R(0), bsb = R(0);        \
+        for (int k = k0; k < k1; ++k) {
+#define BLOCKS_END                                                                           \
+        }                                                                                    \
+        dr += bdr; dg += bdg; db += bdb; sr += bsr; sg += bsg; sb += bsb;                    \
     }
 
 #if defined(HAS_POINT)
-    for (int k = 0; k < n_point; ++k) {
+    BLOCKS_BEGIN(n_point)
         const real lx = point_lights[k], ly = point_lights[n_point + k];
         const real lz = point_lights[2 * n_point + k];
         const realv ux = lx - px, uy = ly - py, uz = lz - pz;   /* unnormalised L */
@@ -189,16 +211,16 @@ __kernel void shade(const int n_groups, const int plane,
         const realv ldv = (ux * vx + uy * vy + uz * vz) * inv;
         ADD_LIGHT(point_lights[3 * n_point + k], point_lights[4 * n_point + k],
                   point_lights[5 * n_point + k], ndl, ldv)
-    }
+    BLOCKS_END
 #endif
 #if defined(HAS_DIRECTIONAL)
-    for (int k = 0; k < n_dir; ++k) {
+    BLOCKS_BEGIN(n_dir)
         const real lx = dir_lights[k], ly = dir_lights[n_dir + k], lz = dir_lights[2 * n_dir + k];
         const realv ndl = nx * lx + ny * ly + nz * lz;
         const realv ldv = lx * vx + ly * vy + lz * vz;
         ADD_LIGHT(dir_lights[3 * n_dir + k], dir_lights[4 * n_dir + k],
                   dir_lights[5 * n_dir + k], ndl, ldv)
-    }
+    BLOCKS_END
 #endif
 
     /* ---- combine with the material ---- */

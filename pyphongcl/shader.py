@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import re
 import threading
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,10 @@ from ._validate import rgb
 LOCAL_SIZE = 64
 #: planes are padded to a multiple of this many pixels (a multiple of every LANES)
 PAD = 16
+#: point lights farther than this from the camera-relative origin are shaded as directional
+#: lights: float32 |L|^2 would overflow near 1.8e19; at 2^60 (1.2e18) the direction across a
+#: scene of extent E changes by E / 1.2e18 radians, far below float32 resolution for E < 1e10.
+FAR_LIGHT = 2.0 ** 60
 
 _KERNEL_DIRS = (Path(__file__).resolve().parent / "kernels",          # installed wheel
                 Path(__file__).resolve().parent.parent / "kernels")   # source checkout
@@ -123,7 +128,7 @@ class DeviceGBuffer:
 
     _PIXEL_MATERIAL = ("ambient", "diffuse", "specular", "shininess")
 
-    def __init__(self, shader, gbuf):
+    def __init__(self, shader, gbuf, origin=None):
         self.shader, self.source = shader, gbuf
         self.height, self.width = gbuf.height, gbuf.width
         self.npix = self.height * self.width
@@ -134,7 +139,11 @@ class DeviceGBuffer:
         self.ambient_per_pixel = gbuf.ambient_light is not None
         self.pixel_channels = tuple(c for c in self._PIXEL_MATERIAL
                                     if getattr(gbuf, c) is not None)
-        if gbuf.camera_position is not None:
+        if origin is not None:
+            self.origin = np.asarray(origin, dtype=np.float64)
+            if self.origin.shape != (3,) or not np.all(np.isfinite(self.origin)):
+                raise ValueError(f"origin: expected 3 finite coordinates, got {origin!r}")
+        elif gbuf.camera_position is not None:
             self.origin = np.array(gbuf.camera_position, dtype=np.float64)
         elif not gbuf.on_device:
             # camera-relative frame unknown: use the centre of the valid positions' bounds
@@ -169,7 +178,7 @@ class Shader:
     CommandQueue. Not thread-safe: use one Shader per thread.
     """
 
-    def __init__(self, device=None):
+    def __init__(self, device=None, light_block=256):
         if isinstance(device, cl.CommandQueue):
             self.queue = device
             self.context = device.context
@@ -185,6 +194,10 @@ class Shader:
             self.context = cl.Context([device])
             self.queue = cl.CommandQueue(self.context)
         self.device = self.queue.device
+        if int(light_block) != light_block or light_block < 0:
+            raise ValueError(f"light_block: expected an integer >= 0, got {light_block!r}")
+        #: lights summed per block before adding to the total (kernels/phong.cl); 0 = one sum
+        self.light_block = int(light_block)
         self.upload_count = 0  # G-buffer plane uploads (tests assert frames do not re-upload)
         mf = cl.mem_flags
         self._dummy = cl.Buffer(self.context, mf.READ_WRITE, 64)
@@ -197,11 +210,15 @@ class Shader:
         return "cl_khr_fp64" in self.device.extensions
 
     # -- upload --------------------------------------------------------------------------------
-    def upload(self, gbuffer, precision="float32", queue=None, wait_for=None):
+    def upload(self, gbuffer, precision="float32", origin=None, queue=None, wait_for=None):
         """Copy `gbuffer` to the device once; the result can be shaded frame after frame.
 
         precision chooses which planes are made now (float32 serves "float32" and "fast");
-        the other type is made on first use. Blocking: returns when the data is checked.
+        the other type is made on first use. origin: the point subtracted (in float64, on the
+        host) from positions and lights before they are rounded to the device type; None
+        means the camera position (or, with per-pixel view, the centre of the valid
+        positions). (0, 0, 0) shades in world coordinates, losing float32 precision far
+        from the origin. Blocking: returns when the data is checked.
         """
         if isinstance(gbuffer, DeviceGBuffer):
             if gbuffer.shader is not self:
@@ -211,7 +228,7 @@ class Shader:
             raise TypeError(f"gbuffer: expected a GBuffer or DeviceGBuffer, got "
                             f"{type(gbuffer).__name__}")
         self._check_precision(precision)
-        dev = DeviceGBuffer(self, gbuffer)
+        dev = DeviceGBuffer(self, gbuffer, origin)
         dev.planes(_real(precision), queue, wait_for)
         return dev
 
@@ -364,10 +381,18 @@ class Shader:
         table = material_table(mats[: dev.max_id + 1] if mats else mats, model)
         (pp, pi), (dl, di) = collect_lights(lights)
         # a light with zero intensity adds nothing: leave it out of the loop
-        keep = pi.max(axis=1) > 0
+        keep = pi.max(axis=1, initial=0.0) > 0
         pp, pi = pp[keep], pi[keep]
-        keep = di.max(axis=1) > 0
+        keep = di.max(axis=1, initial=0.0) > 0
         dl, di = dl[keep], di[keep]
+        # far point lights become directional (FAR_LIGHT), in the camera-relative frame
+        rel = pp - dev.origin
+        dist = np.linalg.norm(rel, axis=1)
+        far = dist > FAR_LIGHT
+        if np.any(far):
+            dl = np.concatenate([dl, rel[far] / dist[far, None]])
+            di = np.concatenate([di, pi[far]])
+            pp, pi = pp[~far], pi[~far]
         return table, (pp, pi), (dl, di)
 
     def _variant(self, dev, table, point_int, dir_int, model, precision, energy_conserving):
@@ -395,7 +420,8 @@ class Shader:
             ks_src=source("specular", slice(6, 9)), n_src=n_src,
             shininess_int=shininess_int, ambient_per_pixel=dev.ambient_per_pixel,
             has_background=dev.has_background, view_per_pixel=dev.view_per_pixel,
-            energy_conserving=bool(energy_conserving)).canonical()
+            energy_conserving=bool(energy_conserving),
+            light_block=self.light_block).canonical()
 
     def enqueue_shade(self, gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
                       model="phong", precision="float32", background=(0.0, 0.0, 0.0),
@@ -442,8 +468,19 @@ class Shader:
     def shade(self, gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
               model="phong", precision="float32", background=(0.0, 0.0, 0.0),
               energy_conserving=False, queue=None, wait_for=None):
-        """Shade and return the (H, W, 3) float32 image (blocking; see enqueue_shade)."""
+        """Shade and return the (H, W, 3) float32 image (blocking; see enqueue_shade).
+
+        Inputs are finite (validated), so an inf in the image means a sum of intensities
+        beyond the float32 range (~3.4e38): reported as a RuntimeWarning, never silent.
+        """
         _, image = self.enqueue_shade(gbuffer, materials, lights, ambient_light, model,
                                       precision, background, energy_conserving, queue,
                                       wait_for)
-        return image.get()
+        with np.errstate(over="ignore"):
+            img = image.get()
+        overflow = np.count_nonzero(~np.isfinite(img))
+        if overflow:
+            warnings.warn(f"{overflow} image value(s) overflowed float32 (> 3.4e38): the "
+                          "light intensities sum beyond the float32 range; scale them down",
+                          RuntimeWarning, stacklevel=2)
+        return img

@@ -49,6 +49,7 @@ class Variant:
     has_background: bool = False
     view_per_pixel: bool = False
     energy_conserving: bool = False
+    light_block: int = 256              # blocked summation over lights; 0 = one long sum
 
     def canonical(self):
         """The equivalent variant with every flag that cannot change the result normalised."""
@@ -65,7 +66,9 @@ class Variant:
             v = dataclasses.replace(v, ks_src=SRC_CONST, n_src=SRC_CONST, shininess_int=None,
                                     model="phong")
         if not (v.has_diffuse or v.has_specular):
-            v = dataclasses.replace(v, energy_conserving=False)
+            v = dataclasses.replace(v, energy_conserving=False, light_block=0)
+        if v.light_block < 0:
+            raise ValueError(f"light_block: must be >= 0, got {v.light_block}")
         if v.shininess_int is not None:
             if v.n_src == SRC_PIXEL or not 0 <= v.shininess_int <= MAX_INT_SHININESS:
                 v = dataclasses.replace(v, shininess_int=None)
@@ -95,6 +98,7 @@ class Variant:
             opts.append(f"-D{name}={int(src)}")
         if v.shininess_int is not None:
             opts.append(f"-DSHININESS_INT={int(v.shininess_int)}")
+        opts.append(f"-DLIGHT_BLOCK={int(v.light_block)}")
         return tuple(opts)
 
     @property

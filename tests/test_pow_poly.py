@@ -121,4 +121,4 @@ def test_reciprocal_square_root(evaluate, precision):
     x = np.geomspace(1e-37, 1e37, 100001).astype(np.float32)
     got = evaluate(precision, 3, x)
     rel = np.abs(got * np.sqrt(x.astype(np.float64)) - 1)
-    assert rel.max() <= (4.8e-6 if precision == "fast" else 2 ** -22)
+    assert rel.max() <= (2.47e-6 if precision == "fast" else 2 ** -22)

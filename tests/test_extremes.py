@@ -1,0 +1,248 @@
+"""Numerical behaviour at the extremes, in every precision mode (README: "what holds where")."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import pyphongcl as pp
+from conftest import PRECISIONS, assert_close
+
+WHITE_SPEC = pp.Material(ambient=(0, 0, 0), diffuse=(0, 0, 0), specular=(1, 1, 1))
+
+
+def pixels(normal, view, position=None):
+    """A 1 x P G-buffer from per-pixel normals and view vectors (float64)."""
+    normal = np.asarray(normal, float).reshape(1, -1, 3)
+    view = np.asarray(view, float).reshape(1, -1, 3)
+    pos = np.zeros_like(normal) if position is None else np.asarray(position, float).reshape(
+        1, -1, 3)
+    return pp.GBuffer(position=pos, normal=normal, view=view)
+
+
+def spec_material(n):
+    return pp.Material(ambient=(0, 0, 0), diffuse=(0, 0, 0), specular=(1, 1, 1), shininess=n)
+
+
+def phong_views(target_s, n):
+    """View vectors at angles from the mirror direction of L = N = z giving S = target_s."""
+    theta = np.arccos(np.clip(np.asarray(target_s) ** (1.0 / n), -1, 1)) if n > 0 else \
+        np.linspace(0, 1.4, len(target_s))
+    return np.stack([np.sin(theta), np.zeros_like(theta), np.cos(theta)], axis=-1)
+
+
+SUN = pp.DirectionalLights([(0, 0, -1)], [(1, 1, 1)])
+S_TARGETS = np.array([1.0, 0.99, 0.9, 0.5, 0.1, 1e-2, 1e-3])
+
+# Exponents up to which each mode keeps its tolerance (README): a base error e becomes n*e in
+# base^n, and the base itself carries float32 (or fast rsqrt) rounding.
+EXPONENT_LIMIT = {"float64": 1e6, "float32": 1e4, "fast": 1e4}
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+@pytest.mark.parametrize("n", [0.0, 1e-3, 1.0, 128.0, 1e4, 1e6])
+@pytest.mark.parametrize("model", ["phong", "blinn-phong"])
+def test_exponents(shader, precision, n, model):
+    V = phong_views(S_TARGETS, max(n, 1.0))
+    g = pixels(np.tile([0, 0, 1.0], (len(V), 1)), V)
+    m = spec_material(n)
+    ref = pp.reference.shade(g, m, SUN, model=model)
+    img = shader.shade(g, m, SUN, model=model, precision=precision)
+    assert np.all(np.isfinite(img)) and np.all(img >= 0) and np.all(img <= 1.0)
+    if n == 0:
+        np.testing.assert_array_equal(img, 1.0)  # S = 1 wherever N.L > 0, no pow(0, 0) NaN
+    if n <= EXPONENT_LIMIT[precision]:
+        assert_close(img, ref, precision, n_max=n)
+        assert np.all(img[ref > 1e-3] > 0)  # no spurious zeros
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+@pytest.mark.parametrize("model", ["phong", "blinn-phong"])
+def test_base_at_and_above_one_never_exceeds_ks_times_intensity(shader, precision, model):
+    rng = np.random.default_rng(0)
+    # normals and lights in random directions, viewers exactly on (or rounded off) the mirror
+    # direction (Phong) or with H exactly N (Blinn): the computed base is 1 or just above
+    N = rng.normal(size=(512, 3))
+    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    L = np.array([0.48, -0.6, 0.64])
+    ndl = N @ L
+    N[ndl < 0] *= -1
+    ndl = np.abs(ndl)
+    R = 2 * ndl[:, None] * N - L
+    V = R if model == "phong" else 2 * ndl[:, None] * N - L  # mirror: H = N either way
+    g = pixels(N, V * rng.uniform(0.5, 2.0, (len(V), 1)))
+    for n in (1.0, 7.0, 32.0, 37.5):
+        img = shader.shade(g, spec_material(n), pp.DirectionalLights([-L], [(1, 1, 1)]),
+                           model=model, precision=precision)
+        assert img.max() <= 1.0, f"S exceeded 1 (n={n}): {img.max()!r}"
+        assert img.min() > 0.99
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+@pytest.mark.parametrize("model", ["phong", "blinn-phong"])
+def test_no_light_behind_or_exactly_at_the_horizon(shader, precision, model):
+    N = np.tile([0, 0, 1.0], (4, 1))
+    # views on the mirror direction of each light, so specular would be maximal if it leaked
+    lights = pp.DirectionalLights([(-1, 0, 0), (-0.6, 0, 0.8), (0, -1, 1e-9), (0, 0, 1)],
+                                  np.ones((4, 3)))
+    V = np.array([(-1, 0, 0), (-0.6, 0, -0.8), (0, 1, 1e-9), (0, 0, 1.0)])
+    m = pp.Material(ambient=(0, 0, 0), diffuse=(1, 1, 1), specular=(1, 1, 1), shininess=0)
+    img = shader.shade(pixels(N, V + [0, 0, 1e-3]), m, lights, model=model,
+                       precision=precision)
+    assert np.all(img == 0.0)
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_grazing_light(shader, precision):
+    eps = np.array([1e-7, 1e-6, 1e-4])
+    L = np.stack([np.sqrt(1 - eps ** 2), np.zeros(3), eps], axis=-1)
+    g = pixels(np.tile([0, 0, 1.0], (3, 1)), np.tile([0, 0.2, 1.0], (3, 1)))
+    m = pp.Material(ambient=(0, 0, 0), diffuse=(1, 1, 1), specular=(1, 1, 1), shininess=4)
+    for i in range(3):
+        lights = pp.DirectionalLights([-L[i]], [(1, 1, 1)])
+        ref = pp.reference.shade(g, m, lights)
+        assert_close(shader.shade(g, m, lights, precision=precision), ref, precision, 4)
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_blinn_half_vector_undefined(shader, precision):
+    L = np.array([0.6, 0, 0.8])
+    g = pixels([(0, 0, 1.0)] * 2, [-L, -L * 1e3])  # L = -V: L + V = 0
+    img = shader.shade(g, spec_material(16), pp.DirectionalLights([-L], [(1, 1, 1)]),
+                       model="blinn-phong", precision=precision)
+    assert np.all(np.isfinite(img)) and np.all(img == 0.0)
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_normal_lengths(shader, precision):
+    rng = np.random.default_rng(1)
+    unit = rng.normal(size=(64, 3))
+    unit /= np.linalg.norm(unit, axis=1, keepdims=True)
+    unit[:, 2] = np.abs(unit[:, 2])
+    V = np.tile([0.1, 0.2, 1.0], (64, 1))
+    lights = pp.DirectionalLights([(0.3, -0.2, -1)], [(1, 1, 1)])
+    m = pp.Material(ambient=(0.1, 0.1, 0.1), diffuse=(0.6, 0.6, 0.6), specular=(0.5, 0.5, 0.5),
+                    shininess=20)
+    ref = shader.shade(pixels(unit, V), m, lights, ambient_light=(1, 1, 1), precision=precision)
+    for scale in (1e-20, 1e-30, 1e20, 1e30):
+        img = shader.shade(pixels(unit * scale, V), m, lights, ambient_light=(1, 1, 1),
+                           precision=precision)
+        assert_close(img, ref, precision, 20, what=f"|N| = {scale}")
+    zero = shader.shade(pixels(np.zeros((64, 3)), V), m, lights, ambient_light=(1, 1, 1),
+                        precision=precision)
+    np.testing.assert_allclose(zero, 0.1, rtol=1e-6)  # a zero normal gets ambient only
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_light_at_near_and_far_distances(shader, precision):
+    P = np.array([[0.5, -0.25, -2.0]] * 3)
+    N = np.tile([0.0, 0.6, 0.8], (3, 1))
+    g = pp.GBuffer(position=P.reshape(1, 3, 3), normal=N.reshape(1, 3, 3),
+                   camera_position=(0, 0, 0))
+    m = pp.Material(ambient=(0.25, 0.25, 0.25), diffuse=(0.6, 0.6, 0.6),
+                    specular=(0.4, 0.4, 0.4), shininess=8)
+    bound = 0.25 + 1.0 * (0.6 + 0.4) + 1e-6
+    for offset in (0.0, 1e-20, 1e-30):
+        lights = pp.PointLights(P[:1] + [0, offset, offset], [(1, 1, 1)])
+        img = shader.shade(g, m, lights, ambient_light=(1, 1, 1), precision=precision)
+        assert np.all(np.isfinite(img)) and np.all(img >= 0.25 - 1e-6) and np.all(img <= bound)
+        if offset == 0.0:  # exactly at the point: no direction, no contribution
+            np.testing.assert_allclose(img, 0.25, rtol=1e-6)
+    direction = np.array([0.2, 0.7, 0.3])
+    direction /= np.linalg.norm(direction)
+    for dist in (1e20, 1e30):
+        far = pp.PointLights([direction * dist], [(1, 1, 1)])
+        sun = pp.DirectionalLights([-direction], [(1, 1, 1)])
+        img = shader.shade(g, m, far, ambient_light=(1, 1, 1), precision=precision)
+        assert_close(img, pp.reference.shade(g, m, sun, ambient_light=(1, 1, 1)), precision, 8)
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+@pytest.mark.parametrize("offset", [1e4, 1e6, 1e8])
+def test_translated_scene_shades_the_same(shader, precision, offset):
+    rng = np.random.default_rng(2)
+    h, w = 8, 16
+    P = np.dstack([rng.uniform(-1, 1, (h, w)), rng.uniform(-1, 1, (h, w)),
+                   rng.uniform(-4, -3, (h, w))])
+    N = rng.normal(size=(h, w, 3))
+    N[..., 2] = np.abs(N[..., 2])
+    lp = rng.uniform(-3, 3, (16, 3))
+    li = rng.uniform(0, 0.2, (16, 3))
+    m = pp.Material(ambient=(0, 0, 0), diffuse=(0.7, 0.7, 0.7), specular=(0.5, 0.5, 0.5),
+                    shininess=32)
+    shift = np.array([offset, -0.5 * offset, 0.25 * offset])
+    base = pp.reference.shade(pp.GBuffer(position=P, normal=N, camera_position=(0, 0, 1)),
+                              m, pp.PointLights(lp, li))
+    moved = pp.GBuffer(position=P + shift, normal=N, camera_position=shift + [0, 0, 1])
+    img = shader.shade(moved, m, pp.PointLights(lp + shift, li), precision=precision)
+    # the translated positions are exact in float64 up to offset * 2^-53: use the
+    # translated reference where that matters, the original image elsewhere
+    ref = pp.reference.shade(moved, m, pp.PointLights(lp + shift, li))
+    assert_close(img, ref, precision, 32)
+    assert_close(ref, base, "float64" if offset < 1e6 else "float32", 32)
+
+
+def test_world_coordinates_lose_precision_without_the_origin_shift(shader):
+    """What the camera-relative frame buys: at 1e6 from the origin float32 world coordinates
+    resolve positions to 0.06, and the image is visibly wrong."""
+    rng = np.random.default_rng(3)
+    shift = np.array([1e6, 0, 0])
+    P = np.dstack([rng.uniform(-1, 1, (8, 8)), rng.uniform(-1, 1, (8, 8)),
+                   np.full((8, 8), -3.0)]) + shift
+    g = pp.GBuffer(position=P, normal=np.tile([0, 0, 1.0], (8, 8, 1)),
+                   camera_position=shift + [0, 0, 1])
+    lights = pp.PointLights(shift + [[0.5, 0.5, -2.5]], [(1, 1, 1)])
+    m = pp.Material(diffuse=(1, 1, 1), specular=(1, 1, 1), shininess=64)
+    ref = pp.reference.shade(g, m, lights)
+    shifted = shader.shade(shader.upload(g), m, lights)
+    world = shader.shade(shader.upload(g, origin=(0, 0, 0)), m, lights)
+    assert_close(shifted, ref, "float32", 64)
+    assert np.abs(world - ref).max() > 100 * np.abs(shifted - ref).max()
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_tiny_and_huge_intensities(shader, precision):
+    rng = np.random.default_rng(4)
+    g = pixels(np.tile([0, 0, 1.0], (16, 1)), rng.uniform(-0.3, 0.3, (16, 3)) + [0, 0, 1],
+               position=rng.uniform(-1, 1, (16, 3)))
+    m = pp.Material(ambient=(0, 0, 0), diffuse=(0.5, 0.5, 0.5), specular=(0.5, 0.5, 0.5),
+                    shininess=10)
+    pos = rng.uniform(-2, 2, (8, 3)) + [0, 0, 4]
+    for scale in (1e-30, 1e30, 1e36):
+        lights = pp.PointLights(pos, np.full((8, 3), scale))
+        img = shader.shade(g, m, lights, precision=precision)
+        ref = pp.reference.shade(g, m, lights)
+        assert np.all(np.isfinite(img))
+        if scale < 1e-20:
+            # products near 1e-30 stay normal floats; results below 1.2e-38 would be flushed
+            assert_close(img / scale, ref / scale, precision, 10)
+        else:
+            assert_close(img / scale, ref / scale, precision, 10)
+    # beyond float32: reported, never silent
+    with pytest.warns(RuntimeWarning, match="overflow"):
+        shader.shade(g, m, pp.PointLights(pos, np.full((8, 3), 3e38)), precision=precision)
+
+
+def test_blocked_summation_over_many_dim_lights(shader):
+    """10^5 dim lights: float32 error of one long sum against the blocked sum."""
+    rng = np.random.default_rng(5)
+    k = 100_000
+    g = pixels(np.tile([0, 0, 1.0], (16, 1)), np.tile([0, 0, 1.0], (16, 1)),
+               position=rng.uniform(-1, 1, (16, 3)))
+    lights = pp.DirectionalLights(rng.normal(size=(k, 3)) + [0, 0, -3],
+                                  rng.uniform(0.5, 1.0, (k, 3)) / k)
+    m = pp.Material(ambient=(0, 0, 0), diffuse=(1, 1, 1), specular=(0, 0, 0))
+    ref = pp.reference.shade(g, m, lights)
+    plain = pp.Shader(shader.queue, light_block=0).shade(g, m, lights)
+    blocked = shader.shade(g, m, lights)
+    err_plain = np.abs(plain / ref - 1).max()
+    err_blocked = np.abs(blocked / ref - 1).max()
+    eps = 2.0 ** -24
+    # worst-case bounds: ~K ulp for one chain, ~(B + K/B) ulp blocked (plus ~10 ulp per term)
+    assert err_blocked <= (256 + k / 256 + 10) * eps
+    assert err_blocked < err_plain
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert err_plain <= (k + 10) * eps
