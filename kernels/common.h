@@ -45,14 +45,40 @@ typedef int16 intv;
 #define WHERE(cond, a, b) ((cond) ? (a) : (b))
 #define POS(x) WHERE((x) > R(0), (x), R(0))   /* max(x, 0); NaN -> 0 (comparison is false) */
 
-/* ---- reciprocal square root ------------------------------------------------------------- */
+/* ---- reciprocal square root ------------------------------------------------------------- *
+ * Error figures are exhaustive over [1, 4) in float32 (both exponent parities: every input's
+ * relative error equals one of these), measured on the device (tests/test_pow_poly.py).
+ * On x86 AVX-512 (PoCL on such CPUs defines __AVX512F__) the hardware estimate vrsqrt14ps
+ * (rel. error <= 2^-14) is refined by Newton steps y' = y (1.5 - 0.5 x y^2):
+ *   fast:    1 step,  max 1.96 ulp (1.32e-7 rel.), 5 operations
+ *   float32: 2 steps, max 1.53 ulp (1.2e-7 rel.); IEEE 1/sqrt(x) is 1.49 ulp (two roundings)
+ * Elsewhere: fast uses a bit-trick seed and two Newton steps (2.46e-6 rel.); float32 uses the
+ * IEEE 1/sqrt(x). x = +0 gives +inf or NaN (hardware) or a huge finite value (bit trick):
+ * callers mask the result by their own tests (N.L > 0 fails on NaN; N.L is clamped to 1). */
+#if defined(__AVX512F__) && !defined(PRECISION_FLOAT64)
+#define RSQRT_SEED(x) __builtin_ia32_rsqrt14ps512_mask((x), (realv)(0.0f), (ushort)0xffff)
+#define NEWTON_RSQRT(y, hx) ((y) * (R(1.5) - (hx) * (y) * (y)))
+inline realv rsqrt_hw1(realv x) {
+    realv hx = R(0.5) * x, y = RSQRT_SEED(x);
+    return NEWTON_RSQRT(y, hx);
+}
+inline realv rsqrt_hw2(realv x) {
+    realv hx = R(0.5) * x, y = RSQRT_SEED(x);
+    y = NEWTON_RSQRT(y, hx);
+    return NEWTON_RSQRT(y, hx);
+}
 #if defined(PRECISION_FAST)
+#define RSQRT(x) rsqrt_hw1(x)
+#define RSQRT_KIND 1
+#else
+#define RSQRT(x) rsqrt_hw2(x)
+#define RSQRT_KIND 2
+#endif
+#elif defined(PRECISION_FAST)
 /* Bit-trick seed (Lomont's constant 0x5f375a86) + two Newton steps, whose error is one-sided
- * (-4.73e-6 .. +1.4e-7, exhaustive over [1, 4) in float32); the final factor 1.0000023
- * centres it: max rel. error 2.46e-6 (bench/fit_pow.py --rsqrt re-derives it). Centred, a
- * base of 1 (H = N) is as often rounded up (then clamped to 1) as down, so S = base^n loses
- * at most ~n * 2.5e-6 instead of n * 4.7e-6. Input must be normal or +0; +0 gives a huge
- * finite value, which the callers mask by their own tests. */
+ * (-4.73e-6 .. +1.4e-7); the final factor 1.0000023 centres it: max rel. error 2.46e-6
+ * (`python -m bench.fit_pow --rsqrt` re-derives it). Centred, a base of 1 (H = N) is as often
+ * rounded up (then clamped to 1) as down. */
 inline realv rsqrt_fast(realv x) {
     realv y = as_float16((int16)0x5f375a86 - (as_int16(x) >> 1));
     realv hx = R(0.5) * x;
@@ -61,9 +87,11 @@ inline realv rsqrt_fast(realv x) {
     return y * R(1.0000023);
 }
 #define RSQRT(x) rsqrt_fast(x)
+#define RSQRT_KIND 3
 #else
-/* IEEE: correctly rounded sqrt and division (two roundings, rel. error <= 1 ulp + 0.5 ulp). */
+/* IEEE: correctly rounded sqrt and division (two roundings, rel. error <= 1.5 ulp). */
 #define RSQRT(x) (R(1) / sqrt(x))
+#define RSQRT_KIND 0
 #endif
 /* Once per pixel (outside light loops) every mode normalises with IEEE sqrt and division:
  * the cost is negligible there and N, V then carry no approximation error into each light. */

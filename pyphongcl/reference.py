@@ -69,6 +69,19 @@ def _pixel_materials(gbuf, materials, model):
 def shade(gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0), model="phong",
           background=(0.0, 0.0, 0.0), energy_conserving=False):
     """Float64 reference image (H, W, 3) for the same arguments as Shader.shade."""
+    return shade_with_condition(gbuffer, materials, lights, ambient_light, model, background,
+                                energy_conserving)[0]
+
+
+def shade_with_condition(gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
+                         model="phong", background=(0.0, 0.0, 0.0), energy_conserving=False):
+    """(image, weighted): the reference image and the same sum with every specular term
+    multiplied by its base's condition number kappa >= 1, for error bounds in float32.
+
+    Blinn-Phong builds H = (L + V) / |L + V|; an absolute error e in L or V (float32 inputs
+    and arithmetic) moves H by about e / |L + V|, so near L = -V the base N.H, and S = base^n
+    with it, carries a relative error n e / |L + V|: kappa = max(1, 1 / |L + V|). Phong's
+    R.V has no such division: kappa = 1 (weighted equals image)."""
     if not isinstance(gbuffer, GBuffer):
         raise TypeError(f"gbuffer: expected a GBuffer, got {type(gbuffer).__name__}")
     if model not in ("phong", "blinn-phong"):
@@ -93,6 +106,7 @@ def shade(gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0), m
     (pp, pi), (dl, di) = collect_lights(lights)
     diffuse_sum = np.zeros((npx, 3))
     specular_sum = np.zeros((npx, 3))
+    weighted_sum = np.zeros((npx, 3))
     n_ = n[valid]
 
     def accumulate(L, intensity):
@@ -106,6 +120,10 @@ def shade(gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0), m
             H = _normalise(L + V_[:, None, :])
             base = np.einsum("pkc,pc->pk", H, N_)
             base = np.where(np.linalg.norm(L + V_[:, None, :], axis=-1) > 0, base, 0.0)
+        kappa = 1.0
+        if model != "phong":
+            kappa = 1.0 / np.maximum(np.linalg.norm(L + V_[:, None, :], axis=-1), 1e-300)
+            kappa = np.maximum(kappa, 1.0)
         base = np.clip(base, 0.0, 1.0)
         S = np.where(lit, np.power(base, n_[:, None]), 0.0)
         dif = np.where(lit, ndl, 0.0)
@@ -114,28 +132,34 @@ def shade(gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0), m
         assert np.all(np.isfinite(S)) and np.all((S >= 0) & (S <= 1.0))
         d = dif @ intensity
         s = S @ intensity
-        return d, s
+        return d, s, (S * kappa) @ intensity
 
     dsum = np.zeros((P_.shape[0], 3))
     ssum = np.zeros((P_.shape[0], 3))
+    wsum = np.zeros((P_.shape[0], 3))
     for start in range(0, len(pp), LIGHT_BATCH):
         lp, li = pp[start:start + LIGHT_BATCH], pi[start:start + LIGHT_BATCH]
         L = _normalise(lp[None, :, :] - P_[:, None, :])  # L = 0 where the light is at P
-        d, s = accumulate(L, li)
+        d, s, ws = accumulate(L, li)
         dsum += d
         ssum += s
+        wsum += ws
     for start in range(0, len(dl), LIGHT_BATCH):
         ld, li = dl[start:start + LIGHT_BATCH], di[start:start + LIGHT_BATCH]
         L = np.broadcast_to(ld[None, :, :], (P_.shape[0], len(ld), 3))
-        d, s = accumulate(L, li)
+        d, s, ws = accumulate(L, li)
         dsum += d
         ssum += s
+        wsum += ws
     diffuse_sum[valid] = dsum
     specular_sum[valid] = ssum
+    weighted_sum[valid] = wsum
 
     kd_eff = kd / np.pi if energy_conserving else kd
     ks_eff = ks * c_n[:, None] if energy_conserving else ks
     image = Ia * ka + kd_eff * diffuse_sum + ks_eff * specular_sum
+    weighted = Ia * ka + kd_eff * diffuse_sum + ks_eff * weighted_sum
     image[~valid] = bg
-    assert image.shape == (npx, 3)
-    return image.reshape(h, w, 3)
+    weighted[~valid] = bg
+    assert image.shape == (npx, 3) and np.all(weighted >= image - 1e-12 * np.abs(image))
+    return image.reshape(h, w, 3), weighted.reshape(h, w, 3)

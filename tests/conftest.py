@@ -4,7 +4,9 @@ per-mode tolerances every kernel test uses (documented in the README).
 Tolerance model. Every term of the sum is >= 0, so the error is judged relative to the
 reference pixel itself:  |kernel - ref| <= ATOL + (RTOL + n_max * N_RTOL) * ref,
 component-wise. The n_max term is the exponent's amplification: a relative error e in the
-base R.V (or N.H) becomes about n * e in base^n.
+base R.V (or N.H) becomes about n * e in base^n. In Blinn-Phong e grows as 1/|L + V| near
+L = -V (H is then ill-conditioned): tests that meet such pixels pass `weighted`, the reference
+with each specular term scaled by max(1, 1/|L + V|), in place of ref in the n_max term.
 - float64: the image is returned as float32, so RTOL is float32 rounding (6e-8) with margin.
 - float32: inputs are rounded to float32 (position, normal: 6e-8 each), a handful of
   roundings per dot product and the correctly rounded 1/sqrt: ~1e-6 relative per light term,
@@ -39,14 +41,17 @@ def shader():
     return pp.Shader()
 
 
-def assert_close(img, ref, precision, n_max=0.0, what=""):
-    """Assert the per-mode tolerance; the message reports the worst pixel."""
+def assert_close(img, ref, precision, n_max=0.0, what="", weighted=None):
+    """Assert the per-mode tolerance; the message reports the worst pixel. `weighted`: the
+    reference with each specular term scaled by its condition number
+    (pp.reference.shade_with_condition); the exponent term then scales with it."""
     atol, rtol, n_rtol = TOLERANCES[precision]
     img = np.asarray(img, np.float64)
     ref = np.asarray(ref, np.float64)
     assert img.shape == ref.shape, (img.shape, ref.shape)
     assert np.all(np.isfinite(img)), f"{what}: non-finite output"
-    bound = atol + (rtol + n_max * n_rtol) * np.abs(ref)
+    cond = np.abs(ref) if weighted is None else np.asarray(weighted, np.float64)
+    bound = atol + rtol * np.abs(ref) + n_max * n_rtol * cond
     err = np.abs(img - ref)
     worst = np.unravel_index(np.argmax(err - bound), err.shape)
     assert np.all(err <= bound), (

@@ -13,14 +13,15 @@ LIGHT_COUNTS = (1, 7, 64, 1000)
 
 
 def _check(shader, gbuf, mats, lights, precision, model="phong", n_max=None, **kw):
-    ref = pp.reference.shade(gbuf, mats, lights, model=model, **kw)
+    ref, weighted = pp.reference.shade_with_condition(gbuf, mats, lights, model=model, **kw)
     img = shader.shade(gbuf, mats, lights, model=model, precision=precision, **kw)
     assert img.dtype == np.float32 and img.shape == (gbuf.height, gbuf.width, 3)
     if n_max is None:
         n_max = max([m.shininess for m in mats] or [0])
         if gbuf.shininess is not None:
             n_max = max(n_max, float(gbuf.shininess.max()))
-    assert_close(img, ref, precision, n_max, what=f"{model} {len(mats or [])} mats")
+    assert_close(img, ref, precision, n_max, what=f"{model} {len(mats or [])} mats",
+                 weighted=weighted)
     return img, ref
 
 

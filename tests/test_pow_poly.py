@@ -20,11 +20,8 @@ __kernel void eval(__global const float *x, __global const float *n, __global fl
     if (which == 0) r = log2_poly(xv);
     else if (which == 1) r = exp2_poly(xv);
     else if (which == 2) r = pow_poly(xv, nv);
-#if defined(PRECISION_FAST)
-    else r = rsqrt_fast(xv);
-#else
-    else r = RSQRT(xv);
-#endif
+    else if (which == 3) r = RSQRT(xv);
+    else r = (realv)((real)RSQRT_KIND);
     vstore16(r, g, out);
 }
 """
@@ -116,9 +113,18 @@ def test_pow_poly_error_bound(evaluate, precision, n):
     assert got[x == 1.0].min() == 1.0
 
 
+# kernels/common.h RSQRT_KIND -> (name, max relative error stated there)
+RSQRT_BOUNDS = {0: ("IEEE 1/sqrt", 9.0e-8), 1: ("vrsqrt14 + 1 Newton step", 1.33e-7),
+                2: ("vrsqrt14 + 2 Newton steps", 1.22e-7), 3: ("bit trick + 2 steps", 2.47e-6)}
+
+
 @pytest.mark.parametrize("precision", MODES)
 def test_reciprocal_square_root(evaluate, precision):
-    x = np.geomspace(1e-37, 1e37, 100001).astype(np.float32)
+    kind = int(evaluate(precision, 4, [1.0])[0])
+    assert kind in ((1, 3) if precision == "fast" else (0, 2))
+    x = np.concatenate([np.geomspace(1e-37, 1e37, 100001),
+                        np.linspace(1.0, 4.0, 300001)]).astype(np.float32)
     got = evaluate(precision, 3, x)
     rel = np.abs(got * np.sqrt(x.astype(np.float64)) - 1)
-    assert rel.max() <= (2.47e-6 if precision == "fast" else 2 ** -22)
+    name, bound = RSQRT_BOUNDS[kind]
+    assert rel.max() <= bound, f"{name}: {rel.max():.3g}"
