@@ -41,7 +41,7 @@ import pyphongcl as pp
 from pyphongcl.variants import SRC_PIXEL
 
 from . import flops as flops_mod
-from . import numpy_baseline, peak, scenes
+from . import accuracy, numpy_baseline, peak, scenes
 
 MODELS = ("phong", "blinn-phong")
 PRECISIONS = ("fast", "float32", "float64")
@@ -305,6 +305,8 @@ def run(s, device=None, numpy_on=True, progress=True, log=print):
     log(f"device: {info['device']} ({info['platform_version']}); CPU: {info['cpu_model']}, "
         f"{info['cpus_usable']} usable cores")
     pk = peak.measure_peak(shader, quick=s["quick"])
+    kinds = {p: flops_mod.rsqrt_kind(shader.context, p) for p in ("fast", "float32", "float64")
+             if p != "float64" or shader.has_fp64}
     log(f"measured peak: {pk['gflops']:.1f} GFLOP/s float32 FMA, {pk['gbps']:.1f} GB/s read")
 
     cases = plan(s)
@@ -336,7 +338,8 @@ def run(s, device=None, numpy_on=True, progress=True, log=print):
         lp = scene.pixels * n_lights
         fl, lower = flops_mod.frame_flops(scene.pixels, n_lights, model, prec,
                                           variant.shininess_int,
-                                          getattr(variant, "light_block", 0))
+                                          getattr(variant, "light_block", 0),
+                                          kinds.get(prec))
         rec = dict(size=f"{w}x{h}", width=w, height=h, pixels=scene.pixels, lights=n_lights,
                    model=model, precision=prec, variant=vname,
                    variant_description=scene.description, groups=groups,
@@ -346,7 +349,8 @@ def run(s, device=None, numpy_on=True, progress=True, log=print):
                    wall_ms=t["wall_s"] * 1e3, shade_ms=t["shade_s"] * 1e3,
                    repeats=t["repeats"],
                    glps=lp / t["kernel_s"] / 1e9, ns_per_lp=t["kernel_s"] / lp * 1e9,
-                   flops_per_light=flops_mod.per_light(model, prec, variant.shininess_int)[0],
+                   flops_per_light=flops_mod.per_light(model, prec, variant.shininess_int,
+                                                       kinds.get(prec))[0],
                    flops_per_pixel=flops_mod.PER_PIXEL, flops_lower_bound=lower,
                    gflops=fl / t["kernel_s"] / 1e9,
                    peak_fraction=fl / t["kernel_s"] / 1e9 / pk["gflops"], ref_stride=stride)
@@ -401,10 +405,13 @@ def run(s, device=None, numpy_on=True, progress=True, log=print):
                     REF_BUDGET=REF_BUDGET, NUMPY_LIGHTS=NUMPY_LIGHTS,
                     ambient_light=scenes.AMBIENT_LIGHT, background=scenes.BACKGROUND),
                 flop_counts=dict(per_pixel=flops_mod.PER_PIXEL, per_block=flops_mod.BLOCK_FLOPS,
-                                 per_light=flops_mod.table()),
+                                 per_light=flops_mod.table(kinds),
+                                 rsqrt_kind=kinds),
                 kernel_source_sha256=_kernel_hash(),
                 numpy_baseline=list(numpy_rows.values()), cases=records,
-                scaling=scaling(records, s), elapsed_s=time.perf_counter() - t_start)
+                scaling=scaling(records, s),
+                accuracy=accuracy.run(shader, s["precisions"], s["models"], quick=s["quick"]),
+                elapsed_s=time.perf_counter() - t_start)
 
 
 class _NoBar:
@@ -603,6 +610,8 @@ def report(result):
                  b["errors"]["max_levels8"]] for b in result["numpy_baseline"]]
         out.append(format_table(["size", "model", "lights", "ms", "ns/lp", "max abs", "8b max"],
                                 rows, right=[False, False] + [True] * 5))
+    if result.get("accuracy"):
+        out.append("\n" + accuracy.report(result["accuracy"]))
     out.append(f"\nelapsed {result['elapsed_s']:.1f} s")
     return "\n".join(out)
 

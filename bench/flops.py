@@ -12,9 +12,12 @@ Point-light loop body (the `for k < n_point` loop, ADD_LIGHT/ADD_DIFFUSE/ADD_SPE
 
     u = light - p                       3   (3 subtracts)
     |u|^2                               5   (3 mul + 2 add)
-    inv = RSQRT(|u|^2)                  IEEE (float32, float64): 2 (sqrt, divide)
-                                        fast: 10 (0.5*x, 2 Newton steps of 4: y*y,
-                                        hx*(y*y), 1.5-(.), y*(.); the centring *1.0000023)
+    inv = RSQRT(|u|^2)                  by kernels/common.h RSQRT_KIND (rsqrt_kind() asks the
+                                        device): 0 IEEE (float32 off AVX-512, float64):
+                                        2 (sqrt, divide); 1 AVX-512 fast: 5 (0.5*x, one Newton
+                                        step of 4: y*y, hx*(y*y), 1.5-(.), y*(.)); 2 AVX-512
+                                        float32: 9 (two steps); 3 bit-trick fast: 10 (two
+                                        steps, the centring *1.0000023)
     ndl = (N.u) * inv                   6   (dot 5 + scale 1)
     ldv = (u.V) * inv                   6
     lit, dif = N.L clamped to [0, 1]    0   (compares and selects only)
@@ -63,7 +66,8 @@ from .fit_pow import MODES
 PER_PIXEL = 40
 
 _COMMON = 3 + 5 + 6 + 6 + 6 + 6   # u, |u|^2, N.L, L.V, diffuse, specular accumulation
-_RSQRT = {"fast": 10, "float32": 2, "float64": 2}
+RSQRT_FLOPS = {0: 2, 1: 5, 2: 9, 3: 10}   # by RSQRT_KIND
+_DEFAULT_KIND = {"fast": 3, "float32": 0, "float64": 0}  # a device without AVX-512
 #: adds that fold one block's six sums (diffuse rgb, specular rgb) into the totals
 BLOCK_FLOPS = 6
 
@@ -84,9 +88,31 @@ def poly_pow_flops(precision):
     return (2 * dq + 4) + 1 + (2 * dp + 4)
 
 
-def per_light(model, precision, shininess_int=None):
-    """(flops per point-light evaluation of one pixel, is_lower_bound)."""
-    rsqrt = _RSQRT[precision]
+def rsqrt_kind(context, precision):
+    """kernels/common.h's RSQRT_KIND for `precision` on the device of `context` (a probe
+    kernel): which reciprocal square root the light loop uses there."""
+    import numpy as np
+    import pyopencl as cl
+
+    from pyphongcl.shader import load_source
+    from pyphongcl.variants import PRECISION_OPTIONS
+
+    src = load_source("common.h") + (
+        "\n__kernel void kind(__global int *out) { out[0] = RSQRT_KIND; }\n")
+    opts = list(PRECISION_OPTIONS[precision]) + ["-DPRECISION_" + precision.upper()]
+    prg = cl.Program(context, src).build(options=opts)
+    out = np.zeros(1, np.int32)
+    queue = cl.CommandQueue(context)
+    buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, 4)
+    prg.kind(queue, (1,), (1,), buf)
+    cl.enqueue_copy(queue, out, buf)
+    return int(out[0])
+
+
+def per_light(model, precision, shininess_int=None, rsqrt=None):
+    """(flops per point-light evaluation of one pixel, is_lower_bound). rsqrt: the device's
+    RSQRT_KIND (rsqrt_kind()); None assumes a device without AVX-512."""
+    rsqrt = RSQRT_FLOPS[_DEFAULT_KIND[precision] if rsqrt is None else rsqrt]
     base = 3 if model == "phong" else 4 + rsqrt
     if shininess_int is not None:
         pow_f, lower = int_pow_flops(shininess_int), False
@@ -95,20 +121,22 @@ def per_light(model, precision, shininess_int=None):
     return _COMMON + rsqrt + base + pow_f, lower
 
 
-def frame_flops(pixels, lights, model, precision, shininess_int=None, light_block=0):
+def frame_flops(pixels, lights, model, precision, shininess_int=None, light_block=0,
+                rsqrt=None):
     """(flops of one frame, is_lower_bound). light_block: lights per summation block (0 = one
-    block), as in the variant's -DLIGHT_BLOCK."""
-    f, lower = per_light(model, precision, shininess_int)
+    block), as in the variant's -DLIGHT_BLOCK; rsqrt: as in per_light."""
+    f, lower = per_light(model, precision, shininess_int, rsqrt)
     blocks = -(-lights // light_block) if light_block > 0 else (1 if lights else 0)
     return pixels * (PER_PIXEL + lights * f + BLOCK_FLOPS * blocks), lower
 
 
-def table():
-    """{"phong/fast/n=32": {"flops": 50, ...}, ...}: the per-light counts of the docstring."""
+def table(kinds=None):
+    """{"phong/fast/n=32": {"flops": 50, ...}, ...}: the per-light counts of the docstring.
+    kinds: {precision: RSQRT_KIND} of the device (None: a device without AVX-512)."""
     out = {}
     for model in ("phong", "blinn-phong"):
         for precision in ("fast", "float32", "float64"):
             for label, n in (("n=32", 32), ("poly", None)):
-                f, lower = per_light(model, precision, n)
+                f, lower = per_light(model, precision, n, (kinds or {}).get(precision))
                 out[f"{model}/{precision}/{label}"] = {"flops": f, "lower_bound": lower}
     return out

@@ -19,7 +19,7 @@
  *   ambient_light 3 planes of per-pixel Ia (AMBIENT_PER_PIXEL)
  *   point_lights  6 planes of n_point: position xyz (camera-relative), intensity rgb
  *   dir_lights    6 planes of n_dir: unit vector toward the light xyz, intensity rgb
- *   uniforms      Ia rgb, background rgb
+ *   uniforms      Ia rgb, background rgb, camera position rgb (in the shifted frame)
  *   out           interleaved rgb per pixel
  * Unused buffers are bound to a 1-element dummy: the signature never changes between variants.
  *
@@ -119,7 +119,8 @@ __kernel void shade(const int n_groups, const int plane,
 #if defined(VIEW_PER_PIXEL)
     realv vx = VLOAD(view, g), vy = VLOAD(view + plane, g), vz = VLOAD(view + 2 * plane, g);
 #else
-    realv vx = -px, vy = -py, vz = -pz;   /* camera at the origin of the shifted frame */
+    /* camera position relative to the host's origin (0 with the default origin = camera) */
+    realv vx = uniforms[6] - px, vy = uniforms[7] - py, vz = uniforms[8] - pz;
 #endif
     {
         realv v2 = vx * vx + vy * vy + vz * vz;
@@ -201,8 +202,17 @@ __kernel void shade(const int n_groups, const int plane,
         dr += bdr; dg += bdg; db += bdb; sr += bsr; sg += bsg; sb += bsb;                    \
     }
 
+    /* A group of LANES pixels that are all background skips the light loops (its colour is
+     * the background either way): a sky costs a load and a store per pixel, no lights. */
+#if defined(HAS_BACKGROUND)
+    const int any_shaded = any(id >= 0);
+    const int n_point_used = any_shaded ? n_point : 0, n_dir_used = any_shaded ? n_dir : 0;
+#else
+    const int n_point_used = n_point, n_dir_used = n_dir;
+#endif
+
 #if defined(HAS_POINT)
-    BLOCKS_BEGIN(n_point)
+    BLOCKS_BEGIN(n_point_used)
         const real lx = point_lights[k], ly = point_lights[n_point + k];
         const real lz = point_lights[2 * n_point + k];
         const realv ux = lx - px, uy = ly - py, uz = lz - pz;   /* unnormalised L */
@@ -214,7 +224,7 @@ __kernel void shade(const int n_groups, const int plane,
     BLOCKS_END
 #endif
 #if defined(HAS_DIRECTIONAL)
-    BLOCKS_BEGIN(n_dir)
+    BLOCKS_BEGIN(n_dir_used)
         const real lx = dir_lights[k], ly = dir_lights[n_dir + k], lz = dir_lights[2 * n_dir + k];
         const realv ndl = nx * lx + ny * ly + nz * lz;
         const realv ldv = lx * vx + ly * vy + lz * vz;

@@ -90,8 +90,13 @@ def build_parser():
 
 
 def main(argv=None):
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    args = parser.parse_args(argv)
+    if argv[:1] == ["bench"]:
+        # argparse's REMAINDER does not capture a leading "--option": pass everything through
+        args = argparse.Namespace(command="bench", func=_cmd_bench, bench_args=argv[1:])
+    else:
+        args = parser.parse_args(argv)
     if args.command == "render":
         for name in ("width", "height", "spheres"):
             if getattr(args, name) < 1:

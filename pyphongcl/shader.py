@@ -367,7 +367,10 @@ class Shader:
 
     def variant(self, dev, materials, lights, model="phong", precision="float32",
                 energy_conserving=False):
-        """The canonical Variant that shading `dev` with these inputs compiles."""
+        """The canonical Variant that shading `dev` (a GBuffer or DeviceGBuffer) with these
+        inputs compiles. A host GBuffer is uploaded first (its checks decide the variant)."""
+        self._check_precision(precision)
+        dev = self.upload(dev, precision=precision)
         table, (pp, pi), (dl, di) = self._scene_arrays(dev, materials, lights, model)
         return self._variant(dev, table, pi, di, model, precision, energy_conserving)
 
@@ -425,8 +428,11 @@ class Shader:
 
     def enqueue_shade(self, gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
                       model="phong", precision="float32", background=(0.0, 0.0, 0.0),
-                      energy_conserving=False, queue=None, wait_for=None):
-        """Enqueue shading; returns (event, DeviceImage). Nothing here waits for the kernel."""
+                      energy_conserving=False, queue=None, wait_for=None, out=None):
+        """Enqueue shading; returns (event, DeviceImage). Nothing here waits for the kernel.
+
+        out: a DeviceImage from an earlier call of the same size and precision, whose buffer
+        is reused (no allocation per frame); the caller orders its reads by the events."""
         if model not in ("phong", "blinn-phong"):
             raise ValueError(f"model: expected 'phong' or 'blinn-phong', got {model!r}")
         self._check_precision(precision)
@@ -450,7 +456,20 @@ class Shader:
 
         point = np.concatenate([(pp - dev.origin).T, pi.T]) if len(pp) else np.zeros((6, 0))
         direc = np.concatenate([dl.T, di.T]) if len(dl) else np.zeros((6, 0))
-        out = cl.Buffer(ctx, mf.READ_WRITE, dev.plane * 3 * np.dtype(real).itemsize)
+        cam = dev.source.camera_position
+        camera = np.zeros(3) if cam is None else np.asarray(cam, np.float64) - dev.origin
+        nbytes = dev.plane * 3 * np.dtype(real).itemsize
+        if out is None:
+            out = cl.Buffer(ctx, mf.READ_WRITE, nbytes)
+        elif not isinstance(out, DeviceImage):
+            raise TypeError(f"out: expected a DeviceImage, got {type(out).__name__}")
+        elif (out.buffer.size != nbytes or out.dtype != real or out.buffer.context != ctx
+              or (out.height, out.width) != (dev.height, dev.width)):
+            raise ValueError(f"out: a {out.height}x{out.width} {np.dtype(out.dtype).name} "
+                             f"image cannot hold this {dev.height}x{dev.width} "
+                             f"{np.dtype(real).name} result")
+        else:
+            out = out.buffer
         kernel = _kernel(ctx, "phong.cl", variant.build_options(), "shade")
         n_groups = dev.plane // variant.lanes
         args = (np.int32(n_groups), np.int32(dev.plane), planes["position"], planes["normal"],
@@ -459,7 +478,7 @@ class Shader:
                 np.int32(table.shape[1]), planes.get("ambient_light", self._dummy),
                 const_buffer(point), np.int32(point.shape[1]),
                 const_buffer(direc), np.int32(direc.shape[1]),
-                const_buffer(np.concatenate([ia, bg])), out)
+                const_buffer(np.concatenate([ia, bg, camera])), out)
         kernel.set_args(*args)
         event = cl.enqueue_nd_range_kernel(q, kernel, (_round_up(n_groups, LOCAL_SIZE),),
                                            (LOCAL_SIZE,), wait_for=wait_for)

@@ -47,3 +47,12 @@ def test_devices_command_via_module():
                          text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert "*" in res.stdout and "PYPHONGCL_DEVICE" in res.stdout
+
+
+def test_bench_options_pass_through(capsys):
+    # "pyphongcl bench --help" reaches the benchmark's own parser (not the top-level one)
+    try:
+        cli.main(["bench", "--help"])
+    except SystemExit as exc:
+        assert exc.code == 0
+    assert "--quick" in capsys.readouterr().out

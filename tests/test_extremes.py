@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import pyphongcl as pp
-from conftest import PRECISIONS, assert_close
+from conftest import PRECISIONS, assert_close, random_gbuffer, random_lights, random_materials
 
 WHITE_SPEC = pp.Material(ambient=(0, 0, 0), diffuse=(0, 0, 0), specular=(1, 1, 1))
 
@@ -200,6 +200,21 @@ def test_world_coordinates_lose_precision_without_the_origin_shift(shader):
     world = shader.shade(shader.upload(g, origin=(0, 0, 0)), m, lights)
     assert_close(shifted, ref, "float32", 64)
     assert np.abs(world - ref).max() > 100 * np.abs(shifted - ref).max()
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+@pytest.mark.parametrize("origin", [(0.0, 0.0, 0.0), (5.0, -3.0, 2.0)])
+def test_any_origin_near_the_scene_gives_the_same_image(shader, precision, origin):
+    # the origin only changes the frame: the camera moves with it (kernel uniforms)
+    rng = np.random.default_rng(9)
+    gbuf = random_gbuffer(rng)
+    mats, lights = random_materials(rng, 1), random_lights(rng, 12, 2)
+    ref, weighted = pp.reference.shade_with_condition(gbuf, mats, lights, model="blinn-phong")
+    img = shader.shade(shader.upload(gbuf, origin=origin), mats, lights, model="blinn-phong",
+                       precision=precision)
+    # positions up to ~10 units from this origin instead of ~6 from the camera: up to 2x the
+    # input rounding of the default frame
+    assert_close(img, ref, precision, 2 * mats[0].shininess, weighted=weighted)
 
 
 @pytest.mark.parametrize("precision", PRECISIONS)

@@ -151,3 +151,51 @@ def test_kernel_sources_inline_their_headers():
     src = shader_mod.load_source("phong.cl")
     assert '#include "' not in src
     assert "PYPHONGCL_COMMON_H" in src and "FAST_LOG2_Q" in src
+
+
+def test_variant_accepts_a_host_gbuffer(shader):
+    rng = np.random.default_rng(5)
+    gbuf = random_gbuffer(rng, n_materials=2)
+    mats = random_materials(rng, 2)
+    v = shader.variant(gbuf, mats, random_lights(rng, 3, 0), precision="fast")
+    assert v.precision == "fast" and v.has_point and not v.has_directional
+    assert v.has_background  # random_gbuffer marks some pixels as background
+
+
+def test_out_buffer_is_reused_and_checked(shader):
+    rng = np.random.default_rng(6)
+    gbuf = random_gbuffer(rng)
+    mats = random_materials(rng, 1)
+    dev = shader.upload(gbuf)
+    ev1, img1 = shader.enqueue_shade(dev, mats, random_lights(rng, 4, 1))
+    first = img1.get()
+    lights2 = random_lights(rng, 6, 0)
+    ev2, img2 = shader.enqueue_shade(dev, mats, lights2, out=img1, wait_for=[ev1])
+    assert img2.buffer.int_ptr == img1.buffer.int_ptr
+    np.testing.assert_array_equal(img2.get(), shader.shade(dev, mats, lights2))
+    assert not np.array_equal(first, img2.get())
+    with pytest.raises(ValueError, match="out:"):
+        shader.enqueue_shade(dev, mats, lights2, precision="float64", out=img1)
+    small = shader.upload(random_gbuffer(rng, h=4, w=4))
+    with pytest.raises(ValueError, match="out:"):
+        shader.enqueue_shade(small, mats, lights2, out=img1)
+    with pytest.raises(TypeError, match="out:"):
+        shader.enqueue_shade(dev, mats, lights2, out=np.zeros((23, 37, 3)))
+
+
+def test_all_background_groups_get_the_background_exactly(shader):
+    # rows of pure background (whole 16-pixel groups skip the light loop) beside lit rows
+    rng = np.random.default_rng(8)
+    gbuf = random_gbuffer(rng, h=8, w=64, background=0.0)
+    ids = np.zeros((8, 64), np.int32)
+    ids[:4] = -1
+    ids[5, 3] = -1  # a lone background pixel inside a lit group
+    gbuf = pp.GBuffer(position=gbuf.position, normal=gbuf.normal,
+                      camera_position=gbuf.camera_position, material_id=ids)
+    mats, lights = random_materials(rng, 1), random_lights(rng, 8, 1)
+    for precision in pp.PRECISIONS:
+        img = shader.shade(gbuf, mats, lights, precision=precision, background=(0.25, 0.5, 1))
+        assert np.all(img[:4] == np.float32([0.25, 0.5, 1]))
+        assert np.all(img[5, 3] == np.float32([0.25, 0.5, 1]))
+        ref = pp.reference.shade(gbuf, mats, lights, background=(0.25, 0.5, 1))
+        assert_close(img, ref, precision, mats[0].shininess)

@@ -1,0 +1,140 @@
+"""Accuracy sweeps of the benchmark: each precision mode's error against the float64 reference
+over the shininess range, and the error of scenes far from the world origin with and without
+the camera-relative origin shift.
+
+    python -m bench.accuracy [--quick]        print both tables (also part of `python -m bench`)
+
+Shininess sweep: the benchmark's demo G-buffer (spheres on a plane, ray-cast), one material,
+SWEEP_LIGHTS point lights, n over SHININESS (integer n compile to repeated squaring, the others
+to the polynomial pow), both models, every mode. Errors as bench.__main__.errors (absolute,
+relative where ref > 1e-3, and 8-bit levels) on every pixel.
+
+Origin sweep: the same scene and lights translated by OFFSETS, shaded with the default
+origin (the camera position, subtracted in float64 on the host) and with origin=(0, 0, 0)
+(world coordinates rounded to float32 on the device), each compared with the reference of the
+untranslated scene.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+import pyphongcl as pp
+
+from . import scenes
+
+SHININESS = (1.0, 2.5, 10.0, 32.0, 37.5, 128.0, 1000.0, 10000.0)
+OFFSETS = (0.0, 1e4, 1e6, 1e8)
+SWEEP_LIGHTS = 16
+
+
+def errors(image, ref):
+    """Same fields as bench.__main__.errors (imported lazily to keep this module light)."""
+    from .__main__ import errors as _errors
+
+    return _errors(image, ref)
+
+
+def _scene(size):
+    g = scenes.demo_gbuffer(*size)
+    ids = np.where(g.material_id >= 0, 0, -1).astype(np.int32)
+    return dict(position=g.position, normal=g.normal, camera_position=g.camera_position,
+                material_id=ids)
+
+
+def shininess_sweep(shader, precisions, models, size=(256, 256), lights=SWEEP_LIGHTS,
+                    shininess=SHININESS):
+    """Rows {precision, model, shininess, errors...} over `shininess`."""
+    arrays = _scene(size)
+    gbuf = pp.GBuffer(**arrays)
+    L = scenes.lights(lights)
+    dev = shader.upload(gbuf)
+    rows = []
+    for n in shininess:
+        mats = [pp.Material(shininess=n, **scenes.ONE_MATERIAL)]
+        for model in models:
+            ref = pp.reference.shade(gbuf, mats, L, model=model,
+                                     ambient_light=scenes.AMBIENT_LIGHT,
+                                     background=scenes.BACKGROUND)
+            for prec in precisions:
+                img = shader.shade(dev, mats, L, model=model, precision=prec,
+                                   ambient_light=scenes.AMBIENT_LIGHT,
+                                   background=scenes.BACKGROUND)
+                v = shader.variant(dev, mats, L, model=model, precision=prec)
+                rows.append(dict(precision=prec, model=model, shininess=n,
+                                 pow="squaring" if v.shininess_int is not None else "polynomial",
+                                 **errors(img, ref)))
+    return rows
+
+
+def origin_sweep(shader, precisions, size=(256, 256), lights=SWEEP_LIGHTS, offsets=OFFSETS,
+                 model="blinn-phong", shininess=32.0):
+    """Rows {precision, offset, origin, errors...}: the scene moved by `offset` along
+    (1, 1, 1) / sqrt(3), shaded camera-relative ("camera") and in world coordinates ("world")."""
+    arrays = _scene(size)
+    mats = [pp.Material(shininess=shininess, **scenes.ONE_MATERIAL)]
+    L = scenes.lights(lights)
+    ref = pp.reference.shade(pp.GBuffer(**arrays), mats, L, model=model,
+                             ambient_light=scenes.AMBIENT_LIGHT, background=scenes.BACKGROUND)
+    rows = []
+    for offset in offsets:
+        shift = np.full(3, offset / np.sqrt(3.0))
+        moved = dict(arrays, position=arrays["position"] + shift,
+                     camera_position=arrays["camera_position"] + shift)
+        gbuf = pp.GBuffer(**moved)
+        lights_moved = pp.PointLights(L.position + shift, L.intensity)
+        for label, origin in (("camera", None), ("world", (0.0, 0.0, 0.0))):
+            dev = shader.upload(gbuf, origin=origin)
+            for prec in precisions:
+                img = shader.shade(dev, mats, lights_moved, model=model, precision=prec,
+                                   ambient_light=scenes.AMBIENT_LIGHT,
+                                   background=scenes.BACKGROUND)
+                rows.append(dict(precision=prec, offset=offset, origin=label,
+                                 **errors(img, ref)))
+    return rows
+
+
+def run(shader, precisions, models, quick=False):
+    size = (128, 128) if quick else (256, 256)
+    return dict(size=f"{size[0]}x{size[1]}", lights=SWEEP_LIGHTS,
+                shininess=shininess_sweep(shader, precisions, models, size),
+                origin=origin_sweep(shader, precisions, size))
+
+
+def report(acc):
+    """Two text tables of run()'s result."""
+    from .__main__ import _fmt, format_table
+
+    rows = [[r["precision"], r["model"], _fmt(r["shininess"], "g"), r["pow"],
+             _fmt(r["max_abs"], ".2e"), _fmt(r["mean_abs"], ".2e"), _fmt(r["max_rel"], ".2e"),
+             r["max_levels8"]] for r in acc["shininess"]]
+    out = [f"Error against the float64 reference over shininess ({acc['size']}, "
+           f"{acc['lights']} point lights, one material)",
+           format_table(["mode", "model", "n", "pow", "max abs", "mean abs", "max rel",
+                         "max 8-bit"], rows, right=[i >= 4 for i in range(8)])]
+    rows = [[r["precision"], _fmt(r["offset"], "g"), r["origin"], _fmt(r["max_abs"], ".2e"),
+             _fmt(r["max_rel"], ".2e"), r["max_levels8"]] for r in acc["origin"]]
+    out += ["", "Scene translated far from the world origin (Blinn-Phong n=32): error against "
+            "the untranslated reference; camera = default origin (camera-relative), world = "
+            "origin=(0, 0, 0)",
+            format_table(["mode", "offset", "origin", "max abs", "max rel", "max 8-bit"], rows,
+                         right=[i >= 3 for i in range(6)])]
+    return "\n".join(out)
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="python -m bench.accuracy", description=__doc__.split("\n")[0])
+    p.add_argument("--quick", action="store_true", help="128x128 instead of 256x256")
+    p.add_argument("--device", default=None, help="PYPHONGCL_DEVICE syntax")
+    args = p.parse_args(argv)
+    shader = pp.Shader(args.device)
+    precisions = [m for m in pp.PRECISIONS if m != "float64" or shader.has_fp64]
+    print(report(run(shader, precisions, ("phong", "blinn-phong"), quick=args.quick)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
