@@ -1,0 +1,223 @@
+"""JSON scene settings for the command line: camera, lights, materials, ambient light, background.
+
+One JSON object; every key is optional and unknown keys are errors (so a typo never passes
+silently). Example, every key shown:
+
+    {
+      "camera": {"position": [0, 3.2, 4.5], "look_at": [0, 0.3, -2], "up": [0, 1, 0],
+                 "fov_y": 45, "width": 960, "height": 600},
+      "lights": [
+        {"type": "point", "position": [1, 4, 0], "intensity": [0.8, 0.7, 0.6]},
+        {"type": "point", "position": [[1, 4, 0], [-2, 3, 1]], "intensity": 0.5},
+        {"type": "directional", "direction": [0.3, -1, -0.2], "intensity": [0.2, 0.2, 0.25]},
+        {"type": "random", "count": 64, "seed": 1, "spread": 6.0, "total_intensity": 2.2}
+      ],
+      "materials": [
+        {"name": "floor", "ambient": [0.2, 0.2, 0.2], "diffuse": [0.5, 0.5, 0.5],
+         "specular": [0.1, 0.1, 0.1], "shininess": 8}
+      ],
+      "ambient_light": [0.2, 0.2, 0.2],
+      "background": [0.05, 0.06, 0.09]
+    }
+
+- camera: pp.Camera's arguments (fov_y in degrees); width/height default to the command's.
+- lights: a list of light groups. "point" and "directional" take one vector or a list of
+  vectors; "intensity" is one number (grey), one RGB triple for all, or one triple per light.
+  "random" scatters `count` coloured point lights as the built-in demo does
+  (pyphongcl.scene.demo_lights; its dim directional light is left out).
+- materials: a list; each entry's keys are pp.Material's (missing ones take its defaults), plus
+  an optional "name". Material ids of the G-buffer or scene index this list.
+- ambient_light, background: a number or an RGB triple.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .lights import DirectionalLights, PointLights
+from .materials import Material
+
+TOP_KEYS = ("camera", "lights", "materials", "ambient_light", "background")
+CAMERA_KEYS = ("position", "look_at", "up", "fov_y", "width", "height")
+MATERIAL_KEYS = ("name", "ambient", "diffuse", "specular", "shininess")
+LIGHT_KEYS = {
+    "point": ("type", "position", "intensity"),
+    "directional": ("type", "direction", "intensity"),
+    "random": ("type", "count", "seed", "spread", "total_intensity"),
+}
+
+
+class ConfigError(ValueError):
+    """A JSON settings file that does not follow the documented format."""
+
+
+def _check_keys(where, obj, allowed):
+    if not isinstance(obj, dict):
+        raise ConfigError(f"{where}: expected an object, got {type(obj).__name__}")
+    unknown = sorted(set(obj) - set(allowed))
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))}; "
+                          f"allowed: {', '.join(allowed)}")
+
+
+def _number(where, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}: expected a number, got {json.dumps(value)}")
+    return float(value)
+
+
+def _vectors(where, value, width=3):
+    """One vector or a list of vectors -> (K, width) float64."""
+    arr = None
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        pass
+    if arr is None or arr.dtype == object or isinstance(value, (str, bool)):
+        raise ConfigError(f"{where}: expected numbers, got {json.dumps(value)}")
+    if arr.ndim == 1 and arr.shape == (width,):
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != width:
+        raise ConfigError(f"{where}: expected [x, y, z] or a list of them, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{where}: values must be finite")
+    return arr
+
+
+def _rgb(where, value):
+    """A number (grey) or [r, g, b] -> an RGB tuple."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return (float(value),) * 3
+    if np.ndim(value) != 1:
+        raise ConfigError(f"{where}: expected a number or [r, g, b], got {json.dumps(value)}")
+    return tuple(_vectors(where, value)[0])
+
+
+def _intensity(where, value, count):
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return np.full((count, 3), float(value))
+    arr = _vectors(where, value)
+    if len(arr) == 1:
+        return np.repeat(arr, count, axis=0)
+    if len(arr) != count:
+        raise ConfigError(f"{where}: {len(arr)} intensities for {count} lights")
+    return arr
+
+
+def parse_lights(value, where="lights"):
+    """The "lights" list -> a list of PointLights / DirectionalLights."""
+    from .scene import demo_lights
+
+    if not isinstance(value, list):
+        raise ConfigError(f"{where}: expected a list of light groups")
+    out = []
+    for i, group in enumerate(value):
+        w = f"{where}[{i}]"
+        if not isinstance(group, dict) or group.get("type") not in LIGHT_KEYS:
+            raise ConfigError(f"{w}.type: expected one of {', '.join(LIGHT_KEYS)}")
+        kind = group["type"]
+        _check_keys(w, group, LIGHT_KEYS[kind])
+        try:
+            if kind == "point":
+                pos = _vectors(f"{w}.position", group.get("position"))
+                out.append(PointLights(pos, _intensity(f"{w}.intensity",
+                                                       group.get("intensity", 1.0), len(pos))))
+            elif kind == "directional":
+                d = _vectors(f"{w}.direction", group.get("direction"))
+                out.append(DirectionalLights(d, _intensity(f"{w}.intensity",
+                                                           group.get("intensity", 1.0), len(d))))
+            else:
+                count = group.get("count")
+                if isinstance(count, bool) or not isinstance(count, int) or count < 0:
+                    raise ConfigError(f"{w}.count: expected an integer >= 0, got "
+                                      f"{json.dumps(count)}")
+                seed = group.get("seed", 0)
+                if isinstance(seed, bool) or not isinstance(seed, int):
+                    raise ConfigError(f"{w}.seed: expected an integer")
+                kw = {k: _number(f"{w}.{k}", group[k]) for k in ("spread", "total_intensity")
+                      if k in group}
+                if count:
+                    out.append(demo_lights(count, seed, **kw)[0])
+        except ConfigError:
+            raise
+        except (TypeError, ValueError) as exc:  # the light classes' own checks
+            raise ConfigError(f"{w}: {exc}") from None
+    return out
+
+
+def parse_materials(value, where="materials"):
+    """The "materials" list -> (list of Material, list of names)."""
+    if not isinstance(value, list):
+        raise ConfigError(f"{where}: expected a list of materials")
+    mats, names = [], []
+    for i, entry in enumerate(value):
+        w = f"{where}[{i}]"
+        _check_keys(w, entry, MATERIAL_KEYS)
+        kw = {}
+        for key in ("ambient", "diffuse", "specular"):
+            if key in entry:
+                kw[key] = _rgb(f"{w}.{key}", entry[key])
+        if "shininess" in entry:
+            kw["shininess"] = _number(f"{w}.shininess", entry["shininess"])
+        try:
+            mats.append(Material(**kw))
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"{w}: {exc}") from None
+        name = entry.get("name", f"material{i}")
+        if not isinstance(name, str):
+            raise ConfigError(f"{w}.name: expected a string")
+        names.append(name)
+    return mats, names
+
+
+def parse_camera(value, width, height, where="camera"):
+    from .scene import Camera
+
+    _check_keys(where, value, CAMERA_KEYS)
+    for key in ("position", "look_at"):
+        if key not in value:
+            raise ConfigError(f"{where}.{key}: required")
+    kw = {k: tuple(_vectors(f"{where}.{k}", value[k])[0]) for k in ("position", "look_at", "up")
+          if k in value}
+    if "fov_y" in value:
+        kw["fov_y"] = _number(f"{where}.fov_y", value["fov_y"])
+    for key, default in (("width", width), ("height", height)):
+        v = value.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ConfigError(f"{where}.{key}: expected a positive integer, got {json.dumps(v)}")
+        kw[key] = v
+    try:
+        return Camera(**kw)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def load_config(path):
+    """Read and check a settings file: a dict with the keys present, each parsed except
+    camera (kept raw: it needs the image size, see parse_camera)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no such settings file") from None
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{path}: not valid JSON: {exc}") from None
+    _check_keys(str(path), data, TOP_KEYS)
+    out = {}
+    try:
+        if "camera" in data:
+            _check_keys("camera", data["camera"], CAMERA_KEYS)
+            out["camera"] = data["camera"]
+        if "lights" in data:
+            out["lights"] = parse_lights(data["lights"])
+        if "materials" in data:
+            out["materials"], out["material_names"] = parse_materials(data["materials"])
+        for key in ("ambient_light", "background"):
+            if key in data:
+                out[key] = _rgb(key, data[key])
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    return out

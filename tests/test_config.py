@@ -1,0 +1,84 @@
+"""pyphongcl/config.py: the JSON settings format, and its errors naming the key."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import pyphongcl as pp
+from pyphongcl.config import ConfigError, load_config, parse_camera
+
+
+def write(tmp_path, obj):
+    path = tmp_path / "settings.json"
+    path.write_text(json.dumps(obj) if not isinstance(obj, str) else obj)
+    return path
+
+
+def test_every_documented_key(tmp_path):
+    cfg = load_config(write(tmp_path, {
+        "camera": {"position": [0, 3, 5], "look_at": [0, 0, 0], "fov_y": 30, "width": 64},
+        "lights": [
+            {"type": "point", "position": [1, 4, 0], "intensity": [0.8, 0.7, 0.6]},
+            {"type": "point", "position": [[1, 4, 0], [-2, 3, 1]], "intensity": 0.5},
+            {"type": "directional", "direction": [0.3, -1, -0.2], "intensity": [0.2, 0.2, 0.25]},
+            {"type": "random", "count": 5, "seed": 1},
+        ],
+        "materials": [{"name": "floor", "diffuse": [0.5, 0.4, 0.3], "shininess": 8},
+                      {"specular": 0.25}],
+        "ambient_light": 0.2, "background": [0.1, 0.2, 0.3]}))
+    point, two, sun, scattered = cfg["lights"]
+    np.testing.assert_array_equal(point.position, [[1, 4, 0]])
+    np.testing.assert_array_equal(point.intensity, [[0.8, 0.7, 0.6]])
+    np.testing.assert_array_equal(two.intensity, np.full((2, 3), 0.5))
+    assert isinstance(sun, pp.DirectionalLights) and len(scattered) == 5
+    np.testing.assert_array_equal(scattered.position,
+                                  pp.scene.demo_lights(5, 1)[0].position)
+    floor, other = cfg["materials"]
+    assert cfg["material_names"] == ["floor", "material1"]
+    np.testing.assert_array_equal(floor.diffuse, [0.5, 0.4, 0.3])
+    assert floor.shininess == 8 and np.all(other.specular == 0.25)
+    assert cfg["ambient_light"] == (0.2, 0.2, 0.2) and cfg["background"] == (0.1, 0.2, 0.3)
+    cam = parse_camera(cfg["camera"], width=32, height=24)
+    assert (cam.width, cam.height, cam.fov_y) == (64, 24, 30.0)
+
+
+@pytest.mark.parametrize("obj, message", [
+    ({"lihgts": []}, "unknown key.*'lihgts'"),
+    ({"lights": [{"type": "spot"}]}, r"lights\[0\]\.type"),
+    ({"lights": [{"type": "point", "position": [1, 2], "intensity": 1}]},
+     r"lights\[0\]\.position"),
+    ({"lights": [{"type": "point", "position": [1, 2, 3], "colour": 1}]},
+     r"lights\[0\].*unknown key.*'colour'"),
+    ({"lights": [{"type": "point", "position": [[0, 0, 0]] * 2, "intensity": [[1, 1, 1]] * 3}]},
+     r"3 intensities for 2 lights"),
+    ({"lights": [{"type": "point", "position": [0, 0, 0], "intensity": -1}]},
+     r"lights\[0\]"),
+    ({"lights": [{"type": "random", "count": 2.5}]}, r"lights\[0\]\.count"),
+    ({"materials": [{"diffuse": "red"}]}, r"materials\[0\]\.diffuse"),
+    ({"materials": [{"shininess": -1}]}, r"materials\[0\]"),
+    ({"materials": [{"shiny": 3}]}, r"materials\[0\].*'shiny'"),
+    ({"ambient_light": [1, 2]}, "ambient_light"),
+    ({"camera": {"position": [0, 0, 1], "lookat": [0, 0, 0]}}, r"camera.*'lookat'"),
+    ("{not json", "not valid JSON"),
+    ([1, 2], "expected an object"),
+])
+def test_errors_name_the_key(tmp_path, obj, message):
+    with pytest.raises(ConfigError, match=message):
+        load_config(write(tmp_path, obj))
+
+
+def test_camera_errors():
+    with pytest.raises(ConfigError, match=r"camera\.look_at: required"):
+        parse_camera({"position": [0, 0, 1]}, 8, 8)
+    with pytest.raises(ConfigError, match=r"camera\.width"):
+        parse_camera({"position": [0, 0, 1], "look_at": [0, 0, 0], "width": 0}, 8, 8)
+    with pytest.raises(ConfigError, match="camera"):
+        parse_camera({"position": [0, 0, 1], "look_at": [0, 0, 1]}, 8, 8)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match="nothere.json"):
+        load_config(tmp_path / "nothere.json")
