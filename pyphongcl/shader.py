@@ -209,6 +209,14 @@ class Shader:
     def has_fp64(self):
         return "cl_khr_fp64" in self.device.extensions
 
+    # -- G-buffer pass ------------------------------------------------------------------------
+    def rasterize(self, scene, camera, queue=None, wait_for=None):
+        """Rasterise a MeshScene (pp.load_scene) for a pp.Camera into a GBuffer whose material
+        ids index scene.materials (-1 = background); see pyphongcl/raster.py."""
+        from .raster import rasterize
+
+        return rasterize(self, scene, camera, queue=queue, wait_for=wait_for)
+
     # -- upload --------------------------------------------------------------------------------
     def upload(self, gbuffer, precision="float32", origin=None, queue=None, wait_for=None):
         """Copy `gbuffer` to the device once; the result can be shaded frame after frame.
