@@ -1,8 +1,14 @@
 """The `pyphongcl` command (also `python -m pyphongcl`).
 
-    pyphongcl render -o demo.png [--lights 64] [--precision fast] ...   shade the demo scene
-    pyphongcl devices                                                   list OpenCL devices
-    pyphongcl bench [--quick] ...                                       run the benchmark
+    pyphongcl render [SCENE] -o out.png [--lights 64] [--config settings.json] ...
+                                   the demo scene (no SCENE) or a mesh/scene file, rasterised
+    pyphongcl shade GBUFFER.exr -o out.png [--config settings.json] ...
+                                   a G-buffer EXR (e.g. from Blender) with lights/materials JSON
+    pyphongcl devices              list OpenCL devices and the one that would be used
+    pyphongcl bench [--quick] ...  run the benchmark (its options: pyphongcl bench --help)
+
+Settings files (camera, lights, materials, ambient light, background): see pyphongcl/config.py
+and the README. Options given on the command line win over the settings file.
 
 Exit codes: 0 success, 1 failure (message on stderr), 2 bad command line.
 """
@@ -14,25 +20,139 @@ import sys
 import time
 
 
-def _cmd_render(args):
-    from .io import write_image
-    from .scene import demo_scene
-    from .shader import Shader
+def _vec3(text):
+    try:
+        vals = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected x,y,z numbers, got {text!r}") from None
+    if len(vals) != 3:
+        raise argparse.ArgumentTypeError(f"expected three comma-separated numbers, got {text!r}")
+    return vals
 
-    t0 = time.perf_counter()
-    gbuf, materials, lights, _ = demo_scene(args.width, args.height, lights=args.lights,
-                                            spheres=args.spheres, seed=args.seed)
-    shader = Shader()
-    img = shader.shade(gbuf, materials, lights, ambient_light=(args.ambient,) * 3,
-                       model=args.model, precision=args.precision,
-                       background=(0.05, 0.06, 0.09), energy_conserving=args.energy_conserving)
-    write_image(args.output, img, encoding="linear" if args.linear else "srgb")
+
+class _Steps:
+    """A progress bar over the named steps of a command (tqdm), silent with --quiet."""
+
+    def __init__(self, names, quiet):
+        self.bar, self.started = None, False
+        if not quiet:
+            from tqdm import tqdm
+
+            # disable=None: no bar when stderr is not a terminal (logs, pipes)
+            self.bar = tqdm(total=len(names), unit="step", leave=False, file=sys.stderr,
+                            disable=None,
+                            bar_format="{desc:<12} {bar} {n_fmt}/{total_fmt}")
+
+    def step(self, name):
+        if self.bar is not None:
+            if self.started:
+                self.bar.update(1)
+            self.started = True
+            self.bar.set_description_str(name)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.update(self.bar.total - self.bar.n)
+            self.bar.close()
+
+
+def _settings(args):
+    from .config import load_config
+
+    return load_config(args.config) if args.config else {}
+
+
+def _camera(args, cfg, default):
+    """The camera: --camera-position/--look-at, else the settings file's, else `default()`."""
+    from .config import parse_camera
+    from .scene import Camera
+
+    if args.camera_position is not None or args.look_at is not None:
+        if args.camera_position is None or args.look_at is None:
+            raise ValueError("--camera-position and --look-at go together")
+        return Camera(args.camera_position, args.look_at, fov_y=args.fov or 45.0,
+                      width=args.width, height=args.height)
+    if "camera" in cfg:
+        raw = dict(cfg["camera"])
+        if args.fov is not None:
+            raw["fov_y"] = args.fov
+        return parse_camera(raw, args.width, args.height)
+    return default()
+
+
+def _shade_and_write(args, shader, gbuf, materials, lights, cfg, steps, t0, what):
+    from .io import write_image
+
+    ambient = (args.ambient,) * 3 if args.ambient is not None else cfg.get("ambient_light",
+                                                                           (0.25,) * 3)
+    background = cfg.get("background", (0.05, 0.06, 0.09))
+    steps.step("shade")
+    img = shader.shade(gbuf, materials, lights, ambient_light=ambient, model=args.model,
+                       precision=args.precision, background=background,
+                       energy_conserving=args.energy_conserving)
+    steps.step("write")
+    write_image(args.output, img, encoding="linear" if args.linear else "srgb",
+                half=args.half)
+    steps.close()
     if not args.quiet:
         n_lights = sum(len(s) for s in lights)
-        print(f"wrote {args.output}: {args.width}x{args.height}, {n_lights} lights, "
+        print(f"wrote {args.output}: {gbuf.width}x{gbuf.height}, {what}, {n_lights} lights, "
               f"{args.model}, {args.precision}, on {shader.device.name.strip()} "
               f"({time.perf_counter() - t0:.2f} s)")
     return 0
+
+
+def _cmd_render(args):
+    from . import scene as scn
+    from .shader import Shader
+
+    t0 = time.perf_counter()
+    steps = _Steps(["load", "rasterize", "shade", "write"] if args.scene else
+                   ["load", "shade", "write"], args.quiet)
+    steps.step("load")
+    cfg = _settings(args)
+    shader = Shader()
+    if args.scene is None:
+        camera = _camera(args, cfg, lambda: None)
+        gbuf, _ = scn.demo_gbuffer(args.width, args.height, args.spheres, args.seed, camera)
+        materials = scn.demo_materials()
+        lights = scn.demo_lights(args.lights, args.seed)
+        what = "demo scene"
+    else:
+        from .meshes import load_scene
+
+        mesh = load_scene(args.scene)
+        lo, hi = mesh.bounds()
+        camera = _camera(args, cfg, lambda: scn.frame_camera(lo, hi, args.width, args.height,
+                                                             args.fov or 45.0))
+        steps.step("rasterize")
+        gbuf = shader.rasterize(mesh, camera)
+        materials = mesh.materials
+        lights = [scn.scatter_lights(args.lights, lo, hi, args.seed)]
+        what = f"{mesh.triangle_count} triangles"
+    if "materials" in cfg:
+        materials = cfg["materials"]
+    if "lights" in cfg and args.lights_given is False:
+        lights = cfg["lights"]
+    return _shade_and_write(args, shader, gbuf, materials, lights, cfg, steps, t0, what)
+
+
+def _cmd_shade(args):
+    from .io import read_gbuffer
+    from .shader import Shader
+
+    t0 = time.perf_counter()
+    steps = _Steps(["read", "shade", "write"], args.quiet)
+    steps.step("read")
+    cfg = _settings(args)
+    gbuf = read_gbuffer(args.gbuffer, layer=args.layer, material=args.material,
+                        camera_position=args.camera_position)
+    if "lights" not in cfg:
+        raise ValueError(f"{args.config or '--config'}: a settings file with \"lights\" is "
+                         "required to shade a G-buffer file")
+    shader = Shader()
+    return _shade_and_write(args, shader, gbuf, cfg.get("materials"), cfg["lights"], cfg,
+                            steps, t0, f"G-buffer {args.gbuffer}")
 
 
 def _cmd_devices(args):
@@ -50,42 +170,84 @@ def _cmd_bench(args):
     return bench_main(args.bench_args)
 
 
-def build_parser():
+def _shading_options(p):
     from .variants import MODELS, PRECISIONS
 
+    p.add_argument("-o", "--output", default="demo.png",
+                   help="output file: .png (8-bit sRGB) or .exr (linear float)")
+    p.add_argument("--config", metavar="JSON",
+                   help="settings file: camera, lights, materials, ambient_light, background "
+                        "(format in the README and pyphongcl/config.py)")
+    p.add_argument("--model", choices=MODELS, default="blinn-phong", help="specular model")
+    p.add_argument("--precision", choices=PRECISIONS, default="float32",
+                   help="precision mode (see README: speed against accuracy)")
+    p.add_argument("--ambient", type=float, default=None,
+                   help="uniform ambient light intensity Ia (grey; default: the settings "
+                        "file's ambient_light, else 0.25)")
+    p.add_argument("--energy-conserving", action="store_true",
+                   help="normalised diffuse and specular lobes")
+    p.add_argument("--linear", action="store_true", help="write PNG without the sRGB curve")
+    p.add_argument("--half", action="store_true", help="write EXR as half floats")
+    p.add_argument("-q", "--quiet", action="store_true",
+                   help="print nothing on success (no progress bar)")
+
+
+def build_parser():
     parser = argparse.ArgumentParser(prog="pyphongcl", description="Deferred Phong shading "
                                      "with many lights, in OpenCL.")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    r = sub.add_parser("render", help="shade the built-in demo scene (spheres on a plane) "
-                       "and write an image")
-    r.add_argument("-o", "--output", default="demo.png",
-                   help="output file: .png (8-bit sRGB) or .exr (linear float)")
+    r = sub.add_parser("render", help="render the built-in demo scene (spheres on a plane) or "
+                       "a mesh/scene file (OBJ+MTL, PLY, STL, glTF/GLB) and write an image",
+                       description="Render a scene: rasterise it into a G-buffer on the "
+                       "OpenCL device, shade it under many lights, write PNG or EXR.")
+    r.add_argument("scene", nargs="?", default=None,
+                   help="mesh or scene file; omitted: the built-in demo scene")
+    _shading_options(r)
     r.add_argument("--width", type=int, default=960, help="image width in pixels")
     r.add_argument("--height", type=int, default=600, help="image height in pixels")
-    r.add_argument("--lights", type=int, default=16,
-                   help="number of coloured point lights scattered with --seed")
-    r.add_argument("--spheres", type=int, default=9, help="number of spheres")
-    r.add_argument("--seed", type=int, default=0, help="random seed of the scene")
-    r.add_argument("--model", choices=MODELS, default="blinn-phong",
-                   help="specular model")
-    r.add_argument("--precision", choices=PRECISIONS, default="float32",
-                   help="precision mode (see README: speed against accuracy)")
-    r.add_argument("--ambient", type=float, default=0.25,
-                   help="uniform ambient light intensity Ia (grey)")
-    r.add_argument("--energy-conserving", action="store_true",
-                   help="normalised diffuse and specular lobes")
-    r.add_argument("--linear", action="store_true", help="write PNG without the sRGB curve")
-    r.add_argument("-q", "--quiet", action="store_true", help="print nothing on success")
+    r.add_argument("--lights", type=int, default=None,
+                   help="number of coloured point lights scattered with --seed (default 16; "
+                        "given, it wins over the settings file's lights)")
+    r.add_argument("--seed", type=int, default=0, help="random seed of lights and demo scene")
+    r.add_argument("--spheres", type=int, default=9, help="spheres of the demo scene")
+    r.add_argument("--camera-position", type=_vec3, metavar="X,Y,Z",
+                   help="camera position (with --look-at); default: the settings file's "
+                        "camera, else the demo's or one that frames the whole scene")
+    r.add_argument("--look-at", type=_vec3, metavar="X,Y,Z", help="point the camera looks at")
+    r.add_argument("--fov", type=float, default=None, help="vertical field of view, degrees "
+                   "(default 45)")
     r.set_defaults(func=_cmd_render)
+
+    s = sub.add_parser("shade", help="shade a G-buffer EXR with lights and materials from JSON",
+                       description="Shade a G-buffer read from an EXR file (plain channel "
+                       "names or Blender multilayer; see the README) with the lights and "
+                       "materials of a settings file.")
+    s.add_argument("gbuffer", help="G-buffer EXR file")
+    _shading_options(s)
+    s.add_argument("--layer", default=None, help="layer of a multilayer EXR (default: the one "
+                   "holding Position and Normal)")
+    s.add_argument("--material", choices=("auto", "index"), default="auto",
+                   help="auto: a diffuse-colour pass becomes per-pixel diffuse; index: the "
+                        "material index pass selects the settings file's materials")
+    s.add_argument("--camera-position", type=_vec3, metavar="X,Y,Z", default=None,
+                   help="camera position, when the file has no view pass or camera metadata")
+    s.set_defaults(func=_cmd_shade, output="shaded.png")
 
     d = sub.add_parser("devices", help="list OpenCL devices and the one pyphongcl would use")
     d.set_defaults(func=_cmd_devices)
 
-    b = sub.add_parser("bench", help="run the benchmark (options: pyphongcl bench -- --help)",
+    b = sub.add_parser("bench", help="run the benchmark (options: pyphongcl bench --help)",
                        add_help=False)
     b.add_argument("bench_args", nargs=argparse.REMAINDER)
     b.set_defaults(func=_cmd_bench)
+
+    try:
+        from . import sequence
+    except ImportError:  # pragma: no cover - the module ships with the package
+        sequence = None
+    if sequence is not None:
+        sequence.register_cli(sub)
     return parser
 
 
@@ -98,13 +260,19 @@ def main(argv=None):
     else:
         args = parser.parse_args(argv)
     if args.command == "render":
+        args.lights_given = args.lights is not None
+        if args.lights is None:
+            args.lights = 16
         for name in ("width", "height", "spheres"):
             if getattr(args, name) < 1:
                 parser.error(f"--{name} must be >= 1")
         if args.lights < 0:
             parser.error("--lights must be >= 0")
-        if args.ambient < 0:
+    if args.command in ("render", "shade"):
+        if args.ambient is not None and args.ambient < 0:
             parser.error("--ambient must be >= 0")
+        if getattr(args, "fov", None) is not None and not 0 < args.fov < 180:
+            parser.error("--fov must be in (0, 180) degrees")
     try:
         return args.func(args)
     except (ValueError, TypeError, RuntimeError, OSError) as exc:

@@ -139,3 +139,33 @@ def demo_scene(width=640, height=400, lights=8, spheres=9, seed=0):
     """(gbuffer, materials, lights, camera) of the built-in demo."""
     gbuf, camera = demo_gbuffer(width, height, spheres, seed)
     return gbuf, demo_materials(), demo_lights(lights, seed), camera
+
+
+def frame_camera(lo, hi, width, height, fov_y=45.0, direction=(0.45, 0.55, 1.0)):
+    """A Camera that sees the box [lo, hi] whole, from `direction` (toward the camera)."""
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    centre = 0.5 * (lo + hi)
+    radius = max(0.5 * float(np.linalg.norm(hi - lo)), 1e-6)
+    d = np.asarray(direction, np.float64)
+    d = d / np.linalg.norm(d)
+    # the bounding sphere fits the smaller of the two fields of view, with a 10% margin
+    half = np.radians(fov_y) / 2.0
+    half = min(half, np.arctan(np.tan(half) * width / height))
+    dist = 1.1 * radius / np.sin(half)
+    return Camera(position=centre + dist * d, look_at=centre, fov_y=fov_y, width=width,
+                  height=height)
+
+
+def scatter_lights(count, lo, hi, seed=0, total_intensity=2.2):
+    """`count` coloured point lights in a box 1.5x the size of [lo, hi], over its upper half
+    (the demo's colour scheme and total intensity), for scenes of any scale."""
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    centre, half = 0.5 * (lo + hi), 0.75 * np.maximum(hi - lo, 1e-6)
+    rng = np.random.default_rng(seed)
+    u = rng.uniform(-1.0, 1.0, (count, 3))
+    u[:, 1] = rng.uniform(0.2, 1.0, count)  # above the middle (y up)
+    pos = centre + u * half
+    hue = rng.uniform(0.0, 1.0, count)
+    colour = 0.5 + 0.5 * np.cos(2 * np.pi * (hue[:, None] + np.array([0.0, 1 / 3, 2 / 3])))
+    colour = colour / colour.sum(axis=1, keepdims=True) * 3.0
+    return PointLights(position=pos, intensity=colour * (total_intensity / max(count, 1)))
