@@ -1,0 +1,548 @@
+"""EXR G-buffers in and out: read_gbuffer on plain, Blender-like multilayer and multi-part files
+(channels found by name, mixed half/float), write_gbuffer round trips, write_image's PNG
+encodings and EXR AOVs, and the errors for bad files. Test files are made here with
+OpenImageIO in tmp_path."""
+
+from __future__ import annotations
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+
+import pyphongcl as pp
+from pyphongcl.io import read_gbuffer, read_image, write_gbuffer, write_image
+
+H, W = 6, 9
+
+
+def _exr(path, channels, attrs=None, seed=0):
+    """Write a single-part EXR. channels: {name: (H, W) array or (array, "half"|"float")},
+    written in a shuffled order with their own pixel types."""
+    items = list(channels.items())
+    np.random.default_rng(seed).shuffle(items)
+    names, planes, fmts = [], [], []
+    for name, value in items:
+        arr, fmt = value if isinstance(value, tuple) else (value, "float")
+        names.append(name)
+        planes.append(np.asarray(arr, np.float32))
+        fmts.append(fmt)
+    spec = oiio.ImageSpec(W, H, len(names), "float")
+    spec.channelnames = tuple(names)
+    spec.channelformats = tuple(oiio.TypeDesc(f) for f in fmts)
+    for name, (typ, val) in (attrs or {}).items():
+        spec.attribute(name, oiio.TypeDesc(typ), val)
+    out = oiio.ImageOutput.create(str(path))
+    assert out.open(str(path), spec), out.geterror()
+    assert out.write_image(np.ascontiguousarray(np.stack(planes, -1))), out.geterror()
+    out.close()
+    return path
+
+
+def _multipart(path, parts):
+    """parts: list of (part name, {channel: (H, W) array}); all float32."""
+    specs, data = [], []
+    for pname, chans in parts:
+        spec = oiio.ImageSpec(W, H, len(chans), "float")
+        spec.channelnames = tuple(chans)
+        spec.attribute("name", pname)
+        specs.append(spec)
+        data.append(np.ascontiguousarray(np.stack([np.asarray(a, np.float32)
+                                                   for a in chans.values()], -1)))
+    out = oiio.ImageOutput.create(str(path))
+    assert out.open(str(path), tuple(specs)), out.geterror()
+    for i, (spec, px) in enumerate(zip(specs, data)):
+        if i:
+            assert out.open(str(path), spec, "AppendSubimage"), out.geterror()
+        assert out.write_image(px), out.geterror()
+    out.close()
+    return path
+
+
+def _scene(seed=1):
+    """Float32 truth: positions, unit-ish normals, colours, a background mask."""
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(-3, 3, (H, W, 3)).astype(np.float32)
+    nrm = rng.normal(size=(H, W, 3)).astype(np.float32)
+    kd = rng.uniform(0, 1, (H, W, 3)).astype(np.float32)
+    bg = np.zeros((H, W), bool)
+    bg[0, :3] = True
+    bg[-1, -2:] = True
+    pos[bg] = 0
+    nrm[bg] = 0
+    depth = np.where(bg, 1e10, rng.uniform(1, 9, (H, W))).astype(np.float32)
+    return pos, nrm, kd, depth, bg
+
+
+def _halfround(a):
+    return np.asarray(a, np.float32).astype(np.float16).astype(np.float32)
+
+
+def _vec(prefix, arr, comps="XYZ", fmt="float"):
+    return {f"{prefix}.{c}": (arr[..., i], fmt) for i, c in enumerate(comps)}
+
+
+def _blender(path, pos, nrm, kd, depth, *, layer="ViewLayer", diffuse="DiffCol",
+             index="IndexMA", index_comp="X", ids=None, extra=None):
+    pre = f"{layer}." if layer else ""
+    ch = {}
+    ch.update(_vec(pre + "Position", pos))
+    ch.update(_vec(pre + "Normal", nrm))
+    if diffuse:
+        ch.update(_vec(pre + diffuse, kd, "RGB", "half"))
+    ch[f"{pre}Depth.Z"] = depth
+    if index:
+        ch[f"{pre}{index}.{index_comp}"] = ids if ids is not None else np.zeros((H, W))
+    for c in "RGBA":  # the beauty pass and a few passes read_gbuffer ignores
+        ch[f"{pre}Combined.{c}"] = (np.full((H, W), 0.5), "half")
+    ch[f"{pre}Mist.Z"] = np.full((H, W), 0.25)
+    for c in "XYZW":
+        ch[f"{pre}Vector.{c}"] = np.zeros((H, W))
+    ch.update(extra or {})
+    return _exr(path, ch)
+
+
+# --- plain names ---------------------------------------------------------------------------------
+def test_plain_names_scrambled_mixed_half_float(tmp_path):
+    pos, nrm, kd, depth, bg = _scene()
+    rng = np.random.default_rng(5)
+    ks = rng.uniform(0, 1, (H, W, 3)).astype(np.float32)
+    n = rng.uniform(1, 200, (H, W)).astype(np.float32)
+    ch = {}
+    ch.update(_vec("P", pos, "xyz", "float"))         # lower-case components
+    ch.update(_vec("N", nrm, "XYZ", "half"))
+    ch.update(_vec("albedo", kd, "RGB", "half"))
+    ch.update(_vec("specular", ks, "rgb", "float"))
+    ch["shininess"] = (n, "float")
+    ch["Z"] = (depth, "float")
+    # pixels that are background only by depth (non-zero P and N there)
+    depth_bg = depth.copy()
+    depth_bg[2, 4] = 1e10
+    depth_bg[3, 1] = np.inf
+    ch["Z"] = depth_bg
+    path = _exr(tmp_path / "plain.exr", ch, seed=3)
+    # the file really is scrambled and mixed: check what OIIO reports
+    inp = oiio.ImageInput.open(str(path))
+    spec = inp.spec()
+    inp.close()
+    assert {str(f) for f in spec.channelformats} == {"half", "float"}
+    assert list(spec.channelnames) != list(ch)
+
+    g = read_gbuffer(path, camera_position=(0, 0, 5))
+    assert isinstance(g, pp.GBuffer) and g.shape == (H, W)
+    want_bg = bg.copy()
+    want_bg[2, 4] = want_bg[3, 1] = True
+    np.testing.assert_array_equal(g.material_id, np.where(want_bg, -1, 0))
+    fg = ~want_bg
+    np.testing.assert_array_equal(g.position[fg], pos[fg])
+    np.testing.assert_array_equal(g.normal[fg], _halfround(nrm)[fg])
+    np.testing.assert_array_equal(g.diffuse[fg], _halfround(kd)[fg])
+    np.testing.assert_array_equal(g.specular[fg], ks[fg])
+    np.testing.assert_array_equal(g.shininess[fg], n[fg])
+    np.testing.assert_array_equal(g.camera_position, [0, 0, 5])
+    assert g.view is None and g.ambient is None and g.ambient_light is None
+    # '' names the layer without a prefix
+    g2 = read_gbuffer(path, "", camera_position=(0, 0, 5))
+    np.testing.assert_array_equal(g2.position[fg], pos[fg])
+
+
+def test_component_and_pass_spellings(tmp_path):
+    pos, nrm, kd, depth, bg = _scene(2)
+    ch = {}
+    ch.update(_vec("Position", pos, "RGB"))
+    ch.update(_vec("normal", nrm, "xyz"))
+    ch.update(_vec("diffuse", kd, "XYZ"))
+    ch.update(_vec("V", nrm * 2 + 1, "XYZ"))
+    ch["depth.V"] = depth
+    ch["roughness"] = np.full((H, W), 0.5)
+    g = read_gbuffer(_exr(tmp_path / "s.exr", ch))
+    fg = ~bg
+    np.testing.assert_array_equal(g.position[fg], pos[fg])
+    np.testing.assert_array_equal(g.normal[fg], nrm[fg])
+    np.testing.assert_array_equal(g.diffuse[fg], kd[fg])
+    np.testing.assert_array_equal(g.view[fg], (nrm * 2 + 1)[fg])
+    assert g.camera_position is None  # the view pass stands in for the camera
+    # roughness 0.5 -> alpha 0.25 -> n = 2 / 0.0625 - 2 = 30
+    np.testing.assert_allclose(g.shininess[fg], 30.0)
+    np.testing.assert_array_equal(g.material_id, np.where(bg, -1, 0))
+
+
+# --- Blender-like multilayer files ---------------------------------------------------------------
+@pytest.mark.parametrize("diffuse,index,comp", [("DiffCol", "IndexMA", "X"),
+                                                ("Diffuse Color", "Material Index", "X"),
+                                                ("DiffCol", "IndexMA", "V")])
+def test_blender_multilayer(tmp_path, diffuse, index, comp):
+    pos, nrm, kd, depth, bg = _scene(3)
+    ids = np.random.default_rng(0).integers(0, 4, (H, W)).astype(np.float32)
+    ids[bg] = 0  # Blender's background index is 0: depth and zero P/N mark it
+    path = _blender(tmp_path / "bl.exr", pos, nrm, kd, depth, diffuse=diffuse, index=index,
+                    index_comp=comp, ids=ids)
+    cam = np.array([1.0, -2.0, 7.5])
+    g = read_gbuffer(path, camera_position=cam)                 # material="auto"
+    fg = ~bg
+    np.testing.assert_array_equal(g.material_id, np.where(bg, -1, 0))
+    np.testing.assert_array_equal(g.position[fg], pos[fg])
+    np.testing.assert_array_equal(g.normal[fg], nrm[fg])
+    np.testing.assert_array_equal(g.diffuse[fg], _halfround(kd)[fg])
+    np.testing.assert_array_equal(g.camera_position, cam)
+
+    gi = read_gbuffer(path, "ViewLayer", material="index", camera_position=cam)
+    np.testing.assert_array_equal(gi.material_id, np.where(bg, -1, ids.astype(np.int32)))
+    assert gi.diffuse is None and gi.shininess is None  # materials come from the Material list
+    np.testing.assert_array_equal(gi.position[fg], pos[fg])
+
+
+def test_blender_background_by_depth_or_zero_passes(tmp_path):
+    pos, nrm, kd, depth, bg = _scene(4)
+    depth2 = depth.copy()
+    depth2[1, 1] = 1e10      # far, with P and N left non-zero: background by depth alone
+    pos2, nrm2 = pos.copy(), nrm.copy()
+    pos2[4, 4] = nrm2[4, 4] = 0     # zero P and N with a finite depth: background too
+    g = read_gbuffer(_blender(tmp_path / "b.exr", pos2, nrm2, kd, depth2),
+                     camera_position=(0, 0, 0))
+    want = bg.copy()
+    want[1, 1] = want[4, 4] = True
+    np.testing.assert_array_equal(g.valid_mask(), ~want)
+
+
+def test_reference_shades_a_blender_file(tmp_path):
+    pos, nrm, kd, depth, bg = _scene(6)
+    nrm[~bg] /= np.linalg.norm(nrm[~bg], axis=-1, keepdims=True)
+    path = _blender(tmp_path / "shade.exr", pos, nrm, kd, depth)
+    g = read_gbuffer(path, camera_position=(0, 0, 10))
+    lights = [pp.PointLights([[0, 0, 10]], [[1, 1, 1]])]
+    img = pp.reference.shade(g, [pp.Material(diffuse=(0, 0, 0), specular=(0, 0, 0))], lights,
+                             background=(0.1, 0.2, 0.3))
+    np.testing.assert_array_equal(img[bg], np.tile([0.1, 0.2, 0.3], (bg.sum(), 1)))
+    # Lambert only (ks = 0, no ambient, no attenuation): kd from the pass times max(N.L, 0)
+    fg = ~bg
+    L = np.array([0, 0, 10]) - pos[fg].astype(np.float64)
+    L /= np.linalg.norm(L, axis=-1, keepdims=True)
+    ndl = np.maximum(np.sum(nrm[fg] * L, -1), 0)
+    assert img[fg].max() > 0
+    np.testing.assert_allclose(img[fg], _halfround(kd)[fg] * ndl[:, None], rtol=1e-5,
+                               atol=1e-6)
+
+
+def test_layers_select_and_ambiguous(tmp_path):
+    pos, nrm, kd, depth, bg = _scene(7)
+    ch = {}
+    ch.update(_vec("ViewLayer.Position", pos))
+    ch.update(_vec("ViewLayer.Normal", nrm))
+    ch.update(_vec("Other.Position", pos + 1))
+    ch.update(_vec("Other.Normal", -nrm))
+    ch["Other.Depth.Z"] = depth
+    path = _exr(tmp_path / "two.exr", ch)
+    with pytest.raises(ValueError) as err:
+        read_gbuffer(path, camera_position=(0, 0, 0))
+    msg = str(err.value)
+    assert "two.exr" in msg and "'ViewLayer'" in msg and "'Other'" in msg and "layer=" in msg
+    g = read_gbuffer(path, "Other", camera_position=(0, 0, 0))
+    fg = ~bg
+    np.testing.assert_array_equal(g.position[fg], (pos + 1)[fg])
+    np.testing.assert_array_equal(g.normal[fg], -nrm[fg])
+    np.testing.assert_array_equal(g.material_id, np.where(bg, -1, 0))
+    g2 = read_gbuffer(path, "ViewLayer", camera_position=(0, 0, 0))
+    np.testing.assert_array_equal(g2.position[fg], pos[fg])
+    with pytest.raises(ValueError, match="no layer 'Nope'.*ViewLayer"):
+        read_gbuffer(path, "Nope", camera_position=(0, 0, 0))
+
+
+def test_multipart_one_part_per_pass(tmp_path):
+    pos, nrm, kd, depth, bg = _scene(8)
+    path = _multipart(tmp_path / "mp.exr", [
+        ("ViewLayer.Combined", {c: np.ones((H, W)) for c in "RGBA"}),
+        ("ViewLayer.Normal", {c: nrm[..., i] for i, c in enumerate("XYZ")}),
+        ("ViewLayer.Depth", {"Z": depth}),
+        ("ViewLayer.Position", {c: pos[..., i] for i, c in enumerate("XYZ")}),
+        ("ViewLayer.DiffCol", {c: kd[..., i] for i, c in enumerate("RGB")}),
+    ])
+    g = read_gbuffer(path, camera_position=(0, 0, 1))
+    fg = ~bg
+    np.testing.assert_array_equal(g.position[fg], pos[fg])
+    np.testing.assert_array_equal(g.normal[fg], nrm[fg])
+    np.testing.assert_array_equal(g.diffuse[fg], kd[fg])
+    np.testing.assert_array_equal(g.material_id, np.where(bg, -1, 0))
+
+
+def test_multipart_one_part_per_layer(tmp_path):
+    pos, nrm, kd, depth, bg = _scene(9)
+    path = _multipart(tmp_path / "ml.exr", [
+        ("Left", {"Position.X": pos[..., 0], "Position.Y": pos[..., 1],
+                  "Position.Z": pos[..., 2], "Normal.X": nrm[..., 0], "Normal.Y": nrm[..., 1],
+                  "Normal.Z": nrm[..., 2]}),
+        # channels already carrying the part name are not prefixed twice
+        ("Right", {"Right.Position.X": -pos[..., 0], "Right.Position.Y": pos[..., 1],
+                   "Right.Position.Z": pos[..., 2], "Right.Normal.X": nrm[..., 0],
+                   "Right.Normal.Y": nrm[..., 1], "Right.Normal.Z": nrm[..., 2]}),
+    ])
+    with pytest.raises(ValueError, match="'Left'.*'Right'|'Right'.*'Left'"):
+        read_gbuffer(path, camera_position=(0, 0, 1))
+    fg = ~bg
+    g = read_gbuffer(path, "Right", camera_position=(0, 0, 1))
+    np.testing.assert_array_equal(g.position[fg][:, 0], -pos[fg][:, 0])
+    g = read_gbuffer(path, "Left", camera_position=(0, 0, 1))
+    np.testing.assert_array_equal(g.position[fg], pos[fg])
+
+
+# --- camera --------------------------------------------------------------------------------------
+def _rot(ax, ay, az):
+    cx, sx, cy, sy, cz, sz = np.cos(ax), np.sin(ax), np.cos(ay), np.sin(ay), np.cos(az), np.sin(az)
+    rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def _world_to_camera(cam, rot):
+    """Column-vector 4x4 world->camera for a camera at `cam` with orientation `rot`."""
+    m = np.eye(4)
+    m[:3, :3] = rot.T
+    m[:3, 3] = -rot.T @ cam
+    return m
+
+
+def _plain(pos, nrm, depth=None):
+    ch = {}
+    ch.update(_vec("P", pos))
+    ch.update(_vec("N", nrm))
+    if depth is not None:
+        ch["Z"] = depth
+    return ch
+
+
+def test_camera_required(tmp_path):
+    pos, nrm, kd, depth, bg = _scene(10)
+    path = _exr(tmp_path / "nocam.exr", _plain(pos, nrm))
+    with pytest.raises(ValueError, match=r"nocam\.exr.*camera_position="):
+        read_gbuffer(path)
+
+
+@pytest.mark.parametrize("convention", ["imath_rows", "columns"])
+def test_camera_from_world_to_camera(tmp_path, convention):
+    pos, nrm, kd, depth, bg = _scene(11)
+    cam = np.array([2.5, -1.25, 6.0])
+    m = _world_to_camera(cam, _rot(0.3, -0.7, 1.1))
+    stored = m.T if convention == "imath_rows" else m  # Imath: p * M, translation in row 3
+    attrs = {"worldToCamera": ("matrix", tuple(float(v) for v in stored.reshape(-1)))}
+    path = _exr(tmp_path / "w2c.exr", _plain(pos, nrm), attrs)
+    g = read_gbuffer(path)
+    np.testing.assert_allclose(g.camera_position, cam, rtol=1e-5, atol=1e-5)
+    # an explicit camera_position wins
+    np.testing.assert_array_equal(read_gbuffer(path, camera_position=(1, 2, 3)).camera_position,
+                                  [1, 2, 3])
+
+
+def test_camera_from_world_to_ndc(tmp_path):
+    pos, nrm, kd, depth, bg = _scene(12)
+    cam = np.array([-3.0, 0.5, 4.0])
+    view = _world_to_camera(cam, _rot(-0.2, 0.4, 0.1))
+    n, f, t = 0.1, 100.0, 0.05
+    proj = np.array([[n / t, 0, 0, 0], [0, n / t, 0, 0],
+                     [0, 0, -(f + n) / (f - n), -2 * f * n / (f - n)], [0, 0, -1, 0]])
+    ndc = np.array([[0.5, 0, 0, 0.5], [0, 0.5, 0, 0.5], [0, 0, 1, 0], [0, 0, 0, 1]]) @ proj
+    m = (ndc @ view).T  # Imath row vectors
+    path = _exr(tmp_path / "w2ndc.exr", _plain(pos, nrm),
+                {"worldToNDC": ("matrix", tuple(float(v) for v in m.reshape(-1)))})
+    np.testing.assert_allclose(read_gbuffer(path).camera_position, cam, rtol=1e-4, atol=1e-4)
+
+
+def test_view_pass_or_camera_argument(tmp_path):
+    pos, nrm, kd, depth, bg = _scene(13)
+    v = np.random.default_rng(1).normal(size=(H, W, 3)).astype(np.float32)
+    ch = _plain(pos, nrm)
+    ch.update(_vec("View", v))
+    path = _exr(tmp_path / "view.exr", ch)
+    g = read_gbuffer(path)
+    np.testing.assert_array_equal(g.view[~bg], v[~bg])
+    g = read_gbuffer(path, camera_position=(0, 1, 2))
+    assert g.view is None
+    np.testing.assert_array_equal(g.camera_position, [0, 1, 2])
+
+
+# --- write_gbuffer round trips -------------------------------------------------------------------
+def _assert_same_gbuffer(a, b):
+    assert a.shape == b.shape
+    np.testing.assert_array_equal(a.valid_mask(), b.valid_mask())
+    m = a.valid_mask()
+    for name in ("position", "normal", "view", "ambient", "diffuse", "specular", "shininess",
+                 "ambient_light"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert (x is None) == (y is None), name
+        if x is not None:
+            np.testing.assert_array_equal(np.asarray(x, np.float32)[m],
+                                          np.asarray(y, np.float32)[m], err_msg=name)
+    np.testing.assert_array_equal(a.material_id, b.material_id)
+    if a.camera_position is None:
+        assert b.camera_position is None
+    else:
+        np.testing.assert_array_equal(np.float32(a.camera_position), b.camera_position)
+
+
+def test_write_gbuffer_round_trip_full(tmp_path):
+    rng = np.random.default_rng(20)
+    pos, nrm, kd, depth, bg = _scene(20)
+    ids = rng.integers(0, 5, (H, W)).astype(np.int32)
+    ids[bg] = -1
+    g = pp.GBuffer(position=pos.astype(np.float64), normal=nrm, camera_position=(0.1, 0.2, 9.3),
+                   material_id=ids, ambient=rng.uniform(0, 0.2, (H, W, 3)), diffuse=kd,
+                   specular=rng.uniform(0, 1, (H, W, 3)), shininess=rng.uniform(0, 90, (H, W)),
+                   ambient_light=rng.uniform(0, 0.4, (H, W, 3)))
+    path = write_gbuffer(tmp_path / "g.exr", g)
+    back = read_gbuffer(path)
+    _assert_same_gbuffer(g, back)
+    # material="index" keeps the ids but leaves the per-pixel material passes out
+    gi = read_gbuffer(path, material="index")
+    np.testing.assert_array_equal(gi.material_id, ids)
+    assert gi.diffuse is None and gi.specular is None and gi.shininess is None
+    assert not list(tmp_path.glob(".*tmp*")), "temporary file left behind"
+
+
+def test_write_gbuffer_round_trip_view_no_ids(tmp_path):
+    pos, nrm, kd, depth, bg = _scene(21)
+    pos[bg] = 1  # no background here: nothing to detect
+    v = nrm + 2
+    g = pp.GBuffer(position=pos, normal=nrm + 0.5, view=v)
+    back = read_gbuffer(write_gbuffer(tmp_path / "v.exr", g))
+    assert back.material_id is not None and (back.material_id == 0).all()
+    np.testing.assert_array_equal(back.view, v)
+    np.testing.assert_array_equal(back.position, pos)
+    assert back.camera_position is None
+
+
+def test_write_gbuffer_rejects_non_exr(tmp_path):
+    pos, nrm, *_ = _scene()
+    with pytest.raises(ValueError, match="EXR"):
+        write_gbuffer(tmp_path / "g.png", pp.GBuffer(pos, nrm, camera_position=(0, 0, 1)))
+
+
+# --- write_image: PNG encodings, EXR AOVs --------------------------------------------------------
+def test_png_srgb_and_linear(tmp_path):
+    img = np.zeros((2, 3, 3))
+    img[0, 0] = 0.2
+    img[0, 1] = 0.5
+    img[0, 2] = 1.5   # clamped
+    img[1, 0] = 0.001  # linear toe of the sRGB curve
+    s = read_image(write_image(tmp_path / "s.png", img)) * 255
+    lin = read_image(write_image(tmp_path / "l.png", img, encoding="linear")) * 255
+    np.testing.assert_allclose(s[0, :3, 0], [124, 188, 255], atol=1e-3)
+    np.testing.assert_allclose(s[1, 0, 0], round(12.92 * 0.001 * 255), atol=1e-3)
+    np.testing.assert_allclose(lin[0, :3, 0], [51, 128, 255], atol=1e-3)
+    np.testing.assert_allclose(lin[1, 0, 0], 0, atol=1e-3)
+    with pytest.raises(ValueError, match="encoding"):
+        write_image(tmp_path / "x.png", img, encoding="gamma")
+
+
+def test_exr_aovs(tmp_path):
+    rng = np.random.default_rng(30)
+    img = rng.uniform(0, 4, (H, W, 3))
+    aovs = {"depth": rng.uniform(1, 1e4, (H, W)), "albedo": rng.uniform(0, 1, (H, W, 3)),
+            "uv": rng.uniform(0, 1, (H, W, 2)), "beauty2": rng.uniform(0, 1, (H, W, 4)),
+            "ViewLayer.IndexMA": rng.integers(0, 9, (H, W, 1))}
+    path = write_image(tmp_path / "a.exr", img, half=True, aovs=aovs)
+    inp = oiio.ImageInput.open(str(path))
+    spec = inp.spec()
+    px = inp.read_image(0, 0, 0, spec.nchannels, "float")
+    inp.close()
+    names = list(spec.channelnames)
+    want = {"R", "G", "B", "depth.V", "albedo.R", "albedo.G", "albedo.B", "uv.X", "uv.Y",
+            "beauty2.R", "beauty2.G", "beauty2.B", "beauty2.A", "ViewLayer.IndexMA.V"}
+    assert set(names) == want
+    fmt = dict(zip(names, (str(f) for f in spec.channelformats)))
+    assert fmt["R"] == fmt["G"] == fmt["B"] == "half"
+    assert all(fmt[n] == "float" for n in want - {"R", "G", "B"})
+
+    def chan(n):
+        return px[..., names.index(n)]
+    for i, c in enumerate("RGB"):
+        np.testing.assert_array_equal(chan(c), _halfround(img[..., i]))
+        np.testing.assert_array_equal(chan(f"albedo.{c}"), np.float32(aovs["albedo"][..., i]))
+    np.testing.assert_array_equal(chan("depth.V"), np.float32(aovs["depth"]))
+    np.testing.assert_array_equal(chan("uv.Y"), np.float32(aovs["uv"][..., 1]))
+    np.testing.assert_array_equal(chan("beauty2.A"), np.float32(aovs["beauty2"][..., 3]))
+    np.testing.assert_array_equal(chan("ViewLayer.IndexMA.V"), aovs["ViewLayer.IndexMA"][..., 0])
+    # read_image still gives all channels; read_gbuffer would find depth.V as the depth pass
+    assert read_image(path).shape == (H, W, len(want))
+
+
+def test_aov_errors(tmp_path):
+    img = np.zeros((H, W, 3))
+    with pytest.raises(ValueError, match="EXR"):
+        write_image(tmp_path / "x.png", img, aovs={"depth": np.zeros((H, W))})
+    with pytest.raises(ValueError, match="depth"):
+        write_image(tmp_path / "x.exr", img, aovs={"depth": np.zeros((H, W + 1))})
+    with pytest.raises(ValueError, match="C in 1..4"):
+        write_image(tmp_path / "x.exr", img, aovs={"many": np.zeros((H, W, 5))})
+    with pytest.raises(ValueError, match="names"):
+        write_image(tmp_path / "x.exr", img, aovs={"": np.zeros((H, W))})
+    assert not list(tmp_path.iterdir())
+    # an empty dict is no AOVs, also for PNG
+    write_image(tmp_path / "ok.png", img, aovs={})
+
+
+# --- bad files -----------------------------------------------------------------------------------
+def test_missing_file(tmp_path):
+    with pytest.raises(FileNotFoundError, match="nothere.exr"):
+        read_gbuffer(tmp_path / "nothere.exr")
+
+
+@pytest.mark.parametrize("keep", [0.5, 0.02])
+def test_truncated_file(tmp_path, keep):
+    pos, nrm, kd, depth, bg = _scene()
+    ch = {}
+    for k in range(4):  # several layers: a file big enough to cut inside the pixel data
+        ch.update(_vec(f"L{k}.P", pos + k))
+        ch.update(_vec(f"L{k}.N", nrm))
+    raw = _exr(tmp_path / "big.exr", ch).read_bytes()
+    assert read_gbuffer(tmp_path / "big.exr", "L0", camera_position=(0, 0, 0)).shape == (H, W)
+    cut = tmp_path / "cut.exr"
+    cut.write_bytes(raw[:max(16, int(len(raw) * keep))])
+    with pytest.raises(ValueError, match=r"cut\.exr"):
+        read_gbuffer(cut, "L0", camera_position=(0, 0, 0))
+
+
+def test_text_and_png_are_not_exr(tmp_path):
+    txt = tmp_path / "notes.exr"
+    txt.write_text("this is not an image\n")
+    with pytest.raises(ValueError, match=r"notes\.exr.*EXR"):
+        read_gbuffer(txt, camera_position=(0, 0, 0))
+    png = write_image(tmp_path / "p.png", np.zeros((2, 2, 3)))
+    disguised = tmp_path / "p_png.exr"
+    disguised.write_bytes(png.read_bytes())
+    with pytest.raises(ValueError, match=r"p_png\.exr.*not an EXR"):
+        read_gbuffer(disguised, camera_position=(0, 0, 0))
+
+
+def test_missing_normal_names_file_pass_and_channels(tmp_path):
+    pos, nrm, kd, depth, bg = _scene()
+    ch = _vec("ViewLayer.Position", pos)
+    ch.update(_vec("ViewLayer.DiffCol", kd, "RGB"))
+    path = _exr(tmp_path / "nonormal.exr", ch)
+    with pytest.raises(ValueError) as err:
+        read_gbuffer(path, camera_position=(0, 0, 0))
+    msg = str(err.value)
+    assert "nonormal.exr" in msg and "Normal" in msg and "ViewLayer.Position.X" in msg
+    assert "ViewLayer.DiffCol.G" in msg
+    # incomplete pass: N.Z missing
+    ch = _plain(pos, nrm)
+    del ch["N.Z"]
+    with pytest.raises(ValueError, match=r"incomplete Normal pass.*N\.X, N\.Y"):
+        read_gbuffer(_exr(tmp_path / "partial.exr", ch), camera_position=(0, 0, 0))
+    # nothing recognisable at all
+    path = _exr(tmp_path / "rgb.exr", {c: np.zeros((H, W)) for c in "RGB"})
+    with pytest.raises(ValueError, match=r"rgb\.exr.*Position.*Normal.*channels present: "):
+        read_gbuffer(path, camera_position=(0, 0, 0))
+    # material="index" needs an index pass
+    with pytest.raises(ValueError, match="material index.*material='index'"):
+        read_gbuffer(_exr(tmp_path / "noid.exr", _plain(pos, nrm)), material="index",
+                     camera_position=(0, 0, 0))
+
+
+def test_bad_values_and_arguments_name_the_file(tmp_path):
+    pos, nrm, kd, depth, bg = _scene()
+    ch = _plain(pos, nrm, depth)
+    ch.update(_vec("diffuse", -kd - 0.1, "RGB"))
+    path = _exr(tmp_path / "neg.exr", ch)
+    with pytest.raises(ValueError, match=r"neg\.exr.*diffuse.*negative"):
+        read_gbuffer(path, camera_position=(0, 0, 0))
+    with pytest.raises(ValueError, match="material"):
+        read_gbuffer(path, material="nope", camera_position=(0, 0, 0))
