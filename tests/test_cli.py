@@ -56,3 +56,36 @@ def test_bench_options_pass_through(capsys):
     except SystemExit as exc:
         assert exc.code == 0
     assert "--quick" in capsys.readouterr().out
+
+
+def test_shade_gbuffer_exr_with_settings(tmp_path, capsys):
+    import json
+
+    import pyphongcl as pp
+    from pyphongcl.io import write_gbuffer
+
+    gbuf, _ = pp.scene.demo_gbuffer(48, 32)
+    ids = np.where(gbuf.material_id >= 0, 0, -1).astype(np.int32)
+    gbuf = pp.GBuffer(position=gbuf.position, normal=gbuf.normal,
+                      camera_position=gbuf.camera_position, material_id=ids)
+    write_gbuffer(tmp_path / "g.exr", gbuf)
+    settings = {"lights": [{"type": "point", "position": [0, 3, 0], "intensity": [1, 0.9, 0.8]}],
+                "materials": [{"diffuse": [0.6, 0.5, 0.4], "specular": 0.5, "shininess": 20}],
+                "ambient_light": 0.1, "background": [0.2, 0.3, 0.4]}
+    (tmp_path / "s.json").write_text(json.dumps(settings))
+    out = tmp_path / "shaded.exr"
+    assert cli.main(["shade", str(tmp_path / "g.exr"), "--config", str(tmp_path / "s.json"),
+                     "-o", str(out), "--model", "phong"]) == 0
+    img = read_image(out)
+    mats = [pp.Material(diffuse=(0.6, 0.5, 0.4), specular=(0.5,) * 3, shininess=20)]
+    ref = pp.reference.shade(gbuf, mats, pp.PointLights([(0, 3, 0)], [(1, 0.9, 0.8)]),
+                             ambient_light=(0.1,) * 3, background=(0.2, 0.3, 0.4))
+    np.testing.assert_allclose(img, ref, atol=2e-5)
+    assert "wrote" in capsys.readouterr().out
+    # no lights in the settings: a clear error, exit code 1
+    (tmp_path / "empty.json").write_text("{}")
+    assert cli.main(["shade", str(tmp_path / "g.exr"), "--config",
+                     str(tmp_path / "empty.json"), "-o", str(out)]) == 1
+    assert "lights" in capsys.readouterr().err
+    assert cli.main(["shade", str(tmp_path / "missing.exr"), "-o", str(out)]) == 1
+    assert "missing.exr" in capsys.readouterr().err
