@@ -1,0 +1,358 @@
+/* Visibility-buffer rasteriser: a triangle soup -> per-pixel (depth, triangle id) keys -> G-buffer.
+ *
+ * Host: pyphongcl/raster.py (rasterize_arrays). Per frame:
+ *   raster_setup    one work-item per triangle: camera transform, near-plane cull, edge functions,
+ *                   depth plane, pixel bounding box. Triangles whose box holds <= SMALL_AREA
+ *                   pixels are rasterised here, by their own work-item; the others are appended
+ *                   to a list of big triangles (record below).
+ *   raster_big      `slots` work-items per big triangle, each taking every slots-th TILE x TILE
+ *                   tile of the triangle's box: a full-screen triangle does not serialise.
+ *   raster_resolve  one work-item per pixel: key -> triangle -> ray/triangle barycentrics ->
+ *                   position, interpolated normal, depth, triangle and material id.
+ *
+ * Coordinates. `tri` holds camera-relative world corners (the host subtracts the camera position
+ * in float64, divides by a power of two CAM_SCALE that brings the largest to [0.5, 1), exactly,
+ * then rounds: no product in the setup over- or underflows, whatever the scene's units).
+ * h = M v are 2D homogeneous pixel coordinates: h = (px z, py z, z) for a point seen at
+ * continuous pixel coordinates (px, py) (pixel centres at i + 0.5, py downwards, the convention
+ * of pyphongcl.scene.Camera.ray_directions) and view depth z (along forward).
+ *
+ * Coverage: 2D homogeneous edge functions (Olano & Greer 1997, "Triangle scan conversion using
+ * 2D homogeneous coordinates"): E_k(q) = (h_i x h_j) . q, q = (px, py, 1), for the edge opposite
+ * corner k. The pixel ray meets the triangle's plane in front of the eye inside the triangle iff
+ * sign(D) E_k(q) >= 0 for all k, D = det(h0, h1, h2); no clipping is needed, and corners behind
+ * the eye (w < 0) are handled exactly. The near plane enters twice: a triangle with every corner
+ * at z < near is culled, and a fragment is kept only if its depth is >= near. Only the bounding
+ * box uses a clipped polygon (the triangle clipped to z >= near, up to four corners).
+ *
+ * Fill rule: a pixel centre exactly on an edge (E == 0) belongs to the triangle whose normalised
+ * edge gradient (a, b) satisfies a > 0 || (a == 0 && b > 0): the top-left rule (left edges:
+ * interior to the right; top edges: interior below, py grows downwards). Two triangles sharing an
+ * edge hold exactly negated coefficients (edge_coef below) and evaluate them with negation-
+ * symmetric arithmetic (FP_CONTRACT OFF, same association), so a pixel centre is covered by
+ * exactly one of them whatever the rounding: no gaps, no double hits.
+ *
+ * Depth: z = hp / (n . d(q)), the plane n . v = hp (camera-relative world) met by the pixel ray
+ * d(q) = DX px + DY py + D0 (forward component 1, so the ray parameter is the view depth). Keys
+ * are (as_uint(z) << 32) | triangle id, minimised with atom_min: positive floats order as their
+ * bit patterns, so the nearest fragment wins and ties go to the lower triangle id.
+ *   KEY64=1: 64-bit keys (cl_khr_int64_base_atomics + cl_khr_int64_extended_atomics).
+ *   KEY64=0: fallback with 32-bit atomics, two passes over the triangles: PASS=1 atomic_min of
+ *            the depth bits (keys[0 .. npix)), PASS=2 atomic_min of the id among fragments whose
+ *            depth equals the minimum (keys[npix .. 2 npix)). Same winner as KEY64=1; relies on
+ *            both passes computing bit-identical depths (same source, FP_CONTRACT OFF).
+ *   COUNT_COVERAGE: also count every fragment that passes coverage and the near test (overdraw;
+ *            the tests use it to check the fill rule).
+ *
+ * Big-triangle record b: rec_f[16 b ..]: 9 edge coefficients (a, b, c per edge), pa, pb, pc, hp;
+ * rec_i[8 b ..]: x0, y0, x1, y1 (inclusive pixel box), triangle id, edge ownership bits.
+ * counters: [0] big triangles, [1] most tiles of one big triangle (atomic_max).
+ */
+#pragma OPENCL FP_CONTRACT OFF
+#if KEY64
+#pragma OPENCL EXTENSION cl_khr_int64_base_atomics : enable
+#pragma OPENCL EXTENSION cl_khr_int64_extended_atomics : enable
+typedef ulong key_t;
+#else
+typedef uint key_t;
+#endif
+
+#ifndef TILE
+#define TILE 8
+#endif
+#ifndef SMALL_AREA
+#define SMALL_AREA 256
+#endif
+
+/* __constant float cam[]: the camera, from the host (float64 -> float32) */
+#define CAM_M 0      /* 3x3 row-major: h = M v */
+#define CAM_DX 9     /* pixel ray d(px, py) = DX px + DY py + D0, camera-relative world */
+#define CAM_DY 12
+#define CAM_D0 15
+#define CAM_POS 18   /* camera position (world), for the output positions */
+#define CAM_NEAR 21
+#define CAM_SIGN 22  /* sign of det M (+1 for Camera's right/true_up/forward frame) */
+#define CAM_SCALE 23 /* power of two: uploaded corners (and near) are world / CAM_SCALE */
+#define CAM_SIZE 24
+
+/* a*d - b*c with one rounding error's worth of accuracy (Kahan's algorithm with fma; Jeannerod,
+ * Louvet & Muller 2013): the plain form loses all digits when the products nearly cancel, as
+ * they do for a short edge far from the image origin (|h| ~ z W, |h_i x h_j| ~ z^2 W L). */
+static float det2(float a, float b, float c, float d)
+{
+    const float w = b * c;
+    const float e = fma(-b, c, w);   /* w - b*c, exactly */
+    const float f = fma(a, d, -w);
+    return f + e;
+}
+
+static int lex_less(float3 p, float3 q)
+{
+    return p.x < q.x || (p.x == q.x && (p.y < q.y || (p.y == q.y && p.z < q.z)));
+}
+
+/* p x q, computed from the same ordered pair whichever way round the edge is given: the two
+ * triangles on an edge get bit-identical coefficients, one of them negated (exactly). */
+static float3 edge_coef(float3 p, float3 q)
+{
+    const int swap = !lex_less(p, q);
+    const float3 a = swap ? q : p, b = swap ? p : q;
+    const float3 c = (float3)(det2(a.y, a.z, b.y, b.z), det2(a.z, a.x, b.z, b.x),
+                              det2(a.x, a.y, b.x, b.y));
+    return swap ? -c : c;
+}
+
+static float3 to_pixel(__constant const float *cam, float3 v)
+{
+    /* explicit fma: every work-item that holds this corner computes the same bits */
+    return (float3)(fma(cam[CAM_M + 0], v.x, fma(cam[CAM_M + 1], v.y, cam[CAM_M + 2] * v.z)),
+                    fma(cam[CAM_M + 3], v.x, fma(cam[CAM_M + 4], v.y, cam[CAM_M + 5] * v.z)),
+                    fma(cam[CAM_M + 6], v.x, fma(cam[CAM_M + 7], v.y, cam[CAM_M + 8] * v.z)));
+}
+
+static float3 cross3(float3 a, float3 b)
+{
+    return (float3)(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x);
+}
+
+static float dot3(float3 a, float3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+
+static float3 cam_vec(__constant const float *cam, int at)
+{
+    return (float3)(cam[at], cam[at + 1], cam[at + 2]);
+}
+
+/* one fragment: depth test into the key buffer */
+static void emit(__global key_t *keys, __global uint *coverage, int p, float z, uint tid,
+                 int npix)
+{
+#if COUNT_COVERAGE && (KEY64 || PASS == 1)
+    atomic_inc(&coverage[p]);
+#endif
+    const uint zb = as_uint(z);
+#if KEY64
+    /* cheap non-atomic pre-test on the high (depth) word: it only ever decreases, and a 32-bit
+     * aligned load is never torn */
+#ifdef __ENDIAN_LITTLE__
+    const uint hi = ((volatile __global const uint *)keys)[2 * p + 1];
+#else
+    const uint hi = ((volatile __global const uint *)keys)[2 * p];
+#endif
+    if (zb <= hi) atom_min(&keys[p], ((ulong)zb << 32) | (ulong)tid);
+#elif PASS == 1
+    if (zb < ((volatile __global const uint *)keys)[p]) atomic_min(&keys[p], zb);
+#else
+    if (zb == keys[p]) atomic_min(&keys[npix + p], tid);
+#endif
+}
+
+/* every pixel centre of the box [x0, x1] x [y0, y1] (inclusive) against one triangle.
+ * e: a, b, c per edge (normalised: interior positive); own: bit k = edge k owns E == 0.
+ * Each E is evaluated as a*px + (b*py + c) with FP_CONTRACT OFF: with (a, b, c) exactly negated
+ * the result is exactly negated, which the fill rule relies on. Do not re-associate. */
+static void raster_box(const float *e, int own, float pa, float pb, float pc, float hp,
+                       float near, int x0, int y0, int x1, int y1, int width, uint tid,
+                       __global key_t *keys, __global uint *coverage, int npix)
+{
+    const int o0 = own & 1, o1 = (own >> 1) & 1, o2 = (own >> 2) & 1;
+    for (int y = y0; y <= y1; ++y) {
+        const float py = (float)y + 0.5f;   /* exact below 2^23 */
+        const float r0 = e[1] * py + e[2], r1 = e[4] * py + e[5], r2 = e[7] * py + e[8];
+        const float rd = pb * py + pc;
+        for (int x = x0; x <= x1; ++x) {
+            const float px = (float)x + 0.5f;
+            const float E0 = e[0] * px + r0, E1 = e[3] * px + r1, E2 = e[6] * px + r2;
+            const int in = (E0 > 0.0f || (E0 == 0.0f && o0)) &&
+                           (E1 > 0.0f || (E1 == 0.0f && o1)) &&
+                           (E2 > 0.0f || (E2 == 0.0f && o2));
+            if (!in) continue;
+            /* den <= 0: the ray meets the plane behind the eye or not at all (only possible
+             * within rounding of an edge-on plane); z = +inf: grazing, dropped */
+            const float den = pa * px + rd;
+            const float z = hp / den;
+            if (!(den > 0.0f) || !(z >= near) || !(z < INFINITY)) continue;
+            emit(keys, coverage, y * width + x, z, tid, npix);
+        }
+    }
+}
+
+__kernel void raster_setup(__global const float *tri, const int ntri,
+                           __constant const float *cam, const int width, const int height,
+                           __global key_t *keys, __global uint *coverage,
+                           __global float *rec_f, __global int *rec_i,
+                           __global int *counters)
+{
+    const int t = get_global_id(0);
+    if (t >= ntri) return;
+    const float near = cam[CAM_NEAR];
+    const float3 v0 = (float3)(tri[9 * t + 0], tri[9 * t + 1], tri[9 * t + 2]);
+    const float3 v1 = (float3)(tri[9 * t + 3], tri[9 * t + 4], tri[9 * t + 5]);
+    const float3 v2 = (float3)(tri[9 * t + 6], tri[9 * t + 7], tri[9 * t + 8]);
+    const float3 h[3] = {to_pixel(cam, v0), to_pixel(cam, v1), to_pixel(cam, v2)};
+    const int front0 = h[0].z >= near, front1 = h[1].z >= near, front2 = h[2].z >= near;
+    if (!(front0 | front1 | front2)) return;                 /* wholly before the near plane */
+
+    /* depth plane n . v = hp in camera-relative world coordinates, oriented so that hp > 0
+     * (the eye is at the origin). hp = 0: the plane holds the eye, the triangle is edge-on. */
+    float3 n = cross3(v1 - v0, v2 - v0);
+    float hp = dot3(n, v0);
+    if (!(fabs(hp) > 0.0f) || !isfinite(hp)) return;
+    const float s = hp > 0.0f ? 1.0f : -1.0f;
+    n *= s;
+    hp *= s;
+    /* n . d(q) = pa px + pb py + pc: each term is |n| times an O(1) ray component, so the
+     * rounding is relative to |n|; the result is small only for grazing rays */
+    const float pa = dot3(n, cam_vec(cam, CAM_DX)), pb = dot3(n, cam_vec(cam, CAM_DY));
+    const float pc = dot3(n, cam_vec(cam, CAM_D0));
+
+    /* edge functions, normalised so the interior is positive: sign(D) with
+     * D = det(h0, h1, h2) = det(M) det(v0, v1, v2) = det(M) n_orig . v0, whose sign s * sign(det M)
+     * is taken from the accurate world-space plane, not from the rounded h */
+    const float sg = s * cam[CAM_SIGN];
+    float e[9];
+    int own = 0;
+    for (int k = 0; k < 3; ++k) {
+        const float3 c = sg * edge_coef(h[(k + 1) % 3], h[(k + 2) % 3]);
+        e[3 * k] = c.x;
+        e[3 * k + 1] = c.y;
+        e[3 * k + 2] = c.z;
+        own |= (c.x > 0.0f || (c.x == 0.0f && c.y > 0.0f)) << k;
+    }
+
+    /* bounding box of the part at z >= near: corners in front, plus the points where edges
+     * cross the near plane. Coordinates are clamped before the int conversion. */
+    float xmin = INFINITY, xmax = -INFINITY, ymin = INFINITY, ymax = -INFINITY;
+    const int front[3] = {front0, front1, front2};
+    for (int k = 0; k < 3; ++k) {
+        const float3 a = h[k], b = h[(k + 1) % 3];
+        if (front[k]) {
+            const float px = a.x / a.z, py = a.y / a.z;
+            xmin = fmin(xmin, px); xmax = fmax(xmax, px);
+            ymin = fmin(ymin, py); ymax = fmax(ymax, py);
+        }
+        if (front[k] != front[(k + 1) % 3]) {
+            const float u = (near - a.z) / (b.z - a.z);
+            const float3 c = a + u * (b - a);
+            const float px = c.x / near, py = c.y / near;
+            xmin = fmin(xmin, px); xmax = fmax(xmax, px);
+            ymin = fmin(ymin, py); ymax = fmax(ymax, py);
+        }
+    }
+    /* pixel centres i + 0.5 in [min, max], padded by one pixel: the box only bounds the loop,
+     * the edge functions decide, so rounding in it costs time, never coverage */
+    const float W = (float)width, H = (float)height;
+    const int x0 = max((int)ceil(clamp(xmin, -4.0f, W + 4.0f) - 0.5f) - 1, 0);
+    const int x1 = min((int)floor(clamp(xmax, -4.0f, W + 4.0f) - 0.5f) + 1, width - 1);
+    const int y0 = max((int)ceil(clamp(ymin, -4.0f, H + 4.0f) - 0.5f) - 1, 0);
+    const int y1 = min((int)floor(clamp(ymax, -4.0f, H + 4.0f) - 0.5f) + 1, height - 1);
+    if (x0 > x1 || y0 > y1) return;
+
+    const int npix = width * height;
+    if ((x1 - x0 + 1) * (y1 - y0 + 1) <= SMALL_AREA) {
+        raster_box(e, own, pa, pb, pc, hp, near, x0, y0, x1, y1, width, (uint)t, keys,
+                   coverage, npix);
+        return;
+    }
+    const int b = atomic_inc(&counters[0]);
+    const int tiles = ((x1 - x0) / TILE + 1) * ((y1 - y0) / TILE + 1);
+    atomic_max(&counters[1], tiles);
+    for (int k = 0; k < 9; ++k) rec_f[16 * b + k] = e[k];
+    rec_f[16 * b + 9] = pa;
+    rec_f[16 * b + 10] = pb;
+    rec_f[16 * b + 11] = pc;
+    rec_f[16 * b + 12] = hp;
+    rec_i[8 * b + 0] = x0;
+    rec_i[8 * b + 1] = y0;
+    rec_i[8 * b + 2] = x1;
+    rec_i[8 * b + 3] = y1;
+    rec_i[8 * b + 4] = t;
+    rec_i[8 * b + 5] = own;
+}
+
+__kernel void raster_big(__global const float *rec_f, __global const int *rec_i,
+                         __global const int *counters, const int slots,
+                         __constant const float *cam, const int width, const int height,
+                         __global key_t *keys, __global uint *coverage)
+{
+    const int g = get_global_id(0);
+    const int b = g / slots, slot = g - b * slots;
+    if (b >= counters[0]) return;
+    float e[9];
+    for (int k = 0; k < 9; ++k) e[k] = rec_f[16 * b + k];
+    const float pa = rec_f[16 * b + 9], pb = rec_f[16 * b + 10], pc = rec_f[16 * b + 11];
+    const float hp = rec_f[16 * b + 12];
+    const int x0 = rec_i[8 * b + 0], y0 = rec_i[8 * b + 1];
+    const int x1 = rec_i[8 * b + 2], y1 = rec_i[8 * b + 3];
+    const uint tid = (uint)rec_i[8 * b + 4];
+    const int own = rec_i[8 * b + 5];
+    const int tiles_x = (x1 - x0) / TILE + 1, tiles = tiles_x * ((y1 - y0) / TILE + 1);
+    const float near = cam[CAM_NEAR];
+    for (int tile = slot; tile < tiles; tile += slots) {
+        const int ty = tile / tiles_x, tx = tile - ty * tiles_x;
+        const int bx = x0 + tx * TILE, by = y0 + ty * TILE;
+        raster_box(e, own, pa, pb, pc, hp, near, bx, by, min(bx + TILE - 1, x1),
+                   min(by + TILE - 1, y1), width, tid, keys, coverage, width * height);
+    }
+}
+
+/* per pixel: the winning triangle's attributes. Barycentrics by Moller & Trumbore (1997) in
+ * camera-relative float32 (the eye is the origin, so T = -v0 carries no cancellation); the
+ * position is the pixel ray at the depth that won the depth test, z d(q). */
+__kernel void raster_resolve(__global const key_t *keys, __global const float *tri,
+                             __global const float *nrm, __global const int *material,
+                             __constant const float *cam, const int width, const int npix,
+                             __global float *position, __global float *normal,
+                             __global float *depth, __global int *tri_id,
+                             __global int *material_id)
+{
+    const int p = get_global_id(0);
+    if (p >= npix) return;
+#if KEY64
+    const ulong key = keys[p];
+    const int hit = key != (ulong)(-1);
+    const uint t = (uint)key;
+    const float z = as_float((uint)(key >> 32));
+#else
+    const uint t = keys[npix + p];
+    const int hit = t != (uint)(-1);
+    const float z = as_float(keys[p]);
+#endif
+    if (!hit) {
+        for (int c = 0; c < 3; ++c) position[3 * p + c] = normal[3 * p + c] = 0.0f;
+        depth[p] = INFINITY;
+        tri_id[p] = -1;
+        material_id[p] = -1;
+        return;
+    }
+    const int y = p / width, x = p - y * width;
+    const float px = (float)x + 0.5f, py = (float)y + 0.5f;
+    const float3 d = cam_vec(cam, CAM_DX) * px + cam_vec(cam, CAM_DY) * py
+                     + cam_vec(cam, CAM_D0);
+    const float3 v0 = (float3)(tri[9 * t + 0], tri[9 * t + 1], tri[9 * t + 2]);
+    const float3 e1 = (float3)(tri[9 * t + 3], tri[9 * t + 4], tri[9 * t + 5]) - v0;
+    const float3 e2 = (float3)(tri[9 * t + 6], tri[9 * t + 7], tri[9 * t + 8]) - v0;
+    const float3 pv = cross3(d, e2);
+    const float det = dot3(e1, pv);
+    const float3 tv = -v0;
+    const float3 qv = cross3(tv, e1);
+    float u = dot3(tv, pv) / det, v = dot3(d, qv) / det;
+    float w = 1.0f - u - v;
+    /* a covered pixel within rounding of an edge may give a barycentric of -1e-7: clamp to the
+     * triangle; det = 0 (edge-on, covered only through rounding): the centroid */
+    if (!(isfinite(u) && isfinite(v))) u = v = w = 1.0f / 3.0f;
+    u = u < 0.0f ? 0.0f : u;
+    v = v < 0.0f ? 0.0f : v;
+    w = w < 0.0f ? 0.0f : w;
+    const float sum = u + v + w;
+    u /= sum; v /= sum; w /= sum;
+    const float zw = z * cam[CAM_SCALE];   /* exact: a power of two */
+    const float3 wp = cam_vec(cam, CAM_POS) + zw * d;
+    position[3 * p + 0] = wp.x;
+    position[3 * p + 1] = wp.y;
+    position[3 * p + 2] = wp.z;
+    for (int c = 0; c < 3; ++c)
+        normal[3 * p + c] = w * nrm[9 * t + c] + u * nrm[9 * t + 3 + c] + v * nrm[9 * t + 6 + c];
+    depth[p] = zw;
+    tri_id[p] = (int)t;
+    material_id[p] = material[t];
+}

@@ -1,0 +1,486 @@
+"""The rasteriser (pyphongcl/raster.py, kernels/raster.cl) against trimesh ray casting.
+
+Reference: trimesh.ray.ray_triangle.ray_triangle_id (pure NumPy, float64) on the camera's own
+rays (Camera.ray_directions), every hit kept, hits nearer than the near plane dropped, the
+nearest taken. trimesh needs an rtree index only for the broad phase (`bounds` and
+`intersection`); _BoxTree provides those two members in NumPy, so rtree is not required.
+
+Which pixels are compared: every pixel whose answer is decided with margin. A pixel is left
+out only if (a) its centre lies within EDGE_PX pixels of a projected triangle edge (the edges
+clipped to z >= near), where float32 coverage and float64 ray casting may legitimately pick
+different sides, (b) its two nearest hits have view depths within DEPTH_TIE relative, or (c) a
+hit lies within DEPTH_TIE of the near plane. EDGE_PX: the kernel's edge positions are exact up
+to float32 rounding of the camera-relative corners and of the pixel coordinates, ~6e-8 * W
+pixels (kernels/raster.cl); 0.01 px is > 100x that, and leaves out well under 5% of pixels.
+
+Tolerances (float32 outputs), all divided by the cosine between the ray and the surface (the
+ray/plane intersection, hence depth and barycentrics, is ill-conditioned as the ray grazes the
+plane): depth and position to 2e-6 relative to the view depth (position: plus float32 rounding
+of the world coordinate); normals to 2e-6 of the largest normal component. Observed: < 3e-7
+for all three (x cosine), on both PoCLs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyopencl as cl
+import pytest
+
+trimesh = pytest.importorskip("trimesh")
+from trimesh.ray.ray_triangle import ray_triangle_id  # noqa: E402
+from trimesh.triangles import points_to_barycentric  # noqa: E402
+
+import pyphongcl as pp  # noqa: E402
+from pyphongcl.meshes import MeshScene  # noqa: E402
+from pyphongcl.raster import (SMALL_AREA, camera_constants, has_int64_atomics,  # noqa: E402
+                              rasterize, rasterize_arrays)
+from pyphongcl.scene import Camera  # noqa: E402
+
+EDGE_PX = 0.01
+DEPTH_TIE = 1e-5
+DEPTH_RTOL = 2e-6
+NORMAL_RTOL = 2e-6
+MAX_EXCLUDED = 0.05
+
+
+class _BoxTree:
+    """The two members of an rtree.Index that trimesh's ray_triangle uses, in NumPy."""
+
+    def __init__(self, triangles):
+        self.lo, self.hi = triangles.min(axis=1), triangles.max(axis=1)
+        self.bounds = np.concatenate([self.lo.min(axis=0), self.hi.max(axis=0)])
+
+    def intersection(self, box):
+        box = np.asarray(box, np.float64)
+        return np.nonzero(np.all(self.lo <= box[3:], axis=1)
+                          & np.all(self.hi >= box[:3], axis=1))[0]
+
+
+def make_scene(triangles, normals=None, material_ids=None, n_materials=1):
+    tri = np.asarray(triangles, np.float64)
+    if normals is None:
+        fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        normals = np.repeat(fn[:, None, :], 3, axis=1)
+    if material_ids is None:
+        material_ids = np.zeros(len(tri), np.int32)
+    mats = [pp.Material(diffuse=(0.5, 0.5, 0.5)) for _ in range(n_materials)]
+    return MeshScene(tri, normals, material_ids, mats)
+
+
+def project(camera, points):
+    """float64 pixel coordinates (px, py) and view depth z of world points (..., 3)."""
+    rel = np.asarray(points, np.float64) - camera.position
+    x, y, z = rel @ camera.right, rel @ camera.true_up, rel @ camera.forward
+    t = np.tan(np.radians(camera.fov_y) / 2.0)
+    a = camera.width / camera.height
+    with np.errstate(divide="ignore", invalid="ignore"):
+        px = (x / (z * t * a) + 1.0) * camera.width / 2.0
+        py = (1.0 - y / (z * t)) * camera.height / 2.0
+    return px, py, z
+
+
+def edge_distance(scene, camera, near):
+    """(H, W): pixel distance from each pixel centre to the nearest projected triangle edge,
+    the edges clipped to view depth >= near."""
+    tri = scene.triangles
+    a = tri[:, [0, 1, 2]].reshape(-1, 3)
+    b = tri[:, [1, 2, 0]].reshape(-1, 3)
+    za, zb = (a - camera.position) @ camera.forward, (b - camera.position) @ camera.forward
+    keep = (za >= near) | (zb >= near)
+    a, b, za, zb = a[keep], b[keep], za[keep], zb[keep]
+    # clip each end lying before the near plane onto it (at least one end is in front)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ua = np.clip((near - za) / (zb - za), 0.0, 1.0)
+        ub = np.clip((near - zb) / (za - zb), 0.0, 1.0)
+    a, b = (np.where((za < near)[:, None], a + ua[:, None] * (b - a), a),
+            np.where((zb < near)[:, None], b + ub[:, None] * (a - b), b))
+    ax, ay, _ = project(camera, a)
+    bx, by, _ = project(camera, b)
+    h, w = camera.height, camera.width
+    cx, cy = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    cx, cy = cx.ravel()[:, None], cy.ravel()[:, None]
+    dx, dy = bx - ax, by - ay
+    ll = dx * dx + dy * dy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.clip(((cx - ax) * dx + (cy - ay) * dy) / np.where(ll > 0, ll, 1.0), 0.0, 1.0)
+    dist = np.hypot(cx - (ax + s * dx), cy - (ay + s * dy))
+    return dist.min(axis=1).reshape(h, w)
+
+
+def reference(scene, camera, near):
+    """trimesh ray casting: per pixel the nearest hit at view depth >= near."""
+    h, w = camera.height, camera.width
+    dirs = camera.ray_directions().reshape(-1, 3)
+    origins = np.broadcast_to(camera.position, dirs.shape)
+    tri = scene.triangles
+    idx_tri, idx_ray, loc = ray_triangle_id(tri, origins, dirs, tree=_BoxTree(tri),
+                                            multiple_hits=True)
+    z = (loc - camera.position) @ camera.forward if len(loc) else np.zeros(0)
+    n = h * w
+    ids = np.full(n, -1, np.int64)
+    best = np.full(n, np.inf)
+    second = np.full(n, np.inf)
+    position = np.zeros((n, 3))
+    near_tie = np.zeros(n, bool)
+    if len(loc):
+        near_tie[idx_ray[np.abs(z - near) <= DEPTH_TIE * max(near, 1e-30) + 1e-12]] = True
+        ok = z >= near
+        idx_tri, idx_ray, loc, z = idx_tri[ok], idx_ray[ok], loc[ok], z[ok]
+        order = np.lexsort((z, idx_ray))
+        idx_tri, idx_ray, loc, z = idx_tri[order], idx_ray[order], loc[order], z[order]
+        first = np.ones(len(z), bool)
+        first[1:] = idx_ray[1:] != idx_ray[:-1]
+        ids[idx_ray[first]] = idx_tri[first]
+        best[idx_ray[first]] = z[first]
+        position[idx_ray[first]] = loc[first]
+        nxt = np.nonzero(~first)[0]
+        nxt = nxt[first[nxt - 1]]  # second hit of each ray
+        second[idx_ray[nxt]] = z[nxt]
+    hit = ids >= 0
+    normal = np.zeros((n, 3))
+    cosine = np.ones(n)
+    if hit.any():
+        t = tri[ids[hit]]
+        bary = points_to_barycentric(t, position[hit])
+        normal[hit] = np.einsum("pk,pkc->pc", bary, scene.normals[ids[hit]])
+        fn = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+        cosine[hit] = np.abs(np.einsum("pc,pc->p", fn, dirs[hit])) / np.linalg.norm(fn, axis=1)
+    with np.errstate(invalid="ignore"):
+        tie = np.isfinite(second) & (second - best <= DEPTH_TIE * best)
+    shape = (h, w)
+    return dict(triangle_id=ids.reshape(shape), depth=best.reshape(shape),
+                position=position.reshape(shape + (3,)), normal=normal.reshape(shape + (3,)),
+                cosine=cosine.reshape(shape), ambiguous=(tie | near_tie).reshape(shape))
+
+
+def compare(shader, scene, camera, near=None, atomics="auto", min_hits=1):
+    out = rasterize_arrays(shader, scene, camera, near=near, atomics=atomics)
+    near = out["near"]
+    ref = reference(scene, camera, near)
+    excluded = (edge_distance(scene, camera, near) < EDGE_PX) | ref["ambiguous"]
+    frac = excluded.mean()
+    assert frac <= MAX_EXCLUDED, f"{frac:.1%} of pixels excluded"
+    keep = ~excluded
+    ids, rid = out["triangle_id"], ref["triangle_id"]
+    bad = keep & (ids != rid)
+    assert not bad.any(), (f"{bad.sum()} pixel(s) hit another triangle, first at "
+                           f"{tuple(np.argwhere(bad)[0])}: got {ids[bad][0]}, want {rid[bad][0]}")
+    hit = keep & (rid >= 0)
+    assert hit.sum() >= min_hits
+    bg = ids < 0
+    assert np.all(out["material_id"][bg] == -1) and np.all(np.isinf(out["depth"][bg]))
+    assert np.array_equal(out["material_id"][~bg], scene.material_ids[ids[~bg]])
+    z = ref["depth"][hit]
+    ztol = DEPTH_RTOL * z / ref["cosine"][hit]
+    err = np.abs(out["depth"][hit] - z)
+    assert np.all(err <= ztol), f"depth error {np.max(err / ztol):.3g} x tolerance"
+    world = ref["position"][hit]
+    ptol = ztol + 2.0 ** -23 * np.abs(world).max(axis=1)
+    perr = np.linalg.norm(out["position"][hit] - world, axis=1)
+    assert np.all(perr <= ptol), f"position error {np.max(perr / ptol):.3g} x tolerance"
+    rn = ref["normal"][hit]
+    nerr = np.linalg.norm(out["normal"][hit] - rn, axis=1)
+    nscale = np.abs(scene.normals).max()
+    ntol = NORMAL_RTOL * nscale / ref["cosine"][hit]
+    assert np.all(nerr <= ntol), f"normal error {np.max(nerr / ntol):.3g} x tolerance"
+    return out, ref, keep
+
+
+@pytest.fixture(scope="module")
+def sphere():
+    m = trimesh.creation.icosphere(subdivisions=2, radius=1.3)
+    v = m.vertices
+    tri = v[m.faces] + np.array([0.2, -0.1, 0.0])
+    return make_scene(tri, normals=v[m.faces] / 1.3)
+
+
+def test_sphere_matches_ray_casting(shader, sphere):
+    cam = Camera((0.7, 0.9, 4.5), (0.1, -0.2, 0.0), fov_y=40.0, width=96, height=72)
+    out, ref, keep = compare(shader, sphere, cam, min_hits=1500)
+    assert out["big_triangles"] == 0
+
+
+def test_sphere_int32_fallback_identical(shader, sphere):
+    cam = Camera((-2.0, 1.0, 3.5), (0.0, 0.0, 0.0), fov_y=50.0, width=64, height=48)
+    a = rasterize_arrays(shader, sphere, cam, atomics="int32", coverage=True)
+    if has_int64_atomics(shader.device):
+        b = rasterize_arrays(shader, sphere, cam, atomics="int64", coverage=True)
+        for k in ("position", "normal", "depth", "triangle_id", "material_id", "coverage"):
+            assert np.array_equal(a[k], b[k]), k
+    compare(shader, sphere, cam, atomics="int32", min_hits=500)
+
+
+def test_box_materials_and_big_triangles(shader):
+    m = trimesh.creation.box(extents=(2.0, 1.0, 1.5))
+    tri = m.triangles
+    ids = (np.arange(len(tri)) // 2 % 3).astype(np.int32)   # two triangles per face
+    scene = make_scene(tri, material_ids=ids, n_materials=3)
+    cam = Camera((2.5, 1.8, 3.0), (0.0, 0.0, 0.0), fov_y=45.0, width=80, height=64)
+    out, _, _ = compare(shader, scene, cam, min_hits=1000)
+    assert out["big_triangles"] > 0          # faces of ~500 px boxes: the tiled kernel
+    assert set(np.unique(out["material_id"])) == {-1, 0, 1, 2}
+
+
+@pytest.mark.parametrize("near_first", [False, True])
+def test_depth_test_overlapping_triangles(shader, near_first):
+    far = [(-1.0, -1.0, -3.0), (1.2, -0.8, -3.0), (0.0, 1.1, -3.0)]
+    near = [(-0.8, 0.6, -2.0), (0.9, 0.7, -2.2), (0.1, -0.9, -1.8)]
+    tri = [near, far] if near_first else [far, near]
+    scene = make_scene(tri, material_ids=[0, 1], n_materials=2)
+    cam = Camera((0.0, 0.0, 0.0), (0.0, 0.0, -1.0), fov_y=60.0, width=64, height=64)
+    out, ref, keep = compare(shader, scene, cam, min_hits=1000)
+    near_id = 0 if near_first else 1
+    both = keep & (ref["triangle_id"] == near_id)
+    assert both.sum() > 300
+    # where the near triangle is seen, the far one lies behind it on the same ray
+    assert np.all(out["depth"][both] < 2.3)
+
+
+def test_near_plane_and_behind_camera(shader):
+    # a ground quad running far behind the camera (corners at w < 0), a triangle wholly behind
+    # it, and a triangle crossing an explicit near plane
+    ground = [[(-20.0, 0.0, 20.0), (20.0, 0.0, 20.0), (20.0, 0.0, -20.0)],
+              [(-20.0, 0.0, 20.0), (20.0, 0.0, -20.0), (-20.0, 0.0, -20.0)]]
+    behind = [[(-1.0, 0.5, 3.0), (1.0, 0.5, 3.0), (0.0, 2.0, 3.0)]]
+    crossing = [[(-0.6, 0.3, 1.5), (0.8, 0.5, 0.8), (0.1, 1.6, -2.5)]]
+    scene = make_scene(ground + behind + crossing, material_ids=[0, 0, 1, 2], n_materials=3)
+    cam = Camera((0.0, 1.0, 1.0), (0.0, 0.6, -2.0), fov_y=70.0, width=80, height=60)
+    out, ref, keep = compare(shader, scene, cam, min_hits=2000)
+    assert not np.any(out["triangle_id"] == 2)
+    assert np.any(out["triangle_id"] == 3) and np.any(out["triangle_id"] == 0)
+    out2, ref2, keep2 = compare(shader, scene, cam, near=1.2, min_hits=2000)
+    # the clipped part of the crossing triangle shows the ground (or sky) behind it
+    clipped = keep2 & (ref["triangle_id"] == 3) & (ref["depth"] < 1.2)
+    assert clipped.sum() > 20
+    assert not np.any(out2["triangle_id"][clipped] == 3)
+
+
+def test_camera_inside_large_triangles(shader):
+    # a closed box around the camera: every pixel hits a wall, most walls cross z = 0
+    m = trimesh.creation.box(extents=(6.0, 4.0, 5.0))
+    scene = make_scene(m.triangles)
+    cam = Camera((0.5, -0.3, 0.8), (2.0, 0.4, -1.0), fov_y=75.0, width=64, height=48)
+    out, _, keep = compare(shader, scene, cam, min_hits=2500)
+    assert np.all(out["triangle_id"] >= 0)
+
+
+@pytest.mark.parametrize("exp", [-70, 50])
+def test_scene_units_do_not_matter(shader, sphere, exp):
+    # corners are rescaled by a power of two before float32: scaling the scene about the camera
+    # by 2^exp changes nothing but the depths (exactly), even where float32 products of the raw
+    # coordinates would under- or overflow
+    cam = Camera((0.0, 0.0, 0.0), (0.1, 0.0, -1.0), fov_y=50.0, width=48, height=40)
+    moved = make_scene(sphere.triangles + np.array([0.3, -0.2, -4.0]))
+    scaled = make_scene(np.ldexp(moved.triangles, exp), normals=moved.normals)
+    a = rasterize_arrays(shader, moved, cam)
+    b = rasterize_arrays(shader, scaled, cam)
+    assert (a["triangle_id"] >= 0).sum() > 300
+    assert np.array_equal(a["triangle_id"], b["triangle_id"])
+    hit = a["triangle_id"] >= 0
+    assert np.array_equal(np.ldexp(a["depth"][hit], exp), b["depth"][hit])
+    assert np.array_equal(a["normal"], b["normal"])
+
+
+def test_far_from_origin(shader, sphere):
+    offset = np.array([3.0e4, -1.0e4, 2.0e4])   # float32 world spacing ~2e-3 here
+    scene = make_scene(sphere.triangles + offset, normals=sphere.normals)
+    cam = Camera(offset + (0.5, 0.4, 4.0), offset, fov_y=45.0, width=64, height=48)
+    compare(shader, scene, cam, min_hits=800)
+
+
+# -- fill rule: coverage counts --------------------------------------------------------------
+
+def _pixel_plane_camera(size):
+    """Looking down -z from the origin with fov 90: the plane z = -1 maps to pixel coordinates
+    exactly, px = (x + 1) size / 2, so corners placed on pixel centres put edges exactly through
+    pixel centres (E == 0 ties; the float32 camera block is exact)."""
+    cam = Camera((0.0, 0.0, 0.0), (0.0, 0.0, -1.0), fov_y=90.0, width=size, height=size)
+    block = camera_constants(cam, 0.5)
+    assert np.all(block[:9] == np.round(block[:9]))
+    return cam
+
+
+def _to_plane(px, py, size):
+    return np.stack([px / (size / 2.0) - 1.0, 1.0 - py / (size / 2.0),
+                     -np.ones_like(px)], axis=-1)
+
+
+def _grid_mesh(nx, ny, x0, y0, step, size, rng=None, flip=None):
+    xs, ys = np.meshgrid(x0 + step * np.arange(nx + 1), y0 + step * np.arange(ny + 1))
+    px, py = xs.astype(np.float64), ys.astype(np.float64)
+    if rng is not None:  # jitter interior vertices (by < 0.29 step: every quad stays convex)
+        inner = np.zeros_like(px, bool)
+        inner[1:-1, 1:-1] = True
+        px = px + np.where(inner, rng.uniform(-0.2, 0.2, px.shape) * step, 0)
+        py = py + np.where(inner, rng.uniform(-0.2, 0.2, py.shape) * step, 0)
+    v = _to_plane(px, py, size)
+    tris = []
+    for j in range(ny):
+        for i in range(nx):
+            a, b, c, d = v[j, i], v[j, i + 1], v[j + 1, i + 1], v[j + 1, i]
+            if (i + j) % 2:
+                tris += [(a, b, c), (a, c, d)]
+            else:
+                tris += [(a, b, d), (b, c, d)]
+    tris = np.array(tris)
+    if flip is not None:  # reverse the winding of some triangles
+        mask = flip.random(len(tris)) < 0.5
+        tris[mask] = tris[mask][:, ::-1]
+    return tris
+
+
+@pytest.mark.parametrize("step", [3, 5, 40])
+def test_fill_rule_exact_ties(shader, step):
+    size = 64
+    cam = _pixel_plane_camera(size)
+    x0, y0 = 6.5, 4.5                                # pixel centres
+    n = max(1, 48 // step)
+    tris = _grid_mesh(n, n, x0, y0, step, size, flip=np.random.default_rng(step))
+    # a fan with 8 spokes through pixel centres, around a vertex on a pixel centre
+    c = np.array([58.5, 58.5])
+    ring = [(-4, -4), (0, -4), (4, -4), (4, 0), (4, 4), (0, 4), (-4, 4), (-4, 0)]
+    fan = [(c, c + ring[k], c + ring[(k + 1) % 8]) for k in range(8)]
+    fan = np.array([[_to_plane(np.array(p[0]), np.array(p[1]), size) for p in t] for t in fan])
+    scene = make_scene(np.concatenate([tris, fan]))
+    out = rasterize_arrays(shader, scene, cam, coverage=True)
+    if step == 40:
+        assert out["big_triangles"] > 0
+    cov = out["coverage"]
+    centres = np.arange(size) + 0.5
+    inside_x = (centres >= x0) & (centres < x0 + n * step)    # top-left: left/top edges in
+    inside_y = (centres >= y0) & (centres < y0 + n * step)
+    want = (inside_y[:, None] & inside_x[None, :]).astype(np.uint32)
+    fan_x = (centres >= c[0] - 4) & (centres < c[0] + 4)
+    fan_y = (centres >= c[1] - 4) & (centres < c[1] + 4)
+    want += (fan_y[:, None] & fan_x[None, :]).astype(np.uint32)
+    assert np.array_equal(cov, want), np.argwhere(cov != want)[:5]
+    assert np.array_equal(out["triangle_id"] >= 0, want > 0)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fill_rule_general_position(shader, seed):
+    # a jittered grid on a tilted plane seen obliquely: every pixel inside covered exactly once
+    rng = np.random.default_rng(seed)
+    size = 64
+    tris = _grid_mesh(10, 10, 6.0, 6.0, 5.2, size, rng=rng, flip=rng)
+    theta = 0.5 + 0.3 * seed
+    rot = np.array([[1, 0, 0], [0, np.cos(theta), -np.sin(theta)],
+                    [0, np.sin(theta), np.cos(theta)]])
+    tris = tris @ rot.T
+    scene = make_scene(tris)
+    cam = Camera((0.3, -0.5, 0.6), (0.0, -0.2, -1.5), fov_y=70.0, width=size, height=size)
+    out = rasterize_arrays(shader, scene, cam, coverage=True)
+    cov = out["coverage"]
+    assert cov.max() <= 1
+    # inside the outline (away from its boundary) nothing is missing
+    ref = reference(scene, cam, out["near"])
+    boundary = edge_distance(make_scene(_outline(tris)), cam, out["near"]) < EDGE_PX
+    inside = (ref["triangle_id"] >= 0) & ~boundary
+    assert inside.sum() > 1000
+    assert np.all(cov[inside] == 1)
+
+
+def _outline(tris):
+    """Triangles whose edges include the boundary edges of the grid mesh (each boundary edge
+    appears in exactly one triangle of the mesh)."""
+    edges = {}
+    for t in tris:
+        for i in range(3):
+            a, b = tuple(t[i]), tuple(t[(i + 1) % 3])
+            key = tuple(sorted((a, b)))
+            edges[key] = edges.get(key, 0) + 1
+    boundary = [k for k, v in edges.items() if v == 1]
+    return np.array([(a, b, b) for a, b in boundary]) + np.array([0.0, 0.0, 0.0])
+
+
+def test_closed_mesh_coverage_is_even(shader, sphere):
+    # a watertight mesh: every ray enters and leaves, so each pixel's fragment count is even
+    cam = Camera((1.5, -2.0, 3.0), (0.1, 0.0, 0.0), fov_y=45.0, width=80, height=80)
+    out = rasterize_arrays(shader, sphere, cam, coverage=True)
+    cov = out["coverage"]
+    assert np.all(cov % 2 == 0), np.argwhere(cov % 2)[:5]
+    assert set(np.unique(cov)) == {0, 2}
+
+
+def test_ground_grid_behind_camera_covered_once(shader):
+    # a grid floor running behind the camera: shared edges with corners at w < 0
+    n, ext = 12, 30.0
+    xs = np.linspace(-ext, ext, n + 1)
+    tris = []
+    for i in range(n):
+        for j in range(n):
+            a = (xs[i], 0.0, xs[j]); b = (xs[i + 1], 0.0, xs[j])
+            c = (xs[i + 1], 0.0, xs[j + 1]); d = (xs[i], 0.0, xs[j + 1])
+            tris += [(a, b, c), (a, c, d)]
+    scene = make_scene(tris)
+    cam = Camera((0.3, 1.5, 0.2), (1.0, 0.9, -3.0), fov_y=80.0, width=64, height=48)
+    out = rasterize_arrays(shader, scene, cam, coverage=True)
+    cov = out["coverage"]
+    assert cov.max() <= 1
+    ref = reference(scene, cam, out["near"])
+    floor = edge_distance(make_scene(_outline(np.array(tris))), cam, out["near"]) >= EDGE_PX
+    seen = (ref["triangle_id"] >= 0) & floor
+    assert seen.sum() > 800
+    assert np.all(cov[seen] == 1)
+    assert np.all(cov[ref["triangle_id"] < 0] == 0)
+
+
+# -- API --------------------------------------------------------------------------------------
+
+def test_rasterize_gbuffer(shader, sphere):
+    cam = Camera((0.0, 0.0, 4.0), (0.0, 0.0, 0.0), fov_y=45.0, width=40, height=30)
+    g = rasterize(shader, sphere, cam)
+    assert isinstance(g, pp.GBuffer)
+    assert g.position.dtype == np.float32 and g.position.shape == (30, 40, 3)
+    assert np.array_equal(g.camera_position, cam.position)
+    assert g.depth.shape == (30, 40) and g.triangle_id.shape == (30, 40)
+    assert np.array_equal(g.material_id >= 0, g.triangle_id >= 0)
+    assert 0 < (g.material_id >= 0).mean() < 1
+    valid = g.valid_mask()
+    assert np.all(np.isfinite(g.position[valid])) and np.all(np.isfinite(g.normal[valid]))
+
+
+def test_queue_wait_for_and_profiling(shader, sphere):
+    q = cl.CommandQueue(shader.context,
+                        properties=cl.command_queue_properties.PROFILING_ENABLE)
+    marker = cl.enqueue_marker(q)
+    cam = Camera((0.0, 0.0, 4.0), (0.0, 0.0, 0.0), width=32, height=24)
+    out = rasterize_arrays(shader, sphere, cam, queue=q, wait_for=[marker])
+    base = rasterize_arrays(shader, sphere, cam)
+    assert np.array_equal(out["triangle_id"], base["triangle_id"])
+    assert set(out["timings"]) >= {"upload", "setup_small", "big", "resolve", "visibility"}
+    assert "timings" not in base
+
+
+def test_nothing_visible(shader, sphere):
+    cam = Camera((0.0, 0.0, 4.0), (0.0, 0.0, 10.0), width=16, height=16)  # looking away
+    out = rasterize_arrays(shader, sphere, cam)
+    assert np.all(out["triangle_id"] == -1) and np.all(np.isinf(out["depth"]))
+
+
+def test_validation(shader, sphere):
+    cam = Camera((0.0, 0.0, 4.0), (0.0, 0.0, 0.0), width=8, height=8)
+    with pytest.raises(TypeError, match="shader"):
+        rasterize(object(), sphere, cam)
+    with pytest.raises(TypeError, match="scene"):
+        rasterize(shader, sphere.triangles, cam)
+    with pytest.raises(TypeError, match="camera"):
+        rasterize(shader, sphere, "camera")
+    empty = MeshScene(np.zeros((0, 3, 3)), np.zeros((0, 3, 3)), np.zeros(0, np.int32))
+    with pytest.raises(ValueError, match="no triangles"):
+        rasterize(shader, empty, cam)
+    for bad in (0.0, -1.0, float("nan"), float("inf"), 1e-50):
+        with pytest.raises(ValueError, match="near"):
+            rasterize(shader, sphere, cam, near=bad)
+    with pytest.raises(TypeError, match="near"):
+        rasterize(shader, sphere, cam, near="1")
+    with pytest.raises(ValueError, match="atomics"):
+        rasterize_arrays(shader, sphere, cam, atomics="int16")
+    with pytest.raises(TypeError, match="queue"):
+        rasterize(shader, sphere, cam, queue="q")
+    other = cl.Context([shader.device])
+    with pytest.raises(ValueError, match="context"):
+        rasterize(shader, sphere, cam, queue=cl.CommandQueue(other))
+    with pytest.raises(TypeError, match="wait_for"):
+        rasterize(shader, sphere, cam, wait_for=[1])
+    assert SMALL_AREA > 0
