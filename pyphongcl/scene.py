@@ -160,7 +160,9 @@ def scatter_lights(count, lo, hi, seed=0, total_intensity=2.2):
     """`count` coloured point lights in a box 1.5x the size of [lo, hi], over its upper half
     (the demo's colour scheme and total intensity), for scenes of any scale."""
     lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
-    centre, half = 0.5 * (lo + hi), 0.75 * np.maximum(hi - lo, 1e-6)
+    size = hi - lo
+    # flat scenes (a floor) still get lights above them: no axis under half the largest
+    centre, half = 0.5 * (lo + hi), 0.75 * np.maximum(size, 0.5 * max(size.max(), 1e-6))
     rng = np.random.default_rng(seed)
     u = rng.uniform(-1.0, 1.0, (count, 3))
     u[:, 1] = rng.uniform(0.2, 1.0, count)  # above the middle (y up)

@@ -89,3 +89,22 @@ def test_shade_gbuffer_exr_with_settings(tmp_path, capsys):
     assert "lights" in capsys.readouterr().err
     assert cli.main(["shade", str(tmp_path / "missing.exr"), "-o", str(out)]) == 1
     assert "missing.exr" in capsys.readouterr().err
+
+
+def test_render_mesh_file_with_its_materials(tmp_path, capsys):
+    # a red quad on the ground, seen from above: the MTL colour reaches the image
+    (tmp_path / "quad.mtl").write_text("newmtl red\nKa 0 0 0\nKd 0.8 0.05 0.05\nKs 0 0 0\n")
+    (tmp_path / "quad.obj").write_text(
+        "mtllib quad.mtl\nv -1 0 -1\nv 1 0 -1\nv 1 0 1\nv -1 0 1\nvn 0 1 0\n"
+        "usemtl red\nf 1//1 3//1 2//1\nf 1//1 4//1 3//1\n")
+    out = tmp_path / "quad.exr"
+    assert cli.main(["render", str(tmp_path / "quad.obj"), "-o", str(out), "--width", "40",
+                     "--height", "30", "--camera-position", "0,3,0.01", "--look-at", "0,0,0",
+                     "--lights", "4", "--ambient", "0"]) == 0
+    img = read_image(out)
+    centre = img[15, 20]
+    # kd is 16x redder than green or blue; the scattered lights are coloured (up to ~3x apart)
+    assert centre[0] > 0.05 and centre[0] > 5 * max(centre[1], centre[2])  # red, lit
+    assert "2 triangles" in capsys.readouterr().out
+    assert cli.main(["render", str(tmp_path / "nothing.obj"), "-o", str(out)]) == 1
+    assert "nothing.obj" in capsys.readouterr().err
