@@ -6,22 +6,28 @@
 
 Modules: device (platform/device choice), gbuffer (GBuffer), lights, materials, variants (kernel
 feature flags and build options), shader (Shader), reference (NumPy float64 twin), color,
-scene (the built-in demo scene), cli (the `pyphongcl` command).
+meshes (MeshScene, load_scene via trimesh), raster (the OpenCL G-buffer pass), io (EXR/PNG via
+OpenImageIO: write_image, read_gbuffer), config (JSON settings), scene (Camera, the built-in
+demo scene), sequence (frame sequences on Dask; optional), cli (the `pyphongcl` command).
 """
 
 from . import reference
 from .color import linear_to_srgb, to_rgb8
 from .device import choose_device, describe_devices, list_devices
 from .gbuffer import GBuffer
+from .io import read_gbuffer, read_image, write_gbuffer, write_image
 from .lights import DirectionalLights, PointLights
 from .materials import Material, specular_normalisation
+from .meshes import MeshScene, load_scene
+from .scene import Camera
 from .shader import DeviceGBuffer, DeviceImage, Shader
 from .variants import PRECISIONS, Variant
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "DeviceGBuffer", "DeviceImage", "DirectionalLights", "GBuffer", "Material", "PRECISIONS",
+    "Camera", "MeshScene", "load_scene", "read_gbuffer", "read_image", "write_gbuffer",
+    "write_image", "DeviceGBuffer", "DeviceImage", "DirectionalLights", "GBuffer", "Material", "PRECISIONS",
     "PointLights", "Shader", "Variant", "choose_device", "describe_devices", "linear_to_srgb",
     "list_devices", "reference", "specular_normalisation", "to_rgb8",
 ]
