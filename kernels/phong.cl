@@ -21,6 +21,15 @@
  *   dir_lights    6 planes of n_dir: unit vector toward the light xyz, intensity rgb
  *   uniforms      Ia rgb, background rgb, camera position rgb (in the shifted frame)
  *   out           interleaved rgb per pixel
+ *   ranged_lights RANGED_PLANES planes of n_ranged (HAS_RANGED: ranged point and spot lights,
+ *                 pyphongcl/lights.py RangedLights): position xyz, intensity rgb, r^2, linear
+ *                 falloff a, b, inverse-square 1/r^4, invsq flag, 1/d_min^2, d_min^2, spot
+ *                 axis xyz, cos(outer), 1/(cos(inner) - cos(outer))
+ *   tile_count, tile_list   (TILED) per tile of tile_w x tile_h pixels, tiles_x per row: the
+ *                 number of ranged lights that can reach it (kernels/cull.cl) and their indices
+ *                 at tile_list[t * (tile_capacity + LIST_PAD) ..]; a count above tile_capacity is an
+ *                 overflowed tile, shaded with every ranged light (brute force, never a drop)
+ *   width, npix   image width and pixel count (TILED: pixel -> tile)
  * Unused buffers are bound to a 1-element dummy: the signature never changes between variants.
  *
  * Feature flags (pyphongcl/variants.py canonicalises them; one #if per choice):
@@ -28,7 +37,10 @@
  *   KA_SRC, KD_SRC, KS_SRC, N_SRC in {SRC_CONST, SRC_TABLE, SRC_PIXEL}; SHININESS_INT (a
  *   compile-time integer exponent: repeated squaring); AMBIENT_PER_PIXEL; NEEDS_ID;
  *   HAS_BACKGROUND; VIEW_PER_PIXEL; ENERGY_CONSERVING; LIGHT_BLOCK (summation block length,
- *   0 = one block).
+ *   0 = one block). Ranged lights: HAS_RANGED, RANGE_LINEAR, RANGE_INVSQ (falloff terms
+ *   compiled in; "none" needs neither), HAS_SPOT; TILED (loop over the tile's light list
+ *   instead of all ranged lights). Scenes without ranged lights compile exactly the kernel
+ *   they did before ranges existed.
  */
 #include "common.h"
 
@@ -41,6 +53,10 @@
 #define OFF_KD (OFF_KA + 3 * (KA_SRC == SRC_PIXEL))
 #define OFF_KS (OFF_KD + 3 * (KD_SRC == SRC_PIXEL))
 #define OFF_N  (OFF_KS + 3 * (KS_SRC == SRC_PIXEL))
+
+/* per-tile list stride: capacity + LIST_PAD (kernels/cull.cl writes up to LIST_PAD - 1
+ * padding entries and a scratch slot past the capacity) */
+#define LIST_PAD 16
 
 #define TABLE_N 9
 #define TABLE_NORM 10
@@ -99,7 +115,11 @@ __kernel void shade(const int n_groups, const int plane,
                     const int n_materials, __global const real *ambient_light,
                     __global const real *point_lights, const int n_point,
                     __global const real *dir_lights, const int n_dir,
-                    __global const real *uniforms, __global real *out)
+                    __global const real *uniforms, __global real *out,
+                    __global const real *ranged_lights, const int n_ranged,
+                    __global const int *tile_count, __global const int *tile_list,
+                    const int tile_capacity, const int width, const int npix,
+                    const int tile_w, const int tile_h, const int tiles_x)
 {
     const int g = get_global_id(0);
     if (g >= n_groups) return;
@@ -183,6 +203,36 @@ __kernel void shade(const int n_groups, const int plane,
         ADD_SPECULAR(ir, ig, ib, ndl, ldv, lit, dif)                                         \
     }
 
+    /* The same with an attenuation att (distance falloff x spot cone) and a range mask inr.
+     * att multiplies inside the lit select, so a NaN att (d = 0 * inf at a light exactly on the
+     * point, where N.L is NaN and lit is false anyway) never reaches the sums. In energy-
+     * conserving mode the specular weight is the unattenuated N.L times att. */
+#if defined(HAS_DIFFUSE)
+#define ADD_DIFFUSE_ATT(ir, ig, ib, cl, lit, att)                                            \
+    { realv difa = WHERE(lit, (cl) * (att), R(0));                                           \
+      bdr += (ir) * difa; bdg += (ig) * difa; bdb += (ib) * difa; }
+#else
+#define ADD_DIFFUSE_ATT(ir, ig, ib, cl, lit, att)
+#endif
+#if defined(HAS_SPECULAR)
+#define ADD_SPECULAR_ATT(ir, ig, ib, ndl, ldv, lit, cl, att)                                 \
+    {                                                                                        \
+        realv base = POS(SPEC_BASE(ndl, ldv));                                               \
+        base = WHERE(base < R(1), base, R(1));                                               \
+        realv s = WHERE(lit, SPEC_WEIGHT(spec_pow(base, n), cl) * (att), R(0));              \
+        bsr += (ir) * s; bsg += (ig) * s; bsb += (ib) * s;                                   \
+    }
+#else
+#define ADD_SPECULAR_ATT(ir, ig, ib, ndl, ldv, lit, cl, att)
+#endif
+#define ADD_LIGHT_ATT(ir, ig, ib, ndl, ldv, inr, att)                                        \
+    {                                                                                        \
+        intv lit = ((ndl) > R(0)) & (inr);                                                   \
+        realv cl = WHERE((ndl) < R(1), (ndl), R(1));                                         \
+        ADD_DIFFUSE_ATT(ir, ig, ib, cl, lit, att)                                            \
+        ADD_SPECULAR_ATT(ir, ig, ib, ndl, ldv, lit, cl, att)                                 \
+    }
+
     /* Blocked summation: lights are summed in blocks of LIGHT_BLOCK, each block's sum then
      * added to the total. The float32 rounding error of a sum of K positive terms drops from
      * ~K ulp (one long chain) to ~(LIGHT_BLOCK + K / LIGHT_BLOCK) ulp, at the cost of six
@@ -222,6 +272,102 @@ __kernel void shade(const int n_groups, const int plane,
         ADD_LIGHT(point_lights[3 * n_point + k], point_lights[4 * n_point + k],
                   point_lights[5 * n_point + k], ndl, ldv)
     BLOCKS_END
+#endif
+#if defined(HAS_RANGED)
+    /* One ranged light k; LANE_OFF is added to d^2 before the range test (TILED: NaN on the
+     * lanes outside the current tile segment, so the test fails and they get exactly nothing
+     * from this list; not +inf, which would pass inf <= r^2 = inf for an unbounded spot).
+     *   inr:  d^2 <= r^2, on d^2 itself (no rsqrt error): beyond the range exactly 0
+     *   linear:  clamp(b - d a, 0, 1), d = d^2 * rsqrt(d^2)
+     *   inverse-square:  saturate(1 - d^2 (d^2 / r^4))^2 * (d^2 > d_min^2 ? rsqrt(d^2)^2 :
+     *                    1/d_min^2); d^2 (d^2 c4) cannot overflow to inf*0 for c4 = 0
+     *                    (precision: rsqrt(d^2)^2 carries twice the rsqrt error, fast: 5e-6)
+     *   spot:  t = clamp((cos_t - cos_o) * scale, 0, 1), t^2 (3 - 2t)  */
+#define RL(c, k) ranged_lights[(c) * n_ranged + (k)]
+#if defined(RANGE_LINEAR)
+#define ATT_LINEAR(k)                                                                        \
+        { realv t = RL(8, k) - (d2 * inv) * RL(7, k);                                        \
+          t = WHERE(t < R(1), t, R(1)); att = POS(t); }
+#else
+#define ATT_LINEAR(k)
+#endif
+#if defined(RANGE_INVSQ)
+#define ATT_INVSQ(k)                                                                         \
+        { realv w = POS(R(1) - d2 * (d2 * RL(9, k)));                                        \
+          realv q = WHERE(d2 > RL(12, k), inv * inv, (realv)(RL(11, k)));                    \
+          q = (RL(10, k) != R(0)) ? q : (realv)(R(1));                                       \
+          att *= w * w * q; }
+#else
+#define ATT_INVSQ(k)
+#endif
+#if defined(HAS_SPOT)
+#define ATT_SPOT(k)                                                                          \
+        { realv ct = -(ux * RL(13, k) + uy * RL(14, k) + uz * RL(15, k)) * inv;              \
+          realv t = (ct - RL(16, k)) * RL(17, k);                                            \
+          t = POS(WHERE(t < R(1), t, R(1)));                                                 \
+          att *= t * t * (R(3) - R(2) * t); }
+#else
+#define ATT_SPOT(k)
+#endif
+#define RANGED_LIGHT(k, LANE_OFF)                                                            \
+    {                                                                                        \
+        const realv ux = RL(0, k) - px, uy = RL(1, k) - py, uz = RL(2, k) - pz;              \
+        const realv d2 = ux * ux + uy * uy + uz * uz;                                        \
+        const realv inv = RSQRT(d2);                                                         \
+        const realv ndl = (nx * ux + ny * uy + nz * uz) * inv;                               \
+        const realv ldv = (ux * vx + uy * vy + uz * vz) * inv;                               \
+        const intv inr = (d2 LANE_OFF) <= RL(6, k);                                          \
+        realv att = (realv)(R(1));                                                           \
+        ATT_LINEAR(k) ATT_INVSQ(k) ATT_SPOT(k)                                               \
+        ADD_LIGHT_ATT(RL(3, k), RL(4, k), RL(5, k), ndl, ldv, inr, att)                      \
+    }
+#if defined(HAS_BACKGROUND)
+    const int ranged_used = any_shaded;
+#else
+    const int ranged_used = 1;
+#endif
+#if defined(TILED)
+    /* The LANES pixels of this work-item split into segments of consecutive lanes in one
+     * tile (same row, same tile column): one segment when the tile width is a multiple of
+     * LANES and so is the image width; two for 8-wide tiles; more where a row ends inside
+     * the group. Each segment loops over its tile's list with the other lanes masked. */
+#if LANES == 16
+    const intv lane_id = (intv)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+#else
+    const int8 lane_id = (int8)(0, 1, 2, 3, 4, 5, 6, 7);
+#endif
+    const int p0 = g * LANES;
+    for (int l0 = 0; ranged_used && l0 < LANES && p0 + l0 < npix; ) {
+        const int p = p0 + l0, y = p / width, x = p - y * width;
+        const int tx = x / tile_w, ty = y / tile_h;
+        const int xe = (tx + 1) * tile_w < width ? (tx + 1) * tile_w : width;
+        const int l1 = l0 + (xe - x) < LANES ? l0 + (xe - x) : LANES;
+        const int t = ty * tiles_x + tx;
+        const int cnt = tile_count[t];
+        const int use_list = cnt <= tile_capacity;   /* else overflowed: every ranged light */
+        const int count = use_list ? cnt : n_ranged;
+        __global const int *lst = tile_list + t * (tile_capacity + LIST_PAD);
+        const realv lane_off = WHERE(INT_MASK((lane_id >= l0) & (lane_id < l1)), R(0),
+                                     (realv)(R(NAN)));
+        if (use_list && l0 == 0 && l1 == LANES) {
+            /* the hot path: the whole group in one tile, its list (no lane mask) */
+            BLOCKS_BEGIN(count)
+                const int kk = lst[k];
+                RANGED_LIGHT(kk, )
+            BLOCKS_END
+        } else {
+            BLOCKS_BEGIN(count)
+                const int kk = use_list ? lst[k] : k;
+                RANGED_LIGHT(kk, + lane_off)
+            BLOCKS_END
+        }
+        l0 = l1;
+    }
+#else
+    BLOCKS_BEGIN(ranged_used ? n_ranged : 0)
+        RANGED_LIGHT(k, )
+    BLOCKS_END
+#endif
 #endif
 #if defined(HAS_DIRECTIONAL)
     BLOCKS_BEGIN(n_dir_used)

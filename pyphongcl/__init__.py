@@ -4,19 +4,20 @@
     shader = pp.Shader()
     img = shader.shade(gbuf, materials, lights, precision="fast")
 
-Modules: device (platform/device choice), gbuffer (GBuffer), lights, materials, variants (kernel
+Modules: device (platform/device choice), gbuffer (GBuffer), lights, culling (tiled light
+culling: stats, heat map), materials, variants (kernel
 feature flags and build options), shader (Shader), reference (NumPy float64 twin), color,
 meshes (MeshScene, load_scene via trimesh), raster (the OpenCL G-buffer pass), io (EXR/PNG via
 OpenImageIO: write_image, read_gbuffer), config (JSON settings), scene (Camera, the built-in
 demo scene), sequence (frame sequences on Dask; optional), cli (the `pyphongcl` command).
 """
 
-from . import reference
+from . import culling, reference
 from .color import linear_to_srgb, to_rgb8
 from .device import choose_device, describe_devices, list_devices
 from .gbuffer import GBuffer
 from .io import read_gbuffer, read_image, write_gbuffer, write_image
-from .lights import DirectionalLights, PointLights
+from .lights import DirectionalLights, PointLights, SpotLights
 from .materials import Material, specular_normalisation
 from .meshes import MeshScene, load_scene
 from .scene import Camera
@@ -28,6 +29,6 @@ __version__ = "0.1.0"
 __all__ = [
     "Camera", "MeshScene", "load_scene", "read_gbuffer", "read_image", "write_gbuffer",
     "write_image", "DeviceGBuffer", "DeviceImage", "DirectionalLights", "GBuffer", "Material", "PRECISIONS",
-    "PointLights", "Shader", "Variant", "choose_device", "describe_devices", "linear_to_srgb",
-    "list_devices", "reference", "specular_normalisation", "to_rgb8",
+    "PointLights", "Shader", "SpotLights", "Variant", "choose_device", "describe_devices", "linear_to_srgb",
+    "list_devices", "culling", "reference", "specular_normalisation", "to_rgb8",
 ]

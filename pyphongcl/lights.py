@@ -1,18 +1,55 @@
 """Light sets: arrays of lights of one kind, validated once, stored in float64.
 
-PointLights       position (K, 3) in world units, intensity (K, 3) linear RGB (1.0 = 255).
+PointLights       position (K, 3) in world units, intensity (K, 3) linear RGB (1.0 = 255);
+                  optionally a finite `range` and a distance `falloff` (below).
+SpotLights        position (K, 3), direction (K, 3) the cone's axis (where the light travels;
+                  normalised here), intensity (K, 3), inner/outer cone half-angles in degrees,
+                  optionally a range and falloff as for point lights.
 DirectionalLights direction (J, 3): the direction the light *travels* (from the light toward the
                   scene); normalised here, so any non-zero length is accepted. intensity (J, 3).
 
 Intensities must be finite and >= 0; uint8 intensity arrays mean value / 255. A single light may
 be given as a (3,) position/direction. An empty set (K = 0) is legal and adds nothing.
+
+Range and distance falloff (point and spot lights). d = |light - P|, r = range. Beyond the
+range (d > r) a light contributes exactly 0; the attenuation att(d) multiplies both the diffuse
+and the specular term of the model (I_k -> att(d) * I_k):
+
+    "none"            att = 1 for d <= r (the classic model, cut off at the range)
+    "linear"          att = clamp((r - d) / (r - s), 0, 1), s = falloff_start in [0, r)
+                      (1 up to s, then linear to 0 at r; the "linear falloff" of e.g. Unity's
+                      and Ogre's fixed-function-style lights)
+    "inverse-square"  att = saturate(1 - (d/r)^4)^2 / max(d^2, d_min^2)
+                      (Karis 2013, "Real Shading in Unreal Engine 4", SIGGRAPH course notes,
+                      eq. 9; the window makes the 1/d^2 law reach 0 smoothly at r. The guard
+                      d_min (Lagarde & de Rousiers 2014, "Moving Frostbite to PBR", sec. 3.1.2,
+                      who use 1 cm) bounds the gain of a light next to a surface at 1/d_min^2;
+                      here `min_distance`, default r / 100). With this falloff, intensity is
+                      the intensity at distance 1 (before the window).
+
+range=None (the default) is the classic unranged light: no falloff, never culled, shaded by the
+same kernel as before ranges existed. A range needs falloff "none", "linear" or
+"inverse-square"; falloff other than "none" needs a range.
+
+Spot cone (Lagarde & de Rousiers 2014, sec. 3.1.3, with a smoothstep instead of their square):
+with cos_t = dot(-L, axis), t = saturate((cos_t - cos(outer)) / (cos(inner) - cos(outer))),
+spot = t^2 (3 - 2 t) (smooth, C1 at both cone edges); inner == outer is a hard edge
+(spot = 1 where cos_t > cos(outer), else 0). Angles are half-angles from the axis, in degrees,
+0 <= inner <= outer < 90. A spot light without a range reaches to infinity and is never culled
+(it is in every tile's list).
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ._validate import as_float_array, require_finite, require_nonnegative
+
+FALLOFFS = ("none", "linear", "inverse-square")
+#: default inverse-square guard distance, as a fraction of the range
+MIN_DISTANCE_FRACTION = 0.01
 
 
 def _light_arrays(kind, vec_name, vec, intensity):
@@ -35,18 +72,132 @@ def _light_arrays(kind, vec_name, vec, intensity):
     return np.ascontiguousarray(vec), np.ascontiguousarray(inten)
 
 
-class PointLights:
-    """K point lights: `position` (K, 3) world coordinates, `intensity` (K, 3) linear RGB."""
+def _per_light(kind, name, value, count):
+    """A scalar or (K,) array -> (K,) float64."""
+    arr = as_float_array(f"{kind}.{name}", value)
+    if arr.ndim == 0:
+        arr = np.full(count, float(arr))
+    if arr.shape != (count,):
+        raise ValueError(f"{kind}.{name}: expected a scalar or shape ({count},), got "
+                         f"{arr.shape}")
+    return np.ascontiguousarray(arr)
 
-    def __init__(self, position, intensity):
+
+def _range_falloff(kind, count, range, falloff, falloff_start, min_distance,
+                   allow_infinite=False):
+    """Validated (range or None, falloff, falloff_start or None, min_distance or None)."""
+    if not isinstance(falloff, str) or falloff not in FALLOFFS:
+        raise ValueError(f"{kind}.falloff: expected one of {FALLOFFS}, got {falloff!r}")
+    if range is None:
+        if falloff != "none":
+            raise ValueError(f"{kind}.falloff: {falloff!r} needs a range (range=None is the "
+                             "unranged classic light)")
+        if falloff_start is not None:
+            raise ValueError(f"{kind}.falloff_start: needs falloff='linear' and a range")
+        if min_distance is not None:
+            raise ValueError(f"{kind}.min_distance: needs falloff='inverse-square' and a range")
+        return None, falloff, None, None
+    r = _per_light(kind, "range", range, count)
+    if np.any(np.isnan(r)) or np.any(r <= 0) or (not allow_infinite and
+                                                 not np.all(np.isfinite(r))):
+        bad = int(np.argmax(~(r > 0) | ~np.isfinite(r)))
+        raise ValueError(f"{kind}.range: must be finite and > 0; light {bad} has {r[bad]!r}")
+    start = None
+    if falloff == "linear":
+        start = (np.zeros(count) if falloff_start is None
+                 else _per_light(kind, "falloff_start", falloff_start, count))
+        bad = ~((start >= 0) & (start < r))
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            raise ValueError(f"{kind}.falloff_start: must be in [0, range); light {i} has "
+                             f"falloff_start {start[i]!r}, range {r[i]!r}")
+    elif falloff_start is not None:
+        raise ValueError(f"{kind}.falloff_start: only used with falloff='linear', got "
+                         f"falloff={falloff!r}")
+    dmin = None
+    if falloff == "inverse-square":
+        dmin = (MIN_DISTANCE_FRACTION * r if min_distance is None
+                else _per_light(kind, "min_distance", min_distance, count))
+        bad = ~((dmin > 0) & np.isfinite(dmin))
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            raise ValueError(f"{kind}.min_distance: must be finite and > 0; light {i} has "
+                             f"{dmin[i]!r}")
+    elif min_distance is not None:
+        raise ValueError(f"{kind}.min_distance: only used with falloff='inverse-square'")
+    return r, falloff, start, dmin
+
+
+class PointLights:
+    """K point lights: `position` (K, 3) world coordinates, `intensity` (K, 3) linear RGB.
+
+    range: None (unranged, the classic model) or a scalar / (K,) array of finite ranges > 0;
+    falloff: "none" | "linear" | "inverse-square" (module docstring); falloff_start: for
+    "linear", a scalar / (K,) in [0, range) (default 0); min_distance: for "inverse-square",
+    the d_min guard (default range / 100)."""
+
+    def __init__(self, position, intensity, range=None, falloff="none", falloff_start=None,
+                 min_distance=None):
         self.position, self.intensity = _light_arrays("PointLights", "position", position,
                                                       intensity)
+        self.range, self.falloff, self.falloff_start, self.min_distance = _range_falloff(
+            "PointLights", len(self.position), range, falloff, falloff_start, min_distance)
+
+    @property
+    def ranged(self):
+        return self.range is not None
 
     def __len__(self):
         return self.position.shape[0]
 
     def __repr__(self):
-        return f"PointLights({len(self)} lights)"
+        extra = f", range, falloff={self.falloff!r}" if self.ranged else ""
+        return f"PointLights({len(self)} lights{extra})"
+
+
+class SpotLights:
+    """K spot lights: position (K, 3), direction (K, 3) of the cone axis (where the light
+    travels; normalised here), intensity (K, 3), inner_angle / outer_angle cone half-angles in
+    degrees (scalars or (K,), 0 <= inner <= outer < 90), and range / falloff / falloff_start /
+    min_distance as for PointLights (range=None: unbounded, never culled)."""
+
+    def __init__(self, position, direction, intensity, inner_angle, outer_angle, range=None,
+                 falloff="none", falloff_start=None, min_distance=None):
+        self.position, self.intensity = _light_arrays("SpotLights", "position", position,
+                                                      intensity)
+        k = len(self.position)
+        d = as_float_array("SpotLights.direction", direction)
+        if d.ndim == 1:
+            d = d.reshape(1, -1) if d.size else d.reshape(0, 3)
+        if d.shape != (k, 3):
+            raise ValueError(f"SpotLights.direction: expected shape ({k}, 3), got {d.shape}")
+        require_finite("SpotLights.direction", d)
+        length = np.linalg.norm(d, axis=1)
+        if np.any(length == 0):
+            raise ValueError(f"SpotLights.direction: light {int(np.argmin(length))} has zero "
+                             "length; a direction is needed")
+        self.direction = d / length[:, None]
+        self.inner_angle = _per_light("SpotLights", "inner_angle", inner_angle, k)
+        self.outer_angle = _per_light("SpotLights", "outer_angle", outer_angle, k)
+        bad = ~((self.inner_angle >= 0) & (self.inner_angle <= self.outer_angle)
+                & (self.outer_angle < 90))
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            raise ValueError(f"SpotLights.inner_angle/outer_angle: need 0 <= inner <= outer < 90 "
+                             f"degrees; light {i} has inner {self.inner_angle[i]!r}, outer "
+                             f"{self.outer_angle[i]!r}")
+        self.range, self.falloff, self.falloff_start, self.min_distance = _range_falloff(
+            "SpotLights", k, range, falloff, falloff_start, min_distance)
+
+    @property
+    def ranged(self):
+        return self.range is not None
+
+    def __len__(self):
+        return self.position.shape[0]
+
+    def __repr__(self):
+        return f"SpotLights({len(self)} lights)"
 
 
 class DirectionalLights:
@@ -72,11 +223,71 @@ class DirectionalLights:
         return f"DirectionalLights({len(self)} lights)"
 
 
-LIGHT_TYPES = (PointLights, DirectionalLights)
+LIGHT_TYPES = (PointLights, SpotLights, DirectionalLights)
 
 
-def collect_lights(lights):
-    """`lights` (None, one light set or a list of them) as (point, directional) merged sets."""
+@dataclasses.dataclass
+class RangedLights:
+    """Ranged point lights and all spot lights merged, one row per light, float64.
+
+    range is +inf for spot lights without a range. Per-light falloff coefficients (the
+    kernel's general form, kernels/phong.cl):
+        lin   = clamp(lin_b - d * lin_a, 0, 1)        ("linear": a = 1/(r-s), b = r/(r-s);
+                                                       else a = 0, b = 1)
+        win   = saturate(1 - d^4 * inv_r4)^2          ("inverse-square": 1/r^4; else 0)
+        q     = 1 / max(d^2, dmin^2) if invsq else 1
+    cos_outer / spot_scale: spot = smoothstep of clamp((cos_t - cos_outer) * spot_scale);
+    point lights have cos_outer = -2, spot_scale = 1 (spot = 1 for every direction).
+    """
+
+    position: np.ndarray
+    intensity: np.ndarray
+    range: np.ndarray
+    kind: np.ndarray          # 0 none, 1 linear, 2 inverse-square
+    falloff_start: np.ndarray
+    min_distance: np.ndarray
+    is_spot: np.ndarray
+    direction: np.ndarray
+    cos_inner: np.ndarray
+    cos_outer: np.ndarray
+
+    def __len__(self):
+        return len(self.position)
+
+    @property
+    def spot_scale(self):
+        """1 / (cos_inner - cos_outer); a hard edge (equal angles) gets 2^100."""
+        diff = self.cos_inner - self.cos_outer
+        return np.where(diff > 0, 1.0 / np.where(diff > 0, diff, 1.0), 2.0 ** 100)
+
+    def select(self, keep):
+        return RangedLights(*(getattr(self, f.name)[keep] for f in dataclasses.fields(self)))
+
+    @staticmethod
+    def empty():
+        z = np.zeros((0, 3))
+        e = np.zeros(0)
+        return RangedLights(z, z, e, e.astype(np.int32), e, e, e.astype(bool), z, e, e)
+
+
+def _ranged_rows(s):
+    k = len(s)
+    spot = isinstance(s, SpotLights)
+    r = s.range if s.range is not None else np.full(k, np.inf)
+    kind = np.full(k, FALLOFFS.index(s.falloff), np.int32)
+    start = s.falloff_start if s.falloff_start is not None else np.zeros(k)
+    dmin = s.min_distance if s.min_distance is not None else np.zeros(k)
+    if spot:
+        d = s.direction
+        ci, co = np.cos(np.radians(s.inner_angle)), np.cos(np.radians(s.outer_angle))
+    else:
+        d = np.zeros((k, 3))
+        ci, co = np.full(k, -1.0), np.full(k, -2.0)
+    return RangedLights(s.position, s.intensity, r, kind, start, dmin, np.full(k, spot), d, ci,
+                        co)
+
+
+def _sets(lights):
     if lights is None:
         sets = []
     elif isinstance(lights, LIGHT_TYPES):
@@ -88,12 +299,36 @@ def collect_lights(lights):
                         f"{type(lights).__name__}")
     for i, s in enumerate(sets):
         if not isinstance(s, LIGHT_TYPES):
-            raise TypeError(f"lights[{i}]: expected PointLights or DirectionalLights, got "
-                            f"{type(s).__name__}")
-    points = [s for s in sets if isinstance(s, PointLights)]
+            raise TypeError(f"lights[{i}]: expected PointLights, SpotLights or "
+                            f"DirectionalLights, got {type(s).__name__}")
+    return sets
+
+
+def collect_lights(lights, ranged=False):
+    """`lights` (None, one light set or a list of them) as merged arrays.
+
+    ranged=False: ((point_position, point_intensity), (dir_to_light, dir_intensity)) of the
+    unranged point lights and the directional lights; raises ValueError if ranged point lights
+    or spot lights are present (so no caller drops them silently). ranged=True: the same pair
+    and a RangedLights (ranged point lights and spot lights, in the order given)."""
+    sets = _sets(lights)
+    points = [s for s in sets if isinstance(s, PointLights) and not s.ranged]
+    others = [s for s in sets if isinstance(s, SpotLights) or
+              (isinstance(s, PointLights) and s.ranged)]
     dirs = [s for s in sets if isinstance(s, DirectionalLights)]
+    if others and not ranged:
+        raise ValueError("lights: ranged point lights / spot lights present; use "
+                         "collect_lights(lights, ranged=True)")
     point_pos = np.concatenate([s.position for s in points]) if points else np.zeros((0, 3))
     point_int = np.concatenate([s.intensity for s in points]) if points else np.zeros((0, 3))
     dir_l = np.concatenate([s.to_light for s in dirs]) if dirs else np.zeros((0, 3))
     dir_int = np.concatenate([s.intensity for s in dirs]) if dirs else np.zeros((0, 3))
-    return (point_pos, point_int), (dir_l, dir_int)
+    if not ranged:
+        return (point_pos, point_int), (dir_l, dir_int)
+    if others:
+        rows = [_ranged_rows(s) for s in others]
+        merged = RangedLights(*(np.concatenate([getattr(r, f.name) for r in rows])
+                                for f in dataclasses.fields(RangedLights)))
+    else:
+        merged = RangedLights.empty()
+    return (point_pos, point_int), (dir_l, dir_int), merged

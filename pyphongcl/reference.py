@@ -12,6 +12,10 @@ Conventions shared with the kernel (documented in the README):
 - a zero normal, a zero view vector, a light exactly at the shaded point (L = 0), or L = -V in
   Blinn-Phong give no diffuse/specular from that light (exact 0), never NaN;
 - energy_conserving: kd/pi * N.L and ks * c(n) * S * N.L (pyphongcl.materials).
+
+Ranged point lights and spot lights (pyphongcl.lights has the formulas and their sources):
+I_k becomes att(d) * spot * I_k, exactly 0 where d^2 > r^2 (the kernel makes the same test on
+d^2, so a light at exactly its range is judged alike when d^2 and r^2 are exact).
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from .gbuffer import GBuffer
-from .lights import collect_lights
+from .lights import collect_lights, FALLOFFS
 from .materials import Material, collect_materials, material_table, specular_normalisation
 from ._validate import rgb
 
@@ -66,6 +70,37 @@ def _pixel_materials(gbuf, materials, model):
     return ka, kd, ks, n, specular_normalisation(n, model)
 
 
+def attenuation(d, range, falloff="none", falloff_start=0.0, min_distance=None):
+    """Distance attenuation att(d) of one falloff model (float64, broadcasting); 0 where
+    d > range. See pyphongcl.lights for the formulas."""
+    d = np.asarray(d, np.float64)
+    r = np.asarray(range, np.float64)
+    inside = d * d <= r * r
+    if falloff == "none":
+        att = np.ones_like(d)
+    elif falloff == "linear":
+        s = np.asarray(falloff_start, np.float64)
+        att = np.clip((r - d) / (r - s), 0.0, 1.0)
+    elif falloff == "inverse-square":
+        dmin = 0.01 * r if min_distance is None else np.asarray(min_distance, np.float64)
+        win = np.clip(1.0 - (d / r) ** 4, 0.0, 1.0) ** 2
+        att = win / np.maximum(d * d, dmin * dmin)
+    else:
+        raise ValueError(f"falloff: expected one of {FALLOFFS}, got {falloff!r}")
+    return np.where(inside, att, 0.0)
+
+
+def spot_factor(cos_t, cos_inner, cos_outer):
+    """Smooth cone falloff: t = saturate((cos_t - cos_outer) / (cos_inner - cos_outer)),
+    t^2 (3 - 2t); a hard edge (cos_inner == cos_outer) gives 1 where cos_t > cos_outer."""
+    cos_t, ci, co = (np.asarray(x, np.float64) for x in (cos_t, cos_inner, cos_outer))
+    diff = ci - co
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(diff > 0, np.clip((cos_t - co) / np.where(diff > 0, diff, 1.0), 0, 1),
+                     np.where(cos_t > co, 1.0, 0.0))
+    return t * t * (3.0 - 2.0 * t)
+
+
 def shade(gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0), model="phong",
           background=(0.0, 0.0, 0.0), energy_conserving=False):
     """Float64 reference image (H, W, 3) for the same arguments as Shader.shade."""
@@ -103,14 +138,15 @@ def shade_with_condition(gbuffer, materials=None, lights=None, ambient_light=(0.
     Ia = (np.broadcast_to(ia, (npx, 3)) if gbuf.ambient_light is None
           else np.asarray(gbuf.ambient_light, np.float64).reshape(npx, 3))
 
-    (pp, pi), (dl, di) = collect_lights(lights)
+    (pp, pi), (dl, di), rl = collect_lights(lights, ranged=True)
     diffuse_sum = np.zeros((npx, 3))
     specular_sum = np.zeros((npx, 3))
     weighted_sum = np.zeros((npx, 3))
     n_ = n[valid]
 
-    def accumulate(L, intensity):
-        """L: (p, k, 3) unit vectors toward the lights (0 where undefined); intensity (k, 3)."""
+    def accumulate(L, intensity, att=None):
+        """L: (p, k, 3) unit vectors toward the lights (0 where undefined); intensity (k, 3);
+        att: (p, k) attenuation (distance falloff times spot cone) or None."""
         ndl = np.einsum("pkc,pc->pk", L, N_)
         lit = ndl > 0
         if model == "phong":
@@ -130,6 +166,9 @@ def shade_with_condition(gbuffer, materials=None, lights=None, ambient_light=(0.
         if energy_conserving:
             S = S * dif
         assert np.all(np.isfinite(S)) and np.all((S >= 0) & (S <= 1.0))
+        if att is not None:
+            dif = dif * att
+            S = S * att
         d = dif @ intensity
         s = S @ intensity
         return d, s, (S * kappa) @ intensity
@@ -141,6 +180,25 @@ def shade_with_condition(gbuffer, materials=None, lights=None, ambient_light=(0.
         lp, li = pp[start:start + LIGHT_BATCH], pi[start:start + LIGHT_BATCH]
         L = _normalise(lp[None, :, :] - P_[:, None, :])  # L = 0 where the light is at P
         d, s, ws = accumulate(L, li)
+        dsum += d
+        ssum += s
+        wsum += ws
+    for start in range(0, len(rl), LIGHT_BATCH):
+        b = rl.select(slice(start, start + LIGHT_BATCH))
+        delta = b.position[None, :, :] - P_[:, None, :]
+        dist = np.sqrt(np.einsum("pkc,pkc->pk", delta, delta))
+        L = _normalise(delta)
+        att = np.ones_like(dist)
+        for kind, name in enumerate(FALLOFFS):
+            sel = b.kind == kind
+            if np.any(sel):
+                att[:, sel] = attenuation(dist[:, sel], b.range[sel], name,
+                                          b.falloff_start[sel], b.min_distance[sel])
+        if np.any(b.is_spot):
+            cos_t = -np.einsum("pkc,kc->pk", L, b.direction)
+            att = np.where(b.is_spot[None, :], att * spot_factor(cos_t, b.cos_inner,
+                                                                 b.cos_outer), att)
+        d, s, ws = accumulate(L, b.intensity, att)
         dsum += d
         ssum += s
         wsum += ws

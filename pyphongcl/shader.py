@@ -4,6 +4,11 @@
     dev = shader.upload(gbuf)               # device-resident G-buffer, reused frame after frame
     img = shader.shade(dev, materials, lights, precision="fast")   # (H, W, 3) float32
     event, image = shader.enqueue_shade(dev, materials, lights, queue=q, wait_for=[...])
+    img = shader.shade(dev, materials, ranged_lights, culling="auto", tile=16)  # tiled culling
+    shader.last_culling_stats                # per-tile light counts of the last culled frame
+
+Ranged point lights and spot lights (pyphongcl.lights) are shaded by a loop of their own;
+with culling (pyphongcl.culling) each 16-pixel work-item loops only over its tile's list.
 
 Programs are built once per (context, variant) and memoised for the life of the process (PoCL
 also caches the binaries on disk, in POCL_CACHE_DIR). `shade` uploads only what changed per
@@ -22,7 +27,8 @@ import pyopencl as cl
 
 from . import device as device_mod
 from .gbuffer import GBuffer, is_device_array
-from .lights import collect_lights
+from . import culling as culling_mod
+from .lights import FALLOFFS, RangedLights, collect_lights
 from .materials import collect_materials, material_table
 from .variants import (PRECISIONS, SRC_CONST, SRC_PIXEL, SRC_TABLE, Variant)
 from ._validate import rgb
@@ -178,7 +184,7 @@ class Shader:
     CommandQueue. Not thread-safe: use one Shader per thread.
     """
 
-    def __init__(self, device=None, light_block=256):
+    def __init__(self, device=None, light_block=256, tile_capacity=None):
         if isinstance(device, cl.CommandQueue):
             self.queue = device
             self.context = device.context
@@ -199,6 +205,14 @@ class Shader:
         #: lights summed per block before adding to the total (kernels/phong.cl); 0 = one sum
         self.light_block = int(light_block)
         self.upload_count = 0  # G-buffer plane uploads (tests assert frames do not re-upload)
+        if tile_capacity is not None and (int(tile_capacity) != tile_capacity
+                                          or tile_capacity < 1):
+            raise ValueError(f"tile_capacity: expected an integer >= 1, got {tile_capacity!r}")
+        #: ranged lights a tile's list holds (pyphongcl.culling); past it, brute force
+        self.tile_capacity = (culling_mod.DEFAULT_CAPACITY if tile_capacity is None
+                              else int(tile_capacity))
+        #: pyphongcl.culling.TileLists of the last culled frame (None: not culled)
+        self.last_tile_lists = None
         mf = cl.mem_flags
         self._dummy = cl.Buffer(self.context, mf.READ_WRITE, 64)
 
@@ -270,7 +284,9 @@ class Shader:
             counters.append((c, buf))
             return buf
 
-        ids = cl.Buffer(ctx, mf.READ_WRITE, plane * 4)
+        # the planes carry PAD elements of slack: kernels/cull.cl reads whole vectors from
+        # any valid pixel on
+        ids = cl.Buffer(ctx, mf.READ_WRITE, (plane + PAD) * 4)
         if gbuf.material_id is not None:
             id_src, _ = src_buffer(gbuf.material_id, np.int32)
         else:
@@ -311,7 +327,7 @@ class Shader:
 
         item = dtype.itemsize
         planes = {"ids": ids}
-        planes["position"] = cl.Buffer(ctx, mf.READ_WRITE, 3 * plane * item)
+        planes["position"] = cl.Buffer(ctx, mf.READ_WRITE, (3 * plane + PAD) * item)
         planarize("position", gbuf.position, 3, planes["position"], origin=tuple(dev.origin))
         planes["normal"] = cl.Buffer(ctx, mf.READ_WRITE, 3 * plane * item)
         planarize("normal", gbuf.normal, 3, planes["normal"], scale_pow2=True)
@@ -374,15 +390,47 @@ class Shader:
                              "double-precision support (cl_khr_fp64); use 'float32'")
 
     def variant(self, dev, materials, lights, model="phong", precision="float32",
-                energy_conserving=False):
+                energy_conserving=False, culling="auto"):
         """The canonical Variant that shading `dev` (a GBuffer or DeviceGBuffer) with these
         inputs compiles. A host GBuffer is uploaded first (its checks decide the variant)."""
         self._check_precision(precision)
         dev = self.upload(dev, precision=precision)
-        table, (pp, pi), (dl, di) = self._scene_arrays(dev, materials, lights, model)
-        return self._variant(dev, table, pi, di, model, precision, energy_conserving)
+        table, (pp, pi), (dl, di), rl = self._scene_arrays(dev, materials, lights, model)
+        return self._variant(dev, table, pi, di, model, precision, energy_conserving, rl,
+                             self._use_culling(culling, rl))
 
-    def _scene_arrays(self, dev, materials, lights, model):
+    @property
+    def last_culling_stats(self):
+        """pyphongcl.culling.CullingStats of the last culled frame (reads the per-tile counts
+        back, blocking), or None if the last frame was not culled."""
+        return None if self.last_tile_lists is None else self.last_tile_lists.stats()
+
+    def light_counts(self, gbuffer, lights, tile=16, precision="float32"):
+        """(tiles_y, tiles_x) int array: ranged lights (point with range, spot) whose reach can
+        touch each tile's valid pixels; 0 for background-only tiles. Runs the culling passes
+        on the device only (no shading)."""
+        self._check_precision(precision)
+        dev = self.upload(gbuffer, precision=precision)
+        planes = dev.planes(_real(precision))
+        _, (pp, pi), (dl, di), rl = self._scene_arrays(dev, None, lights, "phong",
+                                                       need_table=False)
+        lists = culling_mod.build_tile_lists(self, dev, planes, rl, _real(precision),
+                                             culling_mod.tile_shape(tile), self.tile_capacity,
+                                             self.queue, None, len(pp) + len(dl))
+        return lists.stats().counts
+
+    @staticmethod
+    def _use_culling(culling, rl):
+        if culling not in (True, False, "auto"):
+            raise ValueError(f"culling: expected 'auto', True or False, got {culling!r}")
+        if len(rl) == 0 or culling is False:
+            return False
+        return culling is True or len(rl) >= culling_mod.AUTO_MIN_LIGHTS
+
+    def _scene_arrays(self, dev, materials, lights, model, need_table=True):
+        (pp, pi), (dl, di), rl = collect_lights(lights, ranged=True)
+        if not need_table:
+            return None, (pp, pi), (dl, di), rl.select(rl.intensity.max(axis=1, initial=0) > 0)
         mats = collect_materials(materials)
         needs_table = len(dev.pixel_channels) < 4
         if dev.source.material_id is not None and needs_table:
@@ -390,8 +438,8 @@ class Shader:
                 raise ValueError(f"material_id: ids go up to {dev.max_id} but "
                                  f"{len(mats)} material(s) were given")
         table = material_table(mats[: dev.max_id + 1] if mats else mats, model)
-        (pp, pi), (dl, di) = collect_lights(lights)
         # a light with zero intensity adds nothing: leave it out of the loop
+        rl = rl.select(rl.intensity.max(axis=1, initial=0.0) > 0)
         keep = pi.max(axis=1, initial=0.0) > 0
         pp, pi = pp[keep], pi[keep]
         keep = di.max(axis=1, initial=0.0) > 0
@@ -404,9 +452,12 @@ class Shader:
             dl = np.concatenate([dl, rel[far] / dist[far, None]])
             di = np.concatenate([di, pi[far]])
             pp, pi = pp[~far], pi[~far]
-        return table, (pp, pi), (dl, di)
+        return table, (pp, pi), (dl, di), rl
 
-    def _variant(self, dev, table, point_int, dir_int, model, precision, energy_conserving):
+    def _variant(self, dev, table, point_int, dir_int, model, precision, energy_conserving,
+                 ranged=None, tiled=False):
+        if ranged is None:
+            ranged = RangedLights.empty()
         def source(channel, rows):
             if channel in dev.pixel_channels:
                 return SRC_PIXEL
@@ -432,15 +483,22 @@ class Shader:
             shininess_int=shininess_int, ambient_per_pixel=dev.ambient_per_pixel,
             has_background=dev.has_background, view_per_pixel=dev.view_per_pixel,
             energy_conserving=bool(energy_conserving),
-            light_block=self.light_block).canonical()
+            light_block=self.light_block, has_ranged=len(ranged) > 0,
+            range_linear=bool(np.any(ranged.kind == FALLOFFS.index("linear"))),
+            range_invsq=bool(np.any(ranged.kind == FALLOFFS.index("inverse-square"))),
+            has_spot=bool(np.any(ranged.is_spot)), tiled=bool(tiled)).canonical()
 
     def enqueue_shade(self, gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
                       model="phong", precision="float32", background=(0.0, 0.0, 0.0),
-                      energy_conserving=False, queue=None, wait_for=None, out=None):
+                      energy_conserving=False, queue=None, wait_for=None, out=None,
+                      culling="auto", tile=16):
         """Enqueue shading; returns (event, DeviceImage). Nothing here waits for the kernel.
 
         out: a DeviceImage from an earlier call of the same size and precision, whose buffer
-        is reused (no allocation per frame); the caller orders its reads by the events."""
+        is reused (no allocation per frame); the caller orders its reads by the events.
+        culling: "auto" (tiled culling from culling.AUTO_MIN_LIGHTS ranged lights on), True
+        (always, when there are ranged lights), False (brute force over every light); tile:
+        the tile size, an int or (width, height) in pixels (pyphongcl.culling)."""
         if model not in ("phong", "blinn-phong"):
             raise ValueError(f"model: expected 'phong' or 'blinn-phong', got {model!r}")
         self._check_precision(precision)
@@ -451,8 +509,11 @@ class Shader:
         dev = self.upload(gbuffer, precision=precision, queue=queue, wait_for=wait_for)
         real = _real(precision)
         planes = dev.planes(real, queue, wait_for)
-        table, (pp, pi), (dl, di) = self._scene_arrays(dev, materials, lights, model)
-        variant = self._variant(dev, table, pi, di, model, precision, energy_conserving)
+        tile = culling_mod.tile_shape(tile)
+        table, (pp, pi), (dl, di), rl = self._scene_arrays(dev, materials, lights, model)
+        tiled = self._use_culling(culling, rl)
+        variant = self._variant(dev, table, pi, di, model, precision, energy_conserving, rl,
+                                tiled)
 
         ctx, mf, q = self.context, cl.mem_flags, queue or self.queue
 
@@ -478,6 +539,18 @@ class Shader:
                              f"{np.dtype(real).name} result")
         else:
             out = out.buffer
+        ranged = self._ranged_planes(rl, dev.origin) if len(rl) else np.zeros((0, 0))
+        waits = list(wait_for or [])
+        self.last_tile_lists = None
+        tile_args = (self._dummy, self._dummy, np.int32(0), np.int32(0), np.int32(0))
+        if tiled:
+            lists = culling_mod.build_tile_lists(self, dev, planes, rl, real, tile,
+                                                 self.tile_capacity, q, waits,
+                                                 len(pp) + len(dl))
+            self.last_tile_lists = lists
+            waits = lists.events[-1:]
+            tile_args = (lists.counts, lists.lists, np.int32(lists.capacity),
+                         np.int32(lists.tiles_x), np.int32(tile[1]))
         kernel = _kernel(ctx, "phong.cl", variant.build_options(), "shade")
         n_groups = dev.plane // variant.lanes
         args = (np.int32(n_groups), np.int32(dev.plane), planes["position"], planes["normal"],
@@ -486,15 +559,44 @@ class Shader:
                 np.int32(table.shape[1]), planes.get("ambient_light", self._dummy),
                 const_buffer(point), np.int32(point.shape[1]),
                 const_buffer(direc), np.int32(direc.shape[1]),
-                const_buffer(np.concatenate([ia, bg, camera])), out)
+                const_buffer(np.concatenate([ia, bg, camera])), out,
+                const_buffer(ranged), np.int32(ranged.shape[1]),
+                tile_args[0], tile_args[1], tile_args[2], np.int32(dev.width),
+                np.int32(dev.npix), np.int32(tile[0]), tile_args[4], tile_args[3])
         kernel.set_args(*args)
         event = cl.enqueue_nd_range_kernel(q, kernel, (_round_up(n_groups, LOCAL_SIZE),),
-                                           (LOCAL_SIZE,), wait_for=wait_for)
+                                           (LOCAL_SIZE,), wait_for=waits)
         return event, DeviceImage(q, out, dev.height, dev.width, real, event)
+
+    @staticmethod
+    def _ranged_planes(rl, origin):
+        """The RANGED_PLANES (18) x K float64 planes of kernels/phong.cl's ranged loop."""
+        k = len(rl)
+        lin = rl.kind == FALLOFFS.index("linear")
+        inv = rl.kind == FALLOFFS.index("inverse-square")
+        r = rl.range
+        span = np.where(lin, r - rl.falloff_start, 1.0)
+        with np.errstate(over="ignore"):
+            r2 = r * r                                     # inf for an unbounded spot
+        out = np.zeros((18, k))
+        out[0:3] = (rl.position - origin).T
+        out[3:6] = rl.intensity.T
+        out[6] = r2
+        out[7] = np.where(lin, 1.0 / span, 0.0)            # linear: a = 1 / (r - s)
+        out[8] = np.where(lin, r / span, 1.0)              #         b = r / (r - s)
+        out[9] = np.where(inv, 1.0 / np.where(inv, r2 * r2, 1.0), 0.0)   # 1 / r^4
+        out[10] = inv
+        dmin2 = np.where(inv, rl.min_distance ** 2, 1.0)
+        out[11] = np.where(inv, 1.0 / dmin2, 1.0)
+        out[12] = np.where(inv, dmin2, 0.0)
+        out[13:16] = rl.direction.T
+        out[16] = rl.cos_outer
+        out[17] = rl.spot_scale
+        return out
 
     def shade(self, gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
               model="phong", precision="float32", background=(0.0, 0.0, 0.0),
-              energy_conserving=False, queue=None, wait_for=None):
+              energy_conserving=False, queue=None, wait_for=None, culling="auto", tile=16):
         """Shade and return the (H, W, 3) float32 image (blocking; see enqueue_shade).
 
         Inputs are finite (validated), so an inf in the image means a sum of intensities
@@ -502,10 +604,11 @@ class Shader:
         """
         _, image = self.enqueue_shade(gbuffer, materials, lights, ambient_light, model,
                                       precision, background, energy_conserving, queue,
-                                      wait_for)
+                                      wait_for, culling=culling, tile=tile)
         with np.errstate(over="ignore"):
             img = image.get()
-        overflow = np.count_nonzero(~np.isfinite(img))
+        # one max() pass (no NaN can occur; an overflow is +inf): counted only if present
+        overflow = 0 if np.isfinite(img.max(initial=0.0)) else np.count_nonzero(~np.isfinite(img))
         if overflow:
             warnings.warn(f"{overflow} image value(s) overflowed float32 (> 3.4e38): the "
                           "light intensities sum beyond the float32 range; scale them down",

@@ -50,6 +50,11 @@ class Variant:
     view_per_pixel: bool = False
     energy_conserving: bool = False
     light_block: int = 256              # blocked summation over lights; 0 = one long sum
+    has_ranged: bool = False            # ranged point / spot lights (their own loop)
+    range_linear: bool = False          # some ranged light has falloff "linear"
+    range_invsq: bool = False           # some ranged light has falloff "inverse-square"
+    has_spot: bool = False              # some ranged light is a spot light
+    tiled: bool = False                 # ranged loop over per-tile light lists (culling)
 
     def canonical(self):
         """The equivalent variant with every flag that cannot change the result normalised."""
@@ -58,7 +63,10 @@ class Variant:
         if self.model not in MODELS:
             raise ValueError(f"model: expected one of {MODELS}, got {self.model!r}")
         v = self
-        if not (v.has_point or v.has_directional):
+        if not v.has_ranged:
+            v = dataclasses.replace(v, range_linear=False, range_invsq=False, has_spot=False,
+                                    tiled=False)
+        if not (v.has_point or v.has_directional or v.has_ranged):
             v = dataclasses.replace(v, has_diffuse=False, has_specular=False)
         if not v.has_diffuse:
             v = dataclasses.replace(v, kd_src=SRC_CONST)
@@ -90,7 +98,10 @@ class Variant:
                          ("AMBIENT_PER_PIXEL", v.ambient_per_pixel),
                          ("NEEDS_ID", v.needs_id), ("HAS_BACKGROUND", v.has_background),
                          ("VIEW_PER_PIXEL", v.view_per_pixel),
-                         ("ENERGY_CONSERVING", v.energy_conserving)):
+                         ("ENERGY_CONSERVING", v.energy_conserving),
+                         ("HAS_RANGED", v.has_ranged), ("RANGE_LINEAR", v.range_linear),
+                         ("RANGE_INVSQ", v.range_invsq), ("HAS_SPOT", v.has_spot),
+                         ("TILED", v.tiled)):
             if on:
                 opts.append("-D" + flag)
         for name, src in (("KA_SRC", v.ka_src), ("KD_SRC", v.kd_src), ("KS_SRC", v.ks_src),

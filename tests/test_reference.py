@@ -157,3 +157,51 @@ def test_white_energy_conserving_surface_reflects_at_most_what_it_receives(model
         assert a_s == pytest.approx(1.0, abs=0.02)
     mixed = pp.Material(diffuse=(0.5, 0.5, 0.5), specular=(0.5, 0.5, 0.5), shininess=n)
     assert _albedo(model, n, theta, mixed) <= 1.0 + 2e-3
+
+
+# ---- ranged lights: closed forms of every falloff model and the spot cone ------------------
+@pytest.mark.parametrize("falloff,d,expect", [
+    ("none", 2.0, 1.0), ("none", 4.0, 1.0), ("none", 4.0 + 1e-9, 0.0),
+    ("linear", 0.5, 1.0), ("linear", 1.0, 1.0), ("linear", 2.5, 0.5), ("linear", 4.0, 0.0),
+    ("linear", 5.0, 0.0),
+    ("inverse-square", 2.0, (1 - (2 / 4) ** 4) ** 2 / 4.0),
+    ("inverse-square", 0.01, (1 - (0.01 / 4) ** 4) ** 2 / 0.04 ** 2),   # d < d_min = r / 100
+    ("inverse-square", 4.0, 0.0), ("inverse-square", 6.0, 0.0)])
+def test_attenuation_closed_forms(falloff, d, expect):
+    start = 1.0 if falloff == "linear" else 0.0
+    att = pp.reference.attenuation(d, 4.0, falloff, start)
+    np.testing.assert_allclose(att, expect, rtol=1e-14, atol=0)
+
+
+@pytest.mark.parametrize("falloff", ["none", "linear", "inverse-square"])
+def test_ranged_light_along_the_normal(falloff):
+    # light 2 above the pixel, range 4: I -> att(2) * I on diffuse and specular alike
+    kw = dict(falloff_start=1.0) if falloff == "linear" else {}
+    lights = pp.PointLights([(0, 0, 2)], [(1.0, 2.0, 0.5)], range=4.0, falloff=falloff, **kw)
+    img = pp.reference.shade(one_pixel(camera=(0, 0, 5)), [MAT], lights)
+    att = {"none": 1.0, "linear": 2 / 3, "inverse-square": (1 - (2 / 4) ** 4) ** 2 / 4}[falloff]
+    np.testing.assert_allclose(img[0, 0], MAT.ambient * 0 + (MAT.diffuse + MAT.specular)
+                               * np.array([1.0, 2.0, 0.5]) * att, rtol=1e-13)
+    far = pp.PointLights([(0, 0, 4.5)], [(1, 1, 1)], range=4.0, falloff=falloff, **kw)
+    assert np.all(pp.reference.shade(one_pixel(), [MAT], far) == 0)   # beyond the range
+
+
+def test_spot_cone_closed_forms():
+    # spot straight down on the pixel from height 1, then moved sideways: cos_t = cos(angle)
+    def spot_at(angle_deg, inner=20.0, outer=40.0):
+        a = np.radians(angle_deg)
+        pos = (np.tan(a), 0.0, 1.0)
+        L = pp.SpotLights([pos], [(0, 0, -1)], [(1, 1, 1)], inner, outer)
+        mat = pp.Material(ambient=(0, 0, 0), diffuse=(1, 1, 1), specular=(0, 0, 0))
+        img = pp.reference.shade(one_pixel(), [mat], L)[0, 0, 0]
+        return img / np.cos(a)                                    # divide out N.L
+
+    np.testing.assert_allclose(spot_at(0), 1.0, rtol=1e-14)
+    np.testing.assert_allclose(spot_at(20), 1.0, rtol=1e-12)
+    assert spot_at(40.001) == 0 and spot_at(60) == 0
+    t = (np.cos(np.radians(30)) - np.cos(np.radians(40))) / (np.cos(np.radians(20))
+                                                            - np.cos(np.radians(40)))
+    np.testing.assert_allclose(spot_at(30), t * t * (3 - 2 * t), rtol=1e-12)
+    assert spot_at(29.9, 30, 30) == pytest.approx(1.0, rel=1e-14)   # hard edge
+    assert spot_at(30.1, 30, 30) == 0.0
+    np.testing.assert_allclose(pp.reference.spot_factor(0.5, 0.9, 0.1), 0.5, rtol=1e-14)
