@@ -224,12 +224,15 @@ class Shader:
         return "cl_khr_fp64" in self.device.extensions
 
     # -- G-buffer pass ------------------------------------------------------------------------
-    def rasterize(self, scene, camera, queue=None, wait_for=None):
+    def rasterize(self, scene, camera, near=None, atomics="auto", queue=None, wait_for=None):
         """Rasterise a MeshScene (pp.load_scene) for a pp.Camera into a GBuffer whose material
-        ids index scene.materials (-1 = background); see pyphongcl/raster.py."""
+        ids index scene.materials (-1 = background), with `.depth` and `.triangle_id` arrays
+        attached. near: the near-plane distance (default: 1e-6 of the scene's far extent);
+        atomics: "auto", "int64" or "int32" (see pyphongcl/raster.py). Blocking."""
         from .raster import rasterize
 
-        return rasterize(self, scene, camera, queue=queue, wait_for=wait_for)
+        return rasterize(self, scene, camera, near=near, atomics=atomics, queue=queue,
+                         wait_for=wait_for)
 
     # -- upload --------------------------------------------------------------------------------
     def upload(self, gbuffer, precision="float32", origin=None, queue=None, wait_for=None):
