@@ -38,7 +38,7 @@ import numpy as np
 import pyopencl as cl
 
 import pyphongcl as pp
-from pyphongcl.scene import Camera
+from pyphongcl.scene import Camera, hit_sphere
 
 SIZES = ((1280, 720), (1920, 1080))
 LIGHT_COUNTS = (256, 1024, 4096, 16384)
@@ -87,15 +87,7 @@ def room_gbuffer(width, height, spheres=64, seed=SEED):
         r = rng.uniform(0.4, 1.0)
         c = np.array([ROOM["x"][0] + 2 + gx * (20.0 / max(side - 1, 1)) + rng.uniform(-0.4, 0.4),
                       r, -20 + gz * (20.0 / max(side - 1, 1)) + rng.uniform(-0.4, 0.4)])
-        oc = o - c
-        b = d @ oc
-        disc = b * b - (oc @ oc - r * r)
-        with np.errstate(invalid="ignore"):
-            t = -b - np.sqrt(disc)
-        hit = (disc > 0) & (t > 1e-6) & (t < t_hit)
-        t_hit[hit] = t[hit]
-        p = o + t[hit][:, None] * d[hit]
-        normal[hit] = (p - c) / r
+        hit = hit_sphere(o, d, c, r, t_hit, normal)
         mat[hit] = 0
         ball[hit] = True
     valid = np.isfinite(t_hit)

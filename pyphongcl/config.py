@@ -195,16 +195,22 @@ def parse_camera(value, width, height, where="camera"):
         raise ConfigError(f"{where}: {exc}") from None
 
 
+def read_json(path, what="settings"):
+    """The JSON value in `path`; FileNotFoundError or ConfigError naming the file."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no such {what} file") from None
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{path}: not valid JSON: {exc}") from None
+
+
 def load_config(path):
     """Read and check a settings file: a dict with the keys present, each parsed except
     camera (kept raw: it needs the image size, see parse_camera)."""
     path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: no such settings file") from None
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{path}: not valid JSON: {exc}") from None
+    data = read_json(path)
     _check_keys(str(path), data, TOP_KEYS)
     out = {}
     try:

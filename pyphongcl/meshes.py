@@ -77,7 +77,6 @@ ValueError.
 from __future__ import annotations
 
 import errno
-import math
 import os
 from dataclasses import dataclass, field
 

@@ -87,6 +87,21 @@ def demo_materials():
     ]
 
 
+def hit_sphere(o, d, c, r, t_hit, normal):
+    """Ray-cast the sphere (c, r) from o along the unit rays d (H, W, 3): where it is nearer
+    than t_hit, update t_hit and normal in place; returns that mask."""
+    oc = o - c
+    b = d @ oc
+    disc = b * b - (oc @ oc - r * r)
+    with np.errstate(invalid="ignore"):
+        t = -b - np.sqrt(disc)
+    hit = (disc > 0) & (t > 1e-6) & (t < t_hit)
+    t_hit[hit] = t[hit]
+    p = o + t[hit][:, None] * d[hit]
+    normal[hit] = (p - c) / r
+    return hit
+
+
 def demo_gbuffer(width=640, height=400, spheres=9, seed=0, camera=None):
     """Ray-cast spheres on the plane y = 0 into a GBuffer (material ids index demo_materials;
     -1 = sky)."""
@@ -108,15 +123,7 @@ def demo_gbuffer(width=640, height=400, spheres=9, seed=0, camera=None):
     normal[hit] = (0.0, 1.0, 0.0)
     mat[hit] = 0
     for i, (c, r) in enumerate(zip(centres, radii)):
-        oc = o - c
-        b = d @ oc
-        disc = b * b - (oc @ oc - r * r)
-        with np.errstate(invalid="ignore"):
-            t = -b - np.sqrt(disc)
-        hit = (disc > 0) & (t > 1e-6) & (t < t_hit)
-        t_hit[hit] = t[hit]
-        p = o + t[hit][:, None] * d[hit]
-        normal[hit] = (p - c) / r
+        hit = hit_sphere(o, d, c, r, t_hit, normal)
         mat[hit] = 1 + i % 5
     position = o + np.where(np.isfinite(t_hit), t_hit, 0.0)[..., None] * d
     return GBuffer(position=position, normal=normal, camera_position=o, material_id=mat), camera

@@ -86,7 +86,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import os
 import sys
@@ -252,15 +251,10 @@ def mesh_lights(mesh, count=16, seed=0):
 
 def load_path(path, width, height):
     """Read a --path file: a list of {"camera": Camera or None, "lights": list or None}."""
-    from .config import ConfigError, _check_keys, parse_camera, parse_lights
+    from .config import ConfigError, _check_keys, parse_camera, parse_lights, read_json
 
     path = Path(path)
-    try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{path}: no such camera path file") from None
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{path}: not valid JSON: {exc}") from None
+    data = read_json(path, "camera path")
     try:
         _check_keys(str(path), data, PATH_KEYS)
         frames = data.get("frames")

@@ -20,7 +20,6 @@ ATOL absorbs float32 rounding of results near 0 (denormals flushed) and of backg
 
 from __future__ import annotations
 
-import os
 
 import numpy as np
 import pytest
