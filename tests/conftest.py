@@ -9,10 +9,13 @@ L = -V (H is then ill-conditioned): tests that meet such pixels pass `weighted`,
 with each specular term scaled by max(1, 1/|L + V|), in place of ref in the n_max term.
 - float64: the image is returned as float32, so RTOL is float32 rounding (6e-8) with margin.
 - float32: inputs are rounded to float32 (position, normal: 6e-8 each), a handful of
-  roundings per dot product and the correctly rounded 1/sqrt: ~1e-6 relative per light term,
-  a few e-7 per unit of n on the base.
-- fast: in the light loop, rsqrt by two Newton steps (4.7e-6 rel.) for L and, in Blinn-Phong,
-  for H: the base carries up to ~1e-5 relative error, hence N_RTOL = 2e-5 (2x margin); the
+  roundings per dot product and a 1/sqrt of at most 1.53 ulp (IEEE 1/sqrt(x), or on AVX-512
+  the hardware estimate with two Newton steps): ~1e-6 relative per light term, a few e-7 per
+  unit of n on the base.
+- fast: in the light loop, rsqrt for L and, in Blinn-Phong, for H: on AVX-512 the estimate
+  with one Newton step (1.3e-7 rel.), elsewhere the bit trick with two (2.5e-6 rel., the
+  bound this tolerance is sized for): the base carries up to ~1e-5 relative error, hence
+  N_RTOL = 2e-5 (2x margin); the
   polynomial pow adds log2 7.5e-6 and exp2 2.7e-6 rel. (kernels/pow_poly.h). N and V are
   normalised with IEEE sqrt in every mode (once per pixel).
 ATOL absorbs float32 rounding of results near 0 (denormals flushed) and of background colours.
