@@ -55,7 +55,8 @@ typedef int16 intv;
  * Elsewhere: fast uses a bit-trick seed and two Newton steps (2.46e-6 rel.); float32 uses the
  * IEEE 1/sqrt(x). x = +0 gives +inf or NaN (hardware) or a huge finite value (bit trick):
  * callers mask the result by their own tests (N.L > 0 fails on NaN; N.L is clamped to 1). */
-#if defined(__AVX512F__) && !defined(PRECISION_FLOAT64)
+/* PYPHONGCL_PORTABLE (tests only) selects the portable paths on an AVX-512 CPU too. */
+#if defined(__AVX512F__) && !defined(PRECISION_FLOAT64) && !defined(PYPHONGCL_PORTABLE)
 #define RSQRT_SEED(x) __builtin_ia32_rsqrt14ps512_mask((x), (realv)(0.0f), (ushort)0xffff)
 #define NEWTON_RSQRT(y, hx) ((y) * (R(1.5) - (hx) * (y) * (y)))
 inline realv rsqrt_hw1(realv x) {

@@ -37,11 +37,13 @@ def evaluate(shader):
     ctx, q = shader.context, shader.queue
     programs = {}
 
-    def run(precision, which, x, n=None):
-        if precision not in programs:
+    def run(precision, which, x, n=None, portable=False):
+        key = (precision, portable)
+        if key not in programs:
             opts = list(PRECISION_OPTIONS[precision]) + [f"-DPRECISION_{precision.upper()}"]
+            opts += ["-DPYPHONGCL_PORTABLE"] if portable else []
             src = shader_mod.load_source("common.h") + TEST_KERNEL
-            programs[precision] = cl.Kernel(cl.Program(ctx, src).build(options=opts), "eval")
+            programs[key] = cl.Kernel(cl.Program(ctx, src).build(options=opts), "eval")
         x = np.ascontiguousarray(x, np.float32)
         size = -(-x.size // 16) * 16
         xp = np.ones(size, np.float32)
@@ -54,7 +56,7 @@ def evaluate(shader):
         bn = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=np_)
         out = np.empty(size, np.float32)
         bo = cl.Buffer(ctx, mf.WRITE_ONLY, out.nbytes)
-        programs[precision](q, (size // 16,), None, bx, bn, bo, np.int32(which))
+        programs[key](q, (size // 16,), None, bx, bn, bo, np.int32(which))
         cl.enqueue_copy(q, out, bo)
         return out[:x.size].astype(np.float64)
 
@@ -118,13 +120,17 @@ RSQRT_BOUNDS = {0: ("IEEE 1/sqrt", 9.0e-8), 1: ("vrsqrt14 + 1 Newton step", 1.33
                 2: ("vrsqrt14 + 2 Newton steps", 1.22e-7), 3: ("bit trick + 2 steps", 2.47e-6)}
 
 
+@pytest.mark.parametrize("portable", [False, True])
 @pytest.mark.parametrize("precision", MODES)
-def test_reciprocal_square_root(evaluate, precision):
-    kind = int(evaluate(precision, 4, [1.0])[0])
+def test_reciprocal_square_root(evaluate, precision, portable):
+    # portable: the paths of devices without AVX-512 (GPUs, other CPUs), forced here
+    kind = int(evaluate(precision, 4, [1.0], portable=portable)[0])
     assert kind in ((1, 3) if precision == "fast" else (0, 2))
+    if portable:
+        assert kind == (3 if precision == "fast" else 0)
     x = np.concatenate([np.geomspace(1e-37, 1e37, 100001),
                         np.linspace(1.0, 4.0, 300001)]).astype(np.float32)
-    got = evaluate(precision, 3, x)
+    got = evaluate(precision, 3, x, portable=portable)
     rel = np.abs(got * np.sqrt(x.astype(np.float64)) - 1)
     name, bound = RSQRT_BOUNDS[kind]
     assert rel.max() <= bound, f"{name}: {rel.max():.3g}"
