@@ -69,7 +69,7 @@ typedef uint key_t;
 #define CAM_DX 9     /* pixel ray d(px, py) = DX px + DY py + D0, camera-relative world */
 #define CAM_DY 12
 #define CAM_D0 15
-#define CAM_POS 18   /* camera position (world), for the output positions */
+#define CAM_POS 18   /* camera position (world; unused by the kernels: the host adds it) */
 #define CAM_NEAR 21
 #define CAM_SIGN 22  /* sign of det M (+1 for Camera's right/true_up/forward frame) */
 #define CAM_SCALE 23 /* power of two: uploaded corners (and near) are world / CAM_SCALE */
@@ -346,7 +346,9 @@ __kernel void raster_resolve(__global const key_t *keys, __global const float *t
     const float sum = u + v + w;
     u /= sum; v /= sum; w /= sum;
     const float zw = z * cam[CAM_SCALE];   /* exact: a power of two */
-    const float3 wp = cam_vec(cam, CAM_POS) + zw * d;
+    /* camera-relative: the host adds the camera position in float64 (a float32 world
+     * position far from the origin would lose what the camera-relative frame keeps) */
+    const float3 wp = zw * d;
     position[3 * p + 0] = wp.x;
     position[3 * p + 1] = wp.y;
     position[3 * p + 2] = wp.z;

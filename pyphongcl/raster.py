@@ -135,7 +135,8 @@ def rasterize_arrays(shader, scene, camera, *, near=None, atomics="auto", covera
     """Rasterise `scene` (MeshScene) as seen by `camera` (Camera) on `shader`'s device.
 
     Returns a dict of host arrays, row 0 at the top:
-      position     (H, W, 3) float32, world coordinates (0 on background)
+      position     (H, W, 3) float64, world coordinates (0 on background): the camera
+                   position plus the float32 camera-relative position
       normal       (H, W, 3) float32, interpolated corner normal, un-normalised (0 on background)
       depth        (H, W) float32, view depth along camera.forward (+inf on background)
       triangle_id  (H, W) int32 index into scene.triangles (-1 on background)
@@ -269,6 +270,10 @@ def rasterize_arrays(shader, scene, camera, *, near=None, atomics="auto", covera
     read_events = [cl.enqueue_copy(q, result[name], buf, is_blocking=False, wait_for=[e_res])
                    for name, buf in bufs.items()]
     cl.wait_for_events(read_events)
+    # positions come back camera-relative (float32); world = camera + relative, in float64
+    rel = result["position"]
+    result["position"] = np.where((result["triangle_id"] >= 0)[..., None],
+                                  rel.astype(np.float64) + camera.position, 0.0)
     result["big_triangles"] = big_total
     result["near"] = float(near)
     if profiling:
@@ -293,7 +298,8 @@ def rasterize_arrays(shader, scene, camera, *, near=None, atomics="auto", covera
 
 
 def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, wait_for=None):
-    """Rasterise `scene` into a host GBuffer (position float32 world, interpolated normal,
+    """Rasterise `scene` into a host GBuffer (position float64 world: camera + the float32
+    camera-relative position, so shading far from the origin keeps its precision; interpolated normal,
     material_id with -1 background, camera_position = camera.position). The view depth and the
     triangle ids ride along as the attributes `depth` and `triangle_id` of the GBuffer.
     See rasterize_arrays for the arguments."""

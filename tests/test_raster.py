@@ -431,7 +431,7 @@ def test_rasterize_gbuffer(shader, sphere):
     cam = Camera((0.0, 0.0, 4.0), (0.0, 0.0, 0.0), fov_y=45.0, width=40, height=30)
     g = rasterize(shader, sphere, cam)
     assert isinstance(g, pp.GBuffer)
-    assert g.position.dtype == np.float32 and g.position.shape == (30, 40, 3)
+    assert g.position.dtype == np.float64 and g.position.shape == (30, 40, 3)
     assert np.array_equal(g.camera_position, cam.position)
     assert g.depth.shape == (30, 40) and g.triangle_id.shape == (30, 40)
     assert np.array_equal(g.material_id >= 0, g.triangle_id >= 0)
@@ -484,3 +484,25 @@ def test_validation(shader, sphere):
     with pytest.raises(TypeError, match="wait_for"):
         rasterize(shader, sphere, cam, wait_for=[1])
     assert SMALL_AREA > 0
+
+
+def test_scene_far_from_the_origin_shades_like_one_near_it(shader):
+    """The G-buffer pass keeps the camera-relative frame: positions are camera-relative on the
+    device and world positions are made in float64 on the host, so a rasterised scene
+    translated by 1e6 shades like the original (float32 world positions would be off by
+    ~0.06 there)."""
+    tri = np.array([[[-1, 0, -1], [1, 0, -1], [1, 0, 1]], [[-1, 0, -1], [1, 0, 1], [-1, 0, 1]],
+                    [[-0.5, 0, 0], [0.5, 0, 0], [0, 1, -0.3]]], float)
+    nrm = np.zeros_like(tri)
+    nrm[:2] = (0, 1, 0)
+    nrm[2] = np.cross(tri[2, 1] - tri[2, 0], tri[2, 2] - tri[2, 0])
+    mats = [pp.Material(diffuse=(0.6,) * 3, specular=(0.5,) * 3, shininess=64)]
+    images = []
+    for off in (0.0, 1e6):
+        o = np.array([off, 0.0, off])
+        scene = pp.MeshScene(tri + o, nrm, np.zeros(3, int), mats)
+        cam = Camera(np.array([0, 1.5, 3]) + o, np.array([0, 0.3, 0]) + o, width=64, height=48)
+        g = shader.rasterize(scene, cam)
+        lights = pp.PointLights([np.array([0.3, 1.5, 0.8]) + o], [(1, 1, 1)])
+        images.append(shader.shade(g, mats, lights, model="blinn-phong"))
+    assert np.abs(images[1] - images[0]).max() < 1e-4
