@@ -20,6 +20,10 @@ import sys
 import time
 
 
+#: image size when neither the options nor the settings file give one
+DEFAULT_SIZE = (960, 600)
+
+
 def _vec3(text):
     try:
         vals = tuple(float(x) for x in text.split(","))
@@ -63,21 +67,30 @@ def _settings(args):
 
 
 def _camera(args, cfg, default):
-    """The camera: --camera-position/--look-at, else the settings file's, else `default()`."""
+    """The camera, field by field: an option given on the command line wins, then the settings
+    file's camera, then `default` (a function of (width, height, fov) giving a Camera: the
+    demo's camera, or one that frames the whole scene)."""
     from .config import parse_camera
-    from .scene import Camera
 
-    if args.camera_position is not None or args.look_at is not None:
-        if args.camera_position is None or args.look_at is None:
-            raise ValueError("--camera-position and --look-at go together")
-        return Camera(args.camera_position, args.look_at, fov_y=args.fov or 45.0,
-                      width=args.width, height=args.height)
-    if "camera" in cfg:
-        raw = dict(cfg["camera"])
-        if args.fov is not None:
-            raw["fov_y"] = args.fov
-        return parse_camera(raw, args.width, args.height)
-    return default()
+    raw = dict(cfg.get("camera", {}))
+    for key, value in (("position", args.camera_position), ("look_at", args.look_at),
+                       ("up", args.up), ("fov_y", args.fov), ("width", args.width),
+                       ("height", args.height)):
+        if value is not None:
+            raw[key] = list(value) if isinstance(value, tuple) else value
+    width, height = raw.get("width", DEFAULT_SIZE[0]), raw.get("height", DEFAULT_SIZE[1])
+    if "position" in raw or "look_at" in raw:
+        if "position" not in raw or "look_at" not in raw:
+            raise ValueError("camera: a position needs a look_at point and the other way "
+                             "round (--camera-position and --look-at, or the settings file)")
+        return parse_camera(raw, width, height, where="camera (settings and options)")
+    base = default(width, height, raw.get("fov_y"))
+    if "up" in raw:
+        from .scene import Camera
+
+        return Camera(base.position, base.look_at, up=tuple(raw["up"]), fov_y=base.fov_y,
+                      width=width, height=height)
+    return base
 
 
 def _shade_and_write(args, shader, gbuf, materials, lights, cfg, steps, t0, what):
@@ -113,8 +126,9 @@ def _cmd_render(args):
     cfg = _settings(args)
     shader = Shader()
     if args.scene is None:
-        camera = _camera(args, cfg, lambda: None)
-        gbuf, _ = scn.demo_gbuffer(args.width, args.height, args.spheres, args.seed, camera)
+        camera = _camera(args, cfg, lambda w, h, fov: scn.demo_camera(args.spheres, args.seed,
+                                                                       w, h, fov or 50.0))
+        gbuf, _ = scn.demo_gbuffer(camera.width, camera.height, args.spheres, args.seed, camera)
         materials = scn.demo_materials()
         lights = scn.demo_lights(args.lights, args.seed)
         what = "demo scene"
@@ -123,8 +137,8 @@ def _cmd_render(args):
 
         mesh = load_scene(args.scene)
         lo, hi = mesh.bounds()
-        camera = _camera(args, cfg, lambda: scn.frame_camera(lo, hi, args.width, args.height,
-                                                             args.fov or 45.0))
+        camera = _camera(args, cfg, lambda w, h, fov: scn.frame_camera(lo, hi, w, h,
+                                                                       fov or 45.0))
         steps.step("rasterize")
         gbuf = shader.rasterize(mesh, camera)
         materials = mesh.materials
@@ -145,8 +159,21 @@ def _cmd_shade(args):
     steps = _Steps(["read", "shade", "write"], args.quiet)
     steps.step("read")
     cfg = _settings(args)
-    gbuf = read_gbuffer(args.gbuffer, layer=args.layer, material=args.material,
-                        camera_position=args.camera_position)
+    eye = args.camera_position
+    if eye is None and "position" in cfg.get("camera", {}):
+        from .config import parse_camera
+
+        raw = dict(cfg["camera"])
+        raw.setdefault("look_at", [0.0, 0.0, 0.0])  # only the position matters here
+        eye = tuple(parse_camera(raw, 1, 1, where=f"{args.config}: camera").position)
+    try:
+        gbuf = read_gbuffer(args.gbuffer, layer=args.layer, material=args.material,
+                            camera_position=eye)
+    except ValueError as exc:
+        if "camera_position=" not in str(exc):
+            raise
+        raise ValueError(f"{exc} (on the command line: --camera-position X,Y,Z, or a camera "
+                         "position in the --config file)") from None
     if "lights" not in cfg:
         raise ValueError(f"{args.config or '--config'}: a settings file with \"lights\" is "
                          "required to shade a G-buffer file")
@@ -178,9 +205,10 @@ def _shading_options(p):
     p.add_argument("--config", metavar="JSON",
                    help="settings file: camera, lights, materials, ambient_light, background "
                         "(format in the README and pyphongcl/config.py)")
-    p.add_argument("--model", choices=MODELS, default="blinn-phong", help="specular model")
+    p.add_argument("--model", choices=MODELS, default="blinn-phong",
+                   help="specular model (default: blinn-phong)")
     p.add_argument("--precision", choices=PRECISIONS, default="float32",
-                   help="precision mode (see README: speed against accuracy)")
+                   help="precision mode (default: float32; see README: speed against accuracy)")
     p.add_argument("--ambient", type=float, default=None,
                    help="uniform ambient light intensity Ia (grey; default: the settings "
                         "file's ambient_light, else 0.25)")
@@ -204,8 +232,12 @@ def build_parser():
     r.add_argument("scene", nargs="?", default=None,
                    help="mesh or scene file; omitted: the built-in demo scene")
     _shading_options(r)
-    r.add_argument("--width", type=int, default=960, help="image width in pixels")
-    r.add_argument("--height", type=int, default=600, help="image height in pixels")
+    r.add_argument("--width", type=int, default=None,
+                   help=f"image width in pixels (default: the settings file's camera, else "
+                        f"{DEFAULT_SIZE[0]})")
+    r.add_argument("--height", type=int, default=None,
+                   help=f"image height in pixels (default: the settings file's camera, else "
+                        f"{DEFAULT_SIZE[1]})")
     r.add_argument("--lights", type=int, default=None,
                    help="number of coloured point lights scattered with --seed (default 16; "
                         "given, it wins over the settings file's lights)")
@@ -215,8 +247,10 @@ def build_parser():
                    help="camera position (with --look-at); default: the settings file's "
                         "camera, else the demo's or one that frames the whole scene")
     r.add_argument("--look-at", type=_vec3, metavar="X,Y,Z", help="point the camera looks at")
+    r.add_argument("--up", type=_vec3, metavar="X,Y,Z",
+                   help="camera up direction (default 0,1,0)")
     r.add_argument("--fov", type=float, default=None, help="vertical field of view, degrees "
-                   "(default 45)")
+                   "(default: the settings file's, else 50 for the demo, 45 for a scene file)")
     r.set_defaults(func=_cmd_render)
 
     s = sub.add_parser("shade", help="shade a G-buffer EXR with lights and materials from JSON",
@@ -264,8 +298,10 @@ def main(argv=None):
         if args.lights is None:
             args.lights = 16
         for name in ("width", "height", "spheres"):
-            if getattr(args, name) < 1:
+            if getattr(args, name) is not None and getattr(args, name) < 1:
                 parser.error(f"--{name} must be >= 1")
+        if (args.camera_position is None) != (args.look_at is None) and not args.config:
+            parser.error("--camera-position and --look-at go together")
         if args.lights < 0:
             parser.error("--lights must be >= 0")
     if args.command in ("render", "shade"):

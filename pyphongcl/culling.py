@@ -59,13 +59,16 @@ RADIUS_ABS_MARGIN = 4e-6
 
 def tile_shape(tile):
     """tile: an int or (width, height) -> (tile_w, tile_h), validated."""
-    if isinstance(tile, (int, np.integer)) and not isinstance(tile, bool):
+    def integer(v):
+        return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+    if integer(tile):
         tw = th = int(tile)
+    elif (isinstance(tile, (tuple, list, np.ndarray)) and len(tile) == 2
+          and all(integer(v) for v in tile)):
+        tw, th = (int(v) for v in tile)
     else:
-        try:
-            tw, th = (int(v) for v in tile)
-        except (TypeError, ValueError):
-            raise TypeError(f"tile: expected an int or (width, height), got {tile!r}") from None
+        raise TypeError(f"tile: expected an int or (width, height) ints, got {tile!r}")
     if not (1 <= tw <= 1024 and 1 <= th <= 1024):
         raise ValueError(f"tile: sizes must be in 1..1024, got {(tw, th)}")
     return tw, th

@@ -102,14 +102,20 @@ def hit_sphere(o, d, c, r, t_hit, normal):
     return hit
 
 
+def demo_camera(spheres=9, seed=0, width=640, height=400, fov_y=50.0):
+    """The demo's camera: above and in front of the sphere grid, looking at its middle."""
+    centres, _ = _sphere_grid(spheres, seed)
+    depth = centres[:, 2].min() if spheres else -4.0
+    return Camera(position=(0.0, 3.2, 4.5), look_at=(0.0, 0.3, 0.5 * depth - 0.5),
+                  fov_y=fov_y, width=width, height=height)
+
+
 def demo_gbuffer(width=640, height=400, spheres=9, seed=0, camera=None):
     """Ray-cast spheres on the plane y = 0 into a GBuffer (material ids index demo_materials;
     -1 = sky)."""
     centres, radii = _sphere_grid(spheres, seed)
     if camera is None:
-        depth = centres[:, 2].min() if spheres else -4.0
-        camera = Camera(position=(0.0, 3.2, 4.5), look_at=(0.0, 0.3, 0.5 * depth - 0.5),
-                        fov_y=50.0, width=width, height=height)
+        camera = demo_camera(spheres, seed, width, height)
     o = camera.position
     d = camera.ray_directions()
     t_hit = np.full(d.shape[:2], np.inf)

@@ -51,11 +51,9 @@ def test_devices_command_via_module():
 
 def test_bench_options_pass_through(capsys):
     # "pyphongcl bench --help" reaches the benchmark's own parser (not the top-level one)
-    try:
-        cli.main(["bench", "--help"])
-    except SystemExit as exc:
-        assert exc.code == 0
-    assert "--quick" in capsys.readouterr().out
+    assert cli.main(["bench", "--help"]) == 0   # the benchmark's parser exits 0 on --help
+    out = capsys.readouterr().out
+    assert "--quick" in out and "python -m bench" in out
 
 
 def test_shade_gbuffer_exr_with_settings(tmp_path, capsys):
@@ -108,3 +106,38 @@ def test_render_mesh_file_with_its_materials(tmp_path, capsys):
     assert "2 triangles" in capsys.readouterr().out
     assert cli.main(["render", str(tmp_path / "nothing.obj"), "-o", str(out)]) == 1
     assert "nothing.obj" in capsys.readouterr().err
+
+
+def test_options_win_over_the_settings_camera(tmp_path):
+    import json
+
+    settings = tmp_path / "cam.json"
+    settings.write_text(json.dumps({"camera": {"position": [0, 3, 5], "look_at": [0, 0, -2],
+                                               "width": 40, "height": 30, "fov_y": 30}}))
+    out = tmp_path / "a.exr"
+    assert cli.main(["render", "-o", str(out), "--config", str(settings), "-q"]) == 0
+    settings_img = read_image(out)
+    assert settings_img.shape == (30, 40, 3)                 # the settings file's size
+    assert cli.main(["render", "-o", str(out), "--config", str(settings), "--width", "64",
+                     "--height", "48", "-q"]) == 0
+    assert read_image(out).shape == (48, 64, 3)              # options win
+    assert cli.main(["render", "-o", str(out), "--config", str(settings), "--fov", "60",
+                     "-q"]) == 0
+    wide = read_image(out)
+    assert wide.shape == (30, 40, 3) and not np.array_equal(wide, settings_img)
+    # the demo's own camera follows --fov too
+    assert cli.main(["render", "-o", str(out), "--width", "32", "--height", "20", "-q",
+                     "--fov", "20"]) == 0
+    narrow = read_image(out)
+    assert cli.main(["render", "-o", str(out), "--width", "32", "--height", "20", "-q",
+                     "--fov", "100"]) == 0
+    assert not np.array_equal(narrow, read_image(out))
+    # a camera looking straight down needs --up
+    assert cli.main(["render", "-o", str(out), "--width", "16", "--height", "16", "-q",
+                     "--camera-position", "0,3,0", "--look-at", "0,0,0", "--up", "0,0,-1"]) == 0
+    try:
+        cli.main(["render", "--camera-position", "0,1,0", "-o", str(out)])
+    except SystemExit as exc:
+        assert exc.code == 2
+    else:
+        raise AssertionError("--camera-position without --look-at accepted")

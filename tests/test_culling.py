@@ -217,6 +217,9 @@ def test_auto_culling_and_unranged_lights_are_never_culled(shader, demo):
         shader.shade(demo, MATS, few, culling="yes")
     with pytest.raises(ValueError, match="tile"):
         shader.shade(demo, MATS, few, culling=True, tile=0)
+    for bad in ("16", (16.5, 8), 16.0, (8, 8, 8)):
+        with pytest.raises(TypeError, match="tile"):
+            shader.shade(demo, MATS, few, culling=True, tile=bad)
 
 
 def test_unranged_scenes_compile_the_same_kernel(shader, demo):
