@@ -9,6 +9,10 @@ silently). Example, every key shown:
       "lights": [
         {"type": "point", "position": [1, 4, 0], "intensity": [0.8, 0.7, 0.6]},
         {"type": "point", "position": [[1, 4, 0], [-2, 3, 1]], "intensity": 0.5},
+        {"type": "point", "position": [[0, 1, 0], [3, 1, -2]], "intensity": 0.3,
+         "range": 4.0, "falloff": "linear", "falloff_start": 1.0},
+        {"type": "spot", "position": [0, 5, 0], "direction": [0, -1, 0], "intensity": 2.0,
+         "inner_angle": 20, "outer_angle": 30, "range": 10, "falloff": "inverse-square"},
         {"type": "directional", "direction": [0.3, -1, -0.2], "intensity": [0.2, 0.2, 0.25]},
         {"type": "random", "count": 64, "seed": 1, "spread": 6.0, "total_intensity": 2.2}
       ],
@@ -21,8 +25,10 @@ silently). Example, every key shown:
     }
 
 - camera: pp.Camera's arguments (fov_y in degrees); width/height default to the command's.
-- lights: a list of light groups. "point" and "directional" take one vector or a list of
-  vectors; "intensity" is one number (grey), one RGB triple for all, or one triple per light.
+- lights: a list of light groups. "point", "spot" and "directional" take one vector or a
+  list of vectors; point and spot groups take the optional range, falloff, falloff_start and
+  min_distance of pp.PointLights / pp.SpotLights (a number or one per light), spot groups
+  also direction, inner_angle and outer_angle (degrees, required); "intensity" is one number (grey), one RGB triple for all, or one triple per light.
   "random" scatters `count` coloured point lights as the built-in demo does
   (pyphongcl.scene.demo_lights; its dim directional light is left out).
 - materials: a list; each entry's keys are pp.Material's (missing ones take its defaults), plus
@@ -37,14 +43,17 @@ from pathlib import Path
 
 import numpy as np
 
-from .lights import DirectionalLights, PointLights
+from .lights import DirectionalLights, PointLights, SpotLights
 from .materials import Material
 
 TOP_KEYS = ("camera", "lights", "materials", "ambient_light", "background")
 CAMERA_KEYS = ("position", "look_at", "up", "fov_y", "width", "height")
 MATERIAL_KEYS = ("name", "ambient", "diffuse", "specular", "shininess")
+RANGE_KEYS = ("range", "falloff", "falloff_start", "min_distance")
 LIGHT_KEYS = {
-    "point": ("type", "position", "intensity"),
+    "point": ("type", "position", "intensity") + RANGE_KEYS,
+    "spot": ("type", "position", "direction", "intensity", "inner_angle", "outer_angle")
+    + RANGE_KEYS,
     "directional": ("type", "direction", "intensity"),
     "random": ("type", "count", "seed", "spread", "total_intensity"),
 }
@@ -107,6 +116,27 @@ def _intensity(where, value, count):
     return arr
 
 
+def _numbers(where, value):
+    """A number or a list of numbers."""
+    if isinstance(value, list) and value and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        return np.asarray(value, np.float64)
+    return _number(where, value)
+
+
+def _range_options(where, group, count):
+    """range / falloff / falloff_start / min_distance of a point or spot group."""
+    kw = {}
+    for key in ("range", "falloff_start", "min_distance"):
+        if key in group:
+            kw[key] = _numbers(f"{where}.{key}", group[key])
+    if "falloff" in group:
+        if not isinstance(group["falloff"], str):
+            raise ConfigError(f"{where}.falloff: expected a string")
+        kw["falloff"] = group["falloff"]
+    return kw
+
+
 def parse_lights(value, where="lights"):
     """The "lights" list -> a list of PointLights / DirectionalLights."""
     from .scene import demo_lights
@@ -121,10 +151,23 @@ def parse_lights(value, where="lights"):
         kind = group["type"]
         _check_keys(w, group, LIGHT_KEYS[kind])
         try:
-            if kind == "point":
+            if kind in ("point", "spot"):
                 pos = _vectors(f"{w}.position", group.get("position"))
-                out.append(PointLights(pos, _intensity(f"{w}.intensity",
-                                                       group.get("intensity", 1.0), len(pos))))
+                inten = _intensity(f"{w}.intensity", group.get("intensity", 1.0), len(pos))
+                kw = _range_options(w, group, len(pos))
+                if kind == "point":
+                    out.append(PointLights(pos, inten, **kw))
+                else:
+                    d = _vectors(f"{w}.direction", group.get("direction"))
+                    if len(d) == 1:
+                        d = np.repeat(d, len(pos), axis=0)
+                    for key in ("inner_angle", "outer_angle"):
+                        if key not in group:
+                            raise ConfigError(f"{w}.{key}: required for a spot light")
+                    out.append(SpotLights(pos, d, inten,
+                                          _numbers(f"{w}.inner_angle", group["inner_angle"]),
+                                          _numbers(f"{w}.outer_angle", group["outer_angle"]),
+                                          **kw))
             elif kind == "directional":
                 d = _vectors(f"{w}.direction", group.get("direction"))
                 out.append(DirectionalLights(d, _intensity(f"{w}.intensity",
@@ -139,6 +182,9 @@ def parse_lights(value, where="lights"):
                     raise ConfigError(f"{w}.seed: expected an integer")
                 kw = {k: _number(f"{w}.{k}", group[k]) for k in ("spread", "total_intensity")
                       if k in group}
+                for k, v in kw.items():
+                    if not v > 0:
+                        raise ConfigError(f"{w}.{k}: expected a number > 0, got {v}")
                 if count:
                     out.append(demo_lights(count, seed, **kw)[0])
         except ConfigError:

@@ -47,7 +47,7 @@ def test_every_documented_key(tmp_path):
 
 @pytest.mark.parametrize("obj, message", [
     ({"lihgts": []}, "unknown key.*'lihgts'"),
-    ({"lights": [{"type": "spot"}]}, r"lights\[0\]\.type"),
+    ({"lights": [{"type": "area"}]}, r"lights\[0\]\.type"),
     ({"lights": [{"type": "point", "position": [1, 2], "intensity": 1}]},
      r"lights\[0\]\.position"),
     ({"lights": [{"type": "point", "position": [1, 2, 3], "colour": 1}]},
@@ -82,3 +82,35 @@ def test_camera_errors():
 def test_missing_file(tmp_path):
     with pytest.raises(FileNotFoundError, match="nothere.json"):
         load_config(tmp_path / "nothere.json")
+
+
+def test_ranged_and_spot_lights(tmp_path):
+    cfg = load_config(write(tmp_path, {"lights": [
+        {"type": "point", "position": [[0, 1, 0], [3, 1, -2]], "intensity": 0.3,
+         "range": 4.0, "falloff": "linear", "falloff_start": 1.0},
+        {"type": "point", "position": [[0, 1, 0], [3, 1, -2]], "intensity": 0.3,
+         "range": [2.0, 3.0], "falloff": "inverse-square", "min_distance": 0.1},
+        {"type": "spot", "position": [0, 5, 0], "direction": [0, -2, 0], "intensity": 2.0,
+         "inner_angle": 20, "outer_angle": 30, "range": 10}]}))
+    lin, inv, spot = cfg["lights"]
+    assert lin.falloff == "linear" and np.all(lin.range == 4.0) and np.all(lin.falloff_start == 1)
+    np.testing.assert_array_equal(inv.range, [2.0, 3.0])
+    assert isinstance(spot, pp.SpotLights) and len(spot) == 1
+    np.testing.assert_allclose(spot.direction, [[0, -1, 0]])
+    assert np.all(spot.inner_angle == 20) and np.all(spot.outer_angle == 30)
+
+
+@pytest.mark.parametrize("group, message", [
+    ({"type": "spot", "position": [0, 5, 0], "direction": [0, -1, 0], "outer_angle": 30},
+     r"lights\[0\]\.inner_angle: required"),
+    ({"type": "spot", "position": [0, 5, 0], "direction": [0, -1, 0], "inner_angle": 40,
+      "outer_angle": 30}, r"lights\[0\].*inner"),
+    ({"type": "point", "position": [0, 1, 0], "range": -1}, r"lights\[0\].*range"),
+    ({"type": "point", "position": [0, 1, 0], "range": 2, "falloff": "cubic"},
+     r"lights\[0\].*falloff"),
+    ({"type": "point", "position": [0, 1, 0], "falloff": 3}, r"lights\[0\]\.falloff"),
+    ({"type": "random", "count": 3, "spread": -3}, r"lights\[0\]\.spread"),
+])
+def test_ranged_light_errors(tmp_path, group, message):
+    with pytest.raises(ConfigError, match=message):
+        load_config(write(tmp_path, {"lights": [group]}))
