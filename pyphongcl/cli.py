@@ -19,6 +19,8 @@ import argparse
 import sys
 import time
 
+import numpy as np
+
 
 #: image size when neither the options nor the settings file give one
 DEFAULT_SIZE = (960, 600)
@@ -58,6 +60,20 @@ class _Steps:
         if self.bar is not None:
             self.bar.update(self.bar.total - self.bar.n)
             self.bar.close()
+
+
+def _check_output(path):
+    """Fail before the work, not after it: a writable folder and a known image extension."""
+    from pathlib import Path
+
+    from .io import _EIGHT_BIT
+
+    path = Path(path)
+    if path.suffix.lower() not in (".exr",) + _EIGHT_BIT:
+        raise ValueError(f"{path}: unsupported image extension {path.suffix!r} (use .exr or "
+                         ".png)")
+    if not path.parent.resolve().is_dir():
+        raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
 
 
 def _settings(args):
@@ -120,6 +136,7 @@ def _cmd_render(args):
     from .shader import Shader
 
     t0 = time.perf_counter()
+    _check_output(args.output)
     steps = _Steps(["load", "rasterize", "shade", "write"] if args.scene else
                    ["load", "shade", "write"], args.quiet)
     steps.step("load")
@@ -156,6 +173,7 @@ def _cmd_shade(args):
     from .shader import Shader
 
     t0 = time.perf_counter()
+    _check_output(args.output)
     steps = _Steps(["read", "shade", "write"], args.quiet)
     steps.step("read")
     cfg = _settings(args)
@@ -174,11 +192,19 @@ def _cmd_shade(args):
             raise
         raise ValueError(f"{exc} (on the command line: --camera-position X,Y,Z, or a camera "
                          "position in the --config file)") from None
-    if "lights" not in cfg:
-        raise ValueError(f"{args.config or '--config'}: a settings file with \"lights\" is "
-                         "required to shade a G-buffer file")
+    if args.lights is not None:   # given: wins over the settings file's lights
+        from .scene import scatter_lights
+
+        valid = gbuf.valid_mask()
+        pts = gbuf.position[valid] if valid.any() else np.zeros((1, 3))
+        lights = [scatter_lights(args.lights, pts.min(axis=0), pts.max(axis=0), args.seed)]
+    elif "lights" in cfg:
+        lights = cfg["lights"]
+    else:
+        raise ValueError("no lights: give --lights N or a --config settings file with "
+                         "\"lights\"")
     shader = Shader()
-    return _shade_and_write(args, shader, gbuf, cfg.get("materials"), cfg["lights"], cfg,
+    return _shade_and_write(args, shader, gbuf, cfg.get("materials"), lights, cfg,
                             steps, t0, f"G-buffer {args.gbuffer}")
 
 
@@ -266,6 +292,10 @@ def build_parser():
                         "material index pass selects the settings file's materials")
     s.add_argument("--camera-position", type=_vec3, metavar="X,Y,Z", default=None,
                    help="camera position, when the file has no view pass or camera metadata")
+    s.add_argument("--lights", type=int, default=None,
+                   help="scatter this many coloured point lights over the G-buffer's bounds "
+                        "(wins over the settings file's lights)")
+    s.add_argument("--seed", type=int, default=0, help="random seed of --lights")
     s.set_defaults(func=_cmd_shade, output="shaded.png")
 
     d = sub.add_parser("devices", help="list OpenCL devices and the one pyphongcl would use")
@@ -305,6 +335,8 @@ def main(argv=None):
         if args.lights < 0:
             parser.error("--lights must be >= 0")
     if args.command in ("render", "shade"):
+        if args.lights is not None and args.lights < 0:
+            parser.error("--lights must be >= 0")
         if args.ambient is not None and args.ambient < 0:
             parser.error("--ambient must be >= 0")
         if getattr(args, "fov", None) is not None and not 0 < args.fov < 180:

@@ -543,6 +543,9 @@ class Shader:
         else:
             out = out.buffer
         ranged = self._ranged_planes(rl, dev.origin) if len(rl) else np.zeros((0, 0))
+        with np.errstate(over="ignore"):
+            # inf is meant where it occurs: r^2 of an unbounded spot, 1/r^4 of a tiny range
+            ranged_buf = const_buffer(ranged)
         waits = list(wait_for or [])
         self.last_tile_lists = None
         tile_args = (self._dummy, self._dummy, np.int32(0), np.int32(0), np.int32(0))
@@ -563,7 +566,7 @@ class Shader:
                 const_buffer(point), np.int32(point.shape[1]),
                 const_buffer(direc), np.int32(direc.shape[1]),
                 const_buffer(np.concatenate([ia, bg, camera])), out,
-                const_buffer(ranged), np.int32(ranged.shape[1]),
+                ranged_buf, np.int32(ranged.shape[1]),
                 tile_args[0], tile_args[1], tile_args[2], np.int32(dev.width),
                 np.int32(dev.npix), np.int32(tile[0]), tile_args[4], tile_args[3])
         kernel.set_args(*args)

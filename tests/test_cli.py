@@ -85,6 +85,10 @@ def test_shade_gbuffer_exr_with_settings(tmp_path, capsys):
     assert cli.main(["shade", str(tmp_path / "g.exr"), "--config",
                      str(tmp_path / "empty.json"), "-o", str(out)]) == 1
     assert "lights" in capsys.readouterr().err
+    # --lights N scatters lights over the G-buffer instead
+    assert cli.main(["shade", str(tmp_path / "g.exr"), "--lights", "8", "-o", str(out),
+                     "-q"]) == 0
+    assert read_image(out).max() > 0.1
     assert cli.main(["shade", str(tmp_path / "missing.exr"), "-o", str(out)]) == 1
     assert "missing.exr" in capsys.readouterr().err
 
