@@ -577,8 +577,12 @@ def _read_gbuffer(exr, layer, material, camera_position, GBuffer):
                              f"prefix; channels present: {_summarise(exr.channels)}")
         layer = complete[0]
     elif layer not in layers:
-        known = ", ".join(_layer_label(n) for n in sorted(layers)) or "none"
-        raise ValueError(f"{path}: no layer {layer!r}; layers with known passes: {known}")
+        # pass names match case-insensitively: so do layer names, where that is unambiguous
+        folded = [n for n in layers if n.lower() == str(layer).lower()]
+        if len(folded) != 1:
+            known = ", ".join(_layer_label(n) for n in sorted(layers)) or "none"
+            raise ValueError(f"{path}: no layer {layer!r}; layers with known passes: {known}")
+        layer = folded[0]
     passes = layers[layer]
 
     names = {kind: _resolve(exr, layer, passes, kind)

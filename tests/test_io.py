@@ -243,6 +243,8 @@ def test_layers_select_and_ambiguous(tmp_path):
     np.testing.assert_array_equal(g.material_id, np.where(bg, -1, 0))
     g2 = read_gbuffer(path, "ViewLayer", camera_position=(0, 0, 0))
     np.testing.assert_array_equal(g2.position[fg], pos[fg])
+    g3 = read_gbuffer(path, "viewlayer", camera_position=(0, 0, 0))   # names fold case
+    np.testing.assert_array_equal(g3.position[fg], pos[fg])
     with pytest.raises(ValueError, match="no layer 'Nope'.*ViewLayer"):
         read_gbuffer(path, "Nope", camera_position=(0, 0, 0))
 
