@@ -150,6 +150,10 @@ def parse_lights(value, where="lights"):
             raise ConfigError(f"{w}.type: expected one of {', '.join(LIGHT_KEYS)}")
         kind = group["type"]
         _check_keys(w, group, LIGHT_KEYS[kind])
+        for key in {"point": ("position",), "spot": ("position", "direction"),
+                    "directional": ("direction",), "random": ("count",)}[kind]:
+            if key not in group:
+                raise ConfigError(f"{w}.{key}: required for a {kind} light group")
         try:
             if kind in ("point", "spot"):
                 pos = _vectors(f"{w}.position", group.get("position"))

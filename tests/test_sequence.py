@@ -271,7 +271,8 @@ def test_bad_path_files(tmp_path):
              ({"frames": [{"camera": {"position": [0, 1, 2], "look_at": [0, 0, 0]},
                            "exposure": 1}]}, "frames[0]: unknown key(s) 'exposure'"),
              ({"frames": [{}, {"camera": {"position": [0, 1, 2]}}]}, "frames[1].camera.look_at"),
-             ({"frames": [{"lights": [{"type": "spot"}]}]}, "frames[0].lights[0].type")]
+             ({"frames": [{"lights": [{"type": "area"}]}]}, "frames[0].lights[0].type"),
+             ({"frames": [{"lights": [{"type": "spot"}]}]}, "frames[0].lights[0].position: required")]
     for obj, message in cases:
         with pytest.raises(ConfigError, match=None) as info:
             sq.load_path(write(obj), W, H)
