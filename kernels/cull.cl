@@ -58,6 +58,7 @@ typedef int masks;
     __typeof__(h4.lo) h2 = op(h4.lo, h4.hi); out = op(h2.lo, h2.hi); }
 #endif
 #define OR_(a, b) ((a) | (b))
+#define ADD_(a, b) ((a) + (b))
 
 /* One work-item per tile. position: 3 planes of `plane` reals; ids: 1 plane. The buffers
  * carry V elements of slack after the last plane (pyphongcl/shader.py), so a vector load
@@ -80,7 +81,11 @@ __kernel void tile_bounds(const int n_tiles, const int tiles_x, const int tile_w
 #endif
     /* pass 1: the range of squared distances from the origin, and the count */
     realv dmin = BIG, dmax = -BIG;
-    int n = 0;
+#if V == 16
+    int16 nv = 0;   /* per-lane valid counts (masks are -1): one horizontal sum at the end */
+#else
+    int8 nv = 0;
+#endif
     for (int y = y0; y < y1; ++y) {
         for (int x = x0; x < x1; x += V) {
             const int p = y * width + x;
@@ -93,17 +98,15 @@ __kernel void tile_bounds(const int n_tiles, const int tiles_x, const int tile_w
             const int8 ok = (id >= 0) & (lane < x1 - x);
             const maskv m = convert_long8(ok);
 #endif
-            n -= (int)(ok.s0 + ok.s1 + ok.s2 + ok.s3 + ok.s4 + ok.s5 + ok.s6 + ok.s7
-#if V == 16
-                       + ok.s8 + ok.s9 + ok.sa + ok.sb + ok.sc + ok.sd + ok.se + ok.sf
-#endif
-                       );
+            nv -= ok;
             const realv qx = VLOADN(0, position + p), qy = VLOADN(0, position + plane + p);
             const realv qz = VLOADN(0, position + 2 * plane + p);
             const realv q2 = qx * qx + qy * qy + qz * qz;
             dmin = WHERE(m & (q2 < dmin), q2, dmin); dmax = WHERE(m & (q2 > dmax), q2, dmax);
         }
     }
+    int n;
+    HRED(ADD_, nv, n)
     real smin, smax;
     HRED(fmin, dmin, smin) HRED(fmax, dmax, smax)
     /* split at the middle distance; any split is correct (each pixel is in one box) */
