@@ -125,7 +125,7 @@ inline realv rsqrt_fast(realv x) {
 inline realv log2_poly(realv x) {
     intv bits = as_int16(x);
     intv e = (bits - (intv)0x3F3504F3) >> 23;           /* arithmetic shift: floor */
-    realv m = as_float16(bits - (e << 23));
+    realv m = as_float16(bits - as_int16(as_uint16(e) << 23));   /* e < 0: shift unsigned */
     realv u = m - R(1);
     realv ef = as_float16(e + (intv)MAGIC_I) - MAGIC_F; /* exact int -> float */
     return ef + u * LOG2_Q(u);

@@ -42,20 +42,28 @@ __kernel void planarize(__global const IN_T *src, const int channels, const int 
     const int valid = i < npix && ids[i] >= 0;
     if (i < npix) {
         const IN_T origin[3] = {ox, oy, oz};
+        IN_T w[3] = {0, 0, 0};
         int finite = 1, negative = 0, positive = 0;
         for (int c = 0; c < channels; ++c) {
             IN_T x = src[i * channels + c];
             finite &= isfinite(x);
             negative |= x < 0;
             positive |= x > 0;
-            v[c] = (OUT_T)(x - origin[c]);
+            w[c] = x - origin[c];
         }
+        /* scaled in the input type, before the rounding to OUT_T: a float64 normal of
+         * length 1e300 still becomes a finite float32 direction */
         if (scale_pow2 && finite) {
-            OUT_T m = fmax(fabs(v[0]), fmax(fabs(v[1]), fabs(v[2])));
+            IN_T m = fmax(fabs(w[0]), fmax(fabs(w[1]), fabs(w[2])));
             if (m > 0) {
                 int e = ilogb(m);
-                for (int c = 0; c < channels; ++c) v[c] = ldexp(v[c], -e);
+                for (int c = 0; c < channels; ++c) w[c] = ldexp(w[c], -e);
             }
+        }
+        /* a finite input beyond the OUT_T range becomes inf here: counted as non-finite */
+        for (int c = 0; c < channels; ++c) {
+            v[c] = (OUT_T)w[c];
+            finite &= isfinite(v[c]);
         }
         if (!finite) {
             bad[i] = 1;

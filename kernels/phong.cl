@@ -48,11 +48,16 @@
 #define SRC_TABLE 1
 #define SRC_PIXEL 2
 
-/* plane offsets inside pixel_material, derived from which channels are per pixel */
+/* plane offsets inside pixel_material, from the channels the G-buffer packs (PIXEL_PLANES
+ * bits: 1 ka, 2 kd, 4 ks, 8 n), not from the *_SRC this variant reads: a per-pixel channel
+ * that is dropped (e.g. diffuse all zero) still occupies its planes */
+#ifndef PIXEL_PLANES
+#define PIXEL_PLANES 0
+#endif
 #define OFF_KA 0
-#define OFF_KD (OFF_KA + 3 * (KA_SRC == SRC_PIXEL))
-#define OFF_KS (OFF_KD + 3 * (KD_SRC == SRC_PIXEL))
-#define OFF_N  (OFF_KS + 3 * (KS_SRC == SRC_PIXEL))
+#define OFF_KD (OFF_KA + 3 * ((PIXEL_PLANES & 1) != 0))
+#define OFF_KS (OFF_KD + 3 * ((PIXEL_PLANES & 2) != 0))
+#define OFF_N  (OFF_KS + 3 * ((PIXEL_PLANES & 4) != 0))
 
 /* per-tile list stride: capacity + LIST_PAD (kernels/cull.cl writes up to LIST_PAD - 1
  * padding entries and a scratch slot past the capacity) */

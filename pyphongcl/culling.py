@@ -209,6 +209,15 @@ def build_tile_lists(shader, dev, planes, ranged, dtype, tile, capacity, queue, 
     item = np.dtype(dtype).itemsize
     sph, idx, kpad = sphere_planes(ranged, dev.origin, dtype)
     capacity = int(min(capacity, kpad))
+    # the kernels index the lists with 32-bit ints, and one buffer holds them all: a smaller
+    # capacity where many tiles would pass 2^31 entries or the device's largest allocation
+    # (tiles with longer lists are then shaded brute force, as any overflow)
+    max_alloc = shader.device.max_mem_alloc_size
+    room = min((2**31 - 1) // n_tiles, max_alloc // (4 * n_tiles)) - LIST_PAD
+    if room < 1 or 16 * n_tiles >= 2**31:
+        raise ValueError(f"tile: {tw}x{th} tiles make {n_tiles} tiles on this "
+                         f"{dev.width}x{dev.height} image, too many; use larger tiles")
+    capacity = min(capacity, room)
     waits = list(wait_for or [])
 
     def gsize(n):

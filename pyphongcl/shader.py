@@ -47,6 +47,10 @@ _KERNEL_DIRS = (Path(__file__).resolve().parent / "kernels",          # installe
                 Path(__file__).resolve().parent.parent / "kernels")   # source checkout
 
 
+#: largest image: 10 per-pixel material planes of 2^27 pixels stay below 2^31 elements
+MAX_PIXELS = 2**27 - 64
+
+
 def kernel_dir():
     for d in _KERNEL_DIRS:
         if (d / "phong.cl").is_file():
@@ -138,8 +142,10 @@ class DeviceGBuffer:
         self.shader, self.source = shader, gbuf
         self.height, self.width = gbuf.height, gbuf.width
         self.npix = self.height * self.width
-        if self.npix >= 2**31 // 4:
-            raise ValueError(f"gbuffer: {self.height}x{self.width} is too large (max 2^29 pixels)")
+        if self.npix > MAX_PIXELS:
+            # kernels index buffers of up to 10 planes with 32-bit ints
+            raise ValueError(f"gbuffer: {self.height}x{self.width} is too large (at most "
+                             f"2^27 = {MAX_PIXELS} pixels, e.g. 16384x8192)")
         self.plane = _round_up(self.npix, PAD)
         self.view_per_pixel = gbuf.view is not None
         self.ambient_per_pixel = gbuf.ambient_light is not None
@@ -489,7 +495,9 @@ class Shader:
             light_block=self.light_block, has_ranged=len(ranged) > 0,
             range_linear=bool(np.any(ranged.kind == FALLOFFS.index("linear"))),
             range_invsq=bool(np.any(ranged.kind == FALLOFFS.index("inverse-square"))),
-            has_spot=bool(np.any(ranged.is_spot)), tiled=bool(tiled)).canonical()
+            has_spot=bool(np.any(ranged.is_spot)), tiled=bool(tiled),
+            pixel_planes=sum(bit for bit, c in zip((1, 2, 4, 8), DeviceGBuffer._PIXEL_MATERIAL)
+                             if c in dev.pixel_channels)).canonical()
 
     def enqueue_shade(self, gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
                       model="phong", precision="float32", background=(0.0, 0.0, 0.0),

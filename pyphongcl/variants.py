@@ -55,6 +55,9 @@ class Variant:
     range_invsq: bool = False           # some ranged light has falloff "inverse-square"
     has_spot: bool = False              # some ranged light is a spot light
     tiled: bool = False                 # ranged loop over per-tile light lists (culling)
+    #: which channels the G-buffer packs as per-pixel planes (bits: 1 ka, 2 kd, 4 ks, 8 n):
+    #: the planes' layout, independent of which channels this variant reads
+    pixel_planes: int = 0
 
     def canonical(self):
         """The equivalent variant with every flag that cannot change the result normalised."""
@@ -75,6 +78,8 @@ class Variant:
                                     model="phong")
         if not (v.has_diffuse or v.has_specular):
             v = dataclasses.replace(v, energy_conserving=False, light_block=0)
+        if SRC_PIXEL not in (v.ka_src, v.kd_src, v.ks_src, v.n_src):
+            v = dataclasses.replace(v, pixel_planes=0)   # no plane is read: layout irrelevant
         if v.light_block < 0:
             raise ValueError(f"light_block: must be >= 0, got {v.light_block}")
         if v.shininess_int is not None:
@@ -110,6 +115,8 @@ class Variant:
         if v.shininess_int is not None:
             opts.append(f"-DSHININESS_INT={int(v.shininess_int)}")
         opts.append(f"-DLIGHT_BLOCK={int(v.light_block)}")
+        if v.pixel_planes:
+            opts.append(f"-DPIXEL_PLANES={int(v.pixel_planes)}")
         return tuple(opts)
 
     @property

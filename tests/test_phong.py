@@ -166,3 +166,23 @@ def test_portable_rsqrt_paths(shader, precision, model, monkeypatch):
     mats = random_materials(rng, 2, integer_n=False)
     _check(shader, gbuf, mats, random_lights(rng, 40, 3), precision, model,
            ambient_light=(0.1, 0.1, 0.1))
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+@pytest.mark.parametrize("zero", ["ambient", "diffuse", "specular"])
+def test_per_pixel_channel_that_is_all_zero(shader, precision, zero):
+    """A per-pixel channel that is zero everywhere drops its term from the variant, but its
+    planes still sit in the packed per-pixel buffer: the other channels must be read from
+    their own planes (a regression: ks was read from the zero diffuse planes)."""
+    rng = np.random.default_rng(31)
+    gbuf = random_gbuffer(rng, per_pixel=("ambient", "diffuse", "specular", "shininess"))
+    kw = {c: getattr(gbuf, c) for c in ("ambient", "diffuse", "specular", "shininess")}
+    kw[zero] = np.zeros_like(kw[zero])
+    gbuf = pp.GBuffer(position=gbuf.position, normal=gbuf.normal,
+                      camera_position=gbuf.camera_position, material_id=gbuf.material_id,
+                      **kw)
+    lights = random_lights(rng, 6, 1)
+    v = shader.variant(gbuf, None, lights, precision=precision)
+    assert v.pixel_planes == 15
+    _check(shader, gbuf, None, lights, precision, "blinn-phong", n_max=100,
+           ambient_light=(0.3, 0.3, 0.3))

@@ -125,6 +125,29 @@ def test_pyopencl_arrays_are_checked_on_the_device(shader):
                    camera_position=(0, 0, 1))
 
 
+def test_float64_device_arrays_beyond_the_float32_range(shader):
+    """Device float64 inputs are rounded to float32 on the device: a normal of length 1e300 is
+    scaled first (still a direction), a position beyond 3.4e38 is an error, not an inf."""
+    if not shader.has_fp64:
+        pytest.skip("device without doubles")
+    q = shader.queue
+    pos = np.zeros((2, 8, 3))
+    pos[..., 2] = -3.0
+    nrm = np.tile([0.0, 0.6, 0.8], (2, 8, 1))
+    sun = pp.DirectionalLights([(0.1, -0.5, -1)], [(1, 1, 1)])
+    m = pp.Material(diffuse=(0.7, 0.7, 0.7), specular=(0.3, 0.3, 0.3), shininess=8)
+    unit = shader.shade(pp.GBuffer(position=pos, normal=nrm, camera_position=(0, 0, 0)), m, sun)
+    huge = pp.GBuffer(position=cla.to_device(q, pos), normal=cla.to_device(q, nrm * 1e300),
+                      camera_position=(0, 0, 0))
+    assert_close(shader.shade(huge, m, sun), unit, "float32", 8)
+    far = pos.copy()
+    far[1, 3] = (1e39, 0, 0)
+    g = pp.GBuffer(position=cla.to_device(q, far), normal=cla.to_device(q, nrm),
+                   camera_position=(0, 0, 0))
+    with pytest.raises(ValueError, match="position"):
+        shader.shade(g, m, sun)
+
+
 def test_enqueue_returns_event_and_respects_wait_for(shader):
     rng = np.random.default_rng(5)
     gbuf = random_gbuffer(rng)
