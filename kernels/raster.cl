@@ -117,6 +117,12 @@ static float3 cross3(float3 a, float3 b)
 
 static float dot3(float3 a, float3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
 
+/* corner i (0..2) of triangle t: 9 floats per triangle */
+static float3 corner(__global const float *tri, const uint t, const int i)
+{
+    return (float3)(tri[9 * t + 3 * i], tri[9 * t + 3 * i + 1], tri[9 * t + 3 * i + 2]);
+}
+
 static float3 cam_vec(__constant const float *cam, int at)
 {
     return (float3)(cam[at], cam[at + 1], cam[at + 2]);
@@ -185,9 +191,7 @@ __kernel void raster_setup(__global const float *tri, const int ntri,
     const int t = get_global_id(0);
     if (t >= ntri) return;
     const float near = cam[CAM_NEAR];
-    const float3 v0 = (float3)(tri[9 * t + 0], tri[9 * t + 1], tri[9 * t + 2]);
-    const float3 v1 = (float3)(tri[9 * t + 3], tri[9 * t + 4], tri[9 * t + 5]);
-    const float3 v2 = (float3)(tri[9 * t + 6], tri[9 * t + 7], tri[9 * t + 8]);
+    const float3 v0 = corner(tri, t, 0), v1 = corner(tri, t, 1), v2 = corner(tri, t, 2);
     const float3 h[3] = {to_pixel(cam, v0), to_pixel(cam, v1), to_pixel(cam, v2)};
     const int front0 = h[0].z >= near, front1 = h[1].z >= near, front2 = h[2].z >= near;
     if (!(front0 | front1 | front2)) return;                 /* wholly before the near plane */
@@ -328,9 +332,8 @@ __kernel void raster_resolve(__global const key_t *keys, __global const float *t
     const float px = (float)x + 0.5f, py = (float)y + 0.5f;
     const float3 d = cam_vec(cam, CAM_DX) * px + cam_vec(cam, CAM_DY) * py
                      + cam_vec(cam, CAM_D0);
-    const float3 v0 = (float3)(tri[9 * t + 0], tri[9 * t + 1], tri[9 * t + 2]);
-    const float3 e1 = (float3)(tri[9 * t + 3], tri[9 * t + 4], tri[9 * t + 5]) - v0;
-    const float3 e2 = (float3)(tri[9 * t + 6], tri[9 * t + 7], tri[9 * t + 8]) - v0;
+    const float3 v0 = corner(tri, t, 0);
+    const float3 e1 = corner(tri, t, 1) - v0, e2 = corner(tri, t, 2) - v0;
     const float3 pv = cross3(d, e2);
     const float det = dot3(e1, pv);
     const float3 tv = -v0;

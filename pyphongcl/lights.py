@@ -128,7 +128,18 @@ def _range_falloff(kind, count, range, falloff, falloff_start, min_distance,
     return r, falloff, start, dmin
 
 
-class PointLights:
+class _PositionedLights:
+    """What point and spot lights share: K positions, an optional range."""
+
+    @property
+    def ranged(self):
+        return self.range is not None
+
+    def __len__(self):
+        return self.position.shape[0]
+
+
+class PointLights(_PositionedLights):
     """K point lights: `position` (K, 3) world coordinates, `intensity` (K, 3) linear RGB.
 
     range: None (unranged, the classic model) or a scalar / (K,) array of finite ranges > 0;
@@ -143,19 +154,12 @@ class PointLights:
         self.range, self.falloff, self.falloff_start, self.min_distance = _range_falloff(
             "PointLights", len(self.position), range, falloff, falloff_start, min_distance)
 
-    @property
-    def ranged(self):
-        return self.range is not None
-
-    def __len__(self):
-        return self.position.shape[0]
-
     def __repr__(self):
         extra = f", range, falloff={self.falloff!r}" if self.ranged else ""
         return f"PointLights({len(self)} lights{extra})"
 
 
-class SpotLights:
+class SpotLights(_PositionedLights):
     """K spot lights: position (K, 3), direction (K, 3) of the cone axis (where the light
     travels; normalised here), intensity (K, 3), inner_angle / outer_angle cone half-angles in
     degrees (scalars or (K,), 0 <= inner <= outer < 90), and range / falloff / falloff_start /
@@ -188,13 +192,6 @@ class SpotLights:
                              f"{self.outer_angle[i]!r}")
         self.range, self.falloff, self.falloff_start, self.min_distance = _range_falloff(
             "SpotLights", k, range, falloff, falloff_start, min_distance)
-
-    @property
-    def ranged(self):
-        return self.range is not None
-
-    def __len__(self):
-        return self.position.shape[0]
 
     def __repr__(self):
         return f"SpotLights({len(self)} lights)"

@@ -135,15 +135,21 @@ def demo_gbuffer(width=640, height=400, spheres=9, seed=0, camera=None):
     return GBuffer(position=position, normal=normal, camera_position=o, material_id=mat), camera
 
 
+def _light_colours(rng, count, total_intensity):
+    """(count, 3) intensities: random hues of equal brightness, summing to total_intensity
+    per channel on average."""
+    hue = rng.uniform(0.0, 1.0, count)
+    colour = 0.5 + 0.5 * np.cos(2 * np.pi * (hue[:, None] + np.array([0.0, 1 / 3, 2 / 3])))
+    colour = colour / colour.sum(axis=1, keepdims=True) * 3.0
+    return colour * (total_intensity / max(count, 1))
+
+
 def demo_lights(count=8, seed=0, spread=6.0, total_intensity=2.2):
     """`count` coloured point lights above the scene, and one dim directional light."""
     rng = np.random.default_rng(seed)
     pos = np.column_stack([rng.uniform(-spread, spread, count), rng.uniform(1.2, 4.0, count),
                            rng.uniform(-2 * spread, 2.0, count)])
-    hue = rng.uniform(0.0, 1.0, count)
-    colour = 0.5 + 0.5 * np.cos(2 * np.pi * (hue[:, None] + np.array([0.0, 1 / 3, 2 / 3])))
-    colour = colour / colour.sum(axis=1, keepdims=True) * 3.0
-    intensity = colour * (total_intensity / max(count, 1))
+    intensity = _light_colours(rng, count, total_intensity)
     sun = DirectionalLights(direction=[(-0.3, -1.0, -0.4)], intensity=[(0.25, 0.25, 0.28)])
     return [PointLights(position=pos, intensity=intensity), sun]
 
@@ -180,7 +186,4 @@ def scatter_lights(count, lo, hi, seed=0, total_intensity=2.2):
     u = rng.uniform(-1.0, 1.0, (count, 3))
     u[:, 1] = rng.uniform(0.2, 1.0, count)  # above the middle (y up)
     pos = centre + u * half
-    hue = rng.uniform(0.0, 1.0, count)
-    colour = 0.5 + 0.5 * np.cos(2 * np.pi * (hue[:, None] + np.array([0.0, 1 / 3, 2 / 3])))
-    colour = colour / colour.sum(axis=1, keepdims=True) * 3.0
-    return PointLights(position=pos, intensity=colour * (total_intensity / max(count, 1)))
+    return PointLights(position=pos, intensity=_light_colours(rng, count, total_intensity))

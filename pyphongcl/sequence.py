@@ -223,9 +223,9 @@ def orbit(frames, start, look_at, fov_y, width, height):
 def demo_orbit(frames, width=960, height=600, spheres=9, seed=0):
     """The demo scene's orbit: `frames` cameras around its default view's centre of interest,
     frame 0 at the default view (pyphongcl render's)."""
-    from .scene import demo_gbuffer
+    from .scene import demo_camera
 
-    _, cam = demo_gbuffer(1, 1, spheres, seed)  # the default camera (one ray, cheap)
+    cam = demo_camera(spheres, seed)
     return orbit(frames, cam.position, cam.look_at, cam.fov_y, width, height)
 
 
