@@ -69,7 +69,7 @@ typedef uint key_t;
 #define CAM_DX 9     /* pixel ray d(px, py) = DX px + DY py + D0, camera-relative world */
 #define CAM_DY 12
 #define CAM_D0 15
-#define CAM_POS 18   /* camera position (world; unused by the kernels: the host adds it) */
+/* 18..20: unused (world positions are made on the host, in float64) */
 #define CAM_NEAR 21
 #define CAM_SIGN 22  /* sign of det M (+1 for Camera's right/true_up/forward frame) */
 #define CAM_SCALE 23 /* power of two: uploaded corners (and near) are world / CAM_SCALE */

@@ -75,7 +75,7 @@ def camera_constants(camera, near, depth_scale=1.0):
     block = np.zeros(24, np.float64)
     block[0:9] = m.ravel()
     block[9:12], block[12:15], block[15:18] = dx, dy, d0
-    block[18:21] = camera.position
+    # block[18:21] stays 0: the kernels work camera-relative; the host adds the camera
     block[21] = near
     block[22] = 1.0 if np.linalg.det(m) > 0 else -1.0
     block[23] = depth_scale
