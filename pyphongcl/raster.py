@@ -271,9 +271,10 @@ def rasterize_arrays(shader, scene, camera, *, near=None, atomics="auto", covera
                    for name, buf in bufs.items()]
     cl.wait_for_events(read_events)
     # positions come back camera-relative (float32); world = camera + relative, in float64
-    rel = result["position"]
-    result["position"] = np.where((result["triangle_id"] >= 0)[..., None],
-                                  rel.astype(np.float64) + camera.position, 0.0)
+    world = result["position"].astype(np.float64)
+    world += camera.position
+    world[result["triangle_id"] < 0] = 0.0
+    result["position"] = world
     result["big_triangles"] = big_total
     result["near"] = float(near)
     if profiling:
