@@ -26,7 +26,7 @@ import pyphongcl as pp
 
 from . import scenes
 
-SHININESS = (1.0, 2.5, 10.0, 32.0, 37.5, 128.0, 1000.0, 10000.0)
+SHININESS = (1.0, 2.5, 10.0, 32.0, 37.5, 128.0, 1000.0, 10000.0, 1e5, 1e6)
 OFFSETS = (0.0, 1e4, 1e6, 1e8)
 SWEEP_LIGHTS = 16
 
