@@ -27,6 +27,8 @@
  * Types: CULL_DOUBLE selects double (float64 mode, V = 8), else float (V = 16). Built-ins are
  * fine here (no light loop of the shading kernel), but the hot light loop uses operators.
  */
+#include "layout.h"
+
 #if defined(CULL_DOUBLE)
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 typedef double real;
@@ -45,7 +47,6 @@ typedef int masks;
 #define VLOADN(off, p) vload16((off), (p))
 #define BIG ((real)INFINITY)
 #endif
-#define LIST_PAD 16
 #define WHERE(c, a, b) ((c) ? (a) : (b))
 
 /* horizontal min / max / or of a V-vector */
@@ -140,7 +141,7 @@ __kernel void tile_bounds(const int n_tiles, const int tiles_x, const int tile_w
             loz = WHERE(m & (qz < loz), qz, loz); hiz = WHERE(m & (qz > hiz), qz, hiz);
         }
     }
-    __global real *b = bounds + 16 * t;
+    __global real *b = bounds + BOUNDS_STRIDE * t;
     HRED(fmin, lox, b[0]) HRED(fmin, loy, b[1]) HRED(fmin, loz, b[2])
     HRED(fmax, hix, b[4]) HRED(fmax, hiy, b[5]) HRED(fmax, hiz, b[6])
     HRED(fmin, fox, b[8]) HRED(fmin, foy, b[9]) HRED(fmin, foz, b[10])
@@ -164,15 +165,15 @@ __kernel void merge_bounds(const int n_coarse, const int coarse_x, const int rat
         for (int tx = cx * ratio; tx < min(cx * ratio + ratio, tiles_x); ++tx) {
             const int t = ty * tiles_x + tx;
             if (valid[t] == 0) continue;
-            __global const real *b = bounds + 16 * t;
-            for (int h = 0; h < 16; h += 8) {
+            __global const real *b = bounds + BOUNDS_STRIDE * t;
+            for (int h = 0; h < BOUNDS_STRIDE; h += BOUNDS_STRIDE / 2) {
                 lo0 = fmin(lo0, b[h]); lo1 = fmin(lo1, b[h + 1]); lo2 = fmin(lo2, b[h + 2]);
                 hi0 = fmax(hi0, b[h + 4]); hi1 = fmax(hi1, b[h + 5]); hi2 = fmax(hi2, b[h + 6]);
             }
             n += valid[t];
         }
-    __global real *o = coarse_bounds + 16 * c;   /* box 2 = box 1 */
-    for (int h = 0; h < 16; h += 8) {
+    __global real *o = coarse_bounds + BOUNDS_STRIDE * c;   /* box 2 = box 1 */
+    for (int h = 0; h < BOUNDS_STRIDE; h += BOUNDS_STRIDE / 2) {
         o[h] = lo0; o[h + 1] = lo1; o[h + 2] = lo2; o[h + 3] = 0;
         o[h + 4] = hi0; o[h + 5] = hi1; o[h + 6] = hi2; o[h + 7] = 0;
     }
@@ -199,7 +200,7 @@ __kernel void tile_lights(const int n_tiles, const int tiles_x,
     const int t = get_global_id(0);
     if (t >= n_tiles) return;
     if (valid[t] == 0) { count[t] = 0; return; }   /* empty tile: no pixel to light */
-    __global const real *b = bounds + 16 * t;
+    __global const real *b = bounds + BOUNDS_STRIDE * t;
     const real lox = b[0], loy = b[1], loz = b[2], hix = b[4], hiy = b[5], hiz = b[6];
     const real fox = b[8], foy = b[9], foz = b[10], gix = b[12], giy = b[13], giz = b[14];
 

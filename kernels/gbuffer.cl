@@ -10,6 +10,8 @@
  *       resolve_ids: 1 if any real (unpadded) pixel is background
  *   [3] resolve_ids: max material id (atomic_max)
  */
+#include "layout.h"
+
 #if defined(USE_FP64)
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 #endif
@@ -23,8 +25,8 @@ __kernel void resolve_ids(__global const int *src, const int has_src, const int 
     int id = -1;
     if (i < npix) id = has_src ? src[i] : 0;
     ids[i] = id;
-    if (id >= 0) atomic_max(&counters[3], id);
-    else if (i < npix) counters[2] = 1;
+    if (id >= 0) atomic_max(&counters[CNT_MAX_ID], id);
+    else if (i < npix) counters[CNT_ANY] = 1;
 }
 
 /* C channels per pixel -> C planes, minus `origin` (positions only, else 0). scale_pow2: divide
@@ -70,9 +72,9 @@ __kernel void planarize(__global const IN_T *src, const int channels, const int 
             for (int c = 0; c < channels; ++c) v[c] = 0;
         }
         if (valid) {
-            if (!finite) atomic_inc(&counters[0]);
-            if (negative) atomic_inc(&counters[1]);
-            if (positive) counters[2] = 1;
+            if (!finite) atomic_inc(&counters[CNT_NONFINITE]);
+            if (negative) atomic_inc(&counters[CNT_NEGATIVE]);
+            if (positive) counters[CNT_ANY] = 1;
         }
     }
     for (int c = 0; c < channels; ++c) dst[dst_offset + c * plane + i] = v[c];

@@ -42,11 +42,8 @@
  *   instead of all ranged lights). Scenes without ranged lights compile exactly the kernel
  *   they did before ranges existed.
  */
+#include "layout.h"
 #include "common.h"
-
-#define SRC_CONST 0
-#define SRC_TABLE 1
-#define SRC_PIXEL 2
 
 /* plane offsets inside pixel_material, from the channels the G-buffer packs (PIXEL_PLANES
  * bits: 1 ka, 2 kd, 4 ks, 8 n), not from the *_SRC this variant reads: a per-pixel channel
@@ -55,16 +52,12 @@
 #define PIXEL_PLANES 0
 #endif
 #define OFF_KA 0
-#define OFF_KD (OFF_KA + 3 * ((PIXEL_PLANES & 1) != 0))
-#define OFF_KS (OFF_KD + 3 * ((PIXEL_PLANES & 2) != 0))
-#define OFF_N  (OFF_KS + 3 * ((PIXEL_PLANES & 4) != 0))
+#define OFF_KD (OFF_KA + PIX_PLANES_AMBIENT * ((PIXEL_PLANES & PIX_BIT_AMBIENT) != 0))
+#define OFF_KS (OFF_KD + PIX_PLANES_DIFFUSE * ((PIXEL_PLANES & PIX_BIT_DIFFUSE) != 0))
+#define OFF_N  (OFF_KS + PIX_PLANES_SPECULAR * ((PIXEL_PLANES & PIX_BIT_SPECULAR) != 0))
 
-/* per-tile list stride: capacity + LIST_PAD (kernels/cull.cl writes up to LIST_PAD - 1
- * padding entries and a scratch slot past the capacity) */
-#define LIST_PAD 16
-
-#define TABLE_N 9
-#define TABLE_NORM 10
+/* per-tile list stride: capacity + LIST_PAD (layout.h; kernels/cull.cl writes up to
+ * LIST_PAD - 1 padding entries and a scratch slot past the capacity) */
 
 #if LANES == 16
 #define GATHER(t, id) ((realv)(t[id.s0], t[id.s1], t[id.s2], t[id.s3], t[id.s4], t[id.s5],   \
@@ -87,6 +80,10 @@ typedef int8 idv;
 #define FIELD_2(field, pix_plane) VLOAD(pixel_material + (pix_plane) * plane, g)
 #define FIELD_(SRC, field, pix_plane) FIELD_##SRC(field, pix_plane)
 #define FIELD(SRC, field, pix_plane) FIELD_(SRC, field, pix_plane)
+
+/* row `row` (layout.h PL_*, DL_*) of light k in the planar light arrays */
+#define PL(row, k) point_lights[(row) * n_point + (k)]
+#define DL(row, k) dir_lights[(row) * n_dir + (k)]
 
 /* x^n for base x in [0, 1] */
 #if defined(SHININESS_INT)
@@ -145,7 +142,7 @@ __kernel void shade(const int n_groups, const int plane,
     realv vx = VLOAD(view, g), vy = VLOAD(view + plane, g), vz = VLOAD(view + 2 * plane, g);
 #else
     /* camera position relative to the host's origin (0 with the default origin = camera) */
-    realv vx = uniforms[6] - px, vy = uniforms[7] - py, vz = uniforms[8] - pz;
+    realv vx = uniforms[U_CAMERA] - px, vy = uniforms[U_CAMERA + 1] - py, vz = uniforms[U_CAMERA + 2] - pz;
 #endif
     {
         realv v2 = vx * vx + vy * vy + vz * vz;
@@ -160,7 +157,7 @@ __kernel void shade(const int n_groups, const int plane,
 #endif
 
 #if defined(HAS_SPECULAR) && !defined(SHININESS_INT)
-    const realv n = FIELD(N_SRC, TABLE_N, OFF_N);
+    const realv n = FIELD(N_SRC, MAT_N, OFF_N);
 #else
     const realv n = (realv)(R(0));
 #endif
@@ -268,14 +265,12 @@ __kernel void shade(const int n_groups, const int plane,
 
 #if defined(HAS_POINT)
     BLOCKS_BEGIN(n_point_used)
-        const real lx = point_lights[k], ly = point_lights[n_point + k];
-        const real lz = point_lights[2 * n_point + k];
+        const real lx = PL(PL_POS, k), ly = PL(PL_POS + 1, k), lz = PL(PL_POS + 2, k);
         const realv ux = lx - px, uy = ly - py, uz = lz - pz;   /* unnormalised L */
         const realv inv = RSQRT(ux * ux + uy * uy + uz * uz);
         const realv ndl = (nx * ux + ny * uy + nz * uz) * inv;
         const realv ldv = (ux * vx + uy * vy + uz * vz) * inv;
-        ADD_LIGHT(point_lights[3 * n_point + k], point_lights[4 * n_point + k],
-                  point_lights[5 * n_point + k], ndl, ldv)
+        ADD_LIGHT(PL(PL_INTENSITY, k), PL(PL_INTENSITY + 1, k), PL(PL_INTENSITY + 2, k), ndl, ldv)
     BLOCKS_END
 #endif
 #if defined(HAS_RANGED)
@@ -288,27 +283,27 @@ __kernel void shade(const int n_groups, const int plane,
      *                    1/d_min^2); d^2 (d^2 c4) cannot overflow to inf*0 for c4 = 0
      *                    (precision: rsqrt(d^2)^2 carries twice the rsqrt error, fast: 5e-6)
      *   spot:  t = clamp((cos_t - cos_o) * scale, 0, 1), t^2 (3 - 2t)  */
-#define RL(c, k) ranged_lights[(c) * n_ranged + (k)]
+#define RL(row, k) ranged_lights[(row) * n_ranged + (k)]
 #if defined(RANGE_LINEAR)
 #define ATT_LINEAR(k)                                                                        \
-        { realv t = RL(8, k) - (d2 * inv) * RL(7, k);                                        \
+        { realv t = RL(RL_LIN_B, k) - (d2 * inv) * RL(RL_LIN_A, k);                          \
           t = WHERE(t < R(1), t, R(1)); att = POS(t); }
 #else
 #define ATT_LINEAR(k)
 #endif
 #if defined(RANGE_INVSQ)
 #define ATT_INVSQ(k)                                                                         \
-        { realv w = POS(R(1) - d2 * (d2 * RL(9, k)));                                        \
-          realv q = WHERE(d2 > RL(12, k), inv * inv, (realv)(RL(11, k)));                    \
-          q = (RL(10, k) != R(0)) ? q : (realv)(R(1));                                       \
+        { realv w = POS(R(1) - d2 * (d2 * RL(RL_INV_R4, k)));                                \
+          realv q = WHERE(d2 > RL(RL_DMIN2, k), inv * inv, (realv)(RL(RL_INV_DMIN2, k)));    \
+          q = (RL(RL_INVSQ, k) != R(0)) ? q : (realv)(R(1));                                \
           att *= w * w * q; }
 #else
 #define ATT_INVSQ(k)
 #endif
 #if defined(HAS_SPOT)
 #define ATT_SPOT(k)                                                                          \
-        { realv ct = -(ux * RL(13, k) + uy * RL(14, k) + uz * RL(15, k)) * inv;              \
-          realv t = (ct - RL(16, k)) * RL(17, k);                                            \
+        { realv ct = -(ux * RL(RL_AXIS, k) + uy * RL(RL_AXIS + 1, k) + uz * RL(RL_AXIS + 2, k)) * inv; \
+          realv t = (ct - RL(RL_COS_OUTER, k)) * RL(RL_SPOT_SCALE, k);                      \
           t = POS(WHERE(t < R(1), t, R(1)));                                                 \
           att *= t * t * (R(3) - R(2) * t); }
 #else
@@ -316,15 +311,16 @@ __kernel void shade(const int n_groups, const int plane,
 #endif
 #define RANGED_LIGHT(k, LANE_OFF)                                                            \
     {                                                                                        \
-        const realv ux = RL(0, k) - px, uy = RL(1, k) - py, uz = RL(2, k) - pz;              \
+        const realv ux = RL(RL_POS, k) - px, uy = RL(RL_POS + 1, k) - py, uz = RL(RL_POS + 2, k) - pz; \
         const realv d2 = ux * ux + uy * uy + uz * uz;                                        \
         const realv inv = RSQRT(d2);                                                         \
         const realv ndl = (nx * ux + ny * uy + nz * uz) * inv;                               \
         const realv ldv = (ux * vx + uy * vy + uz * vz) * inv;                               \
-        const intv inr = (d2 LANE_OFF) <= RL(6, k);                                          \
+        const intv inr = (d2 LANE_OFF) <= RL(RL_R2, k);                                      \
         realv att = (realv)(R(1));                                                           \
         ATT_LINEAR(k) ATT_INVSQ(k) ATT_SPOT(k)                                               \
-        ADD_LIGHT_ATT(RL(3, k), RL(4, k), RL(5, k), ndl, ldv, inr, att)                      \
+        ADD_LIGHT_ATT(RL(RL_INTENSITY, k), RL(RL_INTENSITY + 1, k), RL(RL_INTENSITY + 2, k),  \
+                      ndl, ldv, inr, att)                                                \
     }
 #if defined(HAS_BACKGROUND)
     const int ranged_used = any_shaded;
@@ -376,11 +372,10 @@ __kernel void shade(const int n_groups, const int plane,
 #endif
 #if defined(HAS_DIRECTIONAL)
     BLOCKS_BEGIN(n_dir_used)
-        const real lx = dir_lights[k], ly = dir_lights[n_dir + k], lz = dir_lights[2 * n_dir + k];
+        const real lx = DL(DL_DIR, k), ly = DL(DL_DIR + 1, k), lz = DL(DL_DIR + 2, k);
         const realv ndl = nx * lx + ny * ly + nz * lz;
         const realv ldv = lx * vx + ly * vy + lz * vz;
-        ADD_LIGHT(dir_lights[3 * n_dir + k], dir_lights[4 * n_dir + k],
-                  dir_lights[5 * n_dir + k], ndl, ldv)
+        ADD_LIGHT(DL(DL_INTENSITY, k), DL(DL_INTENSITY + 1, k), DL(DL_INTENSITY + 2, k), ndl, ldv)
     BLOCKS_END
 #endif
 
@@ -389,20 +384,21 @@ __kernel void shade(const int n_groups, const int plane,
     const realv iar = VLOAD(ambient_light, g), iag = VLOAD(ambient_light + plane, g);
     const realv iab = VLOAD(ambient_light + 2 * plane, g);
 #else
-    const realv iar = (realv)(uniforms[0]), iag = (realv)(uniforms[1]), iab = (realv)(uniforms[2]);
+    const realv iar = (realv)(uniforms[U_AMBIENT]), iag = (realv)(uniforms[U_AMBIENT + 1]);
+    const realv iab = (realv)(uniforms[U_AMBIENT + 2]);
 #endif
-    realv cr = iar * FIELD(KA_SRC, 0, OFF_KA);
-    realv cg = iag * FIELD(KA_SRC, 1, OFF_KA + 1);
-    realv cb = iab * FIELD(KA_SRC, 2, OFF_KA + 2);
+    realv cr = iar * FIELD(KA_SRC, MAT_KA + 0, OFF_KA);
+    realv cg = iag * FIELD(KA_SRC, MAT_KA + 1, OFF_KA + 1);
+    realv cb = iab * FIELD(KA_SRC, MAT_KA + 2, OFF_KA + 2);
 #if defined(HAS_DIFFUSE)
 #if defined(ENERGY_CONSERVING)
     const real dscale = R(0.318309886183790671538);   /* Lambert BRDF kd / pi */
 #else
     const real dscale = R(1);
 #endif
-    cr += dscale * FIELD(KD_SRC, 3, OFF_KD) * dr;
-    cg += dscale * FIELD(KD_SRC, 4, OFF_KD + 1) * dg;
-    cb += dscale * FIELD(KD_SRC, 5, OFF_KD + 2) * db;
+    cr += dscale * FIELD(KD_SRC, MAT_KD + 0, OFF_KD) * dr;
+    cg += dscale * FIELD(KD_SRC, MAT_KD + 1, OFF_KD + 1) * dg;
+    cb += dscale * FIELD(KD_SRC, MAT_KD + 2, OFF_KD + 2) * db;
 #endif
 #if defined(HAS_SPECULAR)
 #if defined(ENERGY_CONSERVING) && (N_SRC == SRC_PIXEL)
@@ -413,19 +409,19 @@ __kernel void shade(const int n_groups, const int plane,
     const realv sscale = (n + R(2)) * (n + R(4)) * R(0.0397887357729738339423) / (exp2(R(-0.5) * n) + n);
 #endif
 #elif defined(ENERGY_CONSERVING)
-    const realv sscale = FIELD(N_SRC, TABLE_NORM, 0);
+    const realv sscale = FIELD(N_SRC, MAT_NORM, 0);
 #else
     const real sscale = R(1);
 #endif
-    cr += sscale * FIELD(KS_SRC, 6, OFF_KS) * sr;
-    cg += sscale * FIELD(KS_SRC, 7, OFF_KS + 1) * sg;
-    cb += sscale * FIELD(KS_SRC, 8, OFF_KS + 2) * sb;
+    cr += sscale * FIELD(KS_SRC, MAT_KS + 0, OFF_KS) * sr;
+    cg += sscale * FIELD(KS_SRC, MAT_KS + 1, OFF_KS + 1) * sg;
+    cb += sscale * FIELD(KS_SRC, MAT_KS + 2, OFF_KS + 2) * sb;
 #endif
 #if defined(HAS_BACKGROUND)
     const intv shaded = INT_MASK(id >= 0);
-    cr = WHERE(shaded, cr, (realv)(uniforms[3]));
-    cg = WHERE(shaded, cg, (realv)(uniforms[4]));
-    cb = WHERE(shaded, cb, (realv)(uniforms[5]));
+    cr = WHERE(shaded, cr, (realv)(uniforms[U_BACKGROUND + 0]));
+    cg = WHERE(shaded, cg, (realv)(uniforms[U_BACKGROUND + 1]));
+    cb = WHERE(shaded, cb, (realv)(uniforms[U_BACKGROUND + 2]));
 #endif
 
     /* interleave rgb for LANES pixels into 3 vectors: out is (pixels, 3), row-major */

@@ -49,6 +49,7 @@
  * counters: [0] big triangles, [1] most tiles of one big triangle (atomic_max).
  */
 #pragma OPENCL FP_CONTRACT OFF
+#include "layout.h"
 #if KEY64
 #pragma OPENCL EXTENSION cl_khr_int64_base_atomics : enable
 #pragma OPENCL EXTENSION cl_khr_int64_extended_atomics : enable
@@ -64,16 +65,8 @@ typedef uint key_t;
 #define SMALL_AREA 256
 #endif
 
-/* __constant float cam[]: the camera, from the host (float64 -> float32) */
-#define CAM_M 0      /* 3x3 row-major: h = M v */
-#define CAM_DX 9     /* pixel ray d(px, py) = DX px + DY py + D0, camera-relative world */
-#define CAM_DY 12
-#define CAM_D0 15
-/* 18..20: unused (world positions are made on the host, in float64) */
-#define CAM_NEAR 21
-#define CAM_SIGN 22  /* sign of det M (+1 for Camera's right/true_up/forward frame) */
-#define CAM_SCALE 23 /* power of two: uploaded corners (and near) are world / CAM_SCALE */
-#define CAM_SIZE 24
+/* __constant float cam[]: the camera, from the host (float64 -> float32): layout.h CAM_*
+ * (pyphongcl/layout.py RASTER_CAMERA) */
 
 /* a*d - b*c with one rounding error's worth of accuracy (Kahan's algorithm with fma; Jeannerod,
  * Louvet & Muller 2013): the plain form loses all digits when the products nearly cancel, as

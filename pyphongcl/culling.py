@@ -9,7 +9,7 @@ heat map.
 Which lights are culled: ranged point lights and spot lights (pyphongcl.lights). Unranged point
 lights and directional lights reach every pixel and are shaded by every tile, never culled.
 
-Passes (kernels/cull.cl), all on the device, per frame:
+Passes (kernels/cull.cl, run by pyphongcl/passes/culling.py), all on the device, per frame:
   1. tile_bounds: per tile (tile_w x tile_h pixels) two boxes of its valid pixels' positions
      in the camera-relative frame of the uploaded planes (the nearer and the farther half of
      its distance range: a silhouette tile is not one box spanning the gap), and its number
@@ -50,8 +50,6 @@ TWO_LEVEL_MIN = 512
 #: culling="auto" culls from this many ranged lights on (bench/culling.py: the culled frame
 #: is faster than brute force already at 32 lights on the benchmark scenes)
 AUTO_MIN_LIGHTS = 32
-#: padding after each per-tile list (kernels/cull.cl LIST_PAD)
-LIST_PAD = 16
 #: relative and absolute inflation of the culling radii (see the module docstring)
 RADIUS_REL_MARGIN = 2e-4
 RADIUS_ABS_MARGIN = 4e-6
@@ -192,80 +190,3 @@ class TileLists:
         return CullingStats(self.tile, counts.reshape(shape), valid.reshape(shape),
                             self.capacity, int(np.count_nonzero(counts > self.capacity)),
                             coarse_over, self.n_ranged, self.n_unranged)
-
-
-def build_tile_lists(shader, dev, planes, ranged, dtype, tile, capacity, queue, wait_for,
-                     n_unranged=0):
-    """Enqueue passes 1-3 for `ranged` (a RangedLights) over the DeviceGBuffer `dev` whose
-    planes of `dtype` are `planes`; returns a TileLists (nothing waits)."""
-    from .shader import LOCAL_SIZE, _kernel, _round_up
-
-    ctx, mf = shader.context, cl.mem_flags
-    tw, th = tile
-    tiles_x, tiles_y = -(-dev.width // tw), -(-dev.height // th)
-    n_tiles = tiles_x * tiles_y
-    double = np.dtype(dtype) == np.float64
-    opts = ("-DCULL_DOUBLE",) if double else ()
-    item = np.dtype(dtype).itemsize
-    sph, idx, kpad = sphere_planes(ranged, dev.origin, dtype)
-    capacity = int(min(capacity, kpad))
-    # the kernels index the lists with 32-bit ints, and one buffer holds them all: a smaller
-    # capacity where many tiles would pass 2^31 entries or the device's largest allocation
-    # (tiles with longer lists are then shaded brute force, as any overflow)
-    max_alloc = shader.device.max_mem_alloc_size
-    room = min((2**31 - 1) // n_tiles, max_alloc // (4 * n_tiles)) - LIST_PAD
-    if room < 1 or 16 * n_tiles >= 2**31:
-        raise ValueError(f"tile: {tw}x{th} tiles make {n_tiles} tiles on this "
-                         f"{dev.width}x{dev.height} image, too many; use larger tiles")
-    capacity = min(capacity, room)
-    waits = list(wait_for or [])
-
-    def gsize(n):
-        return (_round_up(max(n, 1), LOCAL_SIZE),)
-
-    lsize = (LOCAL_SIZE,)
-    sph_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=sph)
-    idx_buf = cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=idx)
-    bounds = cl.Buffer(ctx, mf.READ_WRITE, 16 * n_tiles * item)
-    valid = cl.Buffer(ctx, mf.READ_WRITE, 4 * n_tiles)
-    k = _kernel(ctx, "cull.cl", opts, "tile_bounds")
-    e1 = k(queue, gsize(n_tiles), lsize, np.int32(n_tiles), np.int32(tiles_x), np.int32(tw),
-           np.int32(th), np.int32(dev.width), np.int32(dev.height), np.int32(dev.plane),
-           planes["position"], planes["ids"], bounds, valid, wait_for=waits)
-    events = [e1]
-    dummy = shader._dummy
-    klights = _kernel(ctx, "cull.cl", opts, "tile_lights")
-    coarse = None
-    par = (dummy, dummy, dummy, 0, 0, 0, 0)
-    if kpad > TWO_LEVEL_MIN:
-        ratio = max(1, COARSE_PIXELS // max(tw, th))
-        cx, cy = -(-tiles_x // ratio), -(-tiles_y // ratio)
-        ncoarse = cx * cy
-        ccap = int(min(COARSE_CAPACITY, kpad))
-        cstride = ncoarse * (ccap + LIST_PAD)
-        cbounds = cl.Buffer(ctx, mf.READ_WRITE, 16 * ncoarse * item)
-        cvalid = cl.Buffer(ctx, mf.READ_WRITE, 4 * ncoarse)
-        ccount = cl.Buffer(ctx, mf.READ_WRITE, 4 * ncoarse)
-        csph = cl.Buffer(ctx, mf.READ_WRITE, 4 * cstride * item)
-        cidx = cl.Buffer(ctx, mf.READ_WRITE, 4 * cstride)
-        km = _kernel(ctx, "cull.cl", opts, "merge_bounds")
-        e = km(queue, gsize(ncoarse), lsize, np.int32(ncoarse), np.int32(cx), np.int32(ratio),
-               np.int32(tiles_x), np.int32(tiles_y), bounds, valid, cbounds, cvalid,
-               wait_for=events)
-        e = klights(queue, gsize(ncoarse), lsize, np.int32(ncoarse), np.int32(cx), cbounds,
-                    cvalid, sph_buf, idx_buf, np.int32(kpad), dummy, dummy, dummy, np.int32(0),
-                    np.int32(0), np.int32(0), np.int32(0), np.int32(ccap), np.int32(1), ccount,
-                    csph, cidx, np.int32(cstride), wait_for=[e])
-        events.append(e)
-        par = (csph, cidx, ccount, cstride, ccap, cx, ratio)
-        coarse = (ccount, ncoarse, ccap)
-    counts = cl.Buffer(ctx, mf.READ_WRITE, 4 * n_tiles)
-    lists = cl.Buffer(ctx, mf.READ_WRITE, 4 * n_tiles * (capacity + LIST_PAD))
-    e = klights(queue, gsize(n_tiles), lsize, np.int32(n_tiles), np.int32(tiles_x), bounds,
-                valid, sph_buf, idx_buf, np.int32(kpad), par[0], par[1], par[2],
-                np.int32(par[3]), np.int32(par[4]), np.int32(par[5]), np.int32(par[6]),
-                np.int32(capacity), np.int32(0), counts, dummy, lists, np.int32(0),
-                wait_for=events[-1:])
-    events.append(e)
-    return TileLists((tw, th), tiles_x, tiles_y, capacity, counts, lists, valid, events,
-                     coarse, len(ranged), n_unranged, queue)

@@ -20,10 +20,7 @@ import math
 import numpy as np
 
 from ._validate import as_float_array, require_finite, rgb
-
-#: the table layout the kernel reads: 11 fields of n_materials entries (kernels/phong.cl)
-TABLE_FIELDS = 11
-
+from .layout import MATERIAL
 
 def specular_normalisation(n, model):
     """c(n) of the energy-conserving specular lobe for `model` ("phong" or "blinn-phong")."""
@@ -70,14 +67,11 @@ def collect_materials(materials):
 
 
 def material_table(materials, model):
-    """The kernel's table: float64 (11, M): ka rgb, kd rgb, ks rgb, n, c(n). M >= 1."""
+    """The kernel's table, float64 (MATERIAL.size, M), rows by name (pyphongcl/layout.py
+    MATERIAL). M >= 1."""
     if not materials:
         materials = [Material()]  # unused fields still need a valid address
-    table = np.empty((TABLE_FIELDS, len(materials)))
-    for j, m in enumerate(materials):
-        table[0:3, j] = m.ambient
-        table[3:6, j] = m.diffuse
-        table[6:9, j] = m.specular
-        table[9, j] = m.shininess
-    table[10] = specular_normalisation(table[9], model)
-    return table
+    n = np.array([m.shininess for m in materials])
+    return MATERIAL.pack(len(materials), ka=[m.ambient for m in materials],
+                         kd=[m.diffuse for m in materials], ks=[m.specular for m in materials],
+                         n=n, norm=specular_normalisation(n, model))

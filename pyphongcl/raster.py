@@ -24,14 +24,12 @@ import time
 import numpy as np
 import pyopencl as cl
 
-from . import shader as _shader_mod  # attributes are looked up at call time (no import cycle)
+from . import _cl
 from .gbuffer import GBuffer
+from .layout import RASTER_CAMERA
 from .meshes import MeshScene
 from .scene import Camera
 
-#: work-items per work-group for every raster kernel (PoCL's NULL local size is slow, and PoCL
-#: recompiles per local size)
-LOCAL_SIZE = 64
 #: triangles whose pixel box holds more pixels than this go to the tiled big-triangle kernel
 SMALL_AREA = 256
 #: big-triangle tile edge, in pixels
@@ -72,14 +70,10 @@ def camera_constants(camera, near, depth_scale=1.0):
     dx = (2.0 * t * a / w) * right
     dy = (-2.0 * t / h) * up
     d0 = fwd - t * a * right + t * up
-    block = np.zeros(24, np.float64)
-    block[0:9] = m.ravel()
-    block[9:12], block[12:15], block[15:18] = dx, dy, d0
-    # block[18:21] stays 0: the kernels work camera-relative; the host adds the camera
-    block[21] = near
-    block[22] = 1.0 if np.linalg.det(m) > 0 else -1.0
-    block[23] = depth_scale
-    return block.astype(np.float32)
+    # the unused rows stay 0: the kernels work camera-relative; the host adds the camera
+    block = RASTER_CAMERA.pack(1, m=m, dx=dx, dy=dy, d0=d0, unused=0.0, near=near,
+                               sign=1.0 if np.linalg.det(m) > 0 else -1.0, scale=depth_scale)
+    return block.reshape(-1).astype(np.float32)
 
 
 def default_near(scene, camera):
@@ -92,7 +86,9 @@ def default_near(scene, camera):
 
 
 def _check_args(shader, scene, camera, near, atomics, queue, wait_for):
-    if not isinstance(shader, _shader_mod.Shader):
+    from .shader import Shader   # the facade imports this module lazily: no import cycle
+
+    if not isinstance(shader, Shader):
         raise TypeError(f"shader: expected a pyphongcl Shader, got {type(shader).__name__}")
     if not isinstance(scene, MeshScene):
         raise TypeError(f"scene: expected a pyphongcl MeshScene, got {type(scene).__name__}")
@@ -124,10 +120,6 @@ def _check_args(shader, scene, camera, near, atomics, queue, wait_for):
         if not isinstance(e, cl.Event):
             raise TypeError(f"wait_for[{i}]: expected a pyopencl Event, got {type(e).__name__}")
     return waits
-
-
-def _round_up(n, m):
-    return (n + m - 1) // m * m
 
 
 def rasterize_arrays(shader, scene, camera, *, near=None, atomics="auto", coverage=False,
@@ -223,12 +215,12 @@ def rasterize_arrays(shader, scene, camera, *, near=None, atomics="auto", covera
     prev = upload_events + fills
     big_total = 0
     for opts in passes:
-        k_setup = _shader_mod._kernel(ctx, "raster.cl", opts, "raster_setup")
-        k_big = _shader_mod._kernel(ctx, "raster.cl", opts, "raster_big")
+        k_setup = _cl.kernel(ctx, "raster.cl", opts, "raster_setup")
+        k_big = _cl.kernel(ctx, "raster.cl", opts, "raster_big")
         e_zero = cl.enqueue_fill_buffer(q, counters, np.int32(0), 0, 16, wait_for=prev)
-        e_setup = k_setup(q, (_round_up(ntri, LOCAL_SIZE),), (LOCAL_SIZE,), tri_buf,
-                          np.int32(ntri), cam_buf, np.int32(width), np.int32(height), keys, cov,
-                          rec_f, rec_i, counters, wait_for=[e_zero] + prev)
+        e_setup = k_setup(q, ntri, wait_for=[e_zero] + prev, tri=tri_buf, ntri=ntri,
+                          cam=cam_buf, width=width, height=height, keys=keys, coverage=cov,
+                          rec_f=rec_f, rec_i=rec_i, counters=counters)
         setup_events.append(e_setup)
         # the one sync inside: the big-triangle launch is sized by the setup's count
         e_count = cl.enqueue_copy(q, counts, counters, is_blocking=True, wait_for=[e_setup])
@@ -239,9 +231,9 @@ def rasterize_arrays(shader, scene, camera, *, near=None, atomics="auto", covera
         if nbig:
             slots = min(max_slots, 1 << max(0, (max_tiles - 1).bit_length()),
                         max(1, 2 ** 30 // nbig))   # global size < 2^31
-            e_big = k_big(q, (_round_up(nbig * slots, LOCAL_SIZE),), (LOCAL_SIZE,), rec_f,
-                          rec_i, counters, np.int32(slots), cam_buf, np.int32(width),
-                          np.int32(height), keys, cov, wait_for=prev)
+            e_big = k_big(q, nbig * slots, wait_for=prev, rec_f=rec_f, rec_i=rec_i,
+                          counters=counters, slots=slots, cam=cam_buf, width=width,
+                          height=height, keys=keys, coverage=cov)
             big_events.append(e_big)
             prev = [e_big]
 
@@ -250,10 +242,10 @@ def rasterize_arrays(shader, scene, camera, *, near=None, atomics="auto", covera
     out_depth = cl.Buffer(ctx, mf.WRITE_ONLY, npix * 4)
     out_tri = cl.Buffer(ctx, mf.WRITE_ONLY, npix * 4)
     out_mat = cl.Buffer(ctx, mf.WRITE_ONLY, npix * 4)
-    k_res = _shader_mod._kernel(ctx, "raster.cl", passes[-1], "raster_resolve")
-    e_res = k_res(q, (_round_up(npix, LOCAL_SIZE),), (LOCAL_SIZE,), keys, tri_buf, nrm_buf,
-                  mat_buf, cam_buf, np.int32(width), np.int32(npix), out_pos, out_nrm,
-                  out_depth, out_tri, out_mat, wait_for=prev)
+    k_res = _cl.kernel(ctx, "raster.cl", passes[-1], "raster_resolve")
+    e_res = k_res(q, npix, wait_for=prev, keys=keys, tri=tri_buf, nrm=nrm_buf,
+                  material=mat_buf, cam=cam_buf, width=width, npix=npix, position=out_pos,
+                  normal=out_nrm, depth=out_depth, tri_id=out_tri, material_id=out_mat)
 
     result = {
         "position": np.empty((height, width, 3), np.float32),

@@ -9,7 +9,7 @@ import numpy as np
 import pyopencl as cl
 import pytest
 
-from pyphongcl import shader as shader_mod
+from pyphongcl import _cl
 from pyphongcl.variants import PRECISION_OPTIONS
 
 TEST_KERNEL = """
@@ -28,7 +28,7 @@ __kernel void eval(__global const float *x, __global const float *n, __global fl
 
 
 def header_bound(name):
-    text = (shader_mod.kernel_dir() / "pow_poly.h").read_text()
+    text = (_cl.kernel_dir() / "pow_poly.h").read_text()
     return float(re.search(rf"#define {name} ([0-9.e+-]+)", text).group(1))
 
 
@@ -42,7 +42,7 @@ def evaluate(shader):
         if key not in programs:
             opts = list(PRECISION_OPTIONS[precision]) + [f"-DPRECISION_{precision.upper()}"]
             opts += ["-DPYPHONGCL_PORTABLE"] if portable else []
-            src = shader_mod.load_source("common.h") + TEST_KERNEL
+            src = _cl.load_source("common.h") + TEST_KERNEL
             programs[key] = cl.Kernel(cl.Program(ctx, src).build(options=opts), "eval")
         x = np.ascontiguousarray(x, np.float32)
         size = -(-x.size // 16) * 16

@@ -8,7 +8,7 @@ import pyopencl.array as cla
 import pytest
 
 import pyphongcl as pp
-import pyphongcl.shader as shader_mod
+from pyphongcl import _cl
 from conftest import assert_close, random_gbuffer, random_lights, random_materials
 
 
@@ -171,7 +171,7 @@ def test_float64_on_a_device_without_doubles_is_an_error(shader, monkeypatch):
 
 
 def test_kernel_sources_inline_their_headers():
-    src = shader_mod.load_source("phong.cl")
+    src = _cl.load_source("phong.cl")
     assert '#include "' not in src
     assert "PYPHONGCL_COMMON_H" in src and "FAST_LOG2_Q" in src
 

@@ -1,0 +1,171 @@
+"""The one source of every layout that Python and the OpenCL kernels share.
+
+Each packed array is a table of named rows (planes): the host packs it by name with
+`Rows.pack`, the kernels read it by the names in kernels/layout.h, which this module writes:
+
+    python -m pyphongcl.layout --write      # regenerate kernels/layout.h (tests check it is current)
+
+| layout            | kernel prefix | rows (planes of n entries each)                              |
+|-------------------|---------------|--------------------------------------------------------------|
+| MATERIAL          | MAT_          | ka rgb, kd rgb, ks rgb, n, c(n): one column per material     |
+| POINT_LIGHTS      | PL_           | position xyz (camera-relative), intensity rgb                |
+| DIR_LIGHTS        | DL_           | to-light unit vector xyz, intensity rgb                      |
+| RANGED_LIGHTS     | RL_           | position, intensity, r^2, linear a and b, 1/r^4, invsq flag, |
+|                   |               | 1/d_min^2, d_min^2, spot axis, cos(outer), spot scale        |
+| UNIFORMS          | U_            | ambient light rgb, background rgb, camera position xyz       |
+| RASTER_CAMERA     | CAM_          | kernels/raster.cl's camera block (pyphongcl/passes/raster.py)|
+| UPLOAD_COUNTERS   | CNT_          | kernels/gbuffer.cl's check counters                          |
+
+Per-pixel material planes: PIXEL_CHANNELS in this order, each present channel packed as its
+planes (3 for colours, 1 for n) in one buffer; a variant's PIXEL_PLANES define holds one bit per
+packed channel (PIXEL_BITS), from which the kernel derives each channel's plane offset.
+PLANE_PAD: planes are padded to a multiple of this many pixels (a multiple of every LANES);
+LIST_PAD: the slack after each per-tile light list (kernels/cull.cl writes padding there).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import numpy as np
+
+
+class Rows:
+    """A packed layout: named fields of `width` consecutive rows each."""
+
+    def __init__(self, name, prefix, fields):
+        self.name, self.prefix = name, prefix
+        self.fields, self.offset = tuple(fields), {}
+        at = 0
+        for field, width in self.fields:
+            self.offset[field] = at
+            at += width
+        self.size = at
+
+    def rows(self, field):
+        """The slice of rows of `field`."""
+        width = dict(self.fields)[field]
+        return slice(self.offset[field], self.offset[field] + width)
+
+    def pack(self, count, dtype=np.float64, **values):
+        """A (size, count) array with every field given by name: a scalar, or `count * width`
+        values ((count,), (count, width), or (width,) for count 1); a missing or unknown field
+        is an error."""
+        names = {f for f, _ in self.fields}
+        if set(values) != names:
+            raise TypeError(f"{self.name}.pack: missing {sorted(names - set(values))}, "
+                            f"unknown {sorted(set(values) - names)}")
+        out = np.empty((self.size, count), dtype)
+        for field, width in self.fields:
+            v = np.asarray(values[field], np.float64)
+            if v.ndim == 0:
+                out[self.rows(field)] = v
+            elif v.size == count * width:
+                out[self.rows(field)] = v.reshape(count, width).T
+            else:
+                raise ValueError(f"{self.name}.pack: {field} has shape {v.shape}, expected "
+                                 f"({count}, {width})")
+        return out
+
+    def defines(self):
+        lines = [f"/* {self.name}: {self.size} rows */"]
+        lines += [f"#define {self.prefix}{f.upper()} {self.offset[f]}" for f, _ in self.fields]
+        lines.append(f"#define {self.prefix}ROWS {self.size}")
+        return lines
+
+
+MATERIAL = Rows("MATERIAL", "MAT_", [("ka", 3), ("kd", 3), ("ks", 3), ("n", 1), ("norm", 1)])
+POINT_LIGHTS = Rows("POINT_LIGHTS", "PL_", [("pos", 3), ("intensity", 3)])
+DIR_LIGHTS = Rows("DIR_LIGHTS", "DL_", [("dir", 3), ("intensity", 3)])
+RANGED_LIGHTS = Rows("RANGED_LIGHTS", "RL_", [
+    ("pos", 3), ("intensity", 3),
+    ("r2", 1),                 # range^2 (inf: unbounded spot)
+    ("lin_a", 1),              # linear falloff: att = clamp(b - d a, 0, 1), a = 1 / (r - s)
+    ("lin_b", 1),              #   b = r / (r - s)
+    ("inv_r4", 1),             # inverse-square window: 1 / r^4
+    ("invsq", 1),              # 1 where the falloff is inverse-square, else 0
+    ("inv_dmin2", 1),          # 1 / d_min^2 (the guard's gain)
+    ("dmin2", 1),              # d_min^2
+    ("axis", 3),               # spot axis (where the light travels)
+    ("cos_outer", 1),
+    ("spot_scale", 1),         # 1 / (cos(inner) - cos(outer))
+])
+UNIFORMS = Rows("UNIFORMS", "U_", [("ambient", 3), ("background", 3), ("camera", 3)])
+RASTER_CAMERA = Rows("RASTER_CAMERA", "CAM_", [
+    ("m", 9),                  # 3x3 row-major: h = M v (homogeneous pixel coordinates)
+    ("dx", 3), ("dy", 3), ("d0", 3),   # pixel ray d(px, py) = DX px + DY py + D0
+    ("unused", 3),
+    ("near", 1),
+    ("sign", 1),               # sign of det M
+    ("scale", 1),              # power of two: uploaded corners are world / CAM_SCALE
+])
+UPLOAD_COUNTERS = Rows("UPLOAD_COUNTERS", "CNT_", [
+    ("nonfinite", 1),          # non-finite values on valid pixels
+    ("negative", 1),           # negative values on valid pixels
+    ("any", 1),                # planarize: a value > 0 on a valid pixel; resolve_ids: background
+    ("max_id", 1),             # resolve_ids: the largest material id
+])
+LAYOUTS = (MATERIAL, POINT_LIGHTS, DIR_LIGHTS, RANGED_LIGHTS, UNIFORMS, RASTER_CAMERA,
+           UPLOAD_COUNTERS)
+
+#: per-pixel material channels, in packing order, with their plane counts and PIXEL_PLANES bits
+PIXEL_CHANNELS = (("ambient", 3), ("diffuse", 3), ("specular", 3), ("shininess", 1))
+PIXEL_BITS = {name: 1 << i for i, (name, _) in enumerate(PIXEL_CHANNELS)}
+#: where a material channel comes from (the *_SRC defines)
+SRC_CONST, SRC_TABLE, SRC_PIXEL = 0, 1, 2
+#: planes are padded to a multiple of this many pixels (a multiple of every LANES)
+PLANE_PAD = 16
+#: slack entries after each per-tile light list
+LIST_PAD = 16
+#: reals per tile in the tile-bounds buffer (two boxes of lo xyz_, hi xyz_)
+BOUNDS_STRIDE = 16
+
+
+def pixel_plane_offsets(bits):
+    """{channel: first plane} inside the per-pixel material buffer for PIXEL_PLANES `bits`."""
+    out, at = {}, 0
+    for name, planes in PIXEL_CHANNELS:
+        if bits & PIXEL_BITS[name]:
+            out[name] = at
+            at += planes
+    return out
+
+
+def header_path():
+    from ._cl import kernel_dir
+
+    return kernel_dir() / "layout.h"
+
+
+def header_text():
+    lines = ["/* Generated by `python -m pyphongcl.layout --write` from pyphongcl/layout.py: do not",
+             " * edit by hand (tests/test_layout.py checks that it is current). */",
+             "#ifndef PYPHONGCL_LAYOUT_H", "#define PYPHONGCL_LAYOUT_H", ""]
+    for rows in LAYOUTS:
+        lines += rows.defines() + [""]
+    lines.append("/* material channel sources (*_SRC) */")
+    lines += [f"#define SRC_{n} {v}" for n, v in (("CONST", SRC_CONST), ("TABLE", SRC_TABLE),
+                                                  ("PIXEL", SRC_PIXEL))]
+    lines += ["", "/* per-pixel material planes: PIXEL_PLANES bits and planes per channel */"]
+    for name, planes in PIXEL_CHANNELS:
+        lines.append(f"#define PIX_BIT_{name.upper()} {PIXEL_BITS[name]}")
+        lines.append(f"#define PIX_PLANES_{name.upper()} {planes}")
+    lines += ["", f"#define PLANE_PAD {PLANE_PAD}", f"#define LIST_PAD {LIST_PAD}",
+              f"#define BOUNDS_STRIDE {BOUNDS_STRIDE}", "", "#endif", ""]
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m pyphongcl.layout",
+                                 description="print or write kernels/layout.h")
+    ap.add_argument("--write", action="store_true", help="write kernels/layout.h")
+    a = ap.parse_args(argv)
+    if a.write:
+        header_path().write_text(header_text())
+    else:
+        sys.stdout.write(header_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

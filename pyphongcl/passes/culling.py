@@ -1,0 +1,92 @@
+"""Culling pass: per-tile ranged-light lists on the device (kernels/cull.cl), for the shading
+pass's TILED variants. What is culled and how is in pyphongcl/culling.py (the public side:
+statistics, heat map, bounding spheres).
+
+    lists = build_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_for)
+
+Every buffer is pooled (pyphongcl/_cl.py): a frame after the first allocates nothing new.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import _cl
+from .. import culling   # its tunables (culling.COARSE_CAPACITY, ...) are read at call time
+from ..layout import BOUNDS_STRIDE, LIST_PAD
+
+
+def build_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_for=None,
+                     n_unranged=0):
+    """Enqueue the culling passes for `ranged` (a RangedLights) over the DeviceGBuffer `dev`
+    whose planes are `planes` (DevicePlanes); returns a TileLists (nothing waits)."""
+    pool, dummy, device = _cl.buffers(context), _cl.dummy(context), context.devices[0]
+    dtype = planes.dtype
+    tw, th = tile
+    tiles_x, tiles_y = -(-dev.width // tw), -(-dev.height // th)
+    n_tiles = tiles_x * tiles_y
+    opts = ("-DCULL_DOUBLE",) if dtype == np.float64 else ()
+    item = dtype.itemsize
+    sph, idx, kpad = culling.sphere_planes(ranged, dev.origin, dtype)
+    capacity = int(min(capacity, kpad))
+    # the kernels index the lists with 32-bit ints, and one buffer holds them all: a smaller
+    # capacity where many tiles would pass 2^31 entries or the device's largest allocation
+    # (tiles with longer lists are then shaded brute force, as any overflow)
+    room = min((2**31 - 1) // n_tiles, device.max_mem_alloc_size // (4 * n_tiles)) - LIST_PAD
+    if room < 1 or 16 * n_tiles >= 2**31:
+        raise ValueError(f"tile: {tw}x{th} tiles make {n_tiles} tiles on this "
+                         f"{dev.width}x{dev.height} image, too many; use larger tiles")
+    capacity = min(capacity, room)
+
+    def kernel(name):
+        return _cl.kernel(context, "cull.cl", opts, name)
+
+    sph_buf, e_sph = pool.upload(queue, sph)
+    idx_buf, e_idx = pool.upload(queue, idx)
+    waits = list(wait_for or []) + [e_sph, e_idx]
+    bounds = pool.empty(BOUNDS_STRIDE * n_tiles * item)
+    valid = pool.empty(4 * n_tiles)
+    events = [kernel("tile_bounds")(
+        queue, n_tiles, wait_for=waits, n_tiles=n_tiles, tiles_x=tiles_x, tile_w=tw, tile_h=th,
+        width=dev.width, height=dev.height, plane=dev.plane, position=planes["position"],
+        ids=planes["ids"], bounds=bounds, valid=valid)]
+    keep = [sph_buf, idx_buf, bounds]
+    tile_lights = kernel("tile_lights")
+    coarse = None
+    parent = dict(par_sph=dummy, par_idx=dummy, par_count=dummy, par_stride=0, par_cap=0,
+                  par_x=0, ratio=0)
+    common = dict(all_sph=sph_buf, all_idx=idx_buf, n_all=kpad)
+    if kpad > culling.TWO_LEVEL_MIN:
+        ratio = max(1, culling.COARSE_PIXELS // max(tw, th))
+        cx, cy = -(-tiles_x // ratio), -(-tiles_y // ratio)
+        ncoarse = cx * cy
+        ccap = int(min(culling.COARSE_CAPACITY, kpad))
+        cstride = ncoarse * (ccap + LIST_PAD)
+        cbounds = pool.empty(BOUNDS_STRIDE * ncoarse * item)
+        cvalid = pool.empty(4 * ncoarse)
+        ccount = pool.empty(4 * ncoarse)
+        csph = pool.empty(4 * cstride * item)
+        cidx = pool.empty(4 * cstride)
+        e = kernel("merge_bounds")(
+            queue, ncoarse, wait_for=events, n_coarse=ncoarse, coarse_x=cx, ratio=ratio,
+            tiles_x=tiles_x, tiles_y=tiles_y, bounds=bounds, valid=valid,
+            coarse_bounds=cbounds, coarse_valid=cvalid)
+        events.append(tile_lights(
+            queue, ncoarse, wait_for=[e], n_tiles=ncoarse, tiles_x=cx, bounds=cbounds,
+            valid=cvalid, **common, par_sph=dummy, par_idx=dummy, par_count=dummy,
+            par_stride=0, par_cap=0, par_x=0, ratio=0, capacity=ccap, compact=1,
+            count=ccount, out_sph=csph, out_idx=cidx, out_stride=cstride))
+        parent = dict(par_sph=csph, par_idx=cidx, par_count=ccount, par_stride=cstride,
+                      par_cap=ccap, par_x=cx, ratio=ratio)
+        coarse = (ccount, ncoarse, ccap)
+        keep += [cbounds, cvalid, csph, cidx]
+    counts = pool.empty(4 * n_tiles)
+    lists = pool.empty(4 * n_tiles * (capacity + LIST_PAD))
+    events.append(tile_lights(
+        queue, n_tiles, wait_for=events[-1:], n_tiles=n_tiles, tiles_x=tiles_x, bounds=bounds,
+        valid=valid, **common, **parent, capacity=capacity, compact=0, count=counts,
+        out_sph=dummy, out_idx=lists, out_stride=0))
+    result = culling.TileLists((tw, th), tiles_x, tiles_y, capacity, counts, lists, valid, events,
+                       coarse, len(ranged), n_unranged, queue)
+    result.keep = keep   # pooled intermediates, alive as long as the lists
+    return result

@@ -1,0 +1,210 @@
+"""Shading pass: materials and lights packed by name (pyphongcl/layout.py), the canonical
+variant they need, and the launch of kernels/phong.cl over a DeviceGBuffer.
+
+    inputs = scene_inputs(dev, planes, materials, lights, model)
+    variant = choose_variant(dev, planes, inputs, model, precision, energy_conserving, ...)
+    event, out = enqueue(context, queue, dev, planes, inputs, variant, ia, bg, out, lists, ...)
+
+Per frame this uploads only what is small and may change: the material table, the three light
+arrays and the uniforms, into pooled buffers (pyphongcl/_cl.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pyopencl as cl
+
+from .. import _cl
+from ..layout import (DIR_LIGHTS, MATERIAL, PIXEL_BITS, POINT_LIGHTS, RANGED_LIGHTS,
+                      SRC_CONST, SRC_PIXEL, SRC_TABLE, UNIFORMS)
+from ..lights import FALLOFFS, RangedLights, collect_lights
+from ..materials import collect_materials, material_table
+from ..variants import Variant
+
+#: point lights farther than this from the camera-relative origin are shaded as directional
+#: lights: float32 |L|^2 would overflow near 1.8e19; at 2^60 (1.2e18) the direction across a
+#: scene of extent E changes by E / 1.2e18 radians, far below float32 resolution for E < 1e10.
+FAR_LIGHT = 2.0 ** 60
+
+
+@dataclasses.dataclass(frozen=True)
+class ShadingInputs:
+    """What one frame shades with, in float64 on the host: the material table (layout
+    MATERIAL), unranged point lights (world positions, intensities), directional lights
+    (to-light unit vectors, intensities) and the ranged lights; zero-intensity lights dropped,
+    far point lights moved to the directional set."""
+
+    table: np.ndarray
+    point_position: np.ndarray
+    point_intensity: np.ndarray
+    dir_to_light: np.ndarray
+    dir_intensity: np.ndarray
+    ranged: RangedLights
+
+    @property
+    def n_unranged(self):
+        return len(self.point_position) + len(self.dir_to_light)
+
+
+def scene_inputs(dev, planes, materials, lights, model, need_table=True):
+    """ShadingInputs for shading `dev` (its `planes`) with `materials` and `lights`."""
+    (pp, pi), (dl, di), rl = collect_lights(lights, ranged=True)
+    # a light with zero intensity adds nothing: leave it out of the loop
+    rl = rl.select(rl.intensity.max(axis=1, initial=0.0) > 0)
+    table = None
+    if need_table:
+        mats = collect_materials(materials)
+        if dev.has_ids and len(dev.pixel_channels) < len(PIXEL_BITS):
+            if planes.max_id >= max(len(mats), 1):
+                raise ValueError(f"material_id: ids go up to {planes.max_id} but "
+                                 f"{len(mats)} material(s) were given")
+        table = material_table(mats[: planes.max_id + 1] if mats else mats, model)
+    keep = pi.max(axis=1, initial=0.0) > 0
+    pp, pi = pp[keep], pi[keep]
+    keep = di.max(axis=1, initial=0.0) > 0
+    dl, di = dl[keep], di[keep]
+    # far point lights become directional (FAR_LIGHT), in the camera-relative frame
+    rel = pp - dev.origin
+    dist = np.linalg.norm(rel, axis=1)
+    far = dist > FAR_LIGHT
+    if np.any(far):
+        dl = np.concatenate([dl, rel[far] / dist[far, None]])
+        di = np.concatenate([di, pi[far]])
+        pp, pi = pp[~far], pi[~far]
+    return ShadingInputs(table, pp, pi, dl, di, rl)
+
+
+def choose_variant(dev, planes, inputs, model, precision, energy_conserving, light_block,
+                   tiled):
+    """The canonical Variant of kernels/phong.cl that this frame needs."""
+    table, ranged = inputs.table, inputs.ranged
+
+    def source(channel, rows):
+        if channel in dev.pixel_channels:
+            return SRC_PIXEL
+        vals = table[rows]
+        return SRC_CONST if np.all(vals == vals[:, :1]) else SRC_TABLE
+
+    def present(channel, rows):
+        if channel in dev.pixel_channels:
+            return planes.positive.get(channel, True)
+        return bool(np.any(table[rows] > 0))
+
+    n_rows = MATERIAL.rows("n")
+    n_src = source("shininess", n_rows)
+    shininess_int = None
+    if n_src == SRC_CONST and float(table[n_rows][0, 0]).is_integer():
+        shininess_int = int(table[n_rows][0, 0])
+    return Variant(
+        precision=precision, model=model,
+        has_point=len(inputs.point_intensity) > 0, has_directional=len(inputs.dir_intensity) > 0,
+        has_diffuse=present("diffuse", MATERIAL.rows("kd")),
+        has_specular=present("specular", MATERIAL.rows("ks")),
+        ka_src=source("ambient", MATERIAL.rows("ka")), kd_src=source("diffuse", MATERIAL.rows("kd")),
+        ks_src=source("specular", MATERIAL.rows("ks")), n_src=n_src,
+        shininess_int=shininess_int, ambient_per_pixel=dev.ambient_per_pixel,
+        has_background=planes.has_background, view_per_pixel=dev.view_per_pixel,
+        energy_conserving=bool(energy_conserving),
+        light_block=light_block, has_ranged=len(ranged) > 0,
+        range_linear=bool(np.any(ranged.kind == FALLOFFS.index("linear"))),
+        range_invsq=bool(np.any(ranged.kind == FALLOFFS.index("inverse-square"))),
+        has_spot=bool(np.any(ranged.is_spot)), tiled=bool(tiled),
+        pixel_planes=sum(PIXEL_BITS[c] for c in dev.pixel_channels)).canonical()
+
+
+def pack_ranged(rl, origin):
+    """The RANGED_LIGHTS rows (layout.py) of `rl` in the frame shifted by `origin`, float64."""
+    lin = rl.kind == FALLOFFS.index("linear")
+    inv = rl.kind == FALLOFFS.index("inverse-square")
+    r = rl.range
+    span = np.where(lin, r - rl.falloff_start, 1.0)
+    with np.errstate(over="ignore"):
+        r2 = r * r                                     # inf for an unbounded spot
+        dmin2 = np.where(inv, rl.min_distance ** 2, 1.0)
+        return RANGED_LIGHTS.pack(
+            len(rl), pos=rl.position - origin, intensity=rl.intensity, r2=r2,
+            lin_a=np.where(lin, 1.0 / span, 0.0), lin_b=np.where(lin, r / span, 1.0),
+            inv_r4=np.where(inv, 1.0 / np.where(inv, r2 * r2, 1.0), 0.0), invsq=inv,
+            inv_dmin2=np.where(inv, 1.0 / dmin2, 1.0), dmin2=np.where(inv, dmin2, 0.0),
+            axis=rl.direction, cos_outer=rl.cos_outer, spot_scale=rl.spot_scale)
+
+
+def image_bytes(dev, dtype):
+    """Bytes of the (plane, 3) interleaved image of `dev` in `dtype`."""
+    return dev.plane * 3 * np.dtype(dtype).itemsize
+
+
+def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, out,
+            tile_lists=None, tile=(16, 16), wait_for=None):
+    """Enqueue kernels/phong.cl into the buffer `out`; returns (event, per-frame buffers that
+    must stay alive until the event completes)."""
+    real = planes.dtype
+    pool, dummy = _cl.buffers(context), _cl.dummy(context)
+    waits = list(wait_for or [])
+    keep = []
+
+    def upload(arr):
+        if arr.size == 0:
+            return dummy
+        with np.errstate(over="ignore"):
+            # inf is meant where it occurs: r^2 of an unbounded spot, 1/r^4 of a tiny range
+            host = np.ascontiguousarray(arr, dtype=real)
+        buf, evt = pool.upload(queue, host)   # a fresh (pooled) buffer: nothing to wait for
+        keep.append(buf)
+        waits.append(evt)
+        return buf
+
+    origin = dev.origin
+    point = POINT_LIGHTS.pack(len(inputs.point_position), pos=inputs.point_position - origin,
+                              intensity=inputs.point_intensity)
+    direc = DIR_LIGHTS.pack(len(inputs.dir_to_light), dir=inputs.dir_to_light,
+                            intensity=inputs.dir_intensity)
+    ranged = pack_ranged(inputs.ranged, origin)
+    uniforms = UNIFORMS.pack(1, ambient=ambient, background=background,
+                             camera=dev.camera_relative)
+    args = dict(
+        position=planes["position"], normal=planes["normal"],
+        view=planes.get("view", dummy), material_id=planes["ids"],
+        pixel_material=planes.get("pixel_material", dummy),
+        material_table=upload(inputs.table), n_materials=inputs.table.shape[1],
+        ambient_light=planes.get("ambient_light", dummy),
+        point_lights=upload(point), n_point=point.shape[1],
+        dir_lights=upload(direc), n_dir=direc.shape[1],
+        uniforms=upload(uniforms), out=out,
+        ranged_lights=upload(ranged), n_ranged=ranged.shape[1],
+        width=dev.width, npix=dev.npix, plane=dev.plane, tile_w=tile[0], tile_h=tile[1])
+    if tile_lists is not None:
+        args.update(tile_count=tile_lists.counts, tile_list=tile_lists.lists,
+                    tile_capacity=tile_lists.capacity, tiles_x=tile_lists.tiles_x)
+        waits += tile_lists.events[-1:]
+    else:
+        args.update(tile_count=dummy, tile_list=dummy, tile_capacity=0, tiles_x=0)
+    n_groups = dev.plane // variant.lanes
+    kernel = _cl.kernel(context, "phong.cl", variant.build_options(), "shade")
+    event = kernel(queue, n_groups, wait_for=waits,
+                   n_groups=n_groups, **args)
+    return event, keep
+
+
+class DeviceImage:
+    """A shaded image in device memory: (H, W, 3) interleaved, dtype float32 or float64.
+
+    Holds the frame's pooled input buffers (lights, table, uniforms) until it is dropped; on
+    an in-order queue (the default) their reuse by a later frame is ordered after this
+    frame's kernel. With several queues, keep the image until its event has completed."""
+
+    def __init__(self, queue, buffer, height, width, dtype, event, keep=()):
+        self.queue, self.buffer, self.height, self.width = queue, buffer, height, width
+        self.dtype, self.event = np.dtype(dtype), event
+        self._keep = list(keep)
+
+    def get(self, queue=None, wait_for=None):
+        """Copy to the host (blocking) as an (H, W, 3) float32 array."""
+        q = queue or self.queue
+        npix = self.height * self.width
+        host = np.empty((npix, 3), dtype=self.dtype)
+        waits = [self.event] + list(wait_for or [])
+        cl.enqueue_copy(q, host, self.buffer, wait_for=waits, is_blocking=True)
+        return host.reshape(self.height, self.width, 3).astype(np.float32, copy=False)

@@ -1,0 +1,275 @@
+"""Upload pass: a host or pyopencl-array GBuffer -> a DeviceGBuffer in the planar layout the
+shading and culling kernels read (kernels/gbuffer.cl: ids, planar channels, checks).
+
+    dev = upload(context, queue, gbuf, np.float32, origin=None)
+    planes = dev.planes(np.float32)          # DevicePlanes: buffers by name + what the checks found
+
+A DeviceGBuffer's geometry and features are fixed when it is built: its size, the camera-relative
+origin, which per-pixel channels it packs. The planes of one real type (float32 planes serve
+"float32" and "fast", float64 planes "float64") are made once, on first use, and each
+DevicePlanes is immutable: its buffers and the facts its checks found (largest material id,
+background present, which channels hold a positive value, non-finite pixels turned background).
+
+Layout (pyphongcl/layout.py): every plane holds `plane` = npix rounded up to PLANE_PAD reals;
+position carries PLANE_PAD reals of slack after its 3 planes and ids after its plane
+(kernels/cull.cl reads whole vectors from any valid pixel on); ids are -1 on background and
+padding; per-pixel material channels are packed in layout.PIXEL_CHANNELS order.
+"""
+
+from __future__ import annotations
+
+import types
+from collections.abc import Mapping
+
+import numpy as np
+import pyopencl as cl
+
+from .. import _cl
+from ..gbuffer import GBuffer, is_device_array
+from ..layout import PIXEL_CHANNELS, PLANE_PAD, UPLOAD_COUNTERS
+
+#: largest image: 10 per-pixel material planes of 2^27 pixels stay below 2^31 elements
+MAX_PIXELS = 2**27 - 64
+
+_COUNTERS = UPLOAD_COUNTERS.offset
+
+
+class DevicePlanes(Mapping):
+    """The device buffers of one real type (a read-only mapping: name -> cl.Buffer) and what
+    the upload's checks found: max_id, has_background, positive {channel: bool},
+    nonfinite_count (pixels turned background by nonfinite="background")."""
+
+    def __init__(self, dtype, buffers, max_id, has_background, positive, nonfinite_count):
+        self.dtype = np.dtype(dtype)
+        self._buffers = types.MappingProxyType(dict(buffers))
+        self.max_id, self.has_background = int(max_id), bool(has_background)
+        self.positive = types.MappingProxyType(dict(positive))
+        self.nonfinite_count = int(nonfinite_count)
+
+    def __getitem__(self, name):
+        return self._buffers[name]
+
+    def __iter__(self):
+        return iter(self._buffers)
+
+    def __len__(self):
+        return len(self._buffers)
+
+    def __setattr__(self, name, value):
+        if "nonfinite_count" in self.__dict__:
+            raise AttributeError("DevicePlanes is immutable")
+        object.__setattr__(self, name, value)
+
+
+class DeviceGBuffer:
+    """A G-buffer resident on one OpenCL context, in the planar layout of kernels/phong.cl.
+
+    Made by `Shader.upload` (or `Shader.rasterize`). Attributes: height, width, npix, plane,
+    origin (the float64 point subtracted from positions and lights), camera_position (in world
+    coordinates, or None with per-pixel view), pixel_channels, view_per_pixel,
+    ambient_per_pixel, has_ids; source (the host GBuffer, or None); has_background, max_id, nonfinite_count and positive of the planes made
+    first. `planes(dtype)` makes the planes of another real type on first use.
+    """
+
+    def __init__(self, context, height, width, origin, camera_position, pixel_channels,
+                 view_per_pixel, ambient_per_pixel, has_ids, make_planes, planes=None):
+        self.context = context
+        #: material ids index a table (else every valid pixel is material 0)
+        self.has_ids = bool(has_ids)
+        self.height, self.width = int(height), int(width)
+        self.npix = self.height * self.width
+        self.plane = _cl.round_up(self.npix, PLANE_PAD)
+        self.origin = np.array(origin, np.float64)
+        self.origin.setflags(write=False)
+        self.camera_position = (None if camera_position is None
+                                else np.array(camera_position, np.float64))
+        self.pixel_channels = tuple(pixel_channels)
+        self.view_per_pixel, self.ambient_per_pixel = bool(view_per_pixel), bool(ambient_per_pixel)
+        self.source = None
+        self._make_planes = make_planes
+        self._planes = dict(planes or {})
+        self._first = next(iter(self._planes.values()), None)
+
+    def planes(self, dtype, queue=None, wait_for=None):
+        """The DevicePlanes of real type `dtype` (float32 or float64), made on first use."""
+        dtype = np.dtype(dtype)
+        if dtype not in self._planes:
+            self._planes[dtype] = self._make_planes(dtype, queue, wait_for)
+            if self._first is None:
+                self._first = self._planes[dtype]
+        return self._planes[dtype]
+
+    # the checks' findings, of the planes made first
+    has_background = property(lambda self: self._first.has_background)
+    max_id = property(lambda self: self._first.max_id)
+    nonfinite_count = property(lambda self: self._first.nonfinite_count)
+    positive = property(lambda self: self._first.positive)
+
+    @property
+    def camera_relative(self):
+        """The camera position in the shifted frame (zeros with per-pixel view)."""
+        if self.camera_position is None:
+            return np.zeros(3)
+        return self.camera_position - self.origin
+
+    def __repr__(self):
+        return (f"DeviceGBuffer({self.height}x{self.width}, per-pixel={self.pixel_channels}, "
+                f"background={self.has_background})")
+
+
+def default_origin(gbuf, origin):
+    """The float64 origin of the camera-relative frame: `origin`, else the camera position,
+    else (per-pixel view) the centre of the valid positions' bounds (0 for device inputs)."""
+    if origin is not None:
+        o = np.asarray(origin, dtype=np.float64)
+        if o.shape != (3,) or not np.all(np.isfinite(o)):
+            raise ValueError(f"origin: expected 3 finite coordinates, got {origin!r}")
+        return o
+    if gbuf.camera_position is not None:
+        return np.array(gbuf.camera_position, dtype=np.float64)
+    if not gbuf.on_device:
+        valid = gbuf.valid_mask()
+        pts = gbuf.position[valid] if valid.any() else np.zeros((1, 3))
+        return 0.5 * (pts.min(axis=0) + pts.max(axis=0)).astype(np.float64)
+    return np.zeros(3)
+
+
+def upload(context, queue, gbuf, dtype, origin=None, wait_for=None, on_host_copy=None):
+    """A DeviceGBuffer of `gbuf` with its planes of `dtype` made now (blocking: returns when
+    the checks have run). on_host_copy: called once per host array copied to the device."""
+    if not isinstance(gbuf, GBuffer):
+        raise TypeError(f"gbuffer: expected a GBuffer or DeviceGBuffer, got "
+                        f"{type(gbuf).__name__}")
+    if gbuf.height * gbuf.width > MAX_PIXELS:
+        # kernels index buffers of up to 10 planes with 32-bit ints
+        raise ValueError(f"gbuffer: {gbuf.height}x{gbuf.width} is too large (at most "
+                         f"2^27 = {MAX_PIXELS} pixels, e.g. 16384x8192)")
+    pixel_channels = tuple(c for c, _ in PIXEL_CHANNELS if getattr(gbuf, c) is not None)
+    dev = None
+
+    def make(dt, q, waits):
+        return _planarize(context, q or queue, gbuf, dev, np.dtype(dt), waits, on_host_copy)
+
+    dev = DeviceGBuffer(context, gbuf.height, gbuf.width, default_origin(gbuf, origin),
+                        gbuf.camera_position, pixel_channels, gbuf.view is not None,
+                        gbuf.ambient_light is not None, gbuf.material_id is not None, make)
+    dev.source = gbuf
+    dev.planes(dtype, queue, wait_for)
+    return dev
+
+
+def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
+    """Run kernels/gbuffer.cl: ids, planar channels, checks. One sync, at the end."""
+    mf = cl.mem_flags
+    plane, npix = dev.plane, dev.npix
+    out_t = "double" if dtype == np.float64 else "float"
+    device = ctx.devices[0]
+    has_fp64 = "cl_khr_fp64" in device.extensions
+    waits = list(wait_for or [])
+
+    def src_buffer(arr, host_dtype):
+        if is_device_array(arr):
+            if arr.context != ctx:
+                raise ValueError("gbuffer: device arrays belong to another OpenCL context")
+            if arr.dtype == np.float64 and not has_fp64:
+                raise ValueError(f"gbuffer: float64 device arrays need cl_khr_fp64, which "
+                                 f"{device.name.strip()} lacks")
+            return arr.data, arr.dtype
+        host = np.ascontiguousarray(arr, dtype=host_dtype)
+        if on_host_copy is not None:
+            on_host_copy()
+        return cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=host), host.dtype
+
+    counters = {}
+
+    def new_counters(name):
+        c = np.zeros(UPLOAD_COUNTERS.size, np.int32)
+        counters[name] = (c, cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=c))
+        return counters[name][1]
+
+    plain = ("-DIN_T=float", "-DOUT_T=float")
+    ids = cl.Buffer(ctx, mf.READ_WRITE, (plane + PLANE_PAD) * 4)
+    id_src = (src_buffer(gbuf.material_id, np.int32)[0] if gbuf.material_id is not None
+              else _cl.dummy(ctx))
+    events = [_cl.kernel(ctx, "gbuffer.cl", plain, "resolve_ids")(
+        q, plane, wait_for=waits, src=id_src, has_src=int(gbuf.material_id is not None),
+        npix=npix, plane=plane, ids=ids, counters=new_counters("ids"))]
+    bad = cl.Buffer(ctx, mf.READ_WRITE, plane)
+    events.append(cl.enqueue_fill_buffer(q, bad, np.uint8(0), 0, plane, wait_for=waits))
+
+    def planarize(name, arr, channels, dst, dst_offset=0, scale_pow2=False):
+        origin = (0.0, 0.0, 0.0)
+        if is_device_array(arr):
+            buf, in_dtype = src_buffer(arr, None)
+            if name == "position":
+                origin = tuple(dev.origin)   # subtracted on the device, in the input type
+        else:
+            host = arr
+            if name == "position":  # float64 shift on the host, then the real type
+                host = np.asarray(arr, np.float64) - dev.origin
+            buf, in_dtype = src_buffer(host, dtype)
+        in_t = "double" if in_dtype == np.float64 else "float"
+        opts = (f"-DIN_T={in_t}", f"-DOUT_T={out_t}")
+        if "double" in (in_t, out_t):
+            opts += ("-DUSE_FP64",)
+        o = [np.dtype(in_dtype).type(x) for x in origin]
+        events.append(_cl.kernel(ctx, "gbuffer.cl", opts, "planarize")(
+            q, plane, wait_for=events, src=buf, channels=channels, npix=npix, plane=plane,
+            ox=o[0], oy=o[1], oz=o[2], scale_pow2=int(scale_pow2), ids=ids, dst=dst,
+            dst_offset=dst_offset, bad=bad, counters=new_counters(name)))
+
+    item = dtype.itemsize
+    planes = {"ids": ids}
+    planes["position"] = cl.Buffer(ctx, mf.READ_WRITE, (3 * plane + PLANE_PAD) * item)
+    planarize("position", gbuf.position, 3, planes["position"])
+    planes["normal"] = cl.Buffer(ctx, mf.READ_WRITE, 3 * plane * item)
+    planarize("normal", gbuf.normal, 3, planes["normal"], scale_pow2=True)
+    if gbuf.view is not None:
+        planes["view"] = cl.Buffer(ctx, mf.READ_WRITE, 3 * plane * item)
+        planarize("view", gbuf.view, 3, planes["view"], scale_pow2=True)
+    widths = dict(PIXEL_CHANNELS)
+    n_mat_planes = sum(widths[c] for c in dev.pixel_channels)
+    if n_mat_planes:
+        planes["pixel_material"] = cl.Buffer(ctx, mf.READ_WRITE, n_mat_planes * plane * item)
+        offset = 0
+        for c in dev.pixel_channels:
+            planarize(c, getattr(gbuf, c), widths[c], planes["pixel_material"], offset * plane)
+            offset += widths[c]
+    if gbuf.ambient_light is not None:
+        planes["ambient_light"] = cl.Buffer(ctx, mf.READ_WRITE, 3 * plane * item)
+        planarize("ambient_light", gbuf.ambient_light, 3, planes["ambient_light"])
+
+    cl.wait_for_events(events)
+    for host, buf in counters.values():
+        cl.enqueue_copy(q, host, buf, is_blocking=True)
+    return _checked_planes(ctx, q, gbuf, dev, dtype, planes, counters, bad)
+
+
+def _checked_planes(ctx, q, gbuf, dev, dtype, planes, counters, bad):
+    """Raise on what the checks found, or turn non-finite pixels into background; the
+    DevicePlanes with the findings."""
+    id_c = counters["ids"][0]
+    max_id = int(id_c[_COUNTERS["max_id"]]) if gbuf.material_id is not None else 0
+    has_background = bool(id_c[_COUNTERS["any"]])
+    channels = {name: c for name, (c, _) in counters.items() if name != "ids"}
+    nonfinite = {name: int(c[_COUNTERS["nonfinite"]]) for name, c in channels.items()}
+    total_bad = sum(nonfinite.values())
+    nonfinite_count = gbuf.nonfinite_count or 0
+    if total_bad:
+        first = next(n for n, v in nonfinite.items() if v)
+        if gbuf.nonfinite_policy != "background":
+            raise ValueError(f"{first}: {nonfinite[first]} non-finite pixel(s) (NaN or "
+                             f"Inf) on non-background pixels")
+        _cl.kernel(ctx, "gbuffer.cl", ("-DIN_T=float", "-DOUT_T=float"), "apply_bad")(
+            q, dev.npix, bad=bad, npix=dev.npix, ids=planes["ids"]).wait()
+        has_background = True
+        nonfinite_count += total_bad
+    positive = {}
+    for name, c in channels.items():
+        if name in ("position", "normal", "view"):
+            continue
+        if c[_COUNTERS["negative"]]:
+            raise ValueError(f"{name}: {int(c[_COUNTERS['negative']])} negative value(s) on "
+                             "non-background pixels; must be >= 0")
+        positive[name] = bool(c[_COUNTERS["any"]])
+    return DevicePlanes(dtype, planes, max_id, has_background, positive, nonfinite_count)
