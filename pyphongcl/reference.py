@@ -16,6 +16,12 @@ Conventions shared with the kernel (documented in the README):
 Ranged point lights and spot lights (pyphongcl.lights has the formulas and their sources):
 I_k becomes att(d) * spot * I_k, exactly 0 where d^2 > r^2 (the kernel makes the same test on
 d^2, so a light at exactly its range is judged alike when d^2 and r^2 are exact).
+
+Independence from the host's packing: the materials are read from each Material's own
+attributes and the lights from each light set's own attributes (positions, intensities, range,
+falloff, cone angles in degrees), never from the packed material table or the merged / packed
+light arrays the kernel is given. A packing mistake therefore shows up as a kernel-vs-reference
+difference instead of being mirrored in both.
 """
 
 from __future__ import annotations
@@ -23,8 +29,8 @@ from __future__ import annotations
 import numpy as np
 
 from .gbuffer import GBuffer
-from .lights import collect_lights, FALLOFFS
-from .materials import Material, collect_materials, material_table, specular_normalisation
+from .lights import DirectionalLights, FALLOFFS, PointLights, SpotLights
+from .materials import Material, collect_materials, specular_normalisation
 from ._validate import rgb
 
 #: lights evaluated together: bounds memory to pixels * LIGHT_BATCH float64 temporaries
@@ -45,29 +51,50 @@ def _normalise(v):
 
 
 def _pixel_materials(gbuf, materials, model):
-    """Per-pixel ka, kd, ks (P, 3), n (P,) and c(n) (P,) for the flattened valid pixels."""
+    """Per-pixel ka, kd, ks (P, 3), n (P,) and c(n) (P,) for the flattened valid pixels, from
+    each Material's own attributes (or the G-buffer's per-pixel channels)."""
     mats = collect_materials(materials) or [Material()]
-    table = material_table(mats, model)
     npx = gbuf.height * gbuf.width
     ids = (np.zeros(npx, dtype=np.int64) if gbuf.material_id is None
            else gbuf.material_id.reshape(-1).astype(np.int64))
     needs_table = any(getattr(gbuf, c) is None for c in ("ambient", "diffuse", "specular",
                                                          "shininess"))
-    if needs_table and ids.max(initial=0) >= table.shape[1]:
-        raise ValueError(f"material_id: ids go up to {ids.max()} but {table.shape[1]} "
+    if needs_table and ids.max(initial=0) >= len(mats):
+        raise ValueError(f"material_id: ids go up to {ids.max()} but {len(mats)} "
                          "material(s) were given")
-    safe = np.clip(ids, 0, table.shape[1] - 1)
+    safe = np.clip(ids, 0, len(mats) - 1)
 
-    def channel(name, rows):
+    def channel(name, per_material):
+        """The G-buffer's per-pixel channel `name` if it has one, else per_material (M, c)
+        indexed by each pixel's material id."""
         arr = getattr(gbuf, name)
         if arr is not None:
             return np.asarray(arr, np.float64).reshape(npx, -1)
-        return table[rows][:, safe].T
+        return np.asarray(per_material, np.float64).reshape(len(mats), -1)[safe]
 
-    ka, kd, ks = channel("ambient", slice(0, 3)), channel("diffuse", slice(3, 6)), \
-        channel("specular", slice(6, 9))
-    n = channel("shininess", slice(9, 10))[:, 0]
+    ka = channel("ambient", [m.ambient for m in mats])
+    kd = channel("diffuse", [m.diffuse for m in mats])
+    ks = channel("specular", [m.specular for m in mats])
+    n = channel("shininess", [m.shininess for m in mats])[:, 0]
     return ka, kd, ks, n, specular_normalisation(n, model)
+
+
+def _light_sets(lights):
+    """`lights` (None, one light set or a list of them) as a list of light sets, validated
+    alike to the Shader's arguments (TypeError for anything else); nothing is packed."""
+    kinds = (PointLights, SpotLights, DirectionalLights)
+    if lights is None:
+        return []
+    if isinstance(lights, kinds):
+        return [lights]
+    if not isinstance(lights, (list, tuple)):
+        raise TypeError(f"lights: expected a light set or a list of them, got "
+                        f"{type(lights).__name__}")
+    for i, s in enumerate(lights):
+        if not isinstance(s, kinds):
+            raise TypeError(f"lights[{i}]: expected PointLights, SpotLights or "
+                            f"DirectionalLights, got {type(s).__name__}")
+    return list(lights)
 
 
 def attenuation(d, range, falloff="none", falloff_start=0.0, min_distance=None):
@@ -138,7 +165,13 @@ def shade_with_condition(gbuffer, materials=None, lights=None, ambient_light=(0.
     Ia = (np.broadcast_to(ia, (npx, 3)) if gbuf.ambient_light is None
           else np.asarray(gbuf.ambient_light, np.float64).reshape(npx, 3))
 
-    (pp, pi), (dl, di), rl = collect_lights(lights, ranged=True)
+    sets = _light_sets(lights)
+    # the kernel's three loops, in its order: unranged point lights, ranged point lights and
+    # spot lights (in the order given), directional lights
+    point_sets = [s for s in sets if isinstance(s, PointLights) and s.range is None]
+    ranged_sets = [s for s in sets if isinstance(s, SpotLights)
+                   or (isinstance(s, PointLights) and s.range is not None)]
+    dir_sets = [s for s in sets if isinstance(s, DirectionalLights)]
     diffuse_sum = np.zeros((npx, 3))
     specular_sum = np.zeros((npx, 3))
     weighted_sum = np.zeros((npx, 3))
@@ -176,39 +209,45 @@ def shade_with_condition(gbuffer, materials=None, lights=None, ambient_light=(0.
     dsum = np.zeros((P_.shape[0], 3))
     ssum = np.zeros((P_.shape[0], 3))
     wsum = np.zeros((P_.shape[0], 3))
-    for start in range(0, len(pp), LIGHT_BATCH):
-        lp, li = pp[start:start + LIGHT_BATCH], pi[start:start + LIGHT_BATCH]
-        L = _normalise(lp[None, :, :] - P_[:, None, :])  # L = 0 where the light is at P
-        d, s, ws = accumulate(L, li)
+
+    def add(d, s, ws):
+        """Add one batch's diffuse, specular and condition-weighted sums (in place)."""
+        nonlocal dsum, ssum, wsum
         dsum += d
         ssum += s
         wsum += ws
-    for start in range(0, len(rl), LIGHT_BATCH):
-        b = rl.select(slice(start, start + LIGHT_BATCH))
-        delta = b.position[None, :, :] - P_[:, None, :]
-        dist = np.sqrt(np.einsum("pkc,pkc->pk", delta, delta))
-        L = _normalise(delta)
-        att = np.ones_like(dist)
-        for kind, name in enumerate(FALLOFFS):
-            sel = b.kind == kind
-            if np.any(sel):
-                att[:, sel] = attenuation(dist[:, sel], b.range[sel], name,
-                                          b.falloff_start[sel], b.min_distance[sel])
-        if np.any(b.is_spot):
-            cos_t = -np.einsum("pkc,kc->pk", L, b.direction)
-            att = np.where(b.is_spot[None, :], att * spot_factor(cos_t, b.cos_inner,
-                                                                 b.cos_outer), att)
-        d, s, ws = accumulate(L, b.intensity, att)
-        dsum += d
-        ssum += s
-        wsum += ws
-    for start in range(0, len(dl), LIGHT_BATCH):
-        ld, li = dl[start:start + LIGHT_BATCH], di[start:start + LIGHT_BATCH]
-        L = np.broadcast_to(ld[None, :, :], (P_.shape[0], len(ld), 3))
-        d, s, ws = accumulate(L, li)
-        dsum += d
-        ssum += s
-        wsum += ws
+
+    for ls in point_sets:
+        for start in range(0, len(ls.position), LIGHT_BATCH):
+            k = slice(start, start + LIGHT_BATCH)
+            L = _normalise(ls.position[k][None, :, :] - P_[:, None, :])  # 0 where light at P
+            add(*accumulate(L, ls.intensity[k]))
+    for ls in ranged_sets:
+        spot = isinstance(ls, SpotLights)
+        if spot:
+            cos_inner = np.cos(np.radians(ls.inner_angle))
+            cos_outer = np.cos(np.radians(ls.outer_angle))
+        for start in range(0, len(ls.position), LIGHT_BATCH):
+            k = slice(start, start + LIGHT_BATCH)
+            delta = ls.position[k][None, :, :] - P_[:, None, :]
+            dist = np.sqrt(np.einsum("pkc,pkc->pk", delta, delta))
+            L = _normalise(delta)
+            if ls.range is None:   # an unranged spot light reaches to infinity
+                att = np.ones_like(dist)
+            else:
+                att = attenuation(dist, ls.range[k], ls.falloff,
+                                  0.0 if ls.falloff_start is None else ls.falloff_start[k],
+                                  None if ls.min_distance is None else ls.min_distance[k])
+            if spot:
+                cos_t = -np.einsum("pkc,kc->pk", L, ls.direction[k])
+                att = att * spot_factor(cos_t, cos_inner[k], cos_outer[k])
+            add(*accumulate(L, ls.intensity[k], att))
+    for ls in dir_sets:
+        to_light = ls.to_light
+        for start in range(0, len(to_light), LIGHT_BATCH):
+            k = slice(start, start + LIGHT_BATCH)
+            L = np.broadcast_to(to_light[k][None, :, :], (P_.shape[0], len(to_light[k]), 3))
+            add(*accumulate(L, ls.intensity[k]))
     diffuse_sum[valid] = dsum
     specular_sum[valid] = ssum
     weighted_sum[valid] = wsum

@@ -205,3 +205,137 @@ def test_spot_cone_closed_forms():
     assert spot_at(29.9, 30, 30) == pytest.approx(1.0, rel=1e-14)   # hard edge
     assert spot_at(30.1, 30, 30) == 0.0
     np.testing.assert_allclose(pp.reference.spot_factor(0.5, 0.9, 0.1), 0.5, rtol=1e-14)
+
+
+# ---- independence from the host's packing ---------------------------------------------------
+# reference.py must compute from the Material and light-set objects themselves: if it reused
+# the packing the kernel is fed (material table, merged / ranged light rows), a packing mistake
+# would be mirrored in both and every kernel-vs-reference test would still pass.
+
+def test_reference_does_not_use_the_host_packing():
+    import ast
+    import inspect
+
+    ref = pp.reference
+    packing = {"material_table", "collect_lights", "RangedLights", "_ranged_rows", "_sets",
+               "TABLE_FIELDS"}
+    assert not packing & set(vars(ref)), sorted(packing & set(vars(ref)))
+    used = set()
+    for node in ast.walk(ast.parse(inspect.getsource(ref))):
+        if isinstance(node, ast.Name):
+            used.add(node.id)
+        elif isinstance(node, ast.Attribute):
+            used.add(node.attr)
+        elif isinstance(node, ast.alias):
+            used.add(node.name.split(".")[-1])
+    assert not packing & used, sorted(packing & used)
+
+
+def test_spot_and_ranged_linear_lights_by_hand():
+    """Four pixels on the plane z = 0 (normal +z) at x = 0, 1, 2 tan(20 deg), -1, lit by two
+    spot lights and two ranged linear-falloff point lights with different per-light
+    parameters, plus a directional light; kd = 1, ks = 0, so each light adds
+    I * att(d) * spot * N.L with N.L = (height of the light) / d. Every term is written out
+    here, nothing goes through pyphongcl's packing."""
+    c = lambda deg: np.cos(np.radians(deg))                 # noqa: E731
+    smooth = lambda t: t * t * (3 - 2 * t)                  # noqa: E731
+    a = 2 * np.tan(np.radians(20))                          # pixel 2 is 20 deg off spot 0's axis
+    xs = [0.0, 1.0, a, -1.0]
+    g = pp.GBuffer(position=np.array([[(x, 0.0, 0.0) for x in xs]]),
+                   normal=np.broadcast_to([0.0, 0.0, 1.0], (1, 4, 3)), camera_position=(0, 0, 5))
+    mat = pp.Material(ambient=(0, 0, 0), diffuse=(1, 1, 1), specular=(0, 0, 0))
+    I_s0, I_s1 = np.array([1.0, 0.5, 0.25]), np.array([0.2, 0.4, 0.8])
+    I_r0, I_r1 = np.array([2.0, 1.0, 0.5]), np.array([0.0, 1.0, 3.0])
+    I_d = np.array([0.125, 0.0625, 0.25])
+    # spot 0: at (0, 0, 2) pointing down, cone 10..30 deg, unranged (reaches to infinity);
+    # spot 1: at (-1, 0, 1), axis given unnormalised, hard edge at 30 deg, range 1.5, linear
+    #         falloff from 0.5 (one set each), or unranged (in one set with spot 0)
+    spot0 = pp.SpotLights([(0, 0, 2)], [(0, 0, -1)], [I_s0], 10.0, 30.0)
+    spot1 = pp.SpotLights([(-1, 0, 1)], [(0, 0, -3)], [I_s1], 30.0, 30.0, range=1.5,
+                          falloff="linear", falloff_start=0.5)
+    spots = pp.SpotLights([(0, 0, 2), (-1, 0, 1)], [(0, 0, -1), (0, 0, -3)], [I_s0, I_s1],
+                          inner_angle=[10.0, 30.0], outer_angle=[30.0, 30.0])
+    # ranged point 0: at (1, 0, 1), range 2, linear from 0.5; point 1: at (0, 0, 1), range 1.5,
+    # linear from 0
+    ranged = pp.PointLights([(1, 0, 1), (0, 0, 1)], [I_r0, I_r1], range=[2.0, 1.5],
+                            falloff="linear", falloff_start=[0.5, 0.0])
+    sun = pp.DirectionalLights([(0, 0, -1)], [I_d])         # N.L = 1 everywhere
+
+    def lin(d, r, s):
+        return max(0.0, min(1.0, (r - d) / (r - s)))
+
+    # spot 0, pixel at x: d = sqrt(x^2 + 4), N.L = cos_t = 2 / d
+    t_x1 = (2 / np.sqrt(5) - c(30)) / (c(10) - c(30))      # x = +-1: 26.57 deg, in the smooth band
+    t_x2 = (c(20) - c(30)) / (c(10) - c(30))               # x = a: exactly 20 deg
+    s0 = [I_s0 * 1.0,                                      # on the axis: spot 1, N.L 1
+          I_s0 * smooth(t_x1) * 2 / np.sqrt(5),
+          I_s0 * smooth(t_x2) * c(20),
+          I_s0 * smooth(t_x1) * 2 / np.sqrt(5)]
+    # spot 1: only pixel 3 (right below it, d = 1) is inside its cone: pixels 0, 1, 2 are 45,
+    # 63 and 60 deg off its axis (pixel 0 at d = sqrt 2 < 1.5: the hard edge alone cuts it off);
+    # ranged, pixel 3 gets att = (1.5 - 1) / (1.5 - 0.5); unranged, all of I_s1
+    s1 = [0 * I_s1, 0 * I_s1, 0 * I_s1, I_s1 * lin(1.0, 1.5, 0.5) * 1.0]
+    s1_unranged = [0 * I_s1, 0 * I_s1, 0 * I_s1, I_s1 * 1.0]
+    # ranged point 0 at (1, 0, 1): d = sqrt((x - 1)^2 + 1), N.L = 1 / d; pixel 3: d = sqrt 5 > 2
+    d_a0 = np.hypot(1 - a, 1.0)
+    r0 = [I_r0 * (2 - np.sqrt(2)) / 1.5 / np.sqrt(2),
+          I_r0 * (2 - 1) / 1.5 * 1.0,
+          I_r0 * (2 - d_a0) / 1.5 / d_a0,
+          0 * I_r0]
+    # ranged point 1 at (0, 0, 1): d = sqrt(x^2 + 1) < 1.5 for all four pixels
+    d_a1 = np.hypot(a, 1.0)
+    r1 = [I_r1 * (1.5 - 1) / 1.5 * 1.0,
+          I_r1 * (1.5 - np.sqrt(2)) / 1.5 / np.sqrt(2),
+          I_r1 * (1.5 - d_a1) / 1.5 / d_a1,
+          I_r1 * (1.5 - np.sqrt(2)) / 1.5 / np.sqrt(2)]
+    assert 0 < smooth(t_x1) < smooth(t_x2) < 1
+
+    for lights, s1_terms in [([ranged, sun, spot0, spot1], s1),
+                             ([spot1, sun, ranged, spot0], s1),
+                             ([ranged, spots, sun], s1_unranged)]:
+        want = np.array([s0[i] + s1_terms[i] + r0[i] + r1[i] + I_d for i in range(4)])
+        for model in ("phong", "blinn-phong"):
+            img = pp.reference.shade(g, [mat], lights, model=model)
+            np.testing.assert_allclose(img[0], want, rtol=1e-13, atol=1e-15)
+
+
+def test_materials_by_hand():
+    """Three materials with distinct channels, picked per pixel by material_id (and one
+    background pixel); a directional light on the normal and each pixel's viewer at angle
+    a_i from it (Phong: R = N, S = cos(a_i)^n): I = Ia ka + I (kd + ks cos(a_i)^n)."""
+    mats = [pp.Material(ambient=(0.1, 0.2, 0.3), diffuse=(0.4, 0.5, 0.6),
+                        specular=(0.7, 0.8, 0.9), shininess=3.0),
+            pp.Material(ambient=(0.05, 0.0, 0.5), diffuse=(0.0, 1.0, 0.25),
+                        specular=(1.0, 0.0, 0.5), shininess=40.0),
+            pp.Material(ambient=(0.3, 0.3, 0.0), diffuse=(0.9, 0.1, 0.0),
+                        specular=(0.2, 0.4, 0.6), shininess=0.5)]
+    ids = [2, 0, 1, 2, -1]
+    angles = np.radians([10.0, 35.0, 20.0, 60.0, 0.0])
+    view = np.stack([np.sin(angles), np.zeros(5), np.cos(angles)], axis=-1)[None]
+    g = pp.GBuffer(position=np.zeros((1, 5, 3)), normal=np.broadcast_to([0, 0, 2.0], (1, 5, 3)),
+                   view=view, material_id=np.array([ids]))
+    Ia, I = np.array([0.5, 1.0, 2.0]), np.array([1.0, 0.75, 0.5])
+    sun = pp.DirectionalLights([(0, 0, -1)], [I])
+    for ec in (False, True):
+        img = pp.reference.shade(g, mats, sun, ambient_light=Ia, background=(7, 8, 9),
+                                 energy_conserving=ec)
+        for px, (j, a) in enumerate(zip(ids, angles)):
+            if j < 0:
+                np.testing.assert_array_equal(img[0, px], (7, 8, 9))
+                continue
+            m = mats[j]
+            if ec:   # kd / pi * N.L and ks (n + 2) / (2 pi) S N.L, N.L = 1
+                want = (Ia * m.ambient + I * (m.diffuse / np.pi + m.specular
+                        * (m.shininess + 2) / (2 * np.pi) * np.cos(a) ** m.shininess))
+            else:
+                want = Ia * m.ambient + I * (m.diffuse + m.specular * np.cos(a) ** m.shininess)
+            np.testing.assert_allclose(img[0, px], want, rtol=1e-13)
+    with pytest.raises(ValueError, match="material_id"):
+        pp.reference.shade(g, mats[:2], sun)                 # id 2 beyond the materials given
+    # no materials: the default Material() for every pixel
+    d = pp.Material()
+    img = pp.reference.shade(pp.GBuffer(position=np.zeros((1, 1, 3)),
+                                        normal=np.array([[[0, 0, 1.0]]]), view=view[:, :1]),
+                             None, sun, ambient_light=Ia)
+    np.testing.assert_allclose(img[0, 0], Ia * d.ambient + I * (d.diffuse + d.specular
+                               * np.cos(angles[0]) ** d.shininess), rtol=1e-13)
