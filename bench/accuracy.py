@@ -6,8 +6,8 @@ the camera-relative origin shift.
 
 Shininess sweep: the benchmark's demo G-buffer (spheres on a plane, ray-cast), one material,
 SWEEP_LIGHTS point lights, n over SHININESS (integer n compile to repeated squaring, the others
-to the polynomial pow), both models, every mode. Errors as bench.__main__.errors (absolute,
-relative where ref > 1e-3, and 8-bit levels) on every pixel.
+to the polynomial pow), both models, every mode. Errors as errors() below (absolute, relative
+where ref > 1e-3, and 8-bit levels) on every pixel.
 
 Origin sweep: the same scene and lights translated by OFFSETS, shaded with the default
 origin (the camera position, subtracted in float64 on the host) and with origin=(0, 0, 0)
@@ -25,6 +25,7 @@ import numpy as np
 import pyphongcl as pp
 
 from . import scenes
+from .table import fmt, format_table
 
 SHININESS = (1.0, 2.5, 10.0, 32.0, 37.5, 128.0, 1000.0, 10000.0, 1e5, 1e6)
 OFFSETS = (0.0, 1e4, 1e6, 1e8)
@@ -32,10 +33,22 @@ SWEEP_LIGHTS = 16
 
 
 def errors(image, ref):
-    """Same fields as bench.__main__.errors (imported lazily to keep this module light)."""
-    from .__main__ import errors as _errors
+    """Error of `image` against the float64 reference `ref` (same pixels); the error fields of
+    every benchmark record (bench.harness, the sweeps below).
 
-    return _errors(image, ref)
+    max_abs, mean_abs  |image - ref| over every channel of every compared pixel
+    max_rel            max |image - ref| / ref where ref > 1e-3
+    max_levels8        max |to_rgb8(image) - to_rgb8(ref)| (8-bit linear levels, after clamping)
+    frac_diff8         fraction of compared pixels whose 8-bit colour differs in any channel
+    """
+    img = np.asarray(image, np.float64)
+    diff = np.abs(img - ref)
+    big = ref > 1e-3
+    d8 = np.abs(pp.to_rgb8(img).astype(np.int16) - pp.to_rgb8(ref).astype(np.int16))
+    return dict(max_abs=float(diff.max()), mean_abs=float(diff.mean()),
+                max_rel=float((diff[big] / ref[big]).max()) if big.any() else 0.0,
+                max_levels8=int(d8.max()), frac_diff8=float(np.mean(d8.max(axis=-1) > 0)),
+                ref_pixels=int(ref.shape[0] * ref.shape[1]))
 
 
 def _scene(size):
@@ -106,17 +119,15 @@ def run(shader, precisions, models, quick=False):
 
 def report(acc):
     """Two text tables of run()'s result."""
-    from .__main__ import _fmt, format_table
-
-    rows = [[r["precision"], r["model"], _fmt(r["shininess"], "g"), r["pow"],
-             _fmt(r["max_abs"], ".2e"), _fmt(r["mean_abs"], ".2e"), _fmt(r["max_rel"], ".2e"),
+    rows = [[r["precision"], r["model"], fmt(r["shininess"], "g"), r["pow"],
+             fmt(r["max_abs"], ".2e"), fmt(r["mean_abs"], ".2e"), fmt(r["max_rel"], ".2e"),
              r["max_levels8"]] for r in acc["shininess"]]
     out = [f"Error against the float64 reference over shininess ({acc['size']}, "
            f"{acc['lights']} point lights, one material)",
            format_table(["mode", "model", "n", "pow", "max abs", "mean abs", "max rel",
                          "max 8-bit"], rows, right=[i >= 4 for i in range(8)])]
-    rows = [[r["precision"], _fmt(r["offset"], "g"), r["origin"], _fmt(r["max_abs"], ".2e"),
-             _fmt(r["max_rel"], ".2e"), r["max_levels8"]] for r in acc["origin"]]
+    rows = [[r["precision"], fmt(r["offset"], "g"), r["origin"], fmt(r["max_abs"], ".2e"),
+             fmt(r["max_rel"], ".2e"), r["max_levels8"]] for r in acc["origin"]]
     out += ["", "Scene translated far from the world origin (Blinn-Phong n=32): error against "
             "the untranslated reference; camera = default origin (camera-relative), world = "
             "origin=(0, 0, 0)",

@@ -94,7 +94,7 @@ def rsqrt_kind(context, precision):
     import numpy as np
     import pyopencl as cl
 
-    from pyphongcl.shader import load_source
+    from pyphongcl._cl import load_source
     from pyphongcl.variants import PRECISION_OPTIONS
 
     src = load_source("common.h") + (
