@@ -4,11 +4,15 @@
                                    the demo scene (no SCENE) or a mesh/scene file, rasterised
     pyphongcl shade GBUFFER.exr -o out.png [--config settings.json] ...
                                    a G-buffer EXR (e.g. from Blender) with lights/materials JSON
+    pyphongcl render-sequence [SCENE] --frames N --out DIR ...
+    pyphongcl shade-many GBUFFER_FILES... --out DIR ...
+                                   frame sequences on Dask (pyphongcl.sequence)
     pyphongcl devices              list OpenCL devices and the one that would be used
     pyphongcl bench [--quick] ...  run the benchmark (its options: pyphongcl bench --help)
 
 Settings files (camera, lights, materials, ambient light, background): see pyphongcl/config.py
-and the README. Options given on the command line win over the settings file.
+and the README. Options given on the command line win over the settings file. Every command
+makes its frames with pyphongcl.frame: the same defaults and the same --lights rule.
 
 Exit codes: 0 success, 1 failure (message on stderr), 2 bad command line.
 """
@@ -16,14 +20,15 @@ Exit codes: 0 success, 1 failure (message on stderr), 2 bad command line.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 
-import numpy as np
-
+from . import frame
+from .variants import MODELS, PRECISIONS
 
 #: image size when neither the options nor the settings file give one
-DEFAULT_SIZE = (960, 600)
+DEFAULT_SIZE = frame.DEFAULT_SIZE
 
 
 def _vec3(text):
@@ -76,12 +81,6 @@ def _check_output(path):
         raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
 
 
-def _settings(args):
-    from .config import load_config
-
-    return load_config(args.config) if args.config else {}
-
-
 def _camera(args, cfg, default):
     """The camera, field by field: an option given on the command line wins, then the settings
     file's camera, then `default` (a function of (width, height, fov) giving a Camera: the
@@ -109,19 +108,18 @@ def _camera(args, cfg, default):
     return base
 
 
-def _shade_and_write(args, shader, gbuf, materials, lights, cfg, steps, t0, what):
-    from .io import write_image
+def _options(args, cfg):
+    """The frame's Shading from the settings file and the options (pyphongcl.frame)."""
+    return frame.shading(cfg, ambient=args.ambient, model=args.model, precision=args.precision,
+                         energy_conserving=args.energy_conserving, linear=args.linear,
+                         half=args.half)
 
-    ambient = (args.ambient,) * 3 if args.ambient is not None else cfg.get("ambient_light",
-                                                                           (0.25,) * 3)
-    background = cfg.get("background", (0.05, 0.06, 0.09))
+
+def _shade_and_write(args, shader, gbuf, materials, lights, options, steps, t0, what):
     steps.step("shade")
-    img = shader.shade(gbuf, materials, lights, ambient_light=ambient, model=args.model,
-                       precision=args.precision, background=background,
-                       energy_conserving=args.energy_conserving)
+    img = frame.shade(shader, gbuf, materials, lights, options)
     steps.step("write")
-    write_image(args.output, img, encoding="linear" if args.linear else "srgb",
-                half=args.half)
+    frame.write(args.output, img, options)
     steps.close()
     if not args.quiet:
         n_lights = sum(len(s) for s in lights)
@@ -132,80 +130,52 @@ def _shade_and_write(args, shader, gbuf, materials, lights, cfg, steps, t0, what
 
 
 def _cmd_render(args):
-    from . import scene as scn
-    from .shader import Shader
+    from . import Shader
 
     t0 = time.perf_counter()
     _check_output(args.output)
     steps = _Steps(["load", "rasterize", "shade", "write"] if args.scene else
                    ["load", "shade", "write"], args.quiet)
     steps.step("load")
-    cfg = _settings(args)
+    cfg = frame.load_settings(args.config)
+    options = _options(args, cfg)
     shader = Shader()
     if args.scene is None:
-        camera = _camera(args, cfg, lambda w, h, fov: scn.demo_camera(args.spheres, args.seed,
-                                                                       w, h, fov or 50.0))
-        gbuf, _ = scn.demo_gbuffer(camera.width, camera.height, args.spheres, args.seed, camera)
-        materials = scn.demo_materials()
-        lights = scn.demo_lights(args.lights, args.seed)
+        camera = _camera(args, cfg, lambda w, h, fov: frame.demo_view(args.spheres, args.seed,
+                                                                      w, h, fov))
+        gbuf = frame.demo_gbuffer(camera, args.spheres, args.seed)
+        materials, lights = frame.demo_materials_and_lights(cfg, args.lights, args.seed)
         what = "demo scene"
     else:
         from .meshes import load_scene
 
         mesh = load_scene(args.scene)
-        lo, hi = mesh.bounds()
-        camera = _camera(args, cfg, lambda w, h, fov: scn.frame_camera(lo, hi, w, h,
-                                                                       fov or 45.0))
+        camera = _camera(args, cfg, lambda w, h, fov: frame.mesh_view(mesh, w, h, fov))
         steps.step("rasterize")
         gbuf = shader.rasterize(mesh, camera)
-        materials = mesh.materials
-        lights = [scn.scatter_lights(args.lights, lo, hi, args.seed)]
+        materials, lights = frame.mesh_materials_and_lights(cfg, mesh, args.lights, args.seed)
         what = f"{mesh.triangle_count} triangles"
-    if "materials" in cfg:
-        materials = cfg["materials"]
-    if "lights" in cfg and args.lights_given is False:
-        lights = cfg["lights"]
-    return _shade_and_write(args, shader, gbuf, materials, lights, cfg, steps, t0, what)
+    return _shade_and_write(args, shader, gbuf, materials, lights, options, steps, t0, what)
 
 
 def _cmd_shade(args):
-    from .io import read_gbuffer
-    from .shader import Shader
+    from . import Shader
 
     t0 = time.perf_counter()
     _check_output(args.output)
     steps = _Steps(["read", "shade", "write"], args.quiet)
     steps.step("read")
-    cfg = _settings(args)
-    eye = args.camera_position
-    if eye is None and "position" in cfg.get("camera", {}):
-        from .config import parse_camera
-
-        raw = dict(cfg["camera"])
-        raw.setdefault("look_at", [0.0, 0.0, 0.0])  # only the position matters here
-        eye = tuple(parse_camera(raw, 1, 1, where=f"{args.config}: camera").position)
-    try:
-        gbuf = read_gbuffer(args.gbuffer, layer=args.layer, material=args.material,
-                            camera_position=eye)
-    except ValueError as exc:
-        if "camera_position=" not in str(exc):
-            raise
-        raise ValueError(f"{exc} (on the command line: --camera-position X,Y,Z, or a camera "
-                         "position in the --config file)") from None
-    if args.lights is not None:   # given: wins over the settings file's lights
-        from .scene import scatter_lights
-
-        valid = gbuf.valid_mask()
-        pts = gbuf.position[valid] if valid.any() else np.zeros((1, 3))
-        lights = [scatter_lights(args.lights, pts.min(axis=0), pts.max(axis=0), args.seed)]
-    elif "lights" in cfg:
-        lights = cfg["lights"]
-    else:
-        raise ValueError("no lights: give --lights N or a --config settings file with "
-                         "\"lights\"")
+    cfg = frame.load_settings(args.config)
+    options = _options(args, cfg)
+    eye = frame.gbuffer_eye(cfg, args.camera_position, where=f"{args.config}: camera")
+    gbuf = frame.read_gbuffer(args.gbuffer, layer=args.layer, material=args.material,
+                              camera_position=eye)
+    lights = frame.choose_lights(cfg.get("lights"), args.lights,
+                                 lambda n: frame.gbuffer_lights(gbuf, n, args.seed),
+                                 default=None)
     shader = Shader()
-    return _shade_and_write(args, shader, gbuf, cfg.get("materials"), lights, cfg,
-                            steps, t0, f"G-buffer {args.gbuffer}")
+    return _shade_and_write(args, shader, gbuf, frame.choose_materials(cfg, None), lights,
+                            options, steps, t0, f"G-buffer {args.gbuffer}")
 
 
 def _cmd_devices(args):
@@ -223,27 +193,57 @@ def _cmd_bench(args):
     return bench_main(args.bench_args)
 
 
-def _shading_options(p):
-    from .variants import MODELS, PRECISIONS
+def _int_at_least(low):
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+    parse.__name__ = f"integer >= {low}"
+    return parse
 
-    p.add_argument("-o", "--output", default="demo.png",
-                   help="output file: .png (8-bit sRGB) or .exr (linear float)")
+
+def _nonneg_float(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not value >= 0 or not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return value
+
+
+def _frame_options(p):
+    """The options of every command that renders (pyphongcl.frame: settings and defaults)."""
     p.add_argument("--config", metavar="JSON",
                    help="settings file: camera, lights, materials, ambient_light, background "
                         "(format in the README and pyphongcl/config.py)")
-    p.add_argument("--model", choices=MODELS, default="blinn-phong",
-                   help="specular model (default: blinn-phong)")
-    p.add_argument("--precision", choices=PRECISIONS, default="float32",
-                   help="precision mode (default: float32; see README: speed against accuracy)")
-    p.add_argument("--ambient", type=float, default=None,
+    p.add_argument("--model", choices=MODELS, default=frame.DEFAULT_MODEL,
+                   help=f"specular model (default: {frame.DEFAULT_MODEL})")
+    p.add_argument("--precision", choices=PRECISIONS, default=frame.DEFAULT_PRECISION,
+                   help=f"precision mode (default: {frame.DEFAULT_PRECISION}; see README: "
+                        "speed against accuracy)")
+    p.add_argument("--ambient", type=_nonneg_float, default=None,
                    help="uniform ambient light intensity Ia (grey; default: the settings "
-                        "file's ambient_light, else 0.25)")
+                        f"file's ambient_light, else {frame.DEFAULT_AMBIENT})")
     p.add_argument("--energy-conserving", action="store_true",
                    help="normalised diffuse and specular lobes")
     p.add_argument("--linear", action="store_true", help="write PNG without the sRGB curve")
     p.add_argument("--half", action="store_true", help="write EXR as half floats")
+    p.add_argument("--seed", type=int, default=0,
+                   help="random seed of the --lights lights (and of the demo scene)")
     p.add_argument("-q", "--quiet", action="store_true",
-                   help="print nothing on success (no progress bar)")
+                   help="print nothing on success (no progress bar; errors still go to "
+                        "stderr)")
+
+
+def _shading_options(p):
+    p.add_argument("-o", "--output", default="demo.png",
+                   help="output file: .png (8-bit sRGB) or .exr (linear float)")
+    _frame_options(p)
 
 
 def build_parser():
@@ -264,10 +264,10 @@ def build_parser():
     r.add_argument("--height", type=int, default=None,
                    help=f"image height in pixels (default: the settings file's camera, else "
                         f"{DEFAULT_SIZE[1]})")
-    r.add_argument("--lights", type=int, default=None,
-                   help="number of coloured point lights scattered with --seed (default 16; "
-                        "given, it wins over the settings file's lights)")
-    r.add_argument("--seed", type=int, default=0, help="random seed of lights and demo scene")
+    r.add_argument("--lights", type=_int_at_least(0), default=None, metavar="N",
+                   help=f"number of coloured point lights scattered with --seed (default: the "
+                        f"settings file's lights, else {frame.DEFAULT_LIGHTS}; given, it wins "
+                        "over the settings file's lights)")
     r.add_argument("--spheres", type=int, default=9, help="spheres of the demo scene")
     r.add_argument("--camera-position", type=_vec3, metavar="X,Y,Z",
                    help="camera position (with --look-at); default: the settings file's "
@@ -292,10 +292,9 @@ def build_parser():
                         "material index pass selects the settings file's materials")
     s.add_argument("--camera-position", type=_vec3, metavar="X,Y,Z", default=None,
                    help="camera position, when the file has no view pass or camera metadata")
-    s.add_argument("--lights", type=int, default=None,
+    s.add_argument("--lights", type=_int_at_least(0), default=None, metavar="N",
                    help="scatter this many coloured point lights over the G-buffer's bounds "
                         "(wins over the settings file's lights)")
-    s.add_argument("--seed", type=int, default=0, help="random seed of --lights")
     s.set_defaults(func=_cmd_shade, output="shaded.png")
 
     d = sub.add_parser("devices", help="list OpenCL devices and the one pyphongcl would use")
@@ -306,13 +305,147 @@ def build_parser():
     b.add_argument("bench_args", nargs=argparse.REMAINDER)
     b.set_defaults(func=_cmd_bench)
 
-    try:
-        from . import sequence
-    except ImportError:  # pragma: no cover - the module ships with the package
-        sequence = None
-    if sequence is not None:
-        sequence.register_cli(sub)
+    register_cli(sub)
     return parser
+
+
+# ---------------------------------------------------------------------------------------------
+# frame sequences on Dask (pyphongcl.sequence)
+# ---------------------------------------------------------------------------------------------
+def _common_options(p):
+    """The options of render-sequence and shade-many."""
+    p.add_argument("--out", "-o", required=True, metavar="DIR",
+                   help="output directory (frame_0000.png, ...); created if missing")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_int_at_least(0), metavar="N",
+                       help="worker processes of the embedded Dask cluster (default: one per "
+                       "CPU core); 0 renders in this process without Dask")
+    where.add_argument("--scheduler", metavar="ADDR",
+                       help="address of a running Dask scheduler, e.g. tcp://host:8786 "
+                       "(see docs/cluster.md)")
+    p.add_argument("--pocl-threads", type=_int_at_least(1), metavar="N",
+                   help="PoCL threads per worker of the embedded cluster (default: cores / "
+                   "workers)")
+    p.add_argument("--resume", action="store_true",
+                   help="skip frames whose file already exists (complete: files are renamed "
+                   "into place)")
+    p.add_argument("--retries", type=_int_at_least(0), default=2,
+                   help="reruns of a frame whose task fails (default 2)")
+    p.add_argument("--format", choices=frame.FORMATS, default="png",
+                   help="png (8-bit sRGB) or exr (linear float)")
+    _frame_options(p)
+    p.add_argument("--device", help="OpenCL device of every worker (PYPHONGCL_DEVICE syntax)")
+
+
+def _run_command(name, args, make_job):
+    from .sequence import run_job
+
+    kw = dict(resume=args.resume, progress=not args.quiet, retries=args.retries)
+    if args.scheduler is not None:
+        if args.pocl_threads is not None:
+            print(f"pyphongcl {name}: error: --pocl-threads applies to the embedded cluster; "
+                  "set POCL_MAX_PTHREAD_COUNT where the workers start", file=sys.stderr)
+            return 1
+        kw["scheduler"] = args.scheduler
+    else:
+        kw["workers"] = args.workers
+        kw["pocl_threads"] = args.pocl_threads if args.workers != 0 else None
+    try:
+        job = make_job()
+        result = run_job(job, **kw)
+    except KeyboardInterrupt:
+        print(f"pyphongcl {name}: interrupted; complete frames are kept (rerun with --resume)",
+              file=sys.stderr)
+        return 1
+    except (ImportError, ValueError, TypeError, RuntimeError, OSError) as exc:
+        print(f"pyphongcl {name}: error: {exc}", file=sys.stderr)
+        return 1
+    if not args.quiet:
+        print(result.summary())
+    elif result.failed:
+        for index, message in sorted(result.failed.items()):
+            print(f"pyphongcl {name}: frame {index} failed: {message}", file=sys.stderr)
+    return 0 if result.ok else 1
+
+
+def _cmd_render_sequence(args):
+    from .sequence import sequence_job
+
+    def make_job():
+        return sequence_job(args.scene, out=args.out, frames=args.frames, path=args.path,
+                            config=args.config, width=args.width, height=args.height,
+                            lights=args.lights, spheres=args.spheres, seed=args.seed,
+                            model=args.model, precision=args.precision, ambient=args.ambient,
+                            energy_conserving=args.energy_conserving, format=args.format,
+                            linear=args.linear, half=args.half, device=args.device)
+    return _run_command("render-sequence", args, make_job)
+
+
+def _cmd_shade_many(args):
+    from .sequence import gbuffer_job
+
+    def make_job():
+        return gbuffer_job(args.gbuffers, out=args.out, config=args.config, lights=args.lights,
+                           seed=args.seed, layer=args.layer, material=args.material,
+                           camera_position=args.camera_position, model=args.model,
+                           precision=args.precision, ambient=args.ambient,
+                           energy_conserving=args.energy_conserving, format=args.format,
+                           linear=args.linear, half=args.half, device=args.device,
+                           names=args.names)
+    return _run_command("shade-many", args, make_job)
+
+
+def register_cli(subparsers):
+    """Add the render-sequence and shade-many subcommands to an argparse subparsers object;
+    each sets func(args) -> exit code (0 ok, 1 failure)."""
+    from .sequence import DEFAULT_FRAMES
+
+    r = subparsers.add_parser(
+        "render-sequence", help="render a frame sequence (camera path / animated lights) "
+        "on a Dask cluster",
+        description="Render a sequence of frames with Dask: the built-in demo scene (or a mesh "
+        "SCENE) along --path's cameras and lights, or orbiting the scene.")
+    r.add_argument("scene", nargs="?", metavar="SCENE",
+                   help="mesh file (OBJ, PLY, glTF, ...); default: the built-in demo scene")
+    r.add_argument("--frames", type=_int_at_least(1), metavar="N",
+                   help=f"number of frames (default: --path's count, else {DEFAULT_FRAMES})")
+    r.add_argument("--path", metavar="FILE",
+                   help='JSON {"frames": [{"camera": {...}, "lights": [...]}, ...]}: per-frame '
+                   "camera and lights (default: an orbit around the scene)")
+    r.add_argument("--width", type=_int_at_least(1), default=DEFAULT_SIZE[0],
+                   help="frame width")
+    r.add_argument("--height", type=_int_at_least(1), default=DEFAULT_SIZE[1],
+                   help="frame height")
+    r.add_argument("--spheres", type=_int_at_least(1), default=9,
+                   help="spheres of the demo scene")
+    r.add_argument("--lights", type=_int_at_least(0), metavar="N",
+                   help="coloured point lights scattered with --seed, as `pyphongcl render` "
+                   "does; given, they win over the settings file's lights (default: the "
+                   f"settings file's, else {frame.DEFAULT_LIGHTS})")
+    _common_options(r)
+    r.set_defaults(func=_cmd_render_sequence)
+
+    s = subparsers.add_parser(
+        "shade-many", help="shade many G-buffer EXR files on a Dask cluster",
+        description="Shade G-buffer files (pyphongcl.io.read_gbuffer: pyphongcl's or "
+        "Blender's EXR passes) with Dask, one frame per file.")
+    s.add_argument("gbuffers", nargs="+", metavar="GBUFFER_FILES",
+                   help="G-buffer EXR files, one frame each, in this order")
+    s.add_argument("--layer", help="EXR layer holding the passes (default: the only one)")
+    s.add_argument("--material", choices=("auto", "index"), default="auto",
+                   help="per-pixel material passes (auto) or material ids into the "
+                   "materials list (index)")
+    s.add_argument("--names", choices=("index", "stem"), default="index",
+                   help="output names: frame_0000.png, ... (index) or the input's name (stem)")
+    s.add_argument("--camera-position", type=_vec3, metavar="X,Y,Z",
+                   help="camera position, for files without a view pass or camera metadata "
+                   "(default: the settings file's camera position)")
+    s.add_argument("--lights", type=_int_at_least(0), metavar="N",
+                   help="scatter this many coloured point lights over each G-buffer's bounds, "
+                   "as `pyphongcl shade` does (wins over the settings file's lights)")
+    _common_options(s)
+    s.set_defaults(func=_cmd_shade_many)
+    return r, s
 
 
 def main(argv=None):
@@ -324,21 +457,12 @@ def main(argv=None):
     else:
         args = parser.parse_args(argv)
     if args.command == "render":
-        args.lights_given = args.lights is not None
-        if args.lights is None:
-            args.lights = 16
         for name in ("width", "height", "spheres"):
             if getattr(args, name) is not None and getattr(args, name) < 1:
                 parser.error(f"--{name} must be >= 1")
         if (args.camera_position is None) != (args.look_at is None) and not args.config:
             parser.error("--camera-position and --look-at go together")
-        if args.lights < 0:
-            parser.error("--lights must be >= 0")
     if args.command in ("render", "shade"):
-        if args.lights is not None and args.lights < 0:
-            parser.error("--lights must be >= 0")
-        if args.ambient is not None and args.ambient < 0:
-            parser.error("--ambient must be >= 0")
         if getattr(args, "fov", None) is not None and not 0 < args.fov < 180:
             parser.error("--fov must be in (0, 180) degrees")
     try:

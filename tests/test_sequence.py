@@ -17,7 +17,8 @@ distributed = pytest.importorskip("distributed")
 
 import pyphongcl as pp  # noqa: E402
 from pyphongcl import sequence as sq  # noqa: E402
-from pyphongcl.io import read_image, write_image  # noqa: E402
+from pyphongcl.frame import gbuffer_lights  # noqa: E402
+from pyphongcl.io import read_image, write_gbuffer, write_image  # noqa: E402
 from pyphongcl.scene import Camera, demo_gbuffer, demo_lights, demo_materials  # noqa: E402
 
 W, H = 48, 32
@@ -115,6 +116,26 @@ def test_frame_0_is_pyphongcl_render(tmp_path):
                  "--out", str(tmp_path / "seq"), "--workers", "0", "-q"]) == 0
     assert (tmp_path / "seq" / "frame_0000.png").read_bytes() == \
         (tmp_path / "render.png").read_bytes()
+
+
+def test_mesh_frame_0_is_pyphongcl_render(tmp_path):
+    """A mesh file: frame 0 of render-sequence is `pyphongcl render SCENE`'s image, lights
+    (--lights N over its bounding box), materials and options included."""
+    pytest.importorskip("pyphongcl.raster")
+    from pyphongcl import cli
+
+    (tmp_path / "m.mtl").write_text("newmtl red\nKd 0.8 0.1 0.1\nKs 0.5 0.5 0.5\nNs 20\n")
+    (tmp_path / "m.obj").write_text(
+        "mtllib m.mtl\nv -2 0 -2\nv 2 0 -2\nv 2 0 2\nv -2 0 2\nv 0 1.5 0\nvn 0 1 0\n"
+        "usemtl red\nf 1//1 3//1 2//1\nf 1//1 4//1 3//1\nf 1//1 3//1 5//1\n")
+    opts = ["--width", str(W), "--height", str(H), "--lights", "5", "--seed", "4",
+            "--ambient", "0.1", "--model", "phong", "-q"]
+    assert cli.main(["render", str(tmp_path / "m.obj"), "-o", str(tmp_path / "r.png"),
+                     *opts]) == 0
+    assert _cli(["render-sequence", str(tmp_path / "m.obj"), "--frames", "2", "--out",
+                 str(tmp_path / "seq"), "--workers", "0", *opts]) == 0
+    assert (tmp_path / "seq" / "frame_0000.png").read_bytes() == \
+        (tmp_path / "r.png").read_bytes()
 
 
 def test_resume_skips_complete_frames(tmp_path, client):
@@ -229,15 +250,42 @@ def test_shade_many_gbuffer_files(tmp_path, client, shader):
                "--workers", "1", "--names", "stem", "--retries", "0", "-q"])
     assert rc == 1  # bad.exr failed ...
     assert _frames(tmp_path / "cli") == ["g0.png", "g1.png", "g2.png"]  # ... the rest did not
-    for i in range(3):  # the CLI's PNGs: the EXR run's images, sRGB-encoded
-        np.testing.assert_array_equal(
-            (tmp_path / "cli" / f"g{i}.png").read_bytes(),
-            write_image(tmp_path / f"ref{i}.png",
-                        read_image(tmp_path / "out" / f"frame_{i:04d}.exr")).read_bytes())
+    for i, f in enumerate(files):  # --lights 16: scattered over each file's G-buffer
+        gbuf = io.read_gbuffer(f)
+        ref = shader.shade(gbuf, demo_materials(), gbuffer_lights(gbuf, 16, 0),
+                           ambient_light=(0.25,) * 3, model="blinn-phong",
+                           background=(0.05, 0.06, 0.09))
+        assert (tmp_path / "cli" / f"g{i}.png").read_bytes() == \
+            write_image(tmp_path / f"ref{i}.png", ref).read_bytes(), i
     res = sq.shade_many([*files, bad], out=tmp_path / "api", workers=0, progress=False,
                         retries=0, config=settings)
     assert sorted(res.failed) == [3] and "bad.exr" in res.failed[3] and res.rendered == 3
     assert "FAILED frame 3" in res.summary()
+
+
+def test_shade_many_lights_n_as_shade(tmp_path):
+    """--lights N lights a file in shade-many as in `pyphongcl shade FILE --lights N`: N
+    lights scattered over that file's G-buffer (shade-many used to put the demo's N lights,
+    placed for the demo, over every file whatever its scene)."""
+    from pyphongcl import cli
+
+    files = []
+    for i, scale in enumerate((1.0, 20.0)):  # the demo, and the demo 20x larger
+        gbuf, _ = demo_gbuffer(W, H)
+        gbuf = pp.GBuffer(position=gbuf.position * scale, normal=gbuf.normal,
+                          camera_position=gbuf.camera_position * scale,
+                          material_id=np.minimum(gbuf.material_id, 0))
+        files.append(write_gbuffer(tmp_path / f"g{i}.exr", gbuf))
+    (tmp_path / "s.json").write_text(json.dumps({"materials": [{"diffuse": 0.6,
+                                                                  "specular": 0.3}]}))
+    common = ["--lights", "8", "--seed", "3", "--config", str(tmp_path / "s.json"), "-q"]
+    assert _cli(["shade-many", *map(str, files), "--out", str(tmp_path / "many"),
+                 "--workers", "0", *common]) == 0
+    for i, f in enumerate(files):
+        ref = tmp_path / f"shade{i}.png"
+        assert cli.main(["shade", str(f), "-o", str(ref), *common]) == 0
+        assert (tmp_path / "many" / f"frame_{i:04d}.png").read_bytes() == ref.read_bytes(), i
+        assert read_image(ref).std() > 0.02  # lit, not a flat ambient image
 
 
 def test_mesh_scene_orbit(tmp_path):
