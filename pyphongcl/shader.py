@@ -23,6 +23,7 @@ import warnings
 import numpy as np
 import pyopencl as cl
 
+from . import _cl
 from . import culling as culling_mod
 from . import device as device_mod
 from .gbuffer import GBuffer
@@ -197,7 +198,7 @@ class Shader:
                                          energy_conserving, self.light_block, tiled)
         nbytes = shading.image_bytes(dev, real)
         if out is None:
-            out_buf = cl.Buffer(self.context, cl.mem_flags.READ_WRITE, nbytes)
+            out_buf = _cl.buffers(self.context).empty(nbytes)   # back to the pool with the image
         elif not isinstance(out, DeviceImage):
             raise TypeError(f"out: expected a DeviceImage, got {type(out).__name__}")
         elif (out.buffer.size != nbytes or out.dtype != real or out.buffer.context != self.context
