@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from .layout import SRC_CONST, SRC_PIXEL, SRC_TABLE  # where a material channel comes from
+
 #: Build options per precision mode, pinned here and only here.
 #: -cl-denorms-are-zero: PoCL sets flush-to-zero only with it; without it, (R.V)^n underflowing
 #:   into subnormals makes the light loop ~4x slower. float32 therefore flushes single-precision
@@ -26,8 +28,6 @@ PRECISION_OPTIONS = {
 PRECISIONS = tuple(PRECISION_OPTIONS)
 MODELS = ("phong", "blinn-phong")
 
-# where a material channel comes from (kernels/phong.cl SRC_*)
-SRC_CONST, SRC_TABLE, SRC_PIXEL = 0, 1, 2
 #: largest exponent compiled as repeated squaring (13 bits, kernels/phong.cl spec_pow)
 MAX_INT_SHININESS = 4096
 
