@@ -24,6 +24,7 @@ typedef double real;
 typedef double8 realv;
 typedef long8 intv;            /* comparison result type of realv */
 #define R(x) ((real)(x))
+#define RC(x) (x)
 #define VLOAD(ptr, g) (((__global const double8 *)(ptr))[g])
 #define VSTORE(ptr, g, v) (((__global double8 *)(ptr))[g] = (v))
 #define INT_MASK(m) convert_long8(m)   /* int8 comparison mask -> mask for double8 selects */
@@ -33,12 +34,17 @@ typedef float real;
 typedef float16 realv;
 typedef int16 intv;
 #define R(x) ((real)(x))
+#define RC(x) (x##f)
 #define VLOAD(ptr, g) (((__global const float16 *)(ptr))[g])
 #define VSTORE(ptr, g, v) (((__global float16 *)(ptr))[g] = (v))
 #define INT_MASK(m) (m)
 #else
 #error "exactly one PRECISION_* macro must be defined by the host"
 #endif
+/* R(x): an integer or a float-typed constant (0, 1, NAN) cast to real. RC(x): a decimal
+ * floating literal of type real (float builds paste the f suffix: a double constant in a
+ * float kernel is a warning on devices without cl_khr_fp64, an error with -Werror;
+ * tests/test_export.py checks this with clang). Never RC(1.5): write RC(1.5). */
 
 /* Vector ternary with a vector condition is an element-wise select in OpenCL C (6.3.i); clang
  * lowers it to an IR select, unlike the select() built-in, which PoCL 3.0 calls out of line. */
@@ -58,13 +64,13 @@ typedef int16 intv;
 /* PYPHONGCL_PORTABLE (tests only) selects the portable paths on an AVX-512 CPU too. */
 #if defined(__AVX512F__) && !defined(PRECISION_FLOAT64) && !defined(PYPHONGCL_PORTABLE)
 #define RSQRT_SEED(x) __builtin_ia32_rsqrt14ps512_mask((x), (realv)(0.0f), (ushort)0xffff)
-#define NEWTON_RSQRT(y, hx) ((y) * (R(1.5) - (hx) * (y) * (y)))
+#define NEWTON_RSQRT(y, hx) ((y) * (RC(1.5) - (hx) * (y) * (y)))
 inline realv rsqrt_hw1(realv x) {
-    realv hx = R(0.5) * x, y = RSQRT_SEED(x);
+    realv hx = RC(0.5) * x, y = RSQRT_SEED(x);
     return NEWTON_RSQRT(y, hx);
 }
 inline realv rsqrt_hw2(realv x) {
-    realv hx = R(0.5) * x, y = RSQRT_SEED(x);
+    realv hx = RC(0.5) * x, y = RSQRT_SEED(x);
     y = NEWTON_RSQRT(y, hx);
     return NEWTON_RSQRT(y, hx);
 }
@@ -82,10 +88,10 @@ inline realv rsqrt_hw2(realv x) {
  * rounded up (then clamped to 1) as down. */
 inline realv rsqrt_fast(realv x) {
     realv y = as_float16((int16)0x5f375a86 - (as_int16(x) >> 1));
-    realv hx = R(0.5) * x;
-    y = y * (R(1.5) - hx * y * y);
-    y = y * (R(1.5) - hx * y * y);
-    return y * R(1.0000023);
+    realv hx = RC(0.5) * x;
+    y = y * (RC(1.5) - hx * y * y);
+    y = y * (RC(1.5) - hx * y * y);
+    return y * RC(1.0000023);
 }
 #define RSQRT(x) rsqrt_fast(x)
 #define RSQRT_KIND 3

@@ -111,7 +111,7 @@ __kernel void tile_bounds(const int n_tiles, const int tiles_x, const int tile_w
     real smin, smax;
     HRED(fmin, dmin, smin) HRED(fmax, dmax, smax)
     /* split at the middle distance; any split is correct (each pixel is in one box) */
-    const real split = n ? (real)0.25 * (sqrt(smin) + sqrt(smax)) * (sqrt(smin) + sqrt(smax))
+    const real split = n ? (real)0.25f * (sqrt(smin) + sqrt(smax)) * (sqrt(smin) + sqrt(smax))
                          : (real)0;
     /* pass 2: the near box (q2 <= split) and the far box */
     realv lox = BIG, loy = BIG, loz = BIG, hix = -BIG, hiy = -BIG, hiz = -BIG;

@@ -392,7 +392,7 @@ __kernel void shade(const int n_groups, const int plane,
     realv cb = iab * FIELD(KA_SRC, MAT_KA + 2, OFF_KA + 2);
 #if defined(HAS_DIFFUSE)
 #if defined(ENERGY_CONSERVING)
-    const real dscale = R(0.318309886183790671538);   /* Lambert BRDF kd / pi */
+    const real dscale = RC(0.318309886183790671538);   /* Lambert BRDF kd / pi */
 #else
     const real dscale = R(1);
 #endif
@@ -404,9 +404,9 @@ __kernel void shade(const int n_groups, const int plane,
 #if defined(ENERGY_CONSERVING) && (N_SRC == SRC_PIXEL)
     /* c(n) per pixel: outside the light loop, so built-ins are fine here */
 #if defined(MODEL_PHONG)
-    const realv sscale = (n + R(2)) * R(0.159154943091895335769);
+    const realv sscale = (n + R(2)) * RC(0.159154943091895335769);
 #else
-    const realv sscale = (n + R(2)) * (n + R(4)) * R(0.0397887357729738339423) / (exp2(R(-0.5) * n) + n);
+    const realv sscale = (n + R(2)) * (n + R(4)) * RC(0.0397887357729738339423) / (exp2(RC(-0.5) * n) + n);
 #endif
 #elif defined(ENERGY_CONSERVING)
     const realv sscale = FIELD(N_SRC, MAT_NORM, 0);

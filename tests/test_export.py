@@ -1,7 +1,12 @@
 """pyphongcl.export: every representative variant written as NAME.cl + NAME.opts, each one
-builds on the device with its options; names are unique."""
+builds on the device with its options; names are unique. The float32/fast builds
+(and cull/gbuffer float, raster) are also checked by clang-19 with -Werror and without
+cl_khr_fp64: no double constant may appear in them (skipped where clang-19 is absent)."""
 
 from __future__ import annotations
+
+import shutil
+import subprocess
 
 import pyopencl as cl
 import pytest
@@ -53,3 +58,35 @@ def test_each_builds_on_device(exported, shader):
         except cl.RuntimeError as exc:
             failed.append(f"{name}: {exc}")
     assert not failed, "\n".join(failed)
+
+
+CLANG = shutil.which("clang-19")
+
+
+@pytest.mark.skipif(CLANG is None, reason="clang-19 not installed: the offline -Werror "
+                    "check of the float32/fast kernels (no double constants) needs it")
+def test_float_builds_clean_without_fp64(exported):
+    # -cl-ext is a cc1 option: given to the driver it is unused (and fp64 stays enabled), so it
+    # goes through -Xclang. The spir target ignores -cl-denorms-are-zero / -cl-mad-enable:
+    # only that driver warning is silenced, every diagnostic on the source is an error.
+    base = [CLANG, "-x", "cl", "-cl-std=CL1.2", "-Xclang",
+            "-finclude-default-header", "-Xclang", "-cl-ext=-cl_khr_fp64",
+            "-Wno-unused-command-line-argument", "-Werror", "-fsyntax-only"]
+    # the check itself: a double literal in a float kernel must be rejected
+    probe = exported / "probe_double_literal.cl"
+    probe.write_text("__kernel void k(__global float *a) { a[0] *= 0.5; }\n")
+    r = subprocess.run(base + ["-target", "spir", str(probe)], capture_output=True, text=True)
+    assert r.returncode != 0 and "double precision constant" in r.stderr, r.stderr
+    failed = []
+    for name, _, opts, precision in export.entries():
+        if precision == "float64":
+            continue
+        targets = [["-target", "spir"]]
+        if name.startswith("shade_"):   # also the AVX-512 rsqrt path (kernels/common.h)
+            targets.append(["-target", "x86_64-unknown-linux-gnu", "-mavx512f"])
+        for target in targets:
+            r = subprocess.run(base + target + [*opts, str(exported / f"{name}.cl")],
+                               capture_output=True, text=True)
+            if r.returncode != 0 or r.stderr.strip():
+                failed.append(f"{name} ({' '.join(target)}):\n{r.stderr[:2000]}")
+    assert not failed, f"{len(failed)} failed:\n" + "\n".join(failed[:5])
