@@ -23,6 +23,10 @@
 typedef double real;
 typedef double8 realv;
 typedef long8 intv;            /* comparison result type of realv */
+typedef ulong8 uintv;
+#define AS_REALV(x) as_double8(x)
+#define AS_INTV(x) as_long8(x)
+#define AS_UINTV(x) as_ulong8(x)
 #define R(x) ((real)(x))
 #define RC(x) (x)
 #define VLOAD(ptr, g) (((__global const double8 *)(ptr))[g])
@@ -33,6 +37,10 @@ typedef long8 intv;            /* comparison result type of realv */
 typedef float real;
 typedef float16 realv;
 typedef int16 intv;
+typedef uint16 uintv;
+#define AS_REALV(x) as_float16(x)
+#define AS_INTV(x) as_int16(x)
+#define AS_UINTV(x) as_uint16(x)
 #define R(x) ((real)(x))
 #define RC(x) (x##f)
 #define VLOAD(ptr, g) (((__global const float16 *)(ptr))[g])
@@ -41,6 +49,10 @@ typedef int16 intv;
 #else
 #error "exactly one PRECISION_* macro must be defined by the host"
 #endif
+/* Everything below is written over realv / intv / uintv and the AS_* reinterpretations: a
+ * different lane count changes only the typedefs above. All helpers are `static inline`
+ * (OpenCL C 1.2 follows C99: a plain `inline` definition provides no external one, and some
+ * implementations then fail to link a call that was not inlined). */
 /* R(x): an integer or a float-typed constant (0, 1, NAN) cast to real. RC(x): a decimal
  * floating literal of type real (float builds paste the f suffix: a double constant in a
  * float kernel is a warning on devices without cl_khr_fp64, an error with -Werror;
@@ -65,11 +77,11 @@ typedef int16 intv;
 #if defined(__AVX512F__) && !defined(PRECISION_FLOAT64) && !defined(PYPHONGCL_PORTABLE)
 #define RSQRT_SEED(x) __builtin_ia32_rsqrt14ps512_mask((x), (realv)(0.0f), (ushort)0xffff)
 #define NEWTON_RSQRT(y, hx) ((y) * (RC(1.5) - (hx) * (y) * (y)))
-inline realv rsqrt_hw1(realv x) {
+static inline realv rsqrt_hw1(realv x) {
     realv hx = RC(0.5) * x, y = RSQRT_SEED(x);
     return NEWTON_RSQRT(y, hx);
 }
-inline realv rsqrt_hw2(realv x) {
+static inline realv rsqrt_hw2(realv x) {
     realv hx = RC(0.5) * x, y = RSQRT_SEED(x);
     y = NEWTON_RSQRT(y, hx);
     return NEWTON_RSQRT(y, hx);
@@ -86,8 +98,8 @@ inline realv rsqrt_hw2(realv x) {
  * (-4.73e-6 .. +1.4e-7); the final factor 1.0000023 centres it: max rel. error 2.46e-6
  * (`python -m bench.fit_pow --rsqrt` re-derives it). Centred, a base of 1 (H = N) is as often
  * rounded up (then clamped to 1) as down. */
-inline realv rsqrt_fast(realv x) {
-    realv y = as_float16((int16)0x5f375a86 - (as_int16(x) >> 1));
+static inline realv rsqrt_fast(realv x) {
+    realv y = AS_REALV((intv)0x5f375a86 - (AS_INTV(x) >> 1));
     realv hx = RC(0.5) * x;
     y = y * (RC(1.5) - hx * y * y);
     y = y * (RC(1.5) - hx * y * y);
@@ -128,31 +140,31 @@ inline realv rsqrt_fast(realv x) {
  * log2(m) = u * Q(u), u = m - 1 in [-0.2929, 0.4142]; Q is a least-squares fit on Chebyshev
  * nodes (bench/fit_pow.py) with max relative error LOG2_REL_ERR on that interval.
  * x = 0 gives e = -127, m = 1: log2 = -127 (finite; callers mask x == 0). */
-inline realv log2_poly(realv x) {
-    intv bits = as_int16(x);
+static inline realv log2_poly(realv x) {
+    intv bits = AS_INTV(x);
     intv e = (bits - (intv)0x3F3504F3) >> 23;           /* arithmetic shift: floor */
-    realv m = as_float16(bits - as_int16(as_uint16(e) << 23));   /* e < 0: shift unsigned */
+    realv m = AS_REALV(bits - AS_INTV(AS_UINTV(e) << 23));   /* e < 0: shift unsigned */
     realv u = m - R(1);
-    realv ef = as_float16(e + (intv)MAGIC_I) - MAGIC_F; /* exact int -> float */
+    realv ef = AS_REALV(e + (intv)MAGIC_I) - MAGIC_F; /* exact int -> float */
     return ef + u * LOG2_Q(u);
 }
 
 /* exp2(y) for y <= 0. y is clamped to [-127, 0] so that the exponent field cannot wrap;
  * results below FLT_MIN (2^-126) are flushed to exactly 0 (biased exponent 0, or FTZ). y = r + f with r = rint(y), f in [-0.5, 0.5]; 2^f = P(f), a least-
  * squares fit with max relative error EXP2_REL_ERR; 2^r is built in the exponent field. */
-inline realv exp2_poly(realv y) {
+static inline realv exp2_poly(realv y) {
     y = WHERE(y > R(-127), y, R(-127));
     realv t = y + MAGIC_F;
-    intv r = as_int16(t) - (intv)MAGIC_I;
+    intv r = AS_INTV(t) - (intv)MAGIC_I;
     realv f = y - (t - MAGIC_F);
-    realv scale = as_float16((r + (intv)127) << 23);
+    realv scale = AS_REALV((r + (intv)127) << 23);
     return EXP2_P(f) * scale;
 }
 
 /* x^n for x in [0, 1] and n >= 0, as exp2(n * log2(x)). x == 0 gives 0 (n > 0) or 1 (n = 0),
  * matching pow(0, n) (C99 F.9.4.4). Relative error <= ln2 * |n log2 x| * LOG2_REL_ERR +
  * EXP2_REL_ERR + the float32 rounding of n * log2 x (<= |n log2 x| * 2^-24 * ln 2). */
-inline realv pow_poly(realv x, realv n) {
+static inline realv pow_poly(realv x, realv n) {
     realv p = exp2_poly(n * log2_poly(x));
     return WHERE(x > R(0), p, WHERE(n > R(0), R(0), R(1)));
 }

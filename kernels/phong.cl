@@ -89,7 +89,7 @@ typedef int8 idv;
 #if defined(SHININESS_INT)
 /* n is a compile-time integer 0..4096: binary powering, fully unrolled by the #if chain.
  * Exact up to one rounding per multiply (<= 13 squarings + 12 products). */
-inline realv spec_pow(realv x, realv unused) {
+static inline realv spec_pow(realv x, realv unused) {
     realv r = (realv)(R(1));
     realv p = x;
 #define POW_BIT(b) if ((SHININESS_INT >> (b)) & 1) r *= p; if ((SHININESS_INT >> ((b) + 1)) != 0) p *= p;
@@ -102,12 +102,12 @@ inline realv spec_pow(realv x, realv unused) {
 /* float64 with a non-integer exponent: built-in exp2/log2 (accurate; slow, out of line on
  * PoCL). Not pow(): PoCL 3.0 and 3.1 return inf for some lanes of pow(double8, double8) in
  * this loop. x == 0 is masked as in pow_poly: 0 for n > 0, 1 for n = 0. */
-inline realv spec_pow(realv x, realv n) {
+static inline realv spec_pow(realv x, realv n) {
     realv p = exp2(n * log2(x));
     return WHERE(x > R(0), p, WHERE(n > R(0), R(0), R(1)));
 }
 #else
-inline realv spec_pow(realv x, realv n) { return pow_poly(x, n); }
+static inline realv spec_pow(realv x, realv n) { return pow_poly(x, n); }
 #endif
 
 __kernel void shade(const int n_groups, const int plane,
