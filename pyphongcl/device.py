@@ -12,6 +12,12 @@ their platform's order. `PYPHONGCL_DEVICE` selects one:
                                 first that contains each of its words
 
 Unset, the first GPU is taken, else the first CPU, else the first device.
+
+Target: the kernels come in two shapes (pyphongcl/variants.py). "cpu": 16 pixels per
+work-item in explicit vector registers, for PoCL-like CPU devices whose vectoriser skips
+kernels with light loops; "gpu": one pixel per work-item, few registers, for GPUs (and other
+accelerators). `target_for(device, "auto")` picks "gpu" for GPU and accelerator device types,
+"cpu" for the others; `pyphongcl devices` shows the target each device gets.
 """
 
 from __future__ import annotations
@@ -47,6 +53,19 @@ class DeviceEntry:
         if t & cl.device_type.ACCELERATOR:
             return "accelerator"
         return "other"
+
+
+TARGETS = ("cpu", "gpu")
+
+
+def target_for(device, target="auto"):
+    """The kernel target ("cpu" or "gpu") for `device`: `target` itself, or with "auto" "gpu"
+    for GPU and accelerator device types and "cpu" otherwise."""
+    if target == "auto":
+        return "gpu" if device.type & (cl.device_type.GPU | cl.device_type.ACCELERATOR) else "cpu"
+    if target not in TARGETS:
+        raise ValueError(f"target: expected 'auto', 'cpu' or 'gpu', got {target!r}")
+    return target
 
 
 def _version_key(text):
@@ -130,7 +149,8 @@ def describe_devices(spec=None):
         mark = "*" if chosen is not None and e == chosen else " "
         fp64 = "fp64" if "cl_khr_fp64" in e.device.extensions else "no-fp64"
         lines.append(f"{mark} {e.platform_index}:{e.device_index}  [{e.kind}, "
-                     f"{e.device.max_compute_units} CU, {fp64}]  {e.description}")
+                     f"{e.device.max_compute_units} CU, {fp64}, target {target_for(e.device)}]  "
+                     f"{e.description}")
     if not entries:
         lines.append("no OpenCL device found")
     lines.append(f"{ENV_VAR}={spec!r}" if spec else f"{ENV_VAR} unset: first GPU, else first CPU")

@@ -43,6 +43,16 @@ def shader():
     return pp.Shader()
 
 
+@pytest.fixture(autouse=True)
+def _float64_needs_doubles(request):
+    """Cases parametrised with precision="float64" are skipped, with the reason, on a device
+    without cl_khr_fp64 (e.g. Mesa rusticl); elsewhere they run."""
+    spec = getattr(request.node, "callspec", None)
+    if spec is not None and spec.params.get("precision") == "float64":
+        if not request.getfixturevalue("shader").has_fp64:
+            pytest.skip("precision float64: the device has no cl_khr_fp64")
+
+
 def assert_close(img, ref, precision, n_max=0.0, what="", weighted=None):
     """Assert the per-mode tolerance; the message reports the worst pixel. `weighted`: the
     reference with each specular term scaled by its condition number

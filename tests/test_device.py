@@ -73,3 +73,23 @@ def test_real_listing_and_env(monkeypatch):
     monkeypatch.setenv(dm.ENV_VAR, "no-such-device")
     with pytest.raises(RuntimeError):
         dm.choose_device()
+
+
+@pytest.mark.parametrize("kind, target", [(CPU, "cpu"), (GPU, "gpu"),
+                                          (cl.device_type.ACCELERATOR, "gpu"),
+                                          (CPU | cl.device_type.DEFAULT, "cpu")])
+def test_auto_target_follows_the_device_type(kind, target):
+    dev = SimpleNamespace(type=kind)
+    assert dm.target_for(dev) == target
+    assert dm.target_for(dev, "cpu") == "cpu" and dm.target_for(dev, "gpu") == "gpu"
+
+
+def test_bad_target_is_an_error():
+    with pytest.raises(ValueError, match="target: expected 'auto', 'cpu' or 'gpu'"):
+        dm.target_for(SimpleNamespace(type=CPU), "simd")
+
+
+def test_listing_shows_each_device_target():
+    text = dm.describe_devices()
+    for e in dm.list_devices():
+        assert f"target {dm.target_for(e.device)}]" in text
