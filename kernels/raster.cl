@@ -1,14 +1,16 @@
 /* Visibility-buffer rasteriser: a triangle soup -> per-pixel (depth, triangle id) keys -> G-buffer.
  *
- * Host: pyphongcl/raster.py (rasterize_arrays). Per frame:
+ * Host: pyphongcl/passes/raster.py (rasterize, rasterize_arrays). Per frame:
  *   raster_setup    one work-item per triangle: camera transform, near-plane cull, edge functions,
  *                   depth plane, pixel bounding box. Triangles whose box holds <= SMALL_AREA
  *                   pixels are rasterised here, by their own work-item; the others are appended
  *                   to a list of big triangles (record below).
  *   raster_big      `slots` work-items per big triangle, each taking every slots-th TILE x TILE
  *                   tile of the triangle's box: a full-screen triangle does not serialise.
- *   raster_resolve  one work-item per pixel: key -> triangle -> ray/triangle barycentrics ->
- *                   position, interpolated normal, depth, triangle and material id.
+ *   raster_resolve_planar  one work-item per pixel (+ padding): key -> triangle -> ray/triangle
+ *                   barycentrics -> the planar G-buffer the shading kernels read (position,
+ *                   normal, material ids); the keys stay on the device (depth, triangle id).
+ *   raster_resolve  the same per pixel, interleaved host arrays (rasterize_arrays, to_host).
  *
  * Coordinates. `tri` holds camera-relative world corners (the host subtracts the camera position
  * in float64, divides by a power of two CAM_SCALE that brings the largest to [0.5, 1), exactly,
@@ -294,16 +296,14 @@ __kernel void raster_big(__global const float *rec_f, __global const int *rec_i,
 
 /* per pixel: the winning triangle's attributes. Barycentrics by Moller & Trumbore (1997) in
  * camera-relative float32 (the eye is the origin, so T = -v0 carries no cancellation); the
- * position is the pixel ray at the depth that won the depth test, z d(q). */
-__kernel void raster_resolve(__global const key_t *keys, __global const float *tri,
-                             __global const float *nrm, __global const int *material,
-                             __constant const float *cam, const int width, const int npix,
-                             __global float *position, __global float *normal,
-                             __global float *depth, __global int *tri_id,
-                             __global int *material_id)
+ * position is the pixel ray at the depth that won the depth test, z d(q). Returns 0 on
+ * background; else the triangle id in *t, the view depth (world units) in *zw, the
+ * camera-relative position and the interpolated (un-normalised) normal. */
+static int resolve_pixel(__global const key_t *keys, __global const float *tri,
+                         __global const float *nrm, __constant const float *cam,
+                         const int width, const int npix, const int p, uint *t_out,
+                         float *zw_out, float3 *pos_out, float3 *n_out)
 {
-    const int p = get_global_id(0);
-    if (p >= npix) return;
 #if KEY64
     const ulong key = keys[p];
     const int hit = key != (ulong)(-1);
@@ -314,13 +314,7 @@ __kernel void raster_resolve(__global const key_t *keys, __global const float *t
     const int hit = t != (uint)(-1);
     const float z = as_float(keys[p]);
 #endif
-    if (!hit) {
-        for (int c = 0; c < 3; ++c) position[3 * p + c] = normal[3 * p + c] = 0.0f;
-        depth[p] = INFINITY;
-        tri_id[p] = -1;
-        material_id[p] = -1;
-        return;
-    }
+    if (!hit) return 0;
     const int y = p / width, x = p - y * width;
     const float px = (float)x + 0.5f, py = (float)y + 0.5f;
     const float3 d = cam_vec(cam, CAM_DX) * px + cam_vec(cam, CAM_DY) * py
@@ -342,15 +336,138 @@ __kernel void raster_resolve(__global const key_t *keys, __global const float *t
     const float sum = u + v + w;
     u /= sum; v /= sum; w /= sum;
     const float zw = z * cam[CAM_SCALE];   /* exact: a power of two */
-    /* camera-relative: the host adds the camera position in float64 (a float32 world
-     * position far from the origin would lose what the camera-relative frame keeps) */
-    const float3 wp = zw * d;
+    /* camera-relative: a float32 world position far from the origin would lose what the
+     * camera-relative frame keeps */
+    *pos_out = zw * d;
+    float n[3];
+    for (int c = 0; c < 3; ++c)
+        n[c] = w * nrm[9 * t + c] + u * nrm[9 * t + 3 + c] + v * nrm[9 * t + 6 + c];
+    *n_out = (float3)(n[0], n[1], n[2]);
+    *t_out = t;
+    *zw_out = zw;
+    return 1;
+}
+
+/* interleaved host arrays (rasterize_arrays, DeviceGBuffer.to_host): (npix, 3) position
+ * (camera-relative; the host adds the camera position in float64) and normal, depth, ids */
+__kernel void raster_resolve(__global const key_t *keys, __global const float *tri,
+                             __global const float *nrm, __global const int *material,
+                             __constant const float *cam, const int width, const int npix,
+                             __global float *position, __global float *normal,
+                             __global float *depth, __global int *tri_id,
+                             __global int *material_id)
+{
+    const int p = get_global_id(0);
+    if (p >= npix) return;
+    uint t;
+    float zw;
+    float3 wp, n;
+    if (!resolve_pixel(keys, tri, nrm, cam, width, npix, p, &t, &zw, &wp, &n)) {
+        for (int c = 0; c < 3; ++c) position[3 * p + c] = normal[3 * p + c] = 0.0f;
+        depth[p] = INFINITY;
+        tri_id[p] = -1;
+        material_id[p] = -1;
+        return;
+    }
     position[3 * p + 0] = wp.x;
     position[3 * p + 1] = wp.y;
     position[3 * p + 2] = wp.z;
-    for (int c = 0; c < 3; ++c)
-        normal[3 * p + c] = w * nrm[9 * t + c] + u * nrm[9 * t + 3 + c] + v * nrm[9 * t + 6 + c];
+    normal[3 * p + 0] = n.x;
+    normal[3 * p + 1] = n.y;
+    normal[3 * p + 2] = n.z;
     depth[p] = zw;
     tri_id[p] = (int)t;
     material_id[p] = material[t];
 }
+
+static int is_finite_bits(float x) { return (as_uint(x) & 0x7fffffffu) < 0x7f800000u; }
+
+/* the planar G-buffer the shading kernels read (pyphongcl/passes/upload.py's layout), written
+ * directly: one work-item per entry of [0, plane + PLANE_PAD).
+ *   position  3 planes of `plane` floats, camera-relative, + PLANE_PAD floats of slack (0)
+ *   normal    3 planes; each pixel's normal divided by a power of two so that its largest
+ *             component is in [1, 2) (kernels/gbuffer.cl planarize, bit for bit)
+ *   ids       material id, -1 on background and on [npix, plane + PLANE_PAD)
+ * Background and padding pixels hold position = normal = 0. counters (UPLOAD_COUNTERS, zeroed
+ * by the host): CNT_NONFINITE non-finite values on covered pixels, CNT_ANY 1 if any pixel is
+ * background, CNT_MAX_ID the largest material id on a covered pixel. */
+__kernel void raster_resolve_planar(__global const key_t *keys, __global const float *tri,
+                                    __global const float *nrm, __global const int *material,
+                                    __constant const float *cam, const int width,
+                                    const int npix, const int plane,
+                                    __global float *position, __global float *normal,
+                                    __global int *ids, __global int *counters)
+{
+    const int p = get_global_id(0);
+    if (p >= plane + PLANE_PAD) return;
+    if (p >= plane) {   /* the slack after the planes */
+        ids[p] = -1;
+        position[3 * plane + (p - plane)] = 0.0f;
+        return;
+    }
+    uint t;
+    float zw;
+    float3 wp, n;
+    int finite = 0;
+    if (p < npix && resolve_pixel(keys, tri, nrm, cam, width, npix, p, &t, &zw, &wp, &n)) {
+        /* the normal divided by 2^ilogb(max |n_c|), exactly as planarize's ldexp (its
+         * largest component then in [1, 2)). PoCL compiles this kernel to scalar code, its
+         * builtins (fmax, fabs, ilogb, ldexp) to calls: the usual case (a normal maximum below
+         * 2^127) takes the product with 2^-e, made from the bits, the rare one the builtins. */
+        const uint ax = as_uint(n.x) & 0x7fffffffu, ay = as_uint(n.y) & 0x7fffffffu;
+        const uint az = as_uint(n.z) & 0x7fffffffu;
+        const uint mxy = ax > ay ? ax : ay;
+        const uint mb = mxy > az ? mxy : az;   /* the bits of max |n_c|; NaN above inf */
+        finite = mb < 0x7f800000u && is_finite_bits(wp.x) && is_finite_bits(wp.y)
+                 && is_finite_bits(wp.z);
+        if (mb >= 0x00800000u && mb < 0x7f000000u) {
+            n *= as_float((254u - (mb >> 23)) << 23);
+        } else if (finite && mb != 0u) {
+            const int e = ilogb(as_float(mb));
+            n = (float3)(ldexp(n.x, -e), ldexp(n.y, -e), ldexp(n.z, -e));
+        }
+        if (finite) {
+            const int id = material[t];
+            position[p] = wp.x;
+            position[plane + p] = wp.y;
+            position[2 * plane + p] = wp.z;
+            normal[p] = n.x;
+            normal[plane + p] = n.y;
+            normal[2 * plane + p] = n.z;
+            ids[p] = id;
+            /* a plain read first: the maximum is written a few times, read by every pixel */
+            if (id > ((volatile __global const int *)counters)[CNT_MAX_ID])
+                atomic_max(&counters[CNT_MAX_ID], id);
+            return;
+        }
+        atomic_inc(&counters[CNT_NONFINITE]);
+    }
+    /* background, padding, or non-finite (counted; the host raises) */
+    for (int c = 0; c < 3; ++c) position[c * plane + p] = normal[c * plane + p] = 0.0f;
+    ids[p] = -1;
+    if (p < npix && !((volatile __global const int *)counters)[CNT_ANY]) counters[CNT_ANY] = 1;
+}
+
+#if HAS_FP64
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+/* float32 planes -> float64 planes (the "float64" precision of a rasterised G-buffer) */
+__kernel void raster_widen(__global const float *src, const int n, __global double *dst)
+{
+    const int i = get_global_id(0);
+    if (i < n) dst[i] = (double)src[i];
+}
+
+/* camera-relative float32 corners from the float64 world corners uploaded once per scene:
+ * (world - camera) * 2^-scale_exp, rounded once, as the host would (exact subtraction order:
+ * the difference in float64, the power-of-two scale exact, one rounding to float32) */
+__kernel void raster_corners(__global const double *world, const int n, const double cx,
+                             const double cy, const double cz, const double inv_scale,
+                             __global float *tri)
+{
+    const int i = get_global_id(0);
+    if (i >= n) return;
+    const int c = i % 3;
+    const double o = c == 0 ? cx : (c == 1 ? cy : cz);
+    tri[i] = (float)((world[i] - o) * inv_scale);
+}
+#endif

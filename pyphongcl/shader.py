@@ -88,11 +88,14 @@ class Shader:
 
     # -- G-buffer pass ------------------------------------------------------------------------
     def rasterize(self, scene, camera, near=None, atomics="auto", queue=None, wait_for=None):
-        """Rasterise a MeshScene (pp.load_scene) for a pp.Camera into a GBuffer whose material
-        ids index scene.materials (-1 = background), with `.depth` and `.triangle_id` arrays
-        attached. near: the near-plane distance (default: 1e-6 of the scene's far extent);
-        atomics: "auto", "int64" or "int32" (see pyphongcl/raster.py). Blocking."""
-        from .raster import rasterize
+        """Rasterise a MeshScene (pp.load_scene) for a pp.Camera into a device-resident
+        G-buffer (a RasterGBuffer, a DeviceGBuffer: shade it directly) whose material ids
+        index scene.materials (-1 = background), camera-relative with origin = the camera
+        position. `.depth` and `.triangle_id` (host arrays) and `.to_host()` (a host GBuffer)
+        read it back on demand. near: the near-plane distance (default: 1e-6 of the scene's
+        far extent); atomics: "auto", "int64" or "int32" (see pyphongcl/passes/raster.py).
+        Blocking."""
+        from .passes.raster import rasterize
 
         return rasterize(self, scene, camera, near=near, atomics=atomics, queue=queue,
                          wait_for=wait_for)

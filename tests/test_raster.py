@@ -1,4 +1,4 @@
-"""The rasteriser (pyphongcl/raster.py, kernels/raster.cl) against trimesh ray casting.
+"""The rasteriser (pyphongcl/passes/raster.py, kernels/raster.cl) against trimesh ray casting.
 
 Reference: trimesh.ray.ray_triangle.ray_triangle_id (pure NumPy, float64) on the camera's own
 rays (Camera.ray_directions), every hit kept, hits nearer than the near plane dropped, the
@@ -32,8 +32,9 @@ from trimesh.triangles import points_to_barycentric  # noqa: E402
 
 import pyphongcl as pp  # noqa: E402
 from pyphongcl.meshes import MeshScene  # noqa: E402
-from pyphongcl.raster import (SMALL_AREA, camera_constants, has_int64_atomics,  # noqa: E402
-                              rasterize, rasterize_arrays)
+from pyphongcl import _cl  # noqa: E402
+from pyphongcl.passes.raster import (SMALL_AREA, RasterGBuffer, camera_constants,  # noqa: E402
+                                     has_int64_atomics, rasterize, rasterize_arrays)
 from pyphongcl.scene import Camera  # noqa: E402
 
 EDGE_PX = 0.01
@@ -429,7 +430,11 @@ def test_ground_grid_behind_camera_covered_once(shader):
 
 def test_rasterize_gbuffer(shader, sphere):
     cam = Camera((0.0, 0.0, 4.0), (0.0, 0.0, 0.0), fov_y=45.0, width=40, height=30)
-    g = rasterize(shader, sphere, cam)
+    dev = rasterize(shader, sphere, cam)
+    assert isinstance(dev, RasterGBuffer) and isinstance(dev, pp.DeviceGBuffer)
+    assert np.array_equal(dev.origin, cam.position)
+    assert np.array_equal(dev.camera_position, cam.position)
+    g = dev.to_host()
     assert isinstance(g, pp.GBuffer)
     assert g.position.dtype == np.float64 and g.position.shape == (30, 40, 3)
     assert np.array_equal(g.camera_position, cam.position)
@@ -438,6 +443,126 @@ def test_rasterize_gbuffer(shader, sphere):
     assert 0 < (g.material_id >= 0).mean() < 1
     valid = g.valid_mask()
     assert np.all(np.isfinite(g.position[valid])) and np.all(np.isfinite(g.normal[valid]))
+
+
+def _host_planes(shader, dev, dtype=np.float32):
+    planes = dev.planes(dtype)
+    out = {}
+    for name, n in (("position", 3 * dev.plane + 16), ("normal", 3 * dev.plane),
+                    ("ids", dev.plane + 16)):
+        host = np.empty(n, np.int32 if name == "ids" else dtype)
+        cl.enqueue_copy(shader.queue, host, planes[name], is_blocking=True)
+        out[name] = host
+    return out
+
+
+@pytest.mark.parametrize("atomics", ["int64", "int32"])
+def test_device_gbuffer_matches_host_arrays(shader, sphere, atomics):
+    """to_host(), .depth and .triangle_id are rasterize_arrays' arrays, bit for bit; the
+    planes hold the camera-relative positions, the normals scaled per pixel by a power of two,
+    and ids -1 on background and on every padding entry."""
+    if atomics == "int64" and not has_int64_atomics(shader.device):
+        pytest.skip("no 64-bit atomics")
+    cam = Camera((0.4, 0.3, 3.5), (0.0, 0.0, 0.0), fov_y=50.0, width=37, height=23)  # npix % 16
+    dev = rasterize(shader, sphere, cam, atomics=atomics)
+    ref = rasterize_arrays(shader, sphere, cam, atomics=atomics)
+    g = dev.to_host()
+    for k in ("position", "normal", "depth", "triangle_id", "material_id"):
+        assert np.array_equal(getattr(g, k), ref[k]), k
+    assert np.array_equal(dev.depth, ref["depth"])
+    assert np.array_equal(dev.triangle_id, ref["triangle_id"])
+    assert dev.big_triangles == ref["big_triangles"] and dev.near == ref["near"]
+
+    npix, plane = dev.npix, dev.plane
+    assert plane > npix and plane % 16 == 0
+    p = _host_planes(shader, dev)
+    hit = ref["triangle_id"].reshape(-1) >= 0
+    assert np.array_equal(p["ids"][:npix], ref["material_id"].reshape(-1))
+    assert np.all(p["ids"][:npix][~hit] == -1) and np.all(p["ids"][npix:] == -1)
+    assert dev.has_background and dev.max_id == ref["material_id"].max()
+    pos = p["position"][:3 * plane].reshape(3, plane)[:, :npix].T
+    rel = (ref["position"] - cam.position).reshape(-1, 3)
+    assert np.array_equal(pos[hit], rel[hit].astype(np.float32))
+    assert np.all(pos[~hit] == 0) and np.all(p["position"][3 * plane:] == 0)
+    nrm = p["normal"].reshape(3, plane)[:, :npix].T
+    want = ref["normal"].reshape(-1, 3)[hit]
+    e = np.frexp(np.abs(want).max(axis=1))[1] - 1
+    assert np.array_equal(nrm[hit], np.ldexp(want, -e[:, None]).astype(np.float32))
+    assert np.all(np.abs(nrm[hit]).max(axis=1) >= 1) and np.all(np.abs(nrm[hit]).max(axis=1) < 2)
+
+
+def test_device_gbuffer_shades_like_its_host_copy(shader, sphere):
+    """Shading the device-resident result gives the image of uploading its host copy (the
+    pre-device-resident path), in every precision, materials by id."""
+    ids = np.arange(len(sphere.triangles)) % 3
+    mats = [pp.Material(diffuse=(0.6, 0.2, 0.1), specular=(0.4,) * 3, shininess=30),
+            pp.Material(diffuse=(0.1, 0.5, 0.3), specular=(0.2,) * 3, shininess=7),
+            pp.Material(diffuse=(0.3, 0.3, 0.8))]
+    scene = MeshScene(sphere.triangles, sphere.normals, ids, mats)
+    cam = Camera((0.5, 0.8, 3.8), (0.1, 0.0, 0.0), fov_y=45.0, width=48, height=36)
+    lights = pp.PointLights([(2.0, 2.0, 3.0), (-2.0, 1.0, 2.0)], [(1.0, 0.9, 0.8),
+                                                                  (0.3, 0.3, 0.5)])
+    dev = shader.rasterize(scene, cam)
+    host = dev.to_host()
+    precisions = ["float32", "fast"] + (["float64"] if shader.has_fp64 else [])
+    for precision in precisions:
+        a = shader.shade(dev, mats, lights, model="blinn-phong", precision=precision,
+                         background=(0.1, 0.2, 0.3))
+        b = shader.shade(host, mats, lights, model="blinn-phong", precision=precision,
+                         background=(0.1, 0.2, 0.3))
+        assert np.array_equal(a, b), precision
+        assert a.std() > 0.01
+    if shader.has_fp64:
+        p64, p32 = _host_planes(shader, dev, np.float64), _host_planes(shader, dev)
+        assert np.array_equal(p64["position"], p32["position"].astype(np.float64))
+        assert np.array_equal(p64["normal"], p32["normal"].astype(np.float64))
+
+
+def test_second_rasterize_allocates_no_pool_blocks(shader, sphere):
+    cam = Camera((0.0, 0.0, 4.0), (0.0, 0.0, 0.0), width=64, height=48)
+    cam2 = Camera((0.3, 0.2, 4.2), (0.0, 0.0, 0.0), width=64, height=48)
+    pool = _cl.buffers(shader.context)
+    dev = rasterize(shader, sphere, cam)
+    del dev
+    blocks = pool.blocks
+    for c in (cam2, cam, cam2):
+        dev = rasterize(shader, sphere, c)
+        assert dev.has_background
+        del dev
+        assert pool.blocks == blocks
+    # holding each result while the next is made: one more set, then steady
+    dev = rasterize(shader, sphere, cam)
+    dev = rasterize(shader, sphere, cam2)
+    steady = pool.blocks
+    for c in (cam, cam2, cam):
+        dev = rasterize(shader, sphere, c)
+        assert pool.blocks == steady
+    assert dev.max_id == 0
+
+
+def test_scene_upload_cached_and_refreshed(shader, sphere):
+    """The scene is uploaded once per MeshScene; new arrays on the scene are noticed."""
+    from pyphongcl.passes import raster as raster_pass
+
+    scene = MeshScene(sphere.triangles.copy(), sphere.normals, sphere.material_ids,
+                      sphere.materials)
+    cam = Camera((0.0, 0.0, 4.0), (0.0, 0.0, 0.0), width=40, height=30)
+    a = rasterize_arrays(shader, scene, cam)
+    data = raster_pass._scene_data(shader.context, scene, False)
+    assert raster_pass._scene_data(shader.context, scene, False) is data
+    scene.triangles = scene.triangles + np.array([0.0, 0.5, 0.0])
+    b = rasterize_arrays(shader, scene, cam)
+    fresh = MeshScene(scene.triangles, scene.normals, scene.material_ids, scene.materials)
+    c = rasterize_arrays(shader, fresh, cam)
+    assert not np.array_equal(a["triangle_id"], b["triangle_id"])
+    for k in ("position", "normal", "depth", "triangle_id"):
+        assert np.array_equal(b[k], c[k]), k
+    key = (shader.context.int_ptr, id(fresh))
+    assert key in raster_pass._SCENES
+    del fresh
+    import gc
+    gc.collect()
+    assert key not in raster_pass._SCENES
 
 
 def test_queue_wait_for_and_profiling(shader, sphere):
@@ -506,3 +631,49 @@ def test_scene_far_from_the_origin_shades_like_one_near_it(shader):
         lights = pp.PointLights([np.array([0.3, 1.5, 0.8]) + o], [(1, 1, 1)])
         images.append(shader.shade(g, mats, lights, model="blinn-phong"))
     assert np.abs(images[1] - images[0]).max() < 1e-4
+
+
+def test_device_normals_scaled_like_upload_for_tiny_and_huge_normals(shader):
+    """Per-pixel power-of-two scaling of the normal planes (kernels/gbuffer.cl planarize's):
+    the bit path for ordinary maxima, the builtins for a subnormal one, as the upload does."""
+    tri = np.array([[[-1, -1, 0], [1, -1, 0], [0, 1, 0]], [[-1, -1, -1], [1, -1, -1], [0, 1, -1]]],
+                   float)
+    nrm = np.zeros_like(tri)
+    nrm[0] = (0.0, 3e-41, 1e-40)    # float32 subnormals; the other triangle keeps nmax ~ 1e3
+    nrm[1] = (0.0, 0.0, 1e3)
+    mats = [pp.Material(diffuse=(0.6, 0.6, 0.6), specular=(0.3,) * 3, shininess=20)]
+    scene = MeshScene(tri, nrm, np.zeros(2, np.int32), mats)
+    cam = Camera((0.2, 0.1, 3.0), (0.0, 0.0, 0.0), width=24, height=20)
+    dev = rasterize(shader, scene, cam)
+    ref = rasterize_arrays(shader, scene, cam)
+    hit = ref["triangle_id"].reshape(-1) >= 0
+    assert np.any(ref["triangle_id"] == 0)
+    p = _host_planes(shader, dev)
+    nrm_p = p["normal"].reshape(3, dev.plane)[:, :dev.npix].T[hit]
+    upload = shader.upload(dev.to_host())
+    q = _host_planes(shader, upload)
+    assert np.array_equal(nrm_p, q["normal"].reshape(3, dev.plane)[:, :dev.npix].T[hit])
+    assert np.all(np.abs(nrm_p).max(axis=1) >= 1) and np.all(np.abs(nrm_p).max(axis=1) < 2)
+    lights = pp.PointLights([(1.0, 1.0, 2.0)], [(1.0, 1.0, 1.0)])
+    assert np.array_equal(shader.shade(dev, mats, lights), shader.shade(upload, mats, lights))
+
+
+def test_host_corners_match_device_corners(shader, sphere, monkeypatch):
+    """Without float64 on the device the camera-relative corners are made on the host: the
+    same float64 difference, power-of-two scale and rounding as raster_corners."""
+    from pyphongcl.passes import raster as raster_pass
+
+    cam = Camera((0.7, 0.9, 4.5), (0.1, -0.2, 0.0), fov_y=40.0, width=48, height=36)
+    a = rasterize_arrays(shader, sphere, cam)
+    monkeypatch.setattr(raster_pass, "_has_fp64", lambda device: False)
+    b = rasterize_arrays(shader, sphere, cam)
+    far = MeshScene(sphere.triangles + 1e6, sphere.normals, sphere.material_ids,
+                    sphere.materials)
+    cam_far = Camera(cam.position + 1e6, np.array([0.1, -0.2, 0.0]) + 1e6, fov_y=40.0,
+                     width=48, height=36)
+    c = rasterize_arrays(shader, far, cam_far)
+    monkeypatch.undo()
+    d = rasterize_arrays(shader, far, cam_far)
+    for k in ("position", "normal", "depth", "triangle_id", "material_id"):
+        assert np.array_equal(a[k], b[k]), k
+        assert np.array_equal(c[k], d[k]), k
