@@ -60,6 +60,31 @@
 #define CNT_MAX_ID 3
 #define CNT_ROWS 4
 
+/* RASTER_COUNTERS: 4 rows */
+#define RC_BIG 0
+#define RC_MAX_TILES 1
+#define RC_UNUSED 2
+#define RC_ROWS 4
+
+/* BIG_TRIANGLE_F: 16 rows */
+#define BTF_EDGES 0
+#define BTF_PA 9
+#define BTF_PB 10
+#define BTF_PC 11
+#define BTF_HP 12
+#define BTF_UNUSED 13
+#define BTF_ROWS 16
+
+/* BIG_TRIANGLE_I: 8 rows */
+#define BTI_X0 0
+#define BTI_Y0 1
+#define BTI_X1 2
+#define BTI_Y1 3
+#define BTI_TRI 4
+#define BTI_OWN 5
+#define BTI_UNUSED 6
+#define BTI_ROWS 8
+
 /* material channel sources (*_SRC) */
 #define SRC_CONST 0
 #define SRC_TABLE 1

@@ -46,8 +46,9 @@
  *   COUNT_COVERAGE: also count every fragment that passes coverage and the near test (overdraw;
  *            the tests use it to check the fill rule).
  *
- * Big-triangle record b: rec_f[16 b ..]: 9 edge coefficients (a, b, c per edge), pa, pb, pc, hp;
- * rec_i[8 b ..]: x0, y0, x1, y1 (inclusive pixel box), triangle id, edge ownership bits.
+ * Big-triangle record b (layout.h BTF_*, BTI_*): rec_f[BTF_ROWS b ..]: 9 edge coefficients
+ * (a, b, c per edge), pa, pb, pc, hp; rec_i[BTI_ROWS b ..]: x0, y0, x1, y1 (inclusive pixel
+ * box), triangle id, edge ownership bits.
  * counters: [0] big triangles, [1] most tiles of one big triangle (atomic_max).
  */
 #pragma OPENCL FP_CONTRACT OFF
@@ -252,20 +253,22 @@ __kernel void raster_setup(__global const float *tri, const int ntri,
                    coverage, npix);
         return;
     }
-    const int b = atomic_inc(&counters[0]);
+    const int b = atomic_inc(&counters[RC_BIG]);
     const int tiles = ((x1 - x0) / TILE + 1) * ((y1 - y0) / TILE + 1);
-    atomic_max(&counters[1], tiles);
-    for (int k = 0; k < 9; ++k) rec_f[16 * b + k] = e[k];
-    rec_f[16 * b + 9] = pa;
-    rec_f[16 * b + 10] = pb;
-    rec_f[16 * b + 11] = pc;
-    rec_f[16 * b + 12] = hp;
-    rec_i[8 * b + 0] = x0;
-    rec_i[8 * b + 1] = y0;
-    rec_i[8 * b + 2] = x1;
-    rec_i[8 * b + 3] = y1;
-    rec_i[8 * b + 4] = t;
-    rec_i[8 * b + 5] = own;
+    atomic_max(&counters[RC_MAX_TILES], tiles);
+    __global float *rf = rec_f + BTF_ROWS * b;
+    __global int *ri = rec_i + BTI_ROWS * b;
+    for (int k = 0; k < 9; ++k) rf[BTF_EDGES + k] = e[k];
+    rf[BTF_PA] = pa;
+    rf[BTF_PB] = pb;
+    rf[BTF_PC] = pc;
+    rf[BTF_HP] = hp;
+    ri[BTI_X0] = x0;
+    ri[BTI_Y0] = y0;
+    ri[BTI_X1] = x1;
+    ri[BTI_Y1] = y1;
+    ri[BTI_TRI] = t;
+    ri[BTI_OWN] = own;
 }
 
 __kernel void raster_big(__global const float *rec_f, __global const int *rec_i,
@@ -275,15 +278,17 @@ __kernel void raster_big(__global const float *rec_f, __global const int *rec_i,
 {
     const int g = get_global_id(0);
     const int b = g / slots, slot = g - b * slots;
-    if (b >= counters[0]) return;
+    if (b >= counters[RC_BIG]) return;
     float e[9];
-    for (int k = 0; k < 9; ++k) e[k] = rec_f[16 * b + k];
-    const float pa = rec_f[16 * b + 9], pb = rec_f[16 * b + 10], pc = rec_f[16 * b + 11];
-    const float hp = rec_f[16 * b + 12];
-    const int x0 = rec_i[8 * b + 0], y0 = rec_i[8 * b + 1];
-    const int x1 = rec_i[8 * b + 2], y1 = rec_i[8 * b + 3];
-    const uint tid = (uint)rec_i[8 * b + 4];
-    const int own = rec_i[8 * b + 5];
+    __global const float *rf = rec_f + BTF_ROWS * b;
+    __global const int *ri = rec_i + BTI_ROWS * b;
+    for (int k = 0; k < 9; ++k) e[k] = rf[BTF_EDGES + k];
+    const float pa = rf[BTF_PA], pb = rf[BTF_PB], pc = rf[BTF_PC];
+    const float hp = rf[BTF_HP];
+    const int x0 = ri[BTI_X0], y0 = ri[BTI_Y0];
+    const int x1 = ri[BTI_X1], y1 = ri[BTI_Y1];
+    const uint tid = (uint)ri[BTI_TRI];
+    const int own = ri[BTI_OWN];
     const int tiles_x = (x1 - x0) / TILE + 1, tiles = tiles_x * ((y1 - y0) / TILE + 1);
     const float near = cam[CAM_NEAR];
     for (int tile = slot; tile < tiles; tile += slots) {

@@ -164,12 +164,20 @@ def local_size(cl_kernel, device, preferred=PREFERRED_LOCAL_SIZE):
 
 # -- memoised programs and kernels -------------------------------------------------------------
 _PROGRAMS = {}
+#: (context, kernels/ file name, options) -> the entry of _PROGRAMS: a look-up by name reads and
+#: expands the file only the first time (~0.3 ms a read)
+_BY_NAME = {}
 _LOCK = threading.Lock()
 
 
 def _entry(context, source_name, options, source=None):
+    options = tuple(options)
+    if source is None:
+        entry = _BY_NAME.get((context.int_ptr, source_name, options))
+        if entry is not None:
+            return entry
     text = load_source(source_name) if source is None else source
-    key = (context.int_ptr, text, tuple(options))
+    key = (context.int_ptr, text, options)
     with _LOCK:
         entry = _PROGRAMS.get(key)
         if entry is None:
@@ -180,6 +188,8 @@ def _entry(context, source_name, options, source=None):
                                    f"failed:\n{exc}") from exc
             entry = {"context": context, "program": prg, "source": text, "kernels": {}}
             _PROGRAMS[key] = entry   # the entry keeps the context alive with its programs
+        if source is None:
+            _BY_NAME[(context.int_ptr, source_name, options)] = entry
         return entry
 
 

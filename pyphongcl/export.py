@@ -19,7 +19,7 @@ reproduces the build. What is written:
   pyphongcl/variants.py (`Variant(...).canonical().build_options()`), nothing added.
 - cull.cl (`cull_float32`, `cull_float64`), gbuffer.cl (`gbuffer_float_float` and the
   double variants, as pyphongcl/passes/upload.py builds them), raster.cl (`raster_key64`,
-  `raster_key32_pass1`, `raster_key32_pass2`, with pyphongcl/raster.py's constants).
+  `raster_key32_pass1`, `raster_key32_pass2`, with pyphongcl/passes/raster.py's constants).
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ LIGHTS = {
 
 
 def _raster_options():
-    from .raster import SMALL_AREA, TILE
+    from .passes.raster import SMALL_AREA, TILE
     base = ("-DCOUNT_COVERAGE=0", f"-DSMALL_AREA={SMALL_AREA}", f"-DTILE={TILE}")
     return {"raster_key64": ("-DKEY64=1",) + base,
             "raster_key32_pass1": ("-DKEY64=0",) + base + ("-DPASS=1",),

@@ -15,6 +15,8 @@ Each packed array is a table of named rows (planes): the host packs it by name w
 | UNIFORMS          | U_            | ambient light rgb, background rgb, camera position xyz       |
 | RASTER_CAMERA     | CAM_          | kernels/raster.cl's camera block (pyphongcl/passes/raster.py)|
 | UPLOAD_COUNTERS   | CNT_          | kernels/gbuffer.cl's check counters                          |
+| RASTER_COUNTERS   | RC_           | kernels/raster.cl's big-triangle counters                    |
+| BIG_TRIANGLE_F/_I | BTF_, BTI_    | kernels/raster.cl's big-triangle records (one per triangle)  |
 
 Per-pixel material planes: PIXEL_CHANNELS in this order, each present channel packed as its
 planes (3 for colours, 1 for n) in one buffer; a variant's PIXEL_PLANES define holds one bit per
@@ -105,8 +107,26 @@ UPLOAD_COUNTERS = Rows("UPLOAD_COUNTERS", "CNT_", [
     ("any", 1),                # planarize: a value > 0 on a valid pixel; resolve_ids: background
     ("max_id", 1),             # resolve_ids: the largest material id
 ])
+RASTER_COUNTERS = Rows("RASTER_COUNTERS", "RC_", [
+    ("big", 1),                # triangles handed to the big-triangle kernel
+    ("max_tiles", 1),          # most tiles of one big triangle
+    ("unused", 2),
+])
+#: a big triangle's record (one per triangle, row-major): floats, then ints
+BIG_TRIANGLE_F = Rows("BIG_TRIANGLE_F", "BTF_", [
+    ("edges", 9),              # a, b, c per edge (interior positive)
+    ("pa", 1), ("pb", 1), ("pc", 1),   # the depth plane along the pixel ray
+    ("hp", 1),
+    ("unused", 3),
+])
+BIG_TRIANGLE_I = Rows("BIG_TRIANGLE_I", "BTI_", [
+    ("x0", 1), ("y0", 1), ("x1", 1), ("y1", 1),   # inclusive pixel box
+    ("tri", 1),                # triangle id
+    ("own", 1),                # edge ownership bits (top-left rule)
+    ("unused", 2),
+])
 LAYOUTS = (MATERIAL, POINT_LIGHTS, DIR_LIGHTS, RANGED_LIGHTS, UNIFORMS, RASTER_CAMERA,
-           UPLOAD_COUNTERS)
+           UPLOAD_COUNTERS, RASTER_COUNTERS, BIG_TRIANGLE_F, BIG_TRIANGLE_I)
 
 #: per-pixel material channels, in packing order, with their plane counts and PIXEL_PLANES bits
 PIXEL_CHANNELS = (("ambient", 3), ("diffuse", 3), ("specular", 3), ("shininess", 1))

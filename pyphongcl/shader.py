@@ -29,6 +29,7 @@ from . import device as device_mod
 from .gbuffer import GBuffer
 from .passes import shading
 from .passes.culling import build_tile_lists
+from .passes.raster import rasterize
 from .passes.shading import DeviceImage
 from .passes.upload import DeviceGBuffer, upload
 from .variants import PRECISIONS
@@ -95,8 +96,6 @@ class Shader:
         read it back on demand. near: the near-plane distance (default: 1e-6 of the scene's
         far extent); atomics: "auto", "int64" or "int32" (see pyphongcl/passes/raster.py).
         Blocking."""
-        from .passes.raster import rasterize
-
         return rasterize(self, scene, camera, near=near, atomics=atomics, queue=queue,
                          wait_for=wait_for)
 
@@ -204,7 +203,7 @@ class Shader:
             out_buf = _cl.buffers(self.context).empty(nbytes)   # back to the pool with the image
         elif not isinstance(out, DeviceImage):
             raise TypeError(f"out: expected a DeviceImage, got {type(out).__name__}")
-        elif (out.buffer.size != nbytes or out.dtype != real or out.buffer.context != self.context
+        elif (out.dtype != real or out.queue.context != self.context
               or (out.height, out.width) != (dev.height, dev.width)):
             raise ValueError(f"out: a {out.height}x{out.width} {np.dtype(out.dtype).name} "
                              f"image cannot hold this {dev.height}x{dev.width} "

@@ -16,7 +16,7 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 import pyphongcl as pp  # noqa: E402
-from pyphongcl import sequence as sq  # noqa: E402
+from pyphongcl import cli, sequence as sq  # noqa: E402
 from pyphongcl.frame import gbuffer_lights  # noqa: E402
 from pyphongcl.io import read_image, write_gbuffer, write_image  # noqa: E402
 from pyphongcl.scene import Camera, demo_gbuffer, demo_lights, demo_materials  # noqa: E402
@@ -26,7 +26,7 @@ W, H = 48, 32
 
 def _parser():
     parser = argparse.ArgumentParser(prog="pyphongcl")
-    sq.register_cli(parser.add_subparsers(dest="command", required=True))
+    cli.register_cli(parser.add_subparsers(dest="command", required=True))
     return parser
 
 
@@ -121,7 +121,7 @@ def test_frame_0_is_pyphongcl_render(tmp_path):
 def test_mesh_frame_0_is_pyphongcl_render(tmp_path):
     """A mesh file: frame 0 of render-sequence is `pyphongcl render SCENE`'s image, lights
     (--lights N over its bounding box), materials and options included."""
-    pytest.importorskip("pyphongcl.raster")
+    pytest.importorskip("pyphongcl.passes.raster")
     from pyphongcl import cli
 
     (tmp_path / "m.mtl").write_text("newmtl red\nKd 0.8 0.1 0.1\nKs 0.5 0.5 0.5\nNs 20\n")
@@ -289,7 +289,7 @@ def test_shade_many_lights_n_as_shade(tmp_path):
 
 
 def test_mesh_scene_orbit(tmp_path):
-    pytest.importorskip("pyphongcl.raster")
+    pytest.importorskip("pyphongcl.passes.raster")
     from pyphongcl.meshes import MeshScene
 
     quad = np.array([[[-2, 0, -2], [-2, 0, 2], [2, 0, 2]], [[-2, 0, -2], [2, 0, 2], [2, 0, -2]],

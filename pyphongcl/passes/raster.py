@@ -44,7 +44,8 @@ import pyopencl as cl
 
 from .. import _cl
 from ..gbuffer import GBuffer
-from ..layout import PLANE_PAD, RASTER_CAMERA, UPLOAD_COUNTERS
+from ..layout import (BIG_TRIANGLE_F, BIG_TRIANGLE_I, PLANE_PAD, RASTER_CAMERA,
+                      RASTER_COUNTERS, UPLOAD_COUNTERS)
 from ..meshes import MeshScene
 from ..scene import Camera
 from .upload import MAX_PIXELS as MAX_DEVICE_PIXELS
@@ -70,19 +71,6 @@ MAX_SIDE = 2 ** 23        # pixel centres i + 0.5 exact in float32
 ATOMICS = ("auto", "int64", "int32")
 _INT64_EXTENSIONS = ("cl_khr_int64_base_atomics", "cl_khr_int64_extended_atomics")
 _CNT = UPLOAD_COUNTERS.offset
-
-
-_KERNELS = {}
-
-
-def _kernel(ctx, options, name):
-    """_cl.kernel(ctx, "raster.cl", options, name), memoised here too: _cl re-reads the source
-    on every look-up (~0.3 ms each, several per call)."""
-    key = (ctx.int_ptr, tuple(options), name)
-    entry = _KERNELS.get(key)
-    if entry is None:
-        entry = _KERNELS[key] = (ctx, _cl.kernel(ctx, "raster.cl", options, name))
-    return entry[1]
 
 
 def has_int64_atomics(device):
@@ -131,9 +119,8 @@ def default_near(scene, camera):
 
 
 def _check_args(shader, scene, camera, near, atomics, queue, wait_for):
-    from ..shader import Shader   # the facade imports this module lazily: no import cycle
-
-    if not isinstance(shader, Shader):
+    # duck-typed (importing the facade here would close an import circle)
+    if not isinstance(getattr(shader, "context", None), cl.Context):
         raise TypeError(f"shader: expected a pyphongcl Shader, got {type(shader).__name__}")
     if not isinstance(scene, MeshScene):
         raise TypeError(f"scene: expected a pyphongcl MeshScene, got {type(scene).__name__}")
@@ -293,7 +280,7 @@ def _visibility(shader, scene, camera, near, atomics, coverage, queue, wait_for)
     upload_events = []
     if fp64:
         pos = camera.position
-        upload_events.append(_kernel(ctx, passes[0], "raster_corners")(
+        upload_events.append(_cl.kernel(ctx, "raster.cl", passes[0], "raster_corners")(
             q, 9 * ntri, wait_for=waits, world=sd.world_buffer(ctx), n=9 * ntri, cx=pos[0],
             cy=pos[1], cz=pos[2], inv_scale=2.0 ** -scale_exp, tri=tri_buf))
     else:
@@ -309,10 +296,10 @@ def _visibility(shader, scene, camera, near, atomics, coverage, queue, wait_for)
     key_bytes = key_words * np.dtype(key_dtype).itemsize
     keys = pool.empty(key_bytes)
     cov = pool.empty((npix if coverage else 1) * 4)
-    rec_f = pool.empty(ntri * 16 * 4)
-    rec_i = pool.empty(ntri * 8 * 4)
-    counters = pool.empty(4 * 4)
-    counts = np.zeros(4, np.int32)
+    rec_f = pool.empty(ntri * BIG_TRIANGLE_F.size * 4)
+    rec_i = pool.empty(ntri * BIG_TRIANGLE_I.size * 4)
+    counters = pool.empty(RASTER_COUNTERS.size * 4)
+    counts = np.zeros(RASTER_COUNTERS.size, np.int32)
 
     fills = [cl.enqueue_fill_buffer(q, keys, key_dtype(np.iinfo(key_dtype).max), 0, key_bytes,
                                     wait_for=waits)]
@@ -324,16 +311,18 @@ def _visibility(shader, scene, camera, near, atomics, coverage, queue, wait_for)
     prev = upload_events + fills
     big_total = 0
     for opts in passes:
-        k_setup = _kernel(ctx, opts, "raster_setup")
-        k_big = _kernel(ctx, opts, "raster_big")
-        e_zero = cl.enqueue_fill_buffer(q, counters, np.int32(0), 0, 16, wait_for=prev)
+        k_setup = _cl.kernel(ctx, "raster.cl", opts, "raster_setup")
+        k_big = _cl.kernel(ctx, "raster.cl", opts, "raster_big")
+        e_zero = cl.enqueue_fill_buffer(q, counters, np.int32(0), 0, RASTER_COUNTERS.size * 4,
+                                        wait_for=prev)
         e_setup = k_setup(q, ntri, wait_for=[e_zero] + prev, tri=tri_buf, ntri=ntri,
                           cam=cam_buf, width=width, height=height, keys=keys, coverage=cov,
                           rec_f=rec_f, rec_i=rec_i, counters=counters)
         setup_events.append(e_setup)
         # the one sync inside: the big-triangle launch is sized by the setup's count
         cl.enqueue_copy(q, counts, counters, is_blocking=True, wait_for=[e_setup])
-        nbig, max_tiles = int(counts[0]), int(counts[1])
+        nbig = int(counts[RASTER_COUNTERS.offset["big"]])
+        max_tiles = int(counts[RASTER_COUNTERS.offset["max_tiles"]])
         big_total = nbig
         prev = [e_setup]
         if nbig:
@@ -384,7 +373,7 @@ def _resolve_arrays(f, coverage=False):
     ctx, q, npix, pool = f.context, f.queue, f.npix, _cl.buffers(f.context)
     out_pos, out_nrm = pool.empty(npix * 12), pool.empty(npix * 12)
     out_depth, out_tri, out_mat = pool.empty(npix * 4), pool.empty(npix * 4), pool.empty(npix * 4)
-    e_res = _kernel(ctx, f.options, "raster_resolve")(
+    e_res = _cl.kernel(ctx, "raster.cl", f.options, "raster_resolve")(
         q, npix, wait_for=f.events, keys=f.keys, tri=f.tri, nrm=f.scene_data.nrm,
         material=f.scene_data.mat, cam=f.cam, width=f.width, npix=npix, position=out_pos,
         normal=out_nrm, depth=out_depth, tri_id=out_tri, material_id=out_mat)
@@ -533,7 +522,7 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
     counters = pool.empty(UPLOAD_COUNTERS.size * 4)
     e_zero = cl.enqueue_fill_buffer(q, counters, np.int32(0), 0, UPLOAD_COUNTERS.size * 4,
                                     wait_for=f.events)
-    e_res = _kernel(ctx, f.options, "raster_resolve_planar")(
+    e_res = _cl.kernel(ctx, "raster.cl", f.options, "raster_resolve_planar")(
         q, plane + PLANE_PAD, wait_for=f.events + [e_zero], keys=f.keys, tri=f.tri,
         nrm=f.scene_data.nrm, material=f.scene_data.mat, cam=f.cam, width=f.width, npix=npix,
         plane=plane, position=position, normal=normal, ids=ids, counters=counters)
@@ -557,7 +546,7 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
         if not _has_fp64(ctx.devices[0]):
             raise ValueError("float64 planes need cl_khr_fp64")
         qq = q2 or q
-        k = _kernel(ctx, f.options, "raster_widen")
+        k = _cl.kernel(ctx, "raster.cl", f.options, "raster_widen")
         out, events = {"ids": ids}, []
         for name, src, n in (("position", position, 3 * plane + PLANE_PAD),
                              ("normal", normal, 3 * plane)):

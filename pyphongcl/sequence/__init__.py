@@ -103,22 +103,17 @@ __all__ = [
     "DEFAULT_AMBIENT", "DEFAULT_BACKGROUND", "DEFAULT_FRAMES", "FORMATS", "FRAME_KEYS", "Frame",
     "Job", "NO_MALLOC_TRIM", "PATH_KEYS", "POCL_THREAD_VARS", "SceneData", "SequenceResult",
     "default_workers", "demo_orbit", "frame_gbuffer", "frame_name", "gbuffer_job", "load_path",
-    "mesh_lights", "mesh_orbit", "orbit", "orbit_camera", "pocl_env", "register_cli",
+    "mesh_lights", "mesh_orbit", "orbit", "orbit_camera", "pocl_env",
     "render_frame", "render_sequence", "run_job", "sequence_job", "shade_many",
     "shader_builds", "start_cluster", "worker_shader",
 ]
 
 
 def __getattr__(name):
-    """shader_builds: this process's count, read live from .worker; register_cli: now
-    pyphongcl.cli's (imported on use: the command line imports this package, not the other
-    way round)."""
+    """shader_builds: this process's count, read live from .worker. (The argparse of the
+    sequence commands is pyphongcl.cli.register_cli.)"""
     if name == "shader_builds":
         from . import worker
 
         return worker.shader_builds
-    if name == "register_cli":
-        from ..cli import register_cli
-
-        return register_cli
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
