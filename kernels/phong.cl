@@ -72,18 +72,31 @@ typedef int8 idv;
 #define ID_LOAD(ptr, g) (((__global const int8 *)(ptr))[g])
 #endif
 
-/* One material field for the LANES pixels, by source: FIELD_0 a constant (material 0),
- * FIELD_1 a table lookup by id (background ids were clamped to 0), FIELD_2 a per-pixel plane.
- * The host passes each *_SRC as a literal digit, so FIELD pastes it into the macro name. */
-#define FIELD_0(field, pix_plane) ((realv)(material_table[(field) * n_materials]))
-#define FIELD_1(field, pix_plane) GATHER((material_table + (field) * n_materials), mid)
-#define FIELD_2(field, pix_plane) VLOAD(pixel_material + (pix_plane) * plane, g)
-#define FIELD_(SRC, field, pix_plane) FIELD_##SRC(field, pix_plane)
-#define FIELD(SRC, field, pix_plane) FIELD_(SRC, field, pix_plane)
+/* Where the material fields of one work-item come from (*_SRC: SRC_CONST material 0,
+ * SRC_TABLE a table lookup by id (background ids were clamped to 0), SRC_PIXEL a per-pixel
+ * plane). */
+typedef struct {
+    __global const real *table;   /* material_table: MAT_ROWS rows of n_materials */
+    int n_materials;
+    __global const real *pixel;   /* pixel_material planes */
+    int plane, g;
+#if defined(NEEDS_ID)
+    idv mid;
+#endif
+} materials;
 
-/* row `row` (layout.h PL_*, DL_*) of light k in the planar light arrays */
-#define PL(row, k) point_lights[(row) * n_point + (k)]
-#define DL(row, k) dir_lights[(row) * n_dir + (k)]
+/* material row `row` for the LANES pixels from source `src` (a compile-time constant: the
+ * host passes each *_SRC as a literal; the other branches fold away), per-pixel plane
+ * `pix_plane` */
+static inline realv field(const materials *m, const int src, int row, int pix_plane) {
+    if (src == SRC_PIXEL)
+        return VLOAD(m->pixel + pix_plane * m->plane, m->g);
+#if defined(NEEDS_ID)
+    if (src == SRC_TABLE)
+        return GATHER((m->table + row * m->n_materials), m->mid);
+#endif
+    return (realv)(m->table[row * m->n_materials]);
+}
 
 /* x^n for base x in [0, 1] */
 #if defined(SHININESS_INT)
@@ -108,6 +121,196 @@ static inline realv spec_pow(realv x, realv n) {
 }
 #else
 static inline realv spec_pow(realv x, realv n) { return pow_poly(x, n); }
+#endif
+
+/* ---- the light loops' helpers: static inline functions over small structs --------------- *
+ * They replaced macros that captured the kernel's locals (ADD_LIGHT, RANGED_LIGHT, ATT_*,
+ * BLOCKS_BEGIN/END, FIELD). After inlining the structs live in registers. PoCL 3.0, AVX-512,
+ * 1024x1024, 256 lights, compared with the macro version (DEVELOPERS.md): point-light loops
+ * compile to the same machine code; ranged loops to the same instructions in another order
+ * (brute force) or fewer (tiled: 93 instead of 98 in the Phong fast loop, the intensity row
+ * passed as one pointer); timed A/B within noise (pair medians 0.97..1.02). */
+
+/* row `row` (layout.h PL_*, DL_*, RL_*) of light k in planar light arrays of `count` lights */
+#define LROW(lights, count, row, k) ((lights)[(row) * (count) + (k)])
+
+/* one work-item's LANES pixels, as the light loops read them */
+typedef struct {
+    realv px, py, pz;   /* position (camera-relative) */
+    realv nx, ny, nz;   /* unit normal, 0 = unlit */
+    realv vx, vy, vz;   /* unit vector toward the viewer */
+    realv ndv;          /* N.V */
+    realv n;            /* exponent (unused with SHININESS_INT) */
+} pixels;
+
+/* sums over lights: diffuse sum Ik * max(N.L, 0), specular sum Ik * S_k (times N.L if
+ * energy conserving), rgb each */
+typedef struct { realv dr, dg, db, sr, sg, sb; } sums;
+
+static inline sums sums_zero(void) {
+    sums s;
+    s.dr = R(0); s.dg = R(0); s.db = R(0); s.sr = R(0); s.sg = R(0); s.sb = R(0);
+    return s;
+}
+static inline void sums_add(sums *total, const sums *b) {
+    total->dr += b->dr; total->dg += b->dg; total->db += b->db;
+    total->sr += b->sr; total->sg += b->sg; total->sb += b->sb;
+}
+
+/* Blocked summation: lights are summed in blocks of LIGHT_BLOCK, each block's sum then
+ * added to the total. The float32 rounding error of a sum of K positive terms drops from
+ * ~K ulp (one long chain) to ~(LIGHT_BLOCK + K / LIGHT_BLOCK) ulp, at the cost of six
+ * additions per block. LIGHT_BLOCK = 0 (the host's choice) means one block. Each loop reads
+ *   for (k0 = 0; k0 < count; k0 += BLOCK_LEN) { b = 0; for k in [k0, block_end): ...;
+ *                                               total += b; } */
+#if LIGHT_BLOCK > 0
+#define BLOCK_LEN LIGHT_BLOCK
+#else
+#define BLOCK_LEN 0x40000000
+#endif
+static inline int block_end(int k0, int count) {
+    return (count - k0 < BLOCK_LEN) ? count : k0 + BLOCK_LEN;
+}
+
+/* The specular base before clamping: Phong R.V, Blinn-Phong N.H (|L+V|^2 = 2 + 2 L.V clamped
+ * at 0: rounding can make it slightly negative near L = -V) */
+static inline realv spec_base(realv ndl, realv ldv, realv ndv) {
+#if defined(MODEL_PHONG)
+    return R(2) * ndl * ndv - ldv;
+#else
+    return (ndl + ndv) * RSQRT(POS(R(2) + R(2) * ldv));
+#endif
+}
+#if defined(ENERGY_CONSERVING)
+#define SPEC_WEIGHT(s, dif) ((s) * (dif))
+#else
+#define SPEC_WEIGHT(s, dif) (s)
+#endif
+
+/* Accumulate one light of intensity (ir, ig, ib) given N.L and L.V (L unit length) into the
+ * block sums. NaN from degenerate geometry (L = 0) fails the N.L > 0 test and is masked to an
+ * exact 0. N.L is clamped to 1: a light closer than float precision can resolve (|L|^2 flushed
+ * to 0 while L is not) gives an inf or huge N.L; clamped, its contribution stays within
+ * Ik*(kd + ks). The specular base is clamped to [0, 1]: rounding can push R.V or N.H above 1,
+ * and S must never exceed 1. */
+static inline void add_light(sums *b, const pixels *q, real ir, real ig, real ib, realv ndl,
+                             realv ldv) {
+    const intv lit = ndl > R(0);
+    const realv dif = WHERE(lit, WHERE(ndl < R(1), ndl, R(1)), R(0));
+#if defined(HAS_DIFFUSE)
+    b->dr += ir * dif; b->dg += ig * dif; b->db += ib * dif;
+#endif
+#if defined(HAS_SPECULAR)
+    realv base = POS(spec_base(ndl, ldv, q->ndv));
+    base = WHERE(base < R(1), base, R(1));
+    const realv s = WHERE(lit, SPEC_WEIGHT(spec_pow(base, q->n), dif), R(0));
+    b->sr += ir * s; b->sg += ig * s; b->sb += ib * s;
+#endif
+}
+
+/* The same with an attenuation att (distance falloff x spot cone) and a range mask inr; the
+ * intensity rgb at in[0], in[stride], in[2 * stride] (a pointer: 5 fewer instructions per
+ * light in PoCL 3.0's tiled loop than three values).
+ * att multiplies inside the lit select, so a NaN att (d = 0 * inf at a light exactly on the
+ * point, where N.L is NaN and lit is false anyway) never reaches the sums. In energy-
+ * conserving mode the specular weight is the unattenuated N.L times att. */
+static inline void add_light_att(sums *b, const pixels *q, __global const real *in, int stride,
+                                 realv ndl, realv ldv, intv inr, realv att) {
+    const intv lit = (ndl > R(0)) & inr;
+    const realv cl = WHERE(ndl < R(1), ndl, R(1));
+#if defined(HAS_DIFFUSE)
+    const realv difa = WHERE(lit, cl * att, R(0));
+    b->dr += in[0] * difa; b->dg += in[stride] * difa; b->db += in[2 * stride] * difa;
+#endif
+#if defined(HAS_SPECULAR)
+    realv base = POS(spec_base(ndl, ldv, q->ndv));
+    base = WHERE(base < R(1), base, R(1));
+    const realv s = WHERE(lit, SPEC_WEIGHT(spec_pow(base, q->n), cl) * att, R(0));
+    b->sr += in[0] * s; b->sg += in[stride] * s; b->sb += in[2 * stride] * s;
+#endif
+}
+
+/* unranged point light k */
+static inline void point_light(sums *b, const pixels *q, __global const real *pl, int count,
+                               int k) {
+    const real lx = LROW(pl, count, PL_POS, k), ly = LROW(pl, count, PL_POS + 1, k);
+    const real lz = LROW(pl, count, PL_POS + 2, k);
+    const realv ux = lx - q->px, uy = ly - q->py, uz = lz - q->pz;   /* unnormalised L */
+    const realv inv = RSQRT(ux * ux + uy * uy + uz * uz);
+    const realv ndl = (q->nx * ux + q->ny * uy + q->nz * uz) * inv;
+    const realv ldv = (ux * q->vx + uy * q->vy + uz * q->vz) * inv;
+    add_light(b, q, LROW(pl, count, PL_INTENSITY, k), LROW(pl, count, PL_INTENSITY + 1, k),
+              LROW(pl, count, PL_INTENSITY + 2, k), ndl, ldv);
+}
+
+/* directional light k */
+static inline void dir_light(sums *b, const pixels *q, __global const real *dl, int count,
+                             int k) {
+    const real lx = LROW(dl, count, DL_DIR, k), ly = LROW(dl, count, DL_DIR + 1, k);
+    const real lz = LROW(dl, count, DL_DIR + 2, k);
+    const realv ndl = q->nx * lx + q->ny * ly + q->nz * lz;
+    const realv ldv = lx * q->vx + ly * q->vy + lz * q->vz;
+    add_light(b, q, LROW(dl, count, DL_INTENSITY, k), LROW(dl, count, DL_INTENSITY + 1, k),
+              LROW(dl, count, DL_INTENSITY + 2, k), ndl, ldv);
+}
+
+#if defined(HAS_RANGED)
+/* Attenuation of ranged light k at L = u (unnormalised), d^2 = |u|^2, inv = rsqrt(d^2):
+ *   linear:  clamp(b - d a, 0, 1), d = d^2 * rsqrt(d^2)
+ *   inverse-square:  saturate(1 - d^2 (d^2 / r^4))^2 * (d^2 > d_min^2 ? rsqrt(d^2)^2 :
+ *                    1/d_min^2); d^2 (d^2 c4) cannot overflow to inf*0 for c4 = 0
+ *                    (precision: rsqrt(d^2)^2 carries twice the rsqrt error, fast: 5e-6)
+ *   spot:  t = clamp((cos_t - cos_o) * scale, 0, 1), t^2 (3 - 2t)
+ * Only the falloff terms the variant compiles in (RANGE_LINEAR, RANGE_INVSQ, HAS_SPOT). */
+static inline realv ranged_att(__global const real *rl, int count, int k, realv ux, realv uy,
+                               realv uz, realv d2, realv inv) {
+    realv att = (realv)(R(1));
+#if defined(RANGE_LINEAR)
+    {
+        realv t = LROW(rl, count, RL_LIN_B, k) - (d2 * inv) * LROW(rl, count, RL_LIN_A, k);
+        t = WHERE(t < R(1), t, R(1));
+        att = POS(t);
+    }
+#endif
+#if defined(RANGE_INVSQ)
+    {
+        const realv w = POS(R(1) - d2 * (d2 * LROW(rl, count, RL_INV_R4, k)));
+        realv q = WHERE(d2 > LROW(rl, count, RL_DMIN2, k), inv * inv,
+                        (realv)(LROW(rl, count, RL_INV_DMIN2, k)));
+        q = (LROW(rl, count, RL_INVSQ, k) != R(0)) ? q : (realv)(R(1));
+        att *= w * w * q;
+    }
+#endif
+#if defined(HAS_SPOT)
+    {
+        const realv ct = -(ux * LROW(rl, count, RL_AXIS, k) + uy * LROW(rl, count, RL_AXIS + 1, k)
+                           + uz * LROW(rl, count, RL_AXIS + 2, k)) * inv;
+        realv t = (ct - LROW(rl, count, RL_COS_OUTER, k)) * LROW(rl, count, RL_SPOT_SCALE, k);
+        t = POS(WHERE(t < R(1), t, R(1)));
+        att *= t * t * (R(3) - R(2) * t);
+    }
+#endif
+    return att;
+}
+
+/* One ranged light k. The range test d^2 <= r^2 is on d^2 itself (no rsqrt error): beyond the
+ * range exactly 0. masked (a compile-time constant at each call): lane_off is added to d^2
+ * before the test (TILED: NaN on the lanes outside the current tile segment, so the test
+ * fails and they get exactly nothing from this list; not +inf, which would pass inf <= r^2 =
+ * inf for an unbounded spot); unmasked, d^2 is tested as it is (no addition). */
+static inline void ranged_light(sums *b, const pixels *q, __global const real *rl, int count,
+                                int k, const int masked, realv lane_off) {
+    const realv ux = LROW(rl, count, RL_POS, k) - q->px;
+    const realv uy = LROW(rl, count, RL_POS + 1, k) - q->py;
+    const realv uz = LROW(rl, count, RL_POS + 2, k) - q->pz;
+    const realv d2 = ux * ux + uy * uy + uz * uz;
+    const realv inv = RSQRT(d2);
+    const realv ndl = (q->nx * ux + q->ny * uy + q->nz * uz) * inv;
+    const realv ldv = (ux * q->vx + uy * q->vy + uz * q->vz) * inv;
+    const intv inr = (masked ? d2 + lane_off : d2) <= LROW(rl, count, RL_R2, k);
+    const realv att = ranged_att(rl, count, k, ux, uy, uz, d2, inv);
+    add_light_att(b, q, rl + RL_INTENSITY * count + k, count, ndl, ldv, inr, att);
+}
 #endif
 
 __kernel void shade(const int n_groups, const int plane,
@@ -149,110 +352,30 @@ __kernel void shade(const int n_groups, const int plane,
         realv inv = WHERE(v2 > R(0), RSQRT_PIXEL(v2), R(0));
         vx *= inv; vy *= inv; vz *= inv;
     }
-    const realv ndv = nx * vx + ny * vy + nz * vz;
 
 #if defined(NEEDS_ID)
     const idv id = ID_LOAD(material_id, g);
-    const idv mid = WHERE(id >= 0, id, 0);
+#endif
+    materials mat;
+    mat.table = material_table; mat.n_materials = n_materials;
+    mat.pixel = pixel_material; mat.plane = plane; mat.g = g;
+#if defined(NEEDS_ID)
+    mat.mid = WHERE(id >= 0, id, 0);
 #endif
 
+    pixels q;
+    q.px = px; q.py = py; q.pz = pz;
+    q.nx = nx; q.ny = ny; q.nz = nz;
+    q.vx = vx; q.vy = vy; q.vz = vz;
+    q.ndv = nx * vx + ny * vy + nz * vz;
 #if defined(HAS_SPECULAR) && !defined(SHININESS_INT)
-    const realv n = FIELD(N_SRC, MAT_N, OFF_N);
+    q.n = field(&mat, N_SRC, MAT_N, OFF_N);
 #else
-    const realv n = (realv)(R(0));
+    q.n = (realv)(R(0));
 #endif
+    const realv n = q.n;
 
-    realv dr = R(0), dg = R(0), db = R(0);   /* sum Ik * max(N.L, 0) */
-    realv sr = R(0), sg = R(0), sb = R(0);   /* sum Ik * S_k (times N.L if energy conserving) */
-
-    /* Accumulate one light given N.L and L.V (L unit length) into the block sums. NaN from
-     * degenerate geometry (L = 0) fails the N.L > 0 test and is masked to an exact 0. N.L is
-     * clamped to 1: a light closer than float precision can resolve (|L|^2 flushed to 0 while
-     * L is not) gives an inf or huge N.L; clamped, its contribution stays within Ik*(kd + ks). */
-#if defined(MODEL_PHONG)
-#define SPEC_BASE(ndl, ldv) (R(2) * (ndl) * ndv - (ldv))
-#else
-    /* |L+V|^2 = 2 + 2 L.V clamped at 0: rounding can make it slightly negative near L = -V */
-#define SPEC_BASE(ndl, ldv) (((ndl) + ndv) * RSQRT(POS(R(2) + R(2) * (ldv))))
-#endif
-#if defined(ENERGY_CONSERVING)
-#define SPEC_WEIGHT(s, dif) ((s) * (dif))
-#else
-#define SPEC_WEIGHT(s, dif) (s)
-#endif
-#if defined(HAS_DIFFUSE)
-#define ADD_DIFFUSE(ir, ig, ib, dif) bdr += (ir) * (dif); bdg += (ig) * (dif); bdb += (ib) * (dif);
-#else
-#define ADD_DIFFUSE(ir, ig, ib, dif)
-#endif
-#if defined(HAS_SPECULAR)
-/* base clamped to [0, 1]: rounding can push R.V or N.H above 1, and S must never exceed 1 */
-#define ADD_SPECULAR(ir, ig, ib, ndl, ldv, lit, dif)                                         \
-    {                                                                                        \
-        realv base = POS(SPEC_BASE(ndl, ldv));                                               \
-        base = WHERE(base < R(1), base, R(1));                                               \
-        realv s = WHERE(lit, SPEC_WEIGHT(spec_pow(base, n), dif), R(0));                     \
-        bsr += (ir) * s; bsg += (ig) * s; bsb += (ib) * s;                                   \
-    }
-#else
-#define ADD_SPECULAR(ir, ig, ib, ndl, ldv, lit, dif)
-#endif
-#define ADD_LIGHT(ir, ig, ib, ndl, ldv)                                                      \
-    {                                                                                        \
-        intv lit = (ndl) > R(0);                                                             \
-        realv dif = WHERE(lit, WHERE((ndl) < R(1), (ndl), R(1)), R(0));                      \
-        ADD_DIFFUSE(ir, ig, ib, dif)                                                         \
-        ADD_SPECULAR(ir, ig, ib, ndl, ldv, lit, dif)                                         \
-    }
-
-    /* The same with an attenuation att (distance falloff x spot cone) and a range mask inr.
-     * att multiplies inside the lit select, so a NaN att (d = 0 * inf at a light exactly on the
-     * point, where N.L is NaN and lit is false anyway) never reaches the sums. In energy-
-     * conserving mode the specular weight is the unattenuated N.L times att. */
-#if defined(HAS_DIFFUSE)
-#define ADD_DIFFUSE_ATT(ir, ig, ib, cl, lit, att)                                            \
-    { realv difa = WHERE(lit, (cl) * (att), R(0));                                           \
-      bdr += (ir) * difa; bdg += (ig) * difa; bdb += (ib) * difa; }
-#else
-#define ADD_DIFFUSE_ATT(ir, ig, ib, cl, lit, att)
-#endif
-#if defined(HAS_SPECULAR)
-#define ADD_SPECULAR_ATT(ir, ig, ib, ndl, ldv, lit, cl, att)                                 \
-    {                                                                                        \
-        realv base = POS(SPEC_BASE(ndl, ldv));                                               \
-        base = WHERE(base < R(1), base, R(1));                                               \
-        realv s = WHERE(lit, SPEC_WEIGHT(spec_pow(base, n), cl) * (att), R(0));              \
-        bsr += (ir) * s; bsg += (ig) * s; bsb += (ib) * s;                                   \
-    }
-#else
-#define ADD_SPECULAR_ATT(ir, ig, ib, ndl, ldv, lit, cl, att)
-#endif
-#define ADD_LIGHT_ATT(ir, ig, ib, ndl, ldv, inr, att)                                        \
-    {                                                                                        \
-        intv lit = ((ndl) > R(0)) & (inr);                                                   \
-        realv cl = WHERE((ndl) < R(1), (ndl), R(1));                                         \
-        ADD_DIFFUSE_ATT(ir, ig, ib, cl, lit, att)                                            \
-        ADD_SPECULAR_ATT(ir, ig, ib, ndl, ldv, lit, cl, att)                                 \
-    }
-
-    /* Blocked summation: lights are summed in blocks of LIGHT_BLOCK, each block's sum then
-     * added to the total. The float32 rounding error of a sum of K positive terms drops from
-     * ~K ulp (one long chain) to ~(LIGHT_BLOCK + K / LIGHT_BLOCK) ulp, at the cost of six
-     * additions per block. LIGHT_BLOCK = 0 (the host's choice) means one block. */
-#if LIGHT_BLOCK > 0
-#define BLOCK_LEN LIGHT_BLOCK
-#else
-#define BLOCK_LEN 0x40000000
-#endif
-#define BLOCKS_BEGIN(count)                                                                  \
-    for (int k0 = 0; k0 < (count); k0 += BLOCK_LEN) {                                        \
-        const int k1 = ((count) - k0 < BLOCK_LEN) ? (count) : k0 + BLOCK_LEN;                \
-        realv bdr = R(0), bdg = R(0), bdb = R(0), bsr = R(0), bsg = R(0), bsb = R(0);        \
-        for (int k = k0; k < k1; ++k) {
-#define BLOCKS_END                                                                           \
-        }                                                                                    \
-        dr += bdr; dg += bdg; db += bdb; sr += bsr; sg += bsg; sb += bsb;                    \
-    }
+    sums total = sums_zero();
 
     /* A group of LANES pixels that are all background skips the light loops (its colour is
      * the background either way): a sky costs a load and a store per pixel, no lights. */
@@ -264,64 +387,15 @@ __kernel void shade(const int n_groups, const int plane,
 #endif
 
 #if defined(HAS_POINT)
-    BLOCKS_BEGIN(n_point_used)
-        const real lx = PL(PL_POS, k), ly = PL(PL_POS + 1, k), lz = PL(PL_POS + 2, k);
-        const realv ux = lx - px, uy = ly - py, uz = lz - pz;   /* unnormalised L */
-        const realv inv = RSQRT(ux * ux + uy * uy + uz * uz);
-        const realv ndl = (nx * ux + ny * uy + nz * uz) * inv;
-        const realv ldv = (ux * vx + uy * vy + uz * vz) * inv;
-        ADD_LIGHT(PL(PL_INTENSITY, k), PL(PL_INTENSITY + 1, k), PL(PL_INTENSITY + 2, k), ndl, ldv)
-    BLOCKS_END
+    for (int k0 = 0; k0 < n_point_used; k0 += BLOCK_LEN) {
+        const int k1 = block_end(k0, n_point_used);
+        sums b = sums_zero();
+        for (int k = k0; k < k1; ++k)
+            point_light(&b, &q, point_lights, n_point, k);
+        sums_add(&total, &b);
+    }
 #endif
 #if defined(HAS_RANGED)
-    /* One ranged light k; LANE_OFF is added to d^2 before the range test (TILED: NaN on the
-     * lanes outside the current tile segment, so the test fails and they get exactly nothing
-     * from this list; not +inf, which would pass inf <= r^2 = inf for an unbounded spot).
-     *   inr:  d^2 <= r^2, on d^2 itself (no rsqrt error): beyond the range exactly 0
-     *   linear:  clamp(b - d a, 0, 1), d = d^2 * rsqrt(d^2)
-     *   inverse-square:  saturate(1 - d^2 (d^2 / r^4))^2 * (d^2 > d_min^2 ? rsqrt(d^2)^2 :
-     *                    1/d_min^2); d^2 (d^2 c4) cannot overflow to inf*0 for c4 = 0
-     *                    (precision: rsqrt(d^2)^2 carries twice the rsqrt error, fast: 5e-6)
-     *   spot:  t = clamp((cos_t - cos_o) * scale, 0, 1), t^2 (3 - 2t)  */
-#define RL(row, k) ranged_lights[(row) * n_ranged + (k)]
-#if defined(RANGE_LINEAR)
-#define ATT_LINEAR(k)                                                                        \
-        { realv t = RL(RL_LIN_B, k) - (d2 * inv) * RL(RL_LIN_A, k);                          \
-          t = WHERE(t < R(1), t, R(1)); att = POS(t); }
-#else
-#define ATT_LINEAR(k)
-#endif
-#if defined(RANGE_INVSQ)
-#define ATT_INVSQ(k)                                                                         \
-        { realv w = POS(R(1) - d2 * (d2 * RL(RL_INV_R4, k)));                                \
-          realv q = WHERE(d2 > RL(RL_DMIN2, k), inv * inv, (realv)(RL(RL_INV_DMIN2, k)));    \
-          q = (RL(RL_INVSQ, k) != R(0)) ? q : (realv)(R(1));                                \
-          att *= w * w * q; }
-#else
-#define ATT_INVSQ(k)
-#endif
-#if defined(HAS_SPOT)
-#define ATT_SPOT(k)                                                                          \
-        { realv ct = -(ux * RL(RL_AXIS, k) + uy * RL(RL_AXIS + 1, k) + uz * RL(RL_AXIS + 2, k)) * inv; \
-          realv t = (ct - RL(RL_COS_OUTER, k)) * RL(RL_SPOT_SCALE, k);                      \
-          t = POS(WHERE(t < R(1), t, R(1)));                                                 \
-          att *= t * t * (R(3) - R(2) * t); }
-#else
-#define ATT_SPOT(k)
-#endif
-#define RANGED_LIGHT(k, LANE_OFF)                                                            \
-    {                                                                                        \
-        const realv ux = RL(RL_POS, k) - px, uy = RL(RL_POS + 1, k) - py, uz = RL(RL_POS + 2, k) - pz; \
-        const realv d2 = ux * ux + uy * uy + uz * uz;                                        \
-        const realv inv = RSQRT(d2);                                                         \
-        const realv ndl = (nx * ux + ny * uy + nz * uz) * inv;                               \
-        const realv ldv = (ux * vx + uy * vy + uz * vz) * inv;                               \
-        const intv inr = (d2 LANE_OFF) <= RL(RL_R2, k);                                      \
-        realv att = (realv)(R(1));                                                           \
-        ATT_LINEAR(k) ATT_INVSQ(k) ATT_SPOT(k)                                               \
-        ADD_LIGHT_ATT(RL(RL_INTENSITY, k), RL(RL_INTENSITY + 1, k), RL(RL_INTENSITY + 2, k),  \
-                      ndl, ldv, inr, att)                                                \
-    }
 #if defined(HAS_BACKGROUND)
     const int ranged_used = any_shaded;
 #else
@@ -352,32 +426,47 @@ __kernel void shade(const int n_groups, const int plane,
                                      (realv)(R(NAN)));
         if (use_list && l0 == 0 && l1 == LANES) {
             /* the hot path: the whole group in one tile, its list (no lane mask) */
-            BLOCKS_BEGIN(count)
-                const int kk = lst[k];
-                RANGED_LIGHT(kk, )
-            BLOCKS_END
+            for (int k0 = 0; k0 < count; k0 += BLOCK_LEN) {
+                const int k1 = block_end(k0, count);
+                sums b = sums_zero();
+                for (int k = k0; k < k1; ++k)
+                    ranged_light(&b, &q, ranged_lights, n_ranged, lst[k], 0, lane_off);
+                sums_add(&total, &b);
+            }
         } else {
-            BLOCKS_BEGIN(count)
-                const int kk = use_list ? lst[k] : k;
-                RANGED_LIGHT(kk, + lane_off)
-            BLOCKS_END
+            for (int k0 = 0; k0 < count; k0 += BLOCK_LEN) {
+                const int k1 = block_end(k0, count);
+                sums b = sums_zero();
+                for (int k = k0; k < k1; ++k)
+                    ranged_light(&b, &q, ranged_lights, n_ranged, use_list ? lst[k] : k, 1,
+                                 lane_off);
+                sums_add(&total, &b);
+            }
         }
         l0 = l1;
     }
 #else
-    BLOCKS_BEGIN(ranged_used ? n_ranged : 0)
-        RANGED_LIGHT(k, )
-    BLOCKS_END
+    const int n_ranged_used = ranged_used ? n_ranged : 0;
+    for (int k0 = 0; k0 < n_ranged_used; k0 += BLOCK_LEN) {
+        const int k1 = block_end(k0, n_ranged_used);
+        sums b = sums_zero();
+        for (int k = k0; k < k1; ++k)
+            ranged_light(&b, &q, ranged_lights, n_ranged, k, 0, (realv)(R(0)));
+        sums_add(&total, &b);
+    }
 #endif
 #endif
 #if defined(HAS_DIRECTIONAL)
-    BLOCKS_BEGIN(n_dir_used)
-        const real lx = DL(DL_DIR, k), ly = DL(DL_DIR + 1, k), lz = DL(DL_DIR + 2, k);
-        const realv ndl = nx * lx + ny * ly + nz * lz;
-        const realv ldv = lx * vx + ly * vy + lz * vz;
-        ADD_LIGHT(DL(DL_INTENSITY, k), DL(DL_INTENSITY + 1, k), DL(DL_INTENSITY + 2, k), ndl, ldv)
-    BLOCKS_END
+    for (int k0 = 0; k0 < n_dir_used; k0 += BLOCK_LEN) {
+        const int k1 = block_end(k0, n_dir_used);
+        sums b = sums_zero();
+        for (int k = k0; k < k1; ++k)
+            dir_light(&b, &q, dir_lights, n_dir, k);
+        sums_add(&total, &b);
+    }
 #endif
+    const realv dr = total.dr, dg = total.dg, db = total.db;
+    const realv sr = total.sr, sg = total.sg, sb = total.sb;
 
     /* ---- combine with the material ---- */
 #if defined(AMBIENT_PER_PIXEL)
@@ -387,18 +476,18 @@ __kernel void shade(const int n_groups, const int plane,
     const realv iar = (realv)(uniforms[U_AMBIENT]), iag = (realv)(uniforms[U_AMBIENT + 1]);
     const realv iab = (realv)(uniforms[U_AMBIENT + 2]);
 #endif
-    realv cr = iar * FIELD(KA_SRC, MAT_KA + 0, OFF_KA);
-    realv cg = iag * FIELD(KA_SRC, MAT_KA + 1, OFF_KA + 1);
-    realv cb = iab * FIELD(KA_SRC, MAT_KA + 2, OFF_KA + 2);
+    realv cr = iar * field(&mat, KA_SRC, MAT_KA + 0, OFF_KA);
+    realv cg = iag * field(&mat, KA_SRC, MAT_KA + 1, OFF_KA + 1);
+    realv cb = iab * field(&mat, KA_SRC, MAT_KA + 2, OFF_KA + 2);
 #if defined(HAS_DIFFUSE)
 #if defined(ENERGY_CONSERVING)
     const real dscale = RC(0.318309886183790671538);   /* Lambert BRDF kd / pi */
 #else
     const real dscale = R(1);
 #endif
-    cr += dscale * FIELD(KD_SRC, MAT_KD + 0, OFF_KD) * dr;
-    cg += dscale * FIELD(KD_SRC, MAT_KD + 1, OFF_KD + 1) * dg;
-    cb += dscale * FIELD(KD_SRC, MAT_KD + 2, OFF_KD + 2) * db;
+    cr += dscale * field(&mat, KD_SRC, MAT_KD + 0, OFF_KD) * dr;
+    cg += dscale * field(&mat, KD_SRC, MAT_KD + 1, OFF_KD + 1) * dg;
+    cb += dscale * field(&mat, KD_SRC, MAT_KD + 2, OFF_KD + 2) * db;
 #endif
 #if defined(HAS_SPECULAR)
 #if defined(ENERGY_CONSERVING) && (N_SRC == SRC_PIXEL)
@@ -409,13 +498,13 @@ __kernel void shade(const int n_groups, const int plane,
     const realv sscale = (n + R(2)) * (n + R(4)) * RC(0.0397887357729738339423) / (exp2(RC(-0.5) * n) + n);
 #endif
 #elif defined(ENERGY_CONSERVING)
-    const realv sscale = FIELD(N_SRC, MAT_NORM, 0);
+    const realv sscale = field(&mat, N_SRC, MAT_NORM, 0);
 #else
     const real sscale = R(1);
 #endif
-    cr += sscale * FIELD(KS_SRC, MAT_KS + 0, OFF_KS) * sr;
-    cg += sscale * FIELD(KS_SRC, MAT_KS + 1, OFF_KS + 1) * sg;
-    cb += sscale * FIELD(KS_SRC, MAT_KS + 2, OFF_KS + 2) * sb;
+    cr += sscale * field(&mat, KS_SRC, MAT_KS + 0, OFF_KS) * sr;
+    cg += sscale * field(&mat, KS_SRC, MAT_KS + 1, OFF_KS + 1) * sg;
+    cb += sscale * field(&mat, KS_SRC, MAT_KS + 2, OFF_KS + 2) * sb;
 #endif
 #if defined(HAS_BACKGROUND)
     const intv shaded = INT_MASK(id >= 0);
