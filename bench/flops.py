@@ -66,7 +66,7 @@ from .fit_pow import MODES
 PER_PIXEL = 40
 
 _COMMON = 3 + 5 + 6 + 6 + 6 + 6   # u, |u|^2, N.L, L.V, diffuse, specular accumulation
-RSQRT_FLOPS = {0: 2, 1: 5, 2: 9, 3: 10}   # by RSQRT_KIND
+RSQRT_FLOPS = {0: 2, 1: 5, 2: 9, 3: 10, 4: 1}   # by RSQRT_KIND (4: the built-in rsqrt, gpu target)
 _DEFAULT_KIND = {"fast": 3, "float32": 0, "float64": 0}  # a device without AVX-512
 #: adds that fold one block's six sums (diffuse rgb, specular rgb) into the totals
 BLOCK_FLOPS = 6

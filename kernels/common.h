@@ -17,7 +17,41 @@
 
 #include "pow_poly.h"
 
+#if defined(TARGET_GPU)
+/* gpu target (pyphongcl/variants.py): one pixel per work-item, scalars. A GPU runs many
+ * work-items per SIMD unit and needs few registers each; LANES-wide vectors per work-item
+ * spill there. NB: a scalar comparison is 1/0 (a vector one -1/0): masks are only used
+ * through WHERE (a ternary), `&` of two masks and ANY, which all work for both. */
+#define LANES 1
 #if defined(PRECISION_FLOAT64)
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+typedef double real;
+typedef double realv;
+typedef int intv;              /* scalar comparisons give int, whatever the operand type */
+#define RC(x) (x)
+#elif defined(PRECISION_FLOAT32) || defined(PRECISION_FAST)
+typedef float real;
+typedef float realv;
+typedef int intv;
+typedef uint uintv;
+#define AS_REALV(x) as_float(x)
+#define AS_INTV(x) as_int(x)
+#define AS_UINTV(x) as_uint(x)
+#define RC(x) (x##f)
+#else
+#error "exactly one PRECISION_* macro must be defined by the host"
+#endif
+#define R(x) ((real)(x))
+#define VLOAD(ptr, g) ((ptr)[g])
+#define VSTORE(ptr, g, v) ((ptr)[g] = (v))
+#define INT_MASK(m) (m)
+#define ANY(m) (m)
+/* unranged point and directional lights are read by every work-item at the same index: the
+ * constant cache broadcasts them (the host keeps each launch's two arrays together within
+ * CL_DEVICE_MAX_CONSTANT_BUFFER_SIZE). Ranged lights stay __global: their count is unbounded
+ * and the tiled loop reads them through per-tile lists. */
+#define LIGHT_MEM __constant
+#elif defined(PRECISION_FLOAT64)
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 #define LANES 8
 typedef double real;
@@ -49,6 +83,10 @@ typedef uint16 uintv;
 #else
 #error "exactly one PRECISION_* macro must be defined by the host"
 #endif
+#if !defined(TARGET_GPU)
+#define ANY(m) any(m)
+#define LIGHT_MEM __global
+#endif
 /* Everything below is written over realv / intv / uintv and the AS_* reinterpretations: a
  * different lane count changes only the typedefs above. All helpers are `static inline`
  * (OpenCL C 1.2 follows C99: a plain `inline` definition provides no external one, and some
@@ -74,7 +112,7 @@ typedef uint16 uintv;
  * IEEE 1/sqrt(x). x = +0 gives +inf or NaN (hardware) or a huge finite value (bit trick):
  * callers mask the result by their own tests (N.L > 0 fails on NaN; N.L is clamped to 1). */
 /* PYPHONGCL_PORTABLE (tests only) selects the portable paths on an AVX-512 CPU too. */
-#if defined(__AVX512F__) && !defined(PRECISION_FLOAT64) && !defined(PYPHONGCL_PORTABLE)
+#if defined(__AVX512F__) && LANES == 16 && !defined(PRECISION_FLOAT64) && !defined(PYPHONGCL_PORTABLE)
 #define RSQRT_SEED(x) __builtin_ia32_rsqrt14ps512_mask((x), (realv)(0.0f), (ushort)0xffff)
 #define NEWTON_RSQRT(y, hx) ((y) * (RC(1.5) - (hx) * (y) * (y)))
 static inline realv rsqrt_hw1(realv x) {
@@ -93,6 +131,11 @@ static inline realv rsqrt_hw2(realv x) {
 #define RSQRT(x) rsqrt_hw2(x)
 #define RSQRT_KIND 2
 #endif
+#elif defined(PRECISION_FAST) && defined(TARGET_GPU)
+/* gpu target: the built-in rsqrt (one hardware instruction and a fix-up on GPUs; OpenCL's
+ * full profile bounds it at 2 ulp, so the fast tolerance holds on any conforming device) */
+#define RSQRT(x) rsqrt(x)
+#define RSQRT_KIND 4
 #elif defined(PRECISION_FAST)
 /* Bit-trick seed (Lomont's constant 0x5f375a86) + two Newton steps, whose error is one-sided
  * (-4.73e-6 .. +1.4e-7); the final factor 1.0000023 centres it: max rel. error 2.46e-6
@@ -108,7 +151,8 @@ static inline realv rsqrt_fast(realv x) {
 #define RSQRT(x) rsqrt_fast(x)
 #define RSQRT_KIND 3
 #else
-/* IEEE: correctly rounded sqrt and division (two roundings, rel. error <= 1.5 ulp). */
+/* IEEE: sqrt and division, correctly rounded with -cl-fp32-correctly-rounded-divide-sqrt (the
+ * host adds it where the device offers it): two roundings, rel. error <= 1.5 ulp. */
 #define RSQRT(x) (R(1) / sqrt(x))
 #define RSQRT_KIND 0
 #endif
@@ -161,12 +205,15 @@ static inline realv exp2_poly(realv y) {
     return EXP2_P(f) * scale;
 }
 
-/* x^n for x in [0, 1] and n >= 0, as exp2(n * log2(x)). x == 0 gives 0 (n > 0) or 1 (n = 0),
+/* x^n for x in [0, 1] and n >= 0, as exp2(n * log2(x)). x < FLT_MIN gives 0 (n > 0) or 1 (n = 0),
  * matching pow(0, n) (C99 F.9.4.4). Relative error <= ln2 * |n log2 x| * LOG2_REL_ERR +
  * EXP2_REL_ERR + the float32 rounding of n * log2 x (<= |n log2 x| * 2^-24 * ln 2). */
 static inline realv pow_poly(realv x, realv n) {
     realv p = exp2_poly(n * log2_poly(x));
-    return WHERE(x > R(0), p, WHERE(n > R(0), R(0), R(1)));
+    /* a subnormal x counts as 0 whether or not the device flushes denormals
+     * (-cl-denorms-are-zero is only a hint): log2_poly's range reduction needs a normal x, and
+     * a flushing device sees 0 there anyway, so every device computes the same */
+    return WHERE(x >= FLT_MIN, p, WHERE(n > R(0), R(0), R(1)));
 }
 #endif
 

@@ -65,11 +65,15 @@
     t[id.sf]))
 typedef int16 idv;
 #define ID_LOAD(ptr, g) (((__global const int16 *)(ptr))[g])
-#else
+#elif LANES == 8
 #define GATHER(t, id) ((realv)(t[id.s0], t[id.s1], t[id.s2], t[id.s3], t[id.s4], t[id.s5],   \
     t[id.s6], t[id.s7]))
 typedef int8 idv;
 #define ID_LOAD(ptr, g) (((__global const int8 *)(ptr))[g])
+#else
+#define GATHER(t, id) ((t)[id])
+typedef int idv;
+#define ID_LOAD(ptr, g) ((ptr)[g])
 #endif
 
 /* Where the material fields of one work-item come from (*_SRC: SRC_CONST material 0,
@@ -231,7 +235,7 @@ static inline void add_light_att(sums *b, const pixels *q, __global const real *
 }
 
 /* unranged point light k */
-static inline void point_light(sums *b, const pixels *q, __global const real *pl, int count,
+static inline void point_light(sums *b, const pixels *q, LIGHT_MEM const real *pl, int count,
                                int k) {
     const real lx = LROW(pl, count, PL_POS, k), ly = LROW(pl, count, PL_POS + 1, k);
     const real lz = LROW(pl, count, PL_POS + 2, k);
@@ -244,7 +248,7 @@ static inline void point_light(sums *b, const pixels *q, __global const real *pl
 }
 
 /* directional light k */
-static inline void dir_light(sums *b, const pixels *q, __global const real *dl, int count,
+static inline void dir_light(sums *b, const pixels *q, LIGHT_MEM const real *dl, int count,
                              int k) {
     const real lx = LROW(dl, count, DL_DIR, k), ly = LROW(dl, count, DL_DIR + 1, k);
     const real lz = LROW(dl, count, DL_DIR + 2, k);
@@ -318,13 +322,14 @@ __kernel void shade(const int n_groups, const int plane,
                     __global const real *view, __global const int *material_id,
                     __global const real *pixel_material, __global const real *material_table,
                     const int n_materials, __global const real *ambient_light,
-                    __global const real *point_lights, const int n_point,
-                    __global const real *dir_lights, const int n_dir,
+                    LIGHT_MEM const real *point_lights, const int n_point,
+                    LIGHT_MEM const real *dir_lights, const int n_dir,
                     __global const real *uniforms, __global real *out,
                     __global const real *ranged_lights, const int n_ranged,
                     __global const int *tile_count, __global const int *tile_list,
                     const int tile_capacity, const int width, const int npix,
-                    const int tile_w, const int tile_h, const int tiles_x)
+                    const int tile_w, const int tile_h, const int tiles_x,
+                    const int accumulate)
 {
     const int g = get_global_id(0);
     if (g >= n_groups) return;
@@ -380,7 +385,7 @@ __kernel void shade(const int n_groups, const int plane,
     /* A group of LANES pixels that are all background skips the light loops (its colour is
      * the background either way): a sky costs a load and a store per pixel, no lights. */
 #if defined(HAS_BACKGROUND)
-    const int any_shaded = any(id >= 0);
+    const int any_shaded = ANY(id >= 0);
     const int n_point_used = any_shaded ? n_point : 0, n_dir_used = any_shaded ? n_dir : 0;
 #else
     const int n_point_used = n_point, n_dir_used = n_dir;
@@ -408,11 +413,14 @@ __kernel void shade(const int n_groups, const int plane,
      * the group. Each segment loops over its tile's list with the other lanes masked. */
 #if LANES == 16
     const intv lane_id = (intv)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-#else
+#elif LANES == 8
     const int8 lane_id = (int8)(0, 1, 2, 3, 4, 5, 6, 7);
+#else
+    const int lane_id = 0;
 #endif
     const int p0 = g * LANES;
-    for (int l0 = 0; ranged_used && l0 < LANES && p0 + l0 < npix; ) {
+    /* n_ranged = 0: a launch of a split frame without ranged lights (no lists were built) */
+    for (int l0 = 0; ranged_used && n_ranged > 0 && l0 < LANES && p0 + l0 < npix; ) {
         const int p = p0 + l0, y = p / width, x = p - y * width;
         const int tx = x / tile_w, ty = y / tile_h;
         const int xe = (tx + 1) * tile_w < width ? (tx + 1) * tile_w : width;
@@ -476,9 +484,15 @@ __kernel void shade(const int n_groups, const int plane,
     const realv iar = (realv)(uniforms[U_AMBIENT]), iag = (realv)(uniforms[U_AMBIENT + 1]);
     const realv iab = (realv)(uniforms[U_AMBIENT + 2]);
 #endif
-    realv cr = iar * field(&mat, KA_SRC, MAT_KA + 0, OFF_KA);
-    realv cg = iag * field(&mat, KA_SRC, MAT_KA + 1, OFF_KA + 1);
-    realv cb = iab * field(&mat, KA_SRC, MAT_KA + 2, OFF_KA + 2);
+    /* accumulate (a later launch of a frame whose lights are split across launches, see
+     * pyphongcl/passes/shading.py): only this launch's lights, added to out; the first launch
+     * wrote the ambient term and the background */
+    realv cr = R(0), cg = R(0), cb = R(0);
+    if (!accumulate) {
+        cr = iar * field(&mat, KA_SRC, MAT_KA + 0, OFF_KA);
+        cg = iag * field(&mat, KA_SRC, MAT_KA + 1, OFF_KA + 1);
+        cb = iab * field(&mat, KA_SRC, MAT_KA + 2, OFF_KA + 2);
+    }
 #if defined(HAS_DIFFUSE)
 #if defined(ENERGY_CONSERVING)
     const real dscale = RC(0.318309886183790671538);   /* Lambert BRDF kd / pi */
@@ -508,22 +522,33 @@ __kernel void shade(const int n_groups, const int plane,
 #endif
 #if defined(HAS_BACKGROUND)
     const intv shaded = INT_MASK(id >= 0);
-    cr = WHERE(shaded, cr, (realv)(uniforms[U_BACKGROUND + 0]));
-    cg = WHERE(shaded, cg, (realv)(uniforms[U_BACKGROUND + 1]));
-    cb = WHERE(shaded, cb, (realv)(uniforms[U_BACKGROUND + 2]));
+    const real bgr = accumulate ? R(0) : uniforms[U_BACKGROUND + 0];
+    const real bgg = accumulate ? R(0) : uniforms[U_BACKGROUND + 1];
+    const real bgb = accumulate ? R(0) : uniforms[U_BACKGROUND + 2];
+    cr = WHERE(shaded, cr, (realv)(bgr));
+    cg = WHERE(shaded, cg, (realv)(bgg));
+    cb = WHERE(shaded, cb, (realv)(bgb));
 #endif
 
     /* interleave rgb for LANES pixels into 3 vectors: out is (pixels, 3), row-major */
 #if LANES == 16
-    VSTORE(out, 3 * g, ((realv)(cr.s0, cg.s0, cb.s0, cr.s1, cg.s1, cb.s1, cr.s2, cg.s2, cb.s2,
-                                cr.s3, cg.s3, cb.s3, cr.s4, cg.s4, cb.s4, cr.s5)));
-    VSTORE(out, 3 * g + 1, ((realv)(cg.s5, cb.s5, cr.s6, cg.s6, cb.s6, cr.s7, cg.s7, cb.s7,
-                                    cr.s8, cg.s8, cb.s8, cr.s9, cg.s9, cb.s9, cr.sa, cg.sa)));
-    VSTORE(out, 3 * g + 2, ((realv)(cb.sa, cr.sb, cg.sb, cb.sb, cr.sc, cg.sc, cb.sc, cr.sd,
-                                    cg.sd, cb.sd, cr.se, cg.se, cb.se, cr.sf, cg.sf, cb.sf)));
+    realv o0 = (realv)(cr.s0, cg.s0, cb.s0, cr.s1, cg.s1, cb.s1, cr.s2, cg.s2, cb.s2,
+                       cr.s3, cg.s3, cb.s3, cr.s4, cg.s4, cb.s4, cr.s5);
+    realv o1 = (realv)(cg.s5, cb.s5, cr.s6, cg.s6, cb.s6, cr.s7, cg.s7, cb.s7,
+                       cr.s8, cg.s8, cb.s8, cr.s9, cg.s9, cb.s9, cr.sa, cg.sa);
+    realv o2 = (realv)(cb.sa, cr.sb, cg.sb, cb.sb, cr.sc, cg.sc, cb.sc, cr.sd,
+                       cg.sd, cb.sd, cr.se, cg.se, cb.se, cr.sf, cg.sf, cb.sf);
+#elif LANES == 8
+    realv o0 = (realv)(cr.s0, cg.s0, cb.s0, cr.s1, cg.s1, cb.s1, cr.s2, cg.s2);
+    realv o1 = (realv)(cb.s2, cr.s3, cg.s3, cb.s3, cr.s4, cg.s4, cb.s4, cr.s5);
+    realv o2 = (realv)(cg.s5, cb.s5, cr.s6, cg.s6, cb.s6, cr.s7, cg.s7, cb.s7);
 #else
-    VSTORE(out, 3 * g, ((realv)(cr.s0, cg.s0, cb.s0, cr.s1, cg.s1, cb.s1, cr.s2, cg.s2)));
-    VSTORE(out, 3 * g + 1, ((realv)(cb.s2, cr.s3, cg.s3, cb.s3, cr.s4, cg.s4, cb.s4, cr.s5)));
-    VSTORE(out, 3 * g + 2, ((realv)(cg.s5, cb.s5, cr.s6, cg.s6, cb.s6, cr.s7, cg.s7, cb.s7)));
+    realv o0 = cr, o1 = cg, o2 = cb;
 #endif
+    if (accumulate) {
+        o0 += VLOAD(out, 3 * g); o1 += VLOAD(out, 3 * g + 1); o2 += VLOAD(out, 3 * g + 2);
+    }
+    VSTORE(out, 3 * g, o0);
+    VSTORE(out, 3 * g + 1, o1);
+    VSTORE(out, 3 * g + 2, o2);
 }

@@ -112,7 +112,9 @@ class CullingStats:
     valid: (tiles_y, tiles_x) valid (non-background) pixels per tile; overflow_tiles: tiles
     whose count exceeded the capacity (shaded by brute force); coarse_overflow_tiles: coarse
     tiles past their capacity; n_ranged: ranged lights in the frame; n_unranged: unranged
-    lights every pixel also evaluates."""
+    lights every pixel also evaluates; shaded: (tiles_y, tiles_x) ranged lights each tile's
+    pixels evaluate (its count, or every ranged light where it overflowed; merge_stats sums it
+    over the launches of a frame whose lights were split)."""
 
     tile: tuple
     counts: np.ndarray
@@ -122,6 +124,11 @@ class CullingStats:
     coarse_overflow_tiles: int
     n_ranged: int
     n_unranged: int
+    shaded: np.ndarray = None
+
+    def __post_init__(self):
+        if self.shaded is None:
+            self.shaded = np.where(self.counts > self.capacity, self.n_ranged, self.counts)
 
     @property
     def mean_lights_per_tile(self):
@@ -137,9 +144,26 @@ class CullingStats:
     def evaluations(self):
         """Light-pixel evaluations of ranged lights over valid pixels (overflowed tiles count
         every ranged light), plus the unranged lights at every valid pixel."""
-        per_tile = np.where(self.counts > self.capacity, self.n_ranged, self.counts)
-        return int((per_tile.astype(np.int64) * self.valid).sum()
+        return int((self.shaded.astype(np.int64) * self.valid).sum()
                    + self.n_unranged * int(self.valid.sum()))
+
+
+def merge_stats(parts, n_unranged=None):
+    """One CullingStats for a frame culled in several launches (its ranged lights split):
+    counts and shaded summed per tile, overflow_tiles the tiles that overflowed in any launch;
+    n_unranged: the frame's unranged lights (default: summed over the parts)."""
+    if len(parts) == 1 and n_unranged is None:
+        return parts[0]
+    first = parts[0]
+    over = np.zeros(first.counts.shape, bool)
+    for p in parts:
+        over |= p.counts > p.capacity
+    return CullingStats(first.tile, sum(p.counts for p in parts), first.valid, first.capacity,
+                        int(np.count_nonzero(over)),
+                        sum(p.coarse_overflow_tiles for p in parts),
+                        sum(p.n_ranged for p in parts),
+                        sum(p.n_unranged for p in parts) if n_unranged is None else n_unranged,
+                        sum(p.shaded for p in parts))
 
 
 def heatmap(counts, tile, height, width, vmax=None):

@@ -18,6 +18,7 @@ work-item in explicit vector registers, for PoCL-like CPU devices whose vectoris
 kernels with light loops; "gpu": one pixel per work-item, few registers, for GPUs (and other
 accelerators). `target_for(device, "auto")` picks "gpu" for GPU and accelerator device types,
 "cpu" for the others; `pyphongcl devices` shows the target each device gets.
+`PYPHONGCL_TARGET=cpu|gpu` overrides "auto" (e.g. to run the gpu kernels on a CPU device).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import re
 import pyopencl as cl
 
 ENV_VAR = "PYPHONGCL_DEVICE"
+TARGET_ENV_VAR = "PYPHONGCL_TARGET"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,8 +61,12 @@ TARGETS = ("cpu", "gpu")
 
 
 def target_for(device, target="auto"):
-    """The kernel target ("cpu" or "gpu") for `device`: `target` itself, or with "auto" "gpu"
-    for GPU and accelerator device types and "cpu" otherwise."""
+    """The kernel target ("cpu" or "gpu") for `device`: `target` itself, or with "auto"
+    PYPHONGCL_TARGET if set, else "gpu" for GPU and accelerator device types and "cpu"."""
+    if target == "auto" and os.environ.get(TARGET_ENV_VAR, "").strip():
+        target = os.environ[TARGET_ENV_VAR].strip().lower()
+        if target not in TARGETS:
+            raise ValueError(f"{TARGET_ENV_VAR}={target!r}: expected 'cpu' or 'gpu'")
     if target == "auto":
         return "gpu" if device.type & (cl.device_type.GPU | cl.device_type.ACCELERATOR) else "cpu"
     if target not in TARGETS:

@@ -47,10 +47,15 @@ class Shader:
 
     device: None (PYPHONGCL_DEVICE, else first GPU, else first CPU; see pyphongcl.device), a
     selection string in PYPHONGCL_DEVICE syntax, or a pyopencl Device, Context or
-    CommandQueue. Not thread-safe: use one Shader per thread.
+    CommandQueue. target: the kernels' shape, "cpu" (16 pixels per work-item in vector
+    registers), "gpu" (one pixel per work-item) or "auto" (gpu for GPU and accelerator devices,
+    else cpu). max_lights_per_launch: lights one kernel launch loops over at most; a frame with
+    more is shaded in several launches that add up in the image (never a dropped light).
+    Not thread-safe: use one Shader per thread.
     """
 
-    def __init__(self, device=None, light_block=256, tile_capacity=None):
+    def __init__(self, device=None, light_block=256, tile_capacity=None, target="auto",
+                 max_lights_per_launch=shading.MAX_LIGHTS_PER_LAUNCH):
         if isinstance(device, cl.CommandQueue):
             self.queue = device
             self.context = device.context
@@ -66,6 +71,17 @@ class Shader:
             self.context = cl.Context([device])
             self.queue = cl.CommandQueue(self.context)
         self.device = self.queue.device
+        #: "cpu" or "gpu" (pyphongcl.device.target_for)
+        self.target = device_mod.target_for(self.device, target)
+        if (isinstance(max_lights_per_launch, bool) or int(max_lights_per_launch)
+                != max_lights_per_launch or max_lights_per_launch < 1):
+            raise ValueError(f"max_lights_per_launch: expected an integer >= 1, got "
+                             f"{max_lights_per_launch!r}")
+        self.max_lights_per_launch = int(max_lights_per_launch)
+        fp = cl.device_fp_config
+        #: float32 builds ask for correctly rounded division and sqrt where the device has them
+        self.correct_div_sqrt = bool(self.device.single_fp_config
+                                     & fp.CORRECTLY_ROUNDED_DIVIDE_SQRT)
         if int(light_block) != light_block or light_block < 0:
             raise ValueError(f"light_block: expected an integer >= 0, got {light_block!r}")
         #: lights summed per block before adding to the total (kernels/phong.cl); 0 = one sum
@@ -77,11 +93,15 @@ class Shader:
         #: ranged lights a tile's list holds (pyphongcl.culling); past it, brute force
         self.tile_capacity = (culling_mod.DEFAULT_CAPACITY if tile_capacity is None
                               else int(tile_capacity))
-        #: pyphongcl.culling.TileLists of the last culled frame (None: not culled)
+        #: pyphongcl.culling.TileLists of the last culled frame (None: not culled); of its
+        #: first launch when its lights were split across launches (last_culling_stats
+        #: covers them all)
         self.last_tile_lists = None
+        self._frame_tile_lists, self._frame_unranged = [], 0
 
     def __repr__(self):
-        return f"Shader({self.device.name.strip()!r} on {self.device.platform.name.strip()!r})"
+        return (f"Shader({self.device.name.strip()!r} on {self.device.platform.name.strip()!r}, "
+                f"target={self.target!r})")
 
     @property
     def has_fp64(self):
@@ -141,14 +161,22 @@ class Shader:
         dev = self.upload(dev, precision=precision)
         planes = dev.planes(_real(precision))
         inputs = shading.scene_inputs(dev, planes, materials, lights, model)
+        return self._variant(dev, planes, inputs, model, precision, energy_conserving,
+                             self._use_culling(culling, inputs.ranged))
+
+    def _variant(self, dev, planes, inputs, model, precision, energy_conserving, tiled):
         return shading.choose_variant(dev, planes, inputs, model, precision, energy_conserving,
-                                      self.light_block, self._use_culling(culling, inputs.ranged))
+                                      self.light_block, tiled, self.target,
+                                      self.correct_div_sqrt)
 
     @property
     def last_culling_stats(self):
         """pyphongcl.culling.CullingStats of the last culled frame (reads the per-tile counts
         back, blocking), or None if the last frame was not culled."""
-        return None if self.last_tile_lists is None else self.last_tile_lists.stats()
+        if not self._frame_tile_lists:
+            return None
+        return culling_mod.merge_stats([t.stats() for t in self._frame_tile_lists],
+                                       self._frame_unranged)
 
     def light_counts(self, gbuffer, lights, tile=16, precision="float32"):
         """(tiles_y, tiles_x) int array: ranged lights (point with range, spot) whose reach can
@@ -196,8 +224,7 @@ class Shader:
         tile = culling_mod.tile_shape(tile)
         inputs = shading.scene_inputs(dev, planes, materials, lights, model)
         tiled = self._use_culling(culling, inputs.ranged)
-        variant = shading.choose_variant(dev, planes, inputs, model, precision,
-                                         energy_conserving, self.light_block, tiled)
+        variant = self._variant(dev, planes, inputs, model, precision, energy_conserving, tiled)
         nbytes = shading.image_bytes(dev, real)
         if out is None:
             out_buf = _cl.buffers(self.context).empty(nbytes)   # back to the pool with the image
@@ -210,15 +237,27 @@ class Shader:
                              f"{np.dtype(real).name} result")
         else:
             out_buf = out.buffer
+        # more lights than one launch may loop over: several launches adding into the image
+        const_bytes = self.device.max_constant_buffer_size if self.target == "gpu" else None
+        parts = shading.split(inputs, self.max_lights_per_launch, const_bytes,
+                              np.dtype(real).itemsize)
         waits = list(wait_for or [])
-        self.last_tile_lists = None
-        lists = None
-        if tiled:
-            lists = build_tile_lists(self.context, q, dev, planes, inputs.ranged, tile,
-                                     self.tile_capacity, waits, inputs.n_unranged)
-            self.last_tile_lists = lists
-        event, keep = shading.enqueue(self.context, q, dev, planes, inputs, variant, ia, bg,
-                                      out_buf, lists, tile, waits)
+        self.last_tile_lists, self._frame_tile_lists = None, []
+        self._frame_unranged = inputs.n_unranged
+        keep = []
+        for i, part in enumerate(parts):
+            lists = None
+            if tiled and len(part.ranged):
+                lists = build_tile_lists(self.context, q, dev, planes, part.ranged, tile,
+                                         self.tile_capacity, waits, part.n_unranged)
+                self._frame_tile_lists.append(lists)
+                keep.append(lists)
+            event, part_keep = shading.enqueue(self.context, q, dev, planes, part, variant, ia,
+                                               bg, out_buf, lists, tile, waits,
+                                               accumulate=i > 0)
+            keep += part_keep
+            waits = [event]
+        self.last_tile_lists = self._frame_tile_lists[0] if self._frame_tile_lists else None
         return event, DeviceImage(q, out_buf, dev.height, dev.width, real, event, keep)
 
     def shade(self, gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),

@@ -27,6 +27,12 @@ PRECISION_OPTIONS = {
 }
 PRECISIONS = tuple(PRECISION_OPTIONS)
 MODELS = ("phong", "blinn-phong")
+#: -cl-fp32-correctly-rounded-divide-sqrt: added to float32 builds where the device offers it
+#:   (CL_DEVICE_SINGLE_FP_CONFIG): OpenCL otherwise allows 2.5 ulp division and 3 ulp sqrt,
+#:   and float32's error bound assumes correctly rounded ones (README "Precision modes").
+CORRECT_DIV_SQRT_OPTION = "-cl-fp32-correctly-rounded-divide-sqrt"
+#: kernel shapes (pyphongcl/device.py target_for): -D define and pixels per work-item
+TARGET_DEFINES = {"cpu": None, "gpu": "-DTARGET_GPU"}
 
 #: largest exponent compiled as repeated squaring (13 bits, kernels/phong.cl spec_pow)
 MAX_INT_SHININESS = 4096
@@ -36,6 +42,9 @@ MAX_INT_SHININESS = 4096
 class Variant:
     precision: str = "float32"
     model: str = "phong"
+    target: str = "cpu"                 # "cpu": LANES pixels per work-item; "gpu": one
+    #: the device rounds float32 division and sqrt correctly when asked (float32 mode only)
+    correct_div_sqrt: bool = False
     has_point: bool = False
     has_directional: bool = False
     has_diffuse: bool = True
@@ -65,7 +74,12 @@ class Variant:
             raise ValueError(f"precision: expected one of {PRECISIONS}, got {self.precision!r}")
         if self.model not in MODELS:
             raise ValueError(f"model: expected one of {MODELS}, got {self.model!r}")
+        if self.target not in TARGET_DEFINES:
+            raise ValueError(f"target: expected one of {tuple(TARGET_DEFINES)}, got "
+                             f"{self.target!r}")
         v = self
+        if v.precision != "float32":
+            v = dataclasses.replace(v, correct_div_sqrt=False)
         if not v.has_ranged:
             v = dataclasses.replace(v, range_linear=False, range_invsq=False, has_spot=False,
                                     tiled=False)
@@ -96,6 +110,10 @@ class Variant:
         """OpenCL build options: the precision mode's pinned options, then the -D flags."""
         v = self.canonical()
         opts = list(PRECISION_OPTIONS[v.precision])
+        if v.correct_div_sqrt:
+            opts.append(CORRECT_DIV_SQRT_OPTION)
+        if TARGET_DEFINES[v.target]:
+            opts.append(TARGET_DEFINES[v.target])
         opts.append("-DPRECISION_" + v.precision.upper())
         opts.append("-DMODEL_PHONG" if v.model == "phong" else "-DMODEL_BLINN")
         for flag, on in (("HAS_POINT", v.has_point), ("HAS_DIRECTIONAL", v.has_directional),
@@ -122,4 +140,6 @@ class Variant:
     @property
     def lanes(self):
         """Pixels per work-item (kernels/common.h LANES)."""
+        if self.target == "gpu":
+            return 1
         return 8 if self.precision == "float64" else 16

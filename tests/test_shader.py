@@ -222,3 +222,68 @@ def test_all_background_groups_get_the_background_exactly(shader):
         assert np.all(img[5, 3] == np.float32([0.25, 0.5, 1]))
         ref = pp.reference.shade(gbuf, mats, lights, background=(0.25, 0.5, 1))
         assert_close(img, ref, precision, mats[0].shininess)
+
+
+@pytest.mark.parametrize("culling", [False, True])
+def test_lights_split_across_launches_add_up(shader, culling):
+    """A frame with more lights than one launch loops over is shaded in several launches that
+    add into the image: every light counts, ambient and background once."""
+    rng = np.random.default_rng(21)
+    g = random_gbuffer(rng, n_materials=2, ambient_light=True)
+    mats = random_materials(rng, 2)
+    ranged = pp.PointLights(rng.uniform(-4, 4, (45, 3)), rng.uniform(0, 0.05, (45, 3)),
+                            range=3.0, falloff="linear")
+    lights = random_lights(rng, 7, 3) + [ranged]
+    whole = shader.shade(g, mats, lights, ambient_light=0.2, background=(0.1, 0.2, 0.3),
+                         culling=culling)
+    small = pp.Shader(shader.queue, target=shader.target, max_lights_per_launch=4)
+    parts = small.shade(g, mats, lights, ambient_light=0.2, background=(0.1, 0.2, 0.3),
+                        culling=culling)
+    ref = pp.reference.shade(g, mats, lights, ambient_light=0.2, background=(0.1, 0.2, 0.3))
+    assert_close(parts, ref, "float32", 128)
+    np.testing.assert_allclose(parts, whole, rtol=2e-6, atol=1e-6)
+    if culling:
+        stats = small.last_culling_stats
+        assert stats.n_ranged == 45 and stats.n_unranged == 10
+        np.testing.assert_array_equal(stats.counts, shader.last_culling_stats.counts)
+
+
+def test_split_keeps_every_light():
+    from pyphongcl.passes import shading
+
+    rng = np.random.default_rng(2)
+    ranged = pp.PointLights(rng.uniform(-1, 1, (9, 3)), np.ones((9, 3)), range=1.0)
+    (pp_, pi), (dl, di), rl = pp.lights.collect_lights(random_lights(rng, 5, 4) + [ranged],
+                                                       ranged=True)
+    inputs = shading.ShadingInputs(None, pp_, pi, dl, di, rl)
+    for max_lights, const_bytes in [(1, None), (4, None), (100, None), (6, 2 * 24), (3, 24)]:
+        parts = shading.split(inputs, max_lights, const_bytes)
+        assert sum(len(p.point_position) for p in parts) == 5
+        assert sum(len(p.dir_to_light) for p in parts) == 4
+        assert sum(len(p.ranged) for p in parts) == 9
+        for p in parts:
+            assert len(p.point_position) + len(p.dir_to_light) + len(p.ranged) <= max_lights
+            if const_bytes is not None:
+                assert (len(p.point_position) + len(p.dir_to_light)) * 24 <= const_bytes
+        np.testing.assert_array_equal(np.concatenate([p.point_position for p in parts]), pp_)
+        np.testing.assert_array_equal(np.concatenate([p.ranged.position for p in parts]),
+                                      rl.position)
+    with pytest.raises(ValueError, match="max_lights_per_launch"):
+        pp.Shader(max_lights_per_launch=0)
+
+
+def test_targets_compile_their_own_kernels(shader):
+    rng = np.random.default_rng(8)
+    g = random_gbuffer(rng)
+    mats, lights = random_materials(rng, 1), random_lights(rng, 3, 1)
+    other = "gpu" if shader.target == "cpu" else "cpu"
+    s2 = pp.Shader(shader.queue, target=other)
+    a, b = shader.variant(g, mats, lights), s2.variant(g, mats, lights)
+    assert {a.target, b.target} == {"cpu", "gpu"} and a.build_options() != b.build_options()
+    assert {a.lanes, b.lanes} == {1, 16}
+    ref = pp.reference.shade(g, mats, lights)
+    for s in (shader, s2):
+        for precision in ("float32", "fast"):
+            assert_close(s.shade(g, mats, lights, precision=precision), ref, precision, 128)
+    with pytest.raises(ValueError, match="target"):
+        pp.Shader(shader.queue, target="simd")

@@ -23,6 +23,10 @@ from ..lights import FALLOFFS, RangedLights, collect_lights
 from ..materials import collect_materials, material_table
 from ..variants import Variant
 
+#: most lights one launch of the shading kernel loops over (Shader(max_lights_per_launch=)):
+#: more are split across launches that add into the image. Some implementations stop long
+#: loops (Mesa rusticl after 65,535 iterations) and desktop GPUs have display watchdogs.
+MAX_LIGHTS_PER_LAUNCH = 16384
 #: point lights farther than this from the camera-relative origin are shaded as directional
 #: lights: float32 |L|^2 would overflow near 1.8e19; at 2^60 (1.2e18) the direction across a
 #: scene of extent E changes by E / 1.2e18 radians, far below float32 resolution for E < 1e10.
@@ -77,7 +81,7 @@ def scene_inputs(dev, planes, materials, lights, model, need_table=True):
 
 
 def choose_variant(dev, planes, inputs, model, precision, energy_conserving, light_block,
-                   tiled):
+                   tiled, target="cpu", correct_div_sqrt=False):
     """The canonical Variant of kernels/phong.cl that this frame needs."""
     table, ranged = inputs.table, inputs.ranged
 
@@ -98,7 +102,7 @@ def choose_variant(dev, planes, inputs, model, precision, energy_conserving, lig
     if n_src == SRC_CONST and float(table[n_rows][0, 0]).is_integer():
         shininess_int = int(table[n_rows][0, 0])
     return Variant(
-        precision=precision, model=model,
+        precision=precision, model=model, target=target, correct_div_sqrt=correct_div_sqrt,
         has_point=len(inputs.point_intensity) > 0, has_directional=len(inputs.dir_intensity) > 0,
         has_diffuse=present("diffuse", MATERIAL.rows("kd")),
         has_specular=present("specular", MATERIAL.rows("ks")),
@@ -136,10 +140,38 @@ def image_bytes(dev, dtype):
     return dev.plane * 3 * np.dtype(dtype).itemsize
 
 
+def split(inputs, max_lights, const_bytes=None, itemsize=4):
+    """`inputs` cut into ShadingInputs of at most `max_lights` lights each (point lights first,
+    then ranged, then directional), in order; with `const_bytes` also at most that many bytes
+    of packed point + directional lights per part (the gpu target reads them from __constant
+    memory). One part (inputs itself) when everything fits. Every light is in exactly one
+    part: nothing is dropped."""
+    n_p, n_r, n_d = (len(inputs.point_position), len(inputs.ranged), len(inputs.dir_to_light))
+    const_lights = (max(1, const_bytes // (POINT_LIGHTS.size * itemsize))
+                    if const_bytes is not None else n_p + n_d + 1)
+    if n_p + n_r + n_d <= max_lights and n_p + n_d <= const_lights:
+        return [inputs]
+    parts, p, r, d = [], 0, 0, 0
+    while p < n_p or r < n_r or d < n_d:
+        room, const_room = max_lights, const_lights
+        p1 = min(n_p, p + min(room, const_room))
+        room, const_room = room - (p1 - p), const_room - (p1 - p)
+        r1 = min(n_r, r + room)
+        room -= r1 - r
+        d1 = min(n_d, d + min(room, const_room))
+        parts.append(ShadingInputs(inputs.table, inputs.point_position[p:p1],
+                                   inputs.point_intensity[p:p1], inputs.dir_to_light[d:d1],
+                                   inputs.dir_intensity[d:d1],
+                                   inputs.ranged.select(slice(r, r1))))
+        p, r, d = p1, r1, d1
+    return parts
+
+
 def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, out,
-            tile_lists=None, tile=(16, 16), wait_for=None):
+            tile_lists=None, tile=(16, 16), wait_for=None, accumulate=False):
     """Enqueue kernels/phong.cl into the buffer `out`; returns (event, per-frame buffers that
-    must stay alive until the event completes)."""
+    must stay alive until the event completes). accumulate: add these lights' light to `out`
+    (a later part of a frame split by `split`) instead of writing the whole colour."""
     real = planes.dtype
     pool, dummy = _cl.buffers(context), _cl.dummy(context)
     waits = list(wait_for or [])
@@ -174,7 +206,8 @@ def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, o
         dir_lights=upload(direc), n_dir=direc.shape[1],
         uniforms=upload(uniforms), out=out,
         ranged_lights=upload(ranged), n_ranged=ranged.shape[1],
-        width=dev.width, npix=dev.npix, plane=dev.plane, tile_w=tile[0], tile_h=tile[1])
+        width=dev.width, npix=dev.npix, plane=dev.plane, tile_w=tile[0], tile_h=tile[1],
+        accumulate=int(bool(accumulate)))
     if tile_lists is not None:
         args.update(tile_count=tile_lists.counts, tile_list=tile_lists.lists,
                     tile_capacity=tile_lists.capacity, tiles_x=tile_lists.tiles_x)
