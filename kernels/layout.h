@@ -102,6 +102,7 @@
 
 #define PLANE_PAD 16
 #define LIST_PAD 16
+#define TILE_LIST_LOCAL 1024
 #define BOUNDS_STRIDE 16
 
 #endif

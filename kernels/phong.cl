@@ -317,6 +317,15 @@ static inline void ranged_light(sums *b, const pixels *q, __global const real *r
 }
 #endif
 
+#if defined(TILE_LOCAL)
+/* an int whose order is the order of the (finite) floats: local atomic_min/max on floats */
+static inline int ordered_int(float f) {
+    const int i = as_int(f);
+    return i ^ ((i >> 31) & 0x7fffffff);
+}
+static inline float from_ordered_int(int i) { return as_float(i ^ ((i >> 31) & 0x7fffffff)); }
+#endif
+
 __kernel void shade(const int n_groups, const int plane,
                     __global const real *position, __global const real *normal,
                     __global const real *view, __global const int *material_id,
@@ -326,13 +335,26 @@ __kernel void shade(const int n_groups, const int plane,
                     LIGHT_MEM const real *dir_lights, const int n_dir,
                     __global const real *uniforms, __global real *out,
                     __global const real *ranged_lights, const int n_ranged,
-                    __global const int *tile_count, __global const int *tile_list,
+                    __global int *tile_count, __global const int *tile_list,
                     const int tile_capacity, const int width, const int npix,
                     const int tile_w, const int tile_h, const int tiles_x,
-                    const int accumulate)
+                    const int accumulate, __global const real *spheres, const int n_spheres,
+                    const int height, __global int *tile_valid)
 {
+#if defined(TILE_LOCAL)
+    /* gpu target, tiled: one work-group per tile (tile_w x tile_h work-items, one pixel
+     * each); every work-item reaches the barriers below, those outside the image too */
+    __local int box[6], n_hit, n_valid;      /* the tile's box, list length, valid pixels */
+    __local int list[TILE_LIST_LOCAL];       /* the tile's light list */
+    const int lid = get_local_id(0), tile = get_group_id(0);
+    const int x = (tile % tiles_x) * tile_w + lid % tile_w;
+    const int y = (tile / tiles_x) * tile_h + lid / tile_w;
+    const int inside = x < width && y < height;
+    const int g = inside ? y * width + x : 0;
+#else
     const int g = get_global_id(0);
     if (g >= n_groups) return;
+#endif
 
     const realv px = VLOAD(position, g);
     const realv py = VLOAD(position + plane, g);
@@ -406,17 +428,95 @@ __kernel void shade(const int n_groups, const int plane,
 #else
     const int ranged_used = 1;
 #endif
-#if defined(TILED)
+#if defined(TILE_LOCAL)
+    /* The tile's light list, built in local memory by all its work-items (Andersson 2009,
+     * "Parallel graphics in Frostbite"; Harada et al. 2012, Forward+): the box of the tile's
+     * valid pixels by local atomics on order-preserving integer images of the coordinates,
+     * then each work-item tests every lsize-th light's bounding sphere against it (the
+     * sphere-box test of kernels/cull.cl, on the host's inflated spheres). A tile with more
+     * than tile_capacity (<= TILE_LIST_LOCAL) lights keeps its true count and is shaded with every ranged light
+     * (brute force, never a drop); the counts go to tile_count for CullingStats. */
+    {
+        const int lsize = tile_w * tile_h;
+        if (lid == 0) {
+            box[0] = box[1] = box[2] = INT_MAX;
+            box[3] = box[4] = box[5] = INT_MIN;
+            n_hit = 0; n_valid = 0;
+        }
+        barrier(CLK_LOCAL_MEM_FENCE);
+#if defined(NEEDS_ID)
+        const int valid = inside && id >= 0;
+#else
+        const int valid = inside;
+#endif
+        if (valid) {
+            atomic_inc(&n_valid);
+            atomic_min(&box[0], ordered_int((float)px)); atomic_max(&box[3], ordered_int((float)px));
+            atomic_min(&box[1], ordered_int((float)py)); atomic_max(&box[4], ordered_int((float)py));
+            atomic_min(&box[2], ordered_int((float)pz)); atomic_max(&box[5], ordered_int((float)pz));
+        }
+        barrier(CLK_LOCAL_MEM_FENCE);
+        if (n_valid > 0) {
+            const real lox = from_ordered_int(box[0]), loy = from_ordered_int(box[1]);
+            const real loz = from_ordered_int(box[2]), hix = from_ordered_int(box[3]);
+            const real hiy = from_ordered_int(box[4]), hiz = from_ordered_int(box[5]);
+            for (int k = lid; k < n_spheres; k += lsize) {
+                const real cx = spheres[k], cy = spheres[n_spheres + k];
+                const real cz = spheres[2 * n_spheres + k], r2 = spheres[3 * n_spheres + k];
+                const real ax = fmax(fmax(lox - cx, cx - hix), R(0));
+                const real ay = fmax(fmax(loy - cy, cy - hiy), R(0));
+                const real az = fmax(fmax(loz - cz, cz - hiz), R(0));
+                if (ax * ax + ay * ay + az * az <= r2) {
+                    const int at = atomic_inc(&n_hit);
+                    if (at < tile_capacity) list[at] = k;
+                }
+            }
+        }
+        barrier(CLK_LOCAL_MEM_FENCE);
+        const int cnt = n_hit;
+        if (lid == 0) {
+            tile_count[tile] = cnt;
+            tile_valid[tile] = n_valid;
+        }
+        const int use_list = cnt <= tile_capacity;   /* else overflowed: every ranged light */
+        const int count = use_list ? cnt : n_ranged;
+        if (ranged_used && valid) {
+            for (int k0 = 0; k0 < count; k0 += BLOCK_LEN) {
+                const int k1 = block_end(k0, count);
+                sums b = sums_zero();
+                for (int k = k0; k < k1; ++k)
+                    ranged_light(&b, &q, ranged_lights, n_ranged, use_list ? list[k] : k, 0,
+                                 R(0));
+                sums_add(&total, &b);
+            }
+        }
+    }
+#elif defined(TILED) && LANES == 1
+    /* gpu target: this pixel's tile, its list (or every ranged light where it overflowed) */
+    if (ranged_used && n_ranged > 0 && g < npix) {
+        const int y = g / width, x = g - y * width;
+        const int t = (y / tile_h) * tiles_x + x / tile_w;
+        const int cnt = tile_count[t];
+        const int use_list = cnt <= tile_capacity;   /* else overflowed: every ranged light */
+        const int count = use_list ? cnt : n_ranged;
+        __global const int *lst = tile_list + t * (tile_capacity + LIST_PAD);
+        for (int k0 = 0; k0 < count; k0 += BLOCK_LEN) {
+            const int k1 = block_end(k0, count);
+            sums b = sums_zero();
+            for (int k = k0; k < k1; ++k)
+                ranged_light(&b, &q, ranged_lights, n_ranged, use_list ? lst[k] : k, 0, R(0));
+            sums_add(&total, &b);
+        }
+    }
+#elif defined(TILED)
     /* The LANES pixels of this work-item split into segments of consecutive lanes in one
      * tile (same row, same tile column): one segment when the tile width is a multiple of
      * LANES and so is the image width; two for 8-wide tiles; more where a row ends inside
      * the group. Each segment loops over its tile's list with the other lanes masked. */
 #if LANES == 16
     const intv lane_id = (intv)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-#elif LANES == 8
-    const int8 lane_id = (int8)(0, 1, 2, 3, 4, 5, 6, 7);
 #else
-    const int lane_id = 0;
+    const int8 lane_id = (int8)(0, 1, 2, 3, 4, 5, 6, 7);
 #endif
     const int p0 = g * LANES;
     /* n_ranged = 0: a launch of a split frame without ranged lights (no lists were built) */
@@ -544,6 +644,9 @@ __kernel void shade(const int n_groups, const int plane,
     realv o2 = (realv)(cg.s5, cb.s5, cr.s6, cg.s6, cb.s6, cr.s7, cg.s7, cb.s7);
 #else
     realv o0 = cr, o1 = cg, o2 = cb;
+#endif
+#if defined(TILE_LOCAL)
+    if (!inside) return;
 #endif
     if (accumulate) {
         o0 += VLOAD(out, 3 * g); o1 += VLOAD(out, 3 * g + 1); o2 += VLOAD(out, 3 * g + 2);

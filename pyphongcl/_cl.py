@@ -109,6 +109,8 @@ class Kernel:
         self.params = sig
         self.arg_names = tuple(p[0] for p in sig)
         self.local_size = local_size(self._kernel, device)
+        #: the largest work-group this compiled kernel may run in on the device
+        self.max_local_size = local_size(self._kernel, device, preferred=1 << 30, power_of_two=False)
         self._lock = threading.Lock()
 
     def bind(self, args):
@@ -151,11 +153,14 @@ def round_up(n, m):
     return (n + m - 1) // m * m
 
 
-def local_size(cl_kernel, device, preferred=PREFERRED_LOCAL_SIZE):
-    """The largest power of two <= preferred that the device and the compiled kernel accept."""
+def local_size(cl_kernel, device, preferred=PREFERRED_LOCAL_SIZE, power_of_two=True):
+    """The largest power of two <= preferred that the device and the compiled kernel accept
+    (power_of_two=False: the largest size they accept, up to preferred)."""
     limit = min(preferred, device.max_work_group_size, device.max_work_item_sizes[0],
                 cl_kernel.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE,
                                               device))
+    if not power_of_two:
+        return limit
     size = 1
     while size * 2 <= limit:
         size *= 2

@@ -59,27 +59,31 @@ def _raster_options():
             "raster_key32_pass2": ("-DKEY64=0",) + base + ("-DPASS=2",)}
 
 
-def shade_variants():
-    """{name: canonical Variant} of phong.cl, names `shade_<model>_<precision>_<materials>_
-    <lights>` (model blinn-phong written blinn_phong)."""
+def shade_variants(target="cpu"):
+    """{name: canonical Variant} of phong.cl for `target`, names `shade_<model>_<precision>_
+    <materials>_<lights>` (model blinn-phong written blinn_phong)."""
     out = {}
     for model in MODELS:
         for precision in PRECISIONS:
             for mat, mat_fields in MATERIALS.items():
                 for lights, light_fields in LIGHTS.items():
                     name = f"shade_{model.replace('-', '_')}_{precision}_{mat}_{lights}"
-                    out[name] = Variant(precision=precision, model=model, **mat_fields,
+                    # the gpu target's tiled frames build their lists in local memory
+                    local = target == "gpu" and light_fields.get("tiled", False)
+                    out[name] = Variant(precision=precision, model=model, target=target,
+                                        tile_local=local, **mat_fields,
                                         **light_fields).canonical()
     return out
 
 
-def entries():
-    """[(name, kernel file, build options, precision)] of everything written; precision is
-    "float64" for builds that use doubles, else "float32"."""
+def entries(target="cpu"):
+    """[(name, kernel file, build options, precision)] of everything `target` builds;
+    precision is "float64" for builds that use doubles, else "float32"."""
     rows = [(name, "phong.cl", v.build_options(), v.precision)
-            for name, v in shade_variants().items()]
-    rows += [("cull_float32", "cull.cl", (), "float32"),
-             ("cull_float64", "cull.cl", ("-DCULL_DOUBLE",), "float64")]
+            for name, v in shade_variants(target).items()]
+    if target == "cpu":   # the gpu target culls inside its tiled shading kernel
+        rows += [("cull_float32", "cull.cl", (), "float32"),
+                 ("cull_float64", "cull.cl", ("-DCULL_DOUBLE",), "float64")]
     for in_t, out_t in (("float", "float"), ("double", "float"), ("float", "double"),
                         ("double", "double")):
         opts = (f"-DIN_T={in_t}", f"-DOUT_T={out_t}")
@@ -93,13 +97,13 @@ def entries():
     return rows
 
 
-def write(out_dir, only=None):
-    """Write NAME.cl and NAME.opts for every entry (or those whose name contains `only`)
-    into out_dir; returns the list of names written."""
+def write(out_dir, only=None, target="cpu"):
+    """Write NAME.cl and NAME.opts for every entry of `target` (or those whose name contains
+    `only`) into out_dir; returns the list of names written."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     sources, written = {}, []
-    for name, fname, opts, _ in entries():
+    for name, fname, opts, _ in entries(target):
         if only and only not in name:
             continue
         if fname not in sources:
@@ -119,8 +123,10 @@ def main(argv=None):
                                      "NAME.opts.")
     parser.add_argument("--out", required=True, help="output directory (created if missing)")
     parser.add_argument("--only", default=None, help="only names containing this substring")
+    parser.add_argument("--target", choices=("cpu", "gpu"), default="cpu",
+                        help="the kernels' shape (pyphongcl.device; default cpu)")
     args = parser.parse_args(argv)
-    names = write(args.out, args.only)
+    names = write(args.out, args.only, args.target)
     print(f"wrote {len(names)} kernels (.cl + .opts) to {args.out}")
     return 0
 

@@ -137,6 +137,8 @@ SRC_CONST, SRC_TABLE, SRC_PIXEL = 0, 1, 2
 PLANE_PAD = 16
 #: slack entries after each per-tile light list
 LIST_PAD = 16
+#: lights a tile's list holds in local memory (gpu target, one work-group per tile)
+TILE_LIST_LOCAL = 1024
 #: reals per tile in the tile-bounds buffer (two boxes of lo xyz_, hi xyz_)
 BOUNDS_STRIDE = 16
 
@@ -171,6 +173,7 @@ def header_text():
         lines.append(f"#define PIX_BIT_{name.upper()} {PIXEL_BITS[name]}")
         lines.append(f"#define PIX_PLANES_{name.upper()} {planes}")
     lines += ["", f"#define PLANE_PAD {PLANE_PAD}", f"#define LIST_PAD {LIST_PAD}",
+              f"#define TILE_LIST_LOCAL {TILE_LIST_LOCAL}",
               f"#define BOUNDS_STRIDE {BOUNDS_STRIDE}", "", "#endif", ""]
     return "\n".join(lines)
 

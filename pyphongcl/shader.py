@@ -18,6 +18,7 @@ into pooled buffers.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 
 import numpy as np
@@ -28,7 +29,7 @@ from . import culling as culling_mod
 from . import device as device_mod
 from .gbuffer import GBuffer
 from .passes import shading
-from .passes.culling import build_tile_lists
+from .passes.culling import build_tile_lists, local_tile_lists
 from .passes.raster import rasterize
 from .passes.shading import DeviceImage
 from .passes.upload import DeviceGBuffer, upload
@@ -164,10 +165,16 @@ class Shader:
         return self._variant(dev, planes, inputs, model, precision, energy_conserving,
                              self._use_culling(culling, inputs.ranged))
 
-    def _variant(self, dev, planes, inputs, model, precision, energy_conserving, tiled):
-        return shading.choose_variant(dev, planes, inputs, model, precision, energy_conserving,
-                                      self.light_block, tiled, self.target,
-                                      self.correct_div_sqrt)
+    def _variant(self, dev, planes, inputs, model, precision, energy_conserving, tiled,
+                 tile=(16, 16)):
+        v = shading.choose_variant(dev, planes, inputs, model, precision, energy_conserving,
+                                   self.light_block, tiled, self.target, self.correct_div_sqrt)
+        if v.tiled and v.target == "gpu":
+            # one work-group per tile where the device takes tile_w x tile_h work-items
+            local = dataclasses.replace(v, tile_local=True).canonical()
+            if shading.local_tiles_fit(self.context, local, tile):
+                return local
+        return v
 
     @property
     def last_culling_stats(self):
@@ -224,7 +231,8 @@ class Shader:
         tile = culling_mod.tile_shape(tile)
         inputs = shading.scene_inputs(dev, planes, materials, lights, model)
         tiled = self._use_culling(culling, inputs.ranged)
-        variant = self._variant(dev, planes, inputs, model, precision, energy_conserving, tiled)
+        variant = self._variant(dev, planes, inputs, model, precision, energy_conserving, tiled,
+                                tile)
         nbytes = shading.image_bytes(dev, real)
         if out is None:
             out_buf = _cl.buffers(self.context).empty(nbytes)   # back to the pool with the image
@@ -247,9 +255,13 @@ class Shader:
         keep = []
         for i, part in enumerate(parts):
             lists = None
-            if tiled and len(part.ranged):
+            if variant.tile_local:   # every launch is one work-group per tile
+                lists = local_tile_lists(self.context, q, dev, planes, part.ranged, tile,
+                                         self.tile_capacity, waits, part.n_unranged)
+            elif tiled and len(part.ranged):
                 lists = build_tile_lists(self.context, q, dev, planes, part.ranged, tile,
                                          self.tile_capacity, waits, part.n_unranged)
+            if lists is not None:
                 self._frame_tile_lists.append(lists)
                 keep.append(lists)
             event, part_keep = shading.enqueue(self.context, q, dev, planes, part, variant, ia,

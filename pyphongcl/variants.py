@@ -64,6 +64,8 @@ class Variant:
     range_invsq: bool = False           # some ranged light has falloff "inverse-square"
     has_spot: bool = False              # some ranged light is a spot light
     tiled: bool = False                 # ranged loop over per-tile light lists (culling)
+    #: gpu target, tiled: one work-group per tile builds its list in local memory
+    tile_local: bool = False
     #: which channels the G-buffer packs as per-pixel planes (bits: 1 ka, 2 kd, 4 ks, 8 n):
     #: the planes' layout, independent of which channels this variant reads
     pixel_planes: int = 0
@@ -83,6 +85,8 @@ class Variant:
         if not v.has_ranged:
             v = dataclasses.replace(v, range_linear=False, range_invsq=False, has_spot=False,
                                     tiled=False)
+        if not (v.tiled and v.target == "gpu"):
+            v = dataclasses.replace(v, tile_local=False)
         if not (v.has_point or v.has_directional or v.has_ranged):
             v = dataclasses.replace(v, has_diffuse=False, has_specular=False)
         if not v.has_diffuse:
@@ -124,7 +128,7 @@ class Variant:
                          ("ENERGY_CONSERVING", v.energy_conserving),
                          ("HAS_RANGED", v.has_ranged), ("RANGE_LINEAR", v.range_linear),
                          ("RANGE_INVSQ", v.range_invsq), ("HAS_SPOT", v.has_spot),
-                         ("TILED", v.tiled)):
+                         ("TILED", v.tiled), ("TILE_LOCAL", v.tile_local)):
             if on:
                 opts.append("-D" + flag)
         for name, src in (("KA_SRC", v.ka_src), ("KD_SRC", v.kd_src), ("KS_SRC", v.ks_src),

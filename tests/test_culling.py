@@ -199,7 +199,9 @@ def test_tile_that_every_light_touches_overflows_to_brute_force(precision):
         _, stats = check_all(shader, g, MATS[:1], lights, precision, tiles=(16,))
     finally:
         cm.COARSE_CAPACITY = old
-    assert stats[0].coarse_overflow_tiles >= 1 and stats[0].overflow_tiles >= 1
+    assert stats[0].overflow_tiles >= 1
+    if shader.target == "cpu":   # the gpu target's tiles build their lists in one level
+        assert stats[0].coarse_overflow_tiles >= 1
 
 
 def test_auto_culling_and_unranged_lights_are_never_culled(shader, demo):

@@ -13,7 +13,7 @@ import numpy as np
 
 from .. import _cl
 from .. import culling   # its tunables (culling.COARSE_CAPACITY, ...) are read at call time
-from ..layout import BOUNDS_STRIDE, LIST_PAD
+from ..layout import BOUNDS_STRIDE, LIST_PAD, TILE_LIST_LOCAL
 
 
 def build_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_for=None,
@@ -89,4 +89,26 @@ def build_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_f
     result = culling.TileLists((tw, th), tiles_x, tiles_y, capacity, counts, lists, valid, events,
                        coarse, len(ranged), n_unranged, queue)
     result.keep = keep   # pooled intermediates, alive as long as the lists
+    return result
+
+
+def local_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_for=None,
+                     n_unranged=0):
+    """The inputs of the gpu target's one-kernel tiled shading (kernels/phong.cl TILE_LOCAL:
+    each work-group builds its tile's list in local memory): the bounding spheres uploaded,
+    and pooled per-tile count and valid-pixel buffers that the shading kernel fills. Returns
+    a TileLists without lists (capacity at most layout.TILE_LIST_LOCAL) with `.spheres` and
+    `.n_spheres`; the shading event is appended to its events by the caller."""
+    pool = _cl.buffers(context)
+    tw, th = tile
+    tiles_x, tiles_y = -(-dev.width // tw), -(-dev.height // th)
+    n_tiles = tiles_x * tiles_y
+    sph, _, kpad = culling.sphere_planes(ranged, dev.origin, planes.dtype)
+    sph_buf, e_sph = pool.upload(queue, sph)
+    counts, valid = pool.empty(4 * n_tiles), pool.empty(4 * n_tiles)
+    result = culling.TileLists((tw, th), tiles_x, tiles_y, min(capacity, TILE_LIST_LOCAL),
+                               counts, None, valid,
+                               list(wait_for or []) + [e_sph], None, len(ranged), n_unranged,
+                               queue)
+    result.spheres, result.n_spheres, result.keep = sph_buf, kpad, [sph_buf]
     return result

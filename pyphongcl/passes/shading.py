@@ -206,19 +206,37 @@ def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, o
         dir_lights=upload(direc), n_dir=direc.shape[1],
         uniforms=upload(uniforms), out=out,
         ranged_lights=upload(ranged), n_ranged=ranged.shape[1],
-        width=dev.width, npix=dev.npix, plane=dev.plane, tile_w=tile[0], tile_h=tile[1],
-        accumulate=int(bool(accumulate)))
-    if tile_lists is not None:
+        width=dev.width, height=dev.height, npix=dev.npix, plane=dev.plane,
+        tile_w=tile[0], tile_h=tile[1], accumulate=int(bool(accumulate)),
+        spheres=dummy, n_spheres=0, tile_valid=dummy)
+    kernel = _cl.kernel(context, "phong.cl", variant.build_options(), "shade")
+    n_groups = dev.plane // variant.lanes
+    work_items, local = n_groups, None
+    if tile_lists is None:
+        args.update(tile_count=dummy, tile_list=dummy, tile_capacity=0, tiles_x=0)
+    elif variant.tile_local:
+        # one work-group per tile, one work-item per pixel of the tile
+        local = tile[0] * tile[1]
+        work_items = tile_lists.tiles_x * tile_lists.tiles_y * local
+        args.update(tile_count=tile_lists.counts, tile_list=dummy,
+                    tile_capacity=tile_lists.capacity, tiles_x=tile_lists.tiles_x,
+                    spheres=tile_lists.spheres, n_spheres=tile_lists.n_spheres,
+                    tile_valid=tile_lists.valid)
+        waits += tile_lists.events
+    else:
         args.update(tile_count=tile_lists.counts, tile_list=tile_lists.lists,
                     tile_capacity=tile_lists.capacity, tiles_x=tile_lists.tiles_x)
         waits += tile_lists.events[-1:]
-    else:
-        args.update(tile_count=dummy, tile_list=dummy, tile_capacity=0, tiles_x=0)
-    n_groups = dev.plane // variant.lanes
-    kernel = _cl.kernel(context, "phong.cl", variant.build_options(), "shade")
-    event = kernel(queue, n_groups, wait_for=waits,
-                   n_groups=n_groups, **args)
+    event = kernel(queue, work_items, wait_for=waits, local=local, n_groups=n_groups, **args)
+    if tile_lists is not None and variant.tile_local:
+        tile_lists.events.append(event)   # the counts are written by this kernel
     return event, keep
+
+
+def local_tiles_fit(context, variant, tile):
+    """Whether the tile_local build of `variant` can run one work-group per `tile`."""
+    kernel = _cl.kernel(context, "phong.cl", variant.build_options(), "shade")
+    return tile[0] * tile[1] <= kernel.max_local_size
 
 
 class DeviceImage:
