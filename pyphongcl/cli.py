@@ -7,7 +7,9 @@
     pyphongcl render-sequence [SCENE] --frames N --out DIR ...
     pyphongcl shade-many GBUFFER_FILES... --out DIR ...
                                    frame sequences on Dask (pyphongcl.sequence)
-    pyphongcl devices              list OpenCL devices and the one that would be used
+    pyphongcl devices              list OpenCL devices, the one that would be used, targets
+    pyphongcl kernels --out DIR [--target cpu|gpu]
+                                   write every representative kernel variant (.cl + .opts)
     pyphongcl bench [--quick] ...  run the benchmark (its options: pyphongcl bench --help)
 
 Settings files (camera, lights, materials, ambient light, background): see pyphongcl/config.py
@@ -185,6 +187,14 @@ def _cmd_devices(args):
     return 0
 
 
+def _cmd_kernels(args):
+    from .export import write
+
+    names = write(args.out, args.only, args.target)
+    print(f"wrote {len(names)} kernels (.cl + .opts) to {args.out}")
+    return 0
+
+
 def _cmd_bench(args):
     try:
         from bench.__main__ import main as bench_main  # a source checkout
@@ -299,6 +309,15 @@ def build_parser():
 
     d = sub.add_parser("devices", help="list OpenCL devices and the one pyphongcl would use")
     d.set_defaults(func=_cmd_devices)
+
+    k = sub.add_parser("kernels", help="write every representative kernel variant as a "
+                       "self-contained NAME.cl with its build options in NAME.opts (for "
+                       "offline compilers and driver bug reports)")
+    k.add_argument("--out", required=True, help="output directory (created if missing)")
+    k.add_argument("--target", choices=("cpu", "gpu"), default="cpu",
+                   help="the kernels' shape (default cpu; see pyphongcl devices)")
+    k.add_argument("--only", default=None, help="only kernels whose name contains this text")
+    k.set_defaults(func=_cmd_kernels)
 
     b = sub.add_parser("bench", help="run the benchmark (options: pyphongcl bench --help)",
                        add_help=False)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import types
 
 import pyopencl as cl
 import pytest
@@ -14,15 +15,16 @@ import pytest
 from pyphongcl import export
 
 
-@pytest.fixture(scope="module")
-def exported(tmp_path_factory):
-    out = tmp_path_factory.mktemp("kernels")
-    assert export.main(["--out", str(out)]) == 0
-    return out
+@pytest.fixture(scope="module", params=["cpu", "gpu"])
+def exported(request, tmp_path_factory):
+    out = tmp_path_factory.mktemp(f"kernels_{request.param}")
+    assert export.main(["--out", str(out), "--target", request.param]) == 0
+    return types.SimpleNamespace(dir=out, target=request.param)
 
 
-def test_names_unique_and_complete():
-    rows = export.entries()
+@pytest.mark.parametrize("target", ["cpu", "gpu"])
+def test_names_unique_and_complete(target):
+    rows = export.entries(target)
     names = [r[0] for r in rows]
     assert len(set(names)) == len(names)
     shade = [n for n in names if n.startswith("shade_")]
@@ -31,27 +33,42 @@ def test_names_unique_and_complete():
     # canonical variants: no two shade names share options
     opts = [r[2] for r in rows if r[1] == "phong.cl"]
     assert len(set(opts)) == len(opts)
-    for kind in ("cull.cl", "gbuffer.cl", "raster.cl"):
+    assert all(("-DTARGET_GPU" in o) == (target == "gpu") for o in opts)
+    kinds = ("cull.cl", "gbuffer.cl", "raster.cl") if target == "cpu" else ("gbuffer.cl",
+                                                                             "raster.cl")
+    for kind in kinds:
         assert any(r[1] == kind for r in rows)
+    if target == "gpu":   # tiled frames: one work-group per tile, lists in local memory
+        tiled = [r[2] for r in rows if r[0].endswith(("_tiled", "_spot"))]
+        assert tiled and all("-DTILE_LOCAL" in o for o in tiled)
+
+
+def test_cli_writes_the_same(tmp_path):
+    from pyphongcl import cli
+
+    assert cli.main(["kernels", "--target", "gpu", "--only", "float32_table",
+                     "--out", str(tmp_path)]) == 0
+    names = sorted(p.stem for p in tmp_path.glob("*.cl"))
+    assert names == sorted(r[0] for r in export.entries("gpu") if "float32_table" in r[0])
 
 
 def test_files_written(exported):
-    for name, fname, opts, _ in export.entries():
-        src = (exported / f"{name}.cl").read_text()
+    for name, fname, opts, _ in export.entries(exported.target):
+        src = (exported.dir / f"{name}.cl").read_text()
         assert '#include "' not in src, f"{name}: an #include was not inlined"
         assert "__kernel" in src
-        line = (exported / f"{name}.opts").read_text()
+        line = (exported.dir / f"{name}.opts").read_text()
         assert line.count("\n") == 1 and line.endswith("\n")
         assert line.split() == list(opts)
 
 
 def test_each_builds_on_device(exported, shader):
     failed = []
-    for name, _, _, precision in export.entries():
+    for name, _, _, precision in export.entries(exported.target):
         if precision == "float64" and not shader.has_fp64:
             continue
-        src = (exported / f"{name}.cl").read_text()
-        opts = (exported / f"{name}.opts").read_text().split()
+        src = (exported.dir / f"{name}.cl").read_text()
+        opts = (exported.dir / f"{name}.opts").read_text().split()
         try:
             prg = cl.Program(shader.context, src).build(options=opts)
             assert prg.all_kernels(), name
@@ -73,19 +90,19 @@ def test_float_builds_clean_without_fp64(exported):
             "-finclude-default-header", "-Xclang", "-cl-ext=-cl_khr_fp64",
             "-Wno-unused-command-line-argument", "-Werror", "-fsyntax-only"]
     # the check itself: a double literal in a float kernel must be rejected
-    probe = exported / "probe_double_literal.cl"
+    probe = exported.dir / "probe_double_literal.cl"
     probe.write_text("__kernel void k(__global float *a) { a[0] *= 0.5; }\n")
     r = subprocess.run(base + ["-target", "spir", str(probe)], capture_output=True, text=True)
     assert r.returncode != 0 and "double precision constant" in r.stderr, r.stderr
     failed = []
-    for name, _, opts, precision in export.entries():
+    for name, _, opts, precision in export.entries(exported.target):
         if precision == "float64":
             continue
         targets = [["-target", "spir"]]
-        if name.startswith("shade_"):   # also the AVX-512 rsqrt path (kernels/common.h)
+        if name.startswith("shade_") and exported.target == "cpu":   # the AVX-512 rsqrt path
             targets.append(["-target", "x86_64-unknown-linux-gnu", "-mavx512f"])
         for target in targets:
-            r = subprocess.run(base + target + [*opts, str(exported / f"{name}.cl")],
+            r = subprocess.run(base + target + [*opts, str(exported.dir / f"{name}.cl")],
                                capture_output=True, text=True)
             if r.returncode != 0 or r.stderr.strip():
                 failed.append(f"{name} ({' '.join(target)}):\n{r.stderr[:2000]}")
