@@ -4,12 +4,14 @@
     shader = pp.Shader()
     img = shader.shade(gbuf, materials, lights, precision="fast")
 
-Modules: device (platform/device choice), gbuffer (GBuffer), lights, culling (tiled light
-culling: stats, heat map), materials, variants (kernel
-feature flags and build options), shader (Shader), reference (NumPy float64 twin), color,
-meshes (MeshScene, load_scene via trimesh), raster (the OpenCL G-buffer pass), io (EXR/PNG via
-OpenImageIO: write_image, read_gbuffer), config (JSON settings), scene (Camera, the built-in
-demo scene), sequence (frame sequences on Dask; optional), cli (the `pyphongcl` command).
+Modules: device (platform/device and target choice), gbuffer (GBuffer), lights, materials,
+culling (tiled light culling: stats, heat map), variants (kernel feature flags and build
+options), layout (the packed layouts shared with the kernels), shader (Shader, the facade over
+passes/: upload, shading, culling, raster), _cl (programs, kernels, buffers), reference (NumPy
+float64 twin), color, meshes (MeshScene, load_scene via trimesh), io (EXR/PNG via OpenImageIO:
+write_image, read_gbuffer), config (JSON settings), scene (Camera, the built-in demo scene),
+frame (one frame as every command makes it), sequence (frame sequences on Dask; optional),
+export (every kernel variant as a file), cli (the `pyphongcl` command).
 """
 
 from . import culling, reference
