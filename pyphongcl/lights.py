@@ -284,7 +284,9 @@ def _ranged_rows(s):
                         co)
 
 
-def _sets(lights):
+def light_sets(lights):
+    """`lights` (None, one light set or a list of them) as a list of light sets, validated
+    (TypeError naming the bad entry); nothing is packed (the reference uses this too)."""
     if lights is None:
         sets = []
     elif isinstance(lights, LIGHT_TYPES):
@@ -308,7 +310,7 @@ def collect_lights(lights, ranged=False):
     unranged point lights and the directional lights; raises ValueError if ranged point lights
     or spot lights are present (so no caller drops them silently). ranged=True: the same pair
     and a RangedLights (ranged point lights and spot lights, in the order given)."""
-    sets = _sets(lights)
+    sets = light_sets(lights)
     points = [s for s in sets if isinstance(s, PointLights) and not s.ranged]
     others = [s for s in sets if isinstance(s, SpotLights) or
               (isinstance(s, PointLights) and s.ranged)]

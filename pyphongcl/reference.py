@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from .gbuffer import GBuffer
-from .lights import DirectionalLights, FALLOFFS, PointLights, SpotLights
+from .lights import FALLOFFS, DirectionalLights, PointLights, SpotLights, light_sets
 from .materials import Material, collect_materials, specular_normalisation
 from ._validate import rgb
 
@@ -77,24 +77,6 @@ def _pixel_materials(gbuf, materials, model):
     ks = channel("specular", [m.specular for m in mats])
     n = channel("shininess", [m.shininess for m in mats])[:, 0]
     return ka, kd, ks, n, specular_normalisation(n, model)
-
-
-def _light_sets(lights):
-    """`lights` (None, one light set or a list of them) as a list of light sets, validated
-    alike to the Shader's arguments (TypeError for anything else); nothing is packed."""
-    kinds = (PointLights, SpotLights, DirectionalLights)
-    if lights is None:
-        return []
-    if isinstance(lights, kinds):
-        return [lights]
-    if not isinstance(lights, (list, tuple)):
-        raise TypeError(f"lights: expected a light set or a list of them, got "
-                        f"{type(lights).__name__}")
-    for i, s in enumerate(lights):
-        if not isinstance(s, kinds):
-            raise TypeError(f"lights[{i}]: expected PointLights, SpotLights or "
-                            f"DirectionalLights, got {type(s).__name__}")
-    return list(lights)
 
 
 def attenuation(d, range, falloff="none", falloff_start=0.0, min_distance=None):
@@ -165,7 +147,7 @@ def shade_with_condition(gbuffer, materials=None, lights=None, ambient_light=(0.
     Ia = (np.broadcast_to(ia, (npx, 3)) if gbuf.ambient_light is None
           else np.asarray(gbuf.ambient_light, np.float64).reshape(npx, 3))
 
-    sets = _light_sets(lights)
+    sets = light_sets(lights)
     # the kernel's three loops, in its order: unranged point lights, ranged point lights and
     # spot lights (in the order given), directional lights
     point_sets = [s for s in sets if isinstance(s, PointLights) and s.range is None]
