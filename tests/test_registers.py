@@ -1,0 +1,118 @@
+"""bench.registers: the gpu export compiled by clang-19's AMDGPU backend, its resource-usage
+remarks parsed into a table; exit 0 on the raster kernels and a float32 shade variant held to
+4 waves, 1 on a file that does not compile or a held kernel below the occupancy asked.
+Skipped where clang-19 is absent or the libclc-19 bitcode cannot be had (no network)."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from bench import registers
+from pyphongcl import export
+
+ROOT = Path(__file__).resolve().parents[1]
+GPUS = ("gfx906", "gfx1030")
+ROW = re.compile(r"^(?P<file>\S+)\s+(?P<gpu>gfx\w+)\s+(?P<kernel>\w+)\s+(?P<vgprs>\d+)\s+"
+                 r"(?P<spilled>\d+)\s+(?P<scratch>\d+)\s+(?P<occupancy>\d+|-)"
+                 r"(?:\s+(?P<check>.*))?$")
+
+
+@pytest.fixture(scope="module")
+def tools():
+    if shutil.which(registers.CLANG) is None:
+        pytest.skip(f"{registers.CLANG} is not installed")
+    try:
+        registers.find_libclc(GPUS)
+    except registers.ToolMissing as exc:
+        pytest.skip(f"libclc-19 bitcode cannot be had: {exc}")
+
+
+def run(*args):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
+    return subprocess.run([sys.executable, "-m", "bench.registers", *map(str, args)],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
+
+
+def rows(stdout):
+    return [m.groupdict() for m in map(ROW.match, stdout.splitlines()) if m]
+
+
+def kernels_in(cl_file):
+    return set(re.findall(r"__kernel\s+void\s+(\w+)", cl_file.read_text()))
+
+
+def exported(tmp_path, only):
+    assert export.main(["--out", str(tmp_path), "--target", "gpu", "--only", only]) == 0
+    files = sorted(tmp_path.glob("*.cl"))
+    assert files
+    return files
+
+
+def test_parse_remarks():
+    text = "\n".join(
+        f"k.cl:3:1: remark: {line} [-Rpass-analysis=kernel-resource-usage]" for line in [
+            "Function Name: shade", "    SGPRs: 34", "    VGPRs: 27",
+            "    ScratchSize [bytes/lane]: 0", "    Dynamic Stack: False",
+            "    Occupancy [waves/SIMD]: 9", "    SGPRs Spill: 0", "    VGPRs Spill: 3",
+            "Function Name: helper", "    VGPRs: 12", "    VGPRs Spill: 0"])
+    fns = registers.parse_remarks(text + "\n  3 | {\n    | ^\n")
+    assert [(f.name, f.vgprs, f.spilled, f.scratch, f.occupancy) for f in fns] == [
+        ("shade", 27, 3, 0, 9), ("helper", 12, 0, None, None)]
+
+
+def test_raster_export(tools, tmp_path):
+    files = exported(tmp_path, "raster")
+    out = run(tmp_path, "--gpu", ",".join(GPUS))
+    assert out.returncode == 0, out.stdout + out.stderr
+    table = rows(out.stdout)
+    for f in files:
+        for gpu in GPUS:
+            # kernels under #if HAS_FP64 etc. (defined by pyphongcl at build time) drop out
+            got = {r["kernel"] for r in table if r["file"] == f.stem and r["gpu"] == gpu}
+            assert got and got <= kernels_in(f), (f.stem, gpu, got)
+    assert "raster_setup" in {r["kernel"] for r in table}
+    assert all(r["spilled"] == "0" for r in table)
+    assert "0 failed to compile, 0 spilling" in out.stdout
+
+
+def test_float32_shade_held(tools, tmp_path):
+    name = "shade_phong_float32_table_point"
+    (f,) = exported(tmp_path, name)
+    out = run(tmp_path, "--gpu", ",".join(GPUS), "--hold", "shade_phong_float32",
+              "--min-occupancy", "4")
+    assert out.returncode == 0, out.stdout + out.stderr
+    table = [r for r in rows(out.stdout) if r["kernel"] == "shade"]
+    assert sorted(r["gpu"] for r in table) == sorted(GPUS)
+    for r in table:
+        assert r["file"] == name and r["spilled"] == "0"
+        assert int(r["vgprs"]) > 0 and int(r["occupancy"]) >= 4 and r["check"] == "held"
+
+    # the same kernel held to more waves than a SIMD has: exit 1, the kernel named
+    out = run(tmp_path, "--gpu", "gfx906", "--hold", "shade_phong_float32",
+              "--min-occupancy", "99")
+    assert out.returncode == 1, out.stdout + out.stderr
+    assert "FAIL" in out.stdout and "occupancy" in out.stdout and name in out.stdout
+
+
+def test_compile_failure_exits_1(tools, tmp_path):
+    (tmp_path / "broken.cl").write_text("__kernel void k(__global float *x) { x[0] = y; }\n")
+    (tmp_path / "broken.opts").write_text("-DNOTHING\n")
+    out = run(tmp_path, "--gpu", "gfx906")
+    assert out.returncode == 1, out.stdout + out.stderr
+    assert "COMPILE FAILED" in out.stdout and "does not compile" in out.stdout
+    assert "Traceback" not in out.stderr
+
+
+def test_missing_bitcode_is_a_message(tools, tmp_path):
+    (tmp_path / "k.cl").write_text("__kernel void k(__global float *x) { x[0] = 1.0f; }\n")
+    out = run(tmp_path, "--gpu", "gfx906", "--libclc", tmp_path / "nowhere")
+    assert out.returncode == 2
+    assert "no libclc bitcode" in out.stderr and "Traceback" not in out.stderr
