@@ -8,9 +8,12 @@
  *   [0] non-finite values on valid pixels   [1] negative values on valid pixels
  *   [2] planarize: 1 if any value on a valid pixel is > 0;
  *       resolve_ids: 1 if any real (unpadded) pixel is background
- *   [3] resolve_ids: max material id (atomic_max)
+ *   [3] resolve_ids: max material id
+ * Each kernel reduces them over its work-group and adds them with atomics (group_counters.h):
+ * no plain access to a counter races with another work-item's.
  */
 #include "layout.h"
+#include "group_counters.h"
 
 #if defined(USE_FP64)
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
@@ -20,13 +23,13 @@
 __kernel void resolve_ids(__global const int *src, const int has_src, const int npix,
                           const int plane, __global int *ids, __global int *counters)
 {
+    GROUP_COUNTERS_SCRATCH(scratch);
     const int i = get_global_id(0);
-    if (i >= plane) return;
     int id = -1;
     if (i < npix) id = has_src ? src[i] : 0;
-    ids[i] = id;
-    if (id >= 0) atomic_max(&counters[CNT_MAX_ID], id);
-    else if (i < npix) counters[CNT_ANY] = 1;
+    if (i < plane) ids[i] = id;
+    /* every work-item, in range or not, reaches the group's barrier */
+    group_counters(scratch, 0, 0, id < 0 && i < npix, id, counters);
 }
 
 /* C channels per pixel -> C planes, minus `origin` (positions only, else 0). scale_pow2: divide
@@ -38,10 +41,11 @@ __kernel void planarize(__global const IN_T *src, const int channels, const int 
                         const int scale_pow2, __global const int *ids,
                         __global OUT_T *dst, const int dst_offset, __global uchar *bad, __global int *counters)
 {
+    GROUP_COUNTERS_SCRATCH(scratch);
     const int i = get_global_id(0);
-    if (i >= plane) return;
     OUT_T v[3] = {0, 0, 0};
     const int valid = i < npix && ids[i] >= 0;
+    int n_nonfinite = 0, n_negative = 0, any_positive = 0;
     if (i < npix) {
         const IN_T origin[3] = {ox, oy, oz};
         IN_T w[3] = {0, 0, 0};
@@ -72,12 +76,15 @@ __kernel void planarize(__global const IN_T *src, const int channels, const int 
             for (int c = 0; c < channels; ++c) v[c] = 0;
         }
         if (valid) {
-            if (!finite) atomic_inc(&counters[CNT_NONFINITE]);
-            if (negative) atomic_inc(&counters[CNT_NEGATIVE]);
-            if (positive) counters[CNT_ANY] = 1;
+            n_nonfinite = !finite;
+            n_negative = negative;
+            any_positive = positive;
         }
     }
-    for (int c = 0; c < channels; ++c) dst[dst_offset + c * plane + i] = v[c];
+    if (i < plane)
+        for (int c = 0; c < channels; ++c) dst[dst_offset + c * plane + i] = v[c];
+    /* every work-item, in range or not, reaches the group's barrier */
+    group_counters(scratch, n_nonfinite, n_negative, any_positive, -1, counters);
 }
 
 /* pixels marked bad become background (GBuffer nonfinite="background") */

@@ -132,18 +132,19 @@ static void emit(__global key_t *keys, __global uint *coverage, int p, float z, 
     atomic_inc(&coverage[p]);
 #endif
     const uint zb = as_uint(z);
+    /* Atomics only: no plain load of a key races with another work-item's atom_min (the
+     * depth pre-test that read the high word first was a data race under the OpenCL memory
+     * model, reported by Oclgrind; dropping it cost nothing on PoCL, python -m bench.raster). */
 #if KEY64
-    /* cheap non-atomic pre-test on the high (depth) word: it only ever decreases, and a 32-bit
-     * aligned load is never torn */
-#ifdef __ENDIAN_LITTLE__
-    const uint hi = ((volatile __global const uint *)keys)[2 * p + 1];
-#else
-    const uint hi = ((volatile __global const uint *)keys)[2 * p];
-#endif
-    if (zb <= hi) atom_min(&keys[p], ((ulong)zb << 32) | (ulong)tid);
+    atom_min(&keys[p], ((ulong)zb << 32) | (ulong)tid);
 #elif PASS == 1
-    if (zb < ((volatile __global const uint *)keys)[p]) atomic_min(&keys[p], zb);
+    /* `^ ((uint)npix >> 31)` is an XOR with 0 (npix < 2^31) that the compiler cannot prove
+     * zero: Mesa rusticl (llvmpipe; Mesa 22.3.6, Debian 12) silently drops atomic_min(&keys[p], zb)
+     * when zb is computed from the depth, and the G-buffer comes out empty; with the XOR it is
+     * kept. pyphongcl/passes/raster.py checks the atomic path once per context. */
+    atomic_min(&keys[p], zb ^ ((uint)npix >> 31));
 #else
+    /* keys[0 .. npix) are final (PASS=1 ran before): a plain read races with nothing */
     if (zb == keys[p]) atomic_min(&keys[npix + p], tid);
 #endif
 }
@@ -385,6 +386,17 @@ __kernel void raster_resolve(__global const key_t *keys, __global const float *t
     material_id[p] = material[t];
 }
 
+static int key_material(__global const key_t *keys, __global const int *material,
+                        const int npix, const int p)
+{
+#if KEY64
+    const uint t = (uint)keys[p];
+#else
+    const uint t = keys[npix + p];
+#endif
+    return t == (uint)(-1) ? -1 : material[t];
+}
+
 static int is_finite_bits(float x) { return (as_uint(x) & 0x7fffffffu) < 0x7f800000u; }
 
 /* the planar G-buffer the shading kernels read (pyphongcl/passes/upload.py's layout), written
@@ -394,8 +406,9 @@ static int is_finite_bits(float x) { return (as_uint(x) & 0x7fffffffu) < 0x7f800
  *             component is in [1, 2) (kernels/gbuffer.cl planarize, bit for bit)
  *   ids       material id, -1 on background and on [npix, plane + PLANE_PAD)
  * Background and padding pixels hold position = normal = 0. counters (UPLOAD_COUNTERS, zeroed
- * by the host): CNT_NONFINITE non-finite values on covered pixels, CNT_ANY 1 if any pixel is
- * background, CNT_MAX_ID the largest material id on a covered pixel. */
+ * by the host; nothing here reads them): CNT_NONFINITE non-finite values on covered pixels,
+ * CNT_ANY 1 if any pixel is background, CNT_MAX_ID the largest material id on a covered
+ * pixel. */
 __kernel void raster_resolve_planar(__global const key_t *keys, __global const float *tri,
                                     __global const float *nrm, __global const int *material,
                                     __constant const float *cam, const int width,
@@ -404,53 +417,69 @@ __kernel void raster_resolve_planar(__global const key_t *keys, __global const f
                                     __global int *ids, __global int *counters)
 {
     const int p = get_global_id(0);
-    if (p >= plane + PLANE_PAD) return;
+    int nonfinite = 0, id = -1;
     if (p >= plane) {   /* the slack after the planes */
-        ids[p] = -1;
-        position[3 * plane + (p - plane)] = 0.0f;
-        return;
-    }
-    uint t;
-    float zw;
-    float3 wp, n;
-    int finite = 0;
-    if (p < npix && resolve_pixel(keys, tri, nrm, cam, width, npix, p, &t, &zw, &wp, &n)) {
-        /* the normal divided by 2^ilogb(max |n_c|), exactly as planarize's ldexp (its
-         * largest component then in [1, 2)). PoCL compiles this kernel to scalar code, its
-         * builtins (fmax, fabs, ilogb, ldexp) to calls: the usual case (a normal maximum below
-         * 2^127) takes the product with 2^-e, made from the bits, the rare one the builtins. */
-        const uint ax = as_uint(n.x) & 0x7fffffffu, ay = as_uint(n.y) & 0x7fffffffu;
-        const uint az = as_uint(n.z) & 0x7fffffffu;
-        const uint mxy = ax > ay ? ax : ay;
-        const uint mb = mxy > az ? mxy : az;   /* the bits of max |n_c|; NaN above inf */
-        finite = mb < 0x7f800000u && is_finite_bits(wp.x) && is_finite_bits(wp.y)
-                 && is_finite_bits(wp.z);
-        if (mb >= 0x00800000u && mb < 0x7f000000u) {
-            n *= as_float((254u - (mb >> 23)) << 23);
-        } else if (finite && mb != 0u) {
-            const int e = ilogb(as_float(mb));
-            n = (float3)(ldexp(n.x, -e), ldexp(n.y, -e), ldexp(n.z, -e));
+        if (p < plane + PLANE_PAD) {
+            ids[p] = -1;
+            position[3 * plane + (p - plane)] = 0.0f;
+        }
+    } else {
+        uint t;
+        float zw;
+        float3 wp, n;
+        int finite = 0;
+        if (p < npix && resolve_pixel(keys, tri, nrm, cam, width, npix, p, &t, &zw, &wp, &n)) {
+            /* the normal divided by 2^ilogb(max |n_c|), exactly as planarize's ldexp (its
+             * largest component then in [1, 2)). PoCL compiles this kernel to scalar code, its
+             * builtins (fmax, fabs, ilogb, ldexp) to calls: the usual case (a normal maximum
+             * below 2^127) takes the product with 2^-e, made from the bits, the rare one the
+             * builtins. */
+            const uint ax = as_uint(n.x) & 0x7fffffffu, ay = as_uint(n.y) & 0x7fffffffu;
+            const uint az = as_uint(n.z) & 0x7fffffffu;
+            const uint mxy = ax > ay ? ax : ay;
+            const uint mb = mxy > az ? mxy : az;   /* the bits of max |n_c|; NaN above inf */
+            finite = mb < 0x7f800000u && is_finite_bits(wp.x) && is_finite_bits(wp.y)
+                     && is_finite_bits(wp.z);
+            if (mb >= 0x00800000u && mb < 0x7f000000u) {
+                n *= as_float((254u - (mb >> 23)) << 23);
+            } else if (finite && mb != 0u) {
+                const int e = ilogb(as_float(mb));
+                n = (float3)(ldexp(n.x, -e), ldexp(n.y, -e), ldexp(n.z, -e));
+            }
+            nonfinite = !finite;   /* counted; the host raises */
         }
         if (finite) {
-            const int id = material[t];
+            id = material[t];
             position[p] = wp.x;
             position[plane + p] = wp.y;
             position[2 * plane + p] = wp.z;
             normal[p] = n.x;
             normal[plane + p] = n.y;
             normal[2 * plane + p] = n.z;
-            ids[p] = id;
-            /* a plain read first: the maximum is written a few times, read by every pixel */
-            if (id > ((volatile __global const int *)counters)[CNT_MAX_ID])
-                atomic_max(&counters[CNT_MAX_ID], id);
-            return;
+        } else {   /* background, padding, or non-finite */
+            for (int c = 0; c < 3; ++c) position[c * plane + p] = normal[c * plane + p] = 0.0f;
         }
-        atomic_inc(&counters[CNT_NONFINITE]);
+        ids[p] = id;
     }
-    /* background, padding, or non-finite (counted; the host raises) */
-    for (int c = 0; c < 3; ++c) position[c * plane + p] = normal[c * plane + p] = 0.0f;
-    ids[p] = -1;
-    if (p < npix && !((volatile __global const int *)counters)[CNT_ANY]) counters[CNT_ANY] = 1;
+    /* The counters, with atomics only where the answer can change, decided from read-only
+     * data (the keys, the material ids), never from a counter: a pixel adds its material id
+     * (-1: background) to the maximum where it exceeds its left neighbour's in linear order
+     * (pixel 0: always), so the first pixel of every run of the largest id adds it; a
+     * background pixel sets CNT_ANY where its left neighbour is not background. A handful of
+     * atomics per row, no data race (plain reads of a counter being updated, as before, are
+     * one; Oclgrind reports it), and straight-line code that PoCL compiles as before. A
+     * non-finite pixel uses its material id here: the host raises on any. */
+    if (nonfinite) atomic_inc(&counters[CNT_NONFINITE]);
+    if (p < npix) {
+        const int here = key_material(keys, material, npix, p);
+        const int left = p > 0 ? key_material(keys, material, npix, p - 1) : -2;
+        if (here > left) {
+            if (here > 0) atomic_max(&counters[CNT_MAX_ID], here);
+            else if (here < 0) atomic_or(&counters[CNT_ANY], 1);
+        } else if (here < 0 && left >= 0) {
+            atomic_or(&counters[CNT_ANY], 1);
+        }
+    }
 }
 
 #if HAS_FP64

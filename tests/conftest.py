@@ -23,6 +23,10 @@ ATOL absorbs float32 rounding of results near 0 (denormals flushed) and of backg
 
 from __future__ import annotations
 
+import functools
+import os
+import re
+import sys
 
 import numpy as np
 import pytest
@@ -51,6 +55,71 @@ def _float64_needs_doubles(request):
     if spec is not None and spec.params.get("precision") == "float64":
         if not request.getfixturevalue("shader").has_fp64:
             pytest.skip("precision float64: the device has no cl_khr_fp64")
+
+
+@functools.lru_cache(maxsize=None)
+def _on_oclgrind():
+    """True when the tests run on the Oclgrind simulator (.ci/portability)."""
+    try:
+        device = pp.device.choose_device(None)
+    except Exception:
+        return False
+    return "oclgrind" in device.platform.name.lower()
+
+
+#: what pyopencl itself provokes on Oclgrind's OpenCL 1.2 device with OCLGRIND_CHECK_API=1:
+#: building a program or creating a kernel queries device parameters of later OpenCL versions
+#: and handles the CL_INVALID_VALUE
+_BENIGN_API = re.compile(r"Oclgrind - OpenCL runtime error detected\s*\n\s*Function: "
+                         r"clGetDeviceInfo\s*\n\s*Error:\s*CL_INVALID_VALUE\s*\n\s*For "
+                         r"argument 'param_name'\s*\n?")
+_DIAGNOSTIC = re.compile(r"Oclgrind|data race|Invalid (read|write)|[Uu]ninitiali[sz]ed|"
+                         r"divergence|Kernel: ")
+
+
+@pytest.fixture(autouse=True)
+def _oclgrind_diagnostics_fail(request):
+    """On Oclgrind, any diagnostic it reports during a test fails that test, quoting it:
+    kernel errors (invalid memory accesses; data races with OCLGRIND_DATA_RACES=1) in the
+    OCLGRIND_LOG file where that is set, else on stderr, and API errors (OCLGRIND_CHECK_API=1),
+    which go to stderr, except pyopencl's own version probing (_BENIGN_API)."""
+    if not _on_oclgrind():
+        yield
+        return
+    path = os.environ.get("OCLGRIND_LOG")
+    start = os.path.getsize(path) if path and os.path.exists(path) else 0
+    capfd = None
+    if not {"capsys", "capfd", "capsysbinary", "capfdbinary"} & set(request.fixturenames):
+        capfd = request.getfixturevalue("capfd")
+    yield
+    found = []
+    if capfd is not None:
+        out, err = capfd.readouterr()
+        sys.stdout.write(out)   # still reported with the test
+        sys.stderr.write(err)
+        rest = _BENIGN_API.sub("", err)
+        if _DIAGNOSTIC.search(rest):
+            found.append(f"on stderr:\n{rest[:3000]}")
+    if path and os.path.exists(path) and os.path.getsize(path) > start:
+        with open(path, errors="replace") as fh:
+            fh.seek(start)
+            found.append(f"in {path}:\n{fh.read(3000)}")
+    if found:
+        pytest.fail("Oclgrind reported diagnostics " + "\n".join(found), pytrace=False)
+
+
+def device_precisions(shader):
+    """PRECISIONS that `shader`'s device runs: float64 only with cl_khr_fp64. Tests that loop
+    over the modes call skip_float64_if_missing(shader) after the loop."""
+    return tuple(p for p in PRECISIONS if p != "float64" or shader.has_fp64)
+
+
+def skip_float64_if_missing(shader):
+    """After the float32/fast part of a test (e.g. a loop over device_precisions): report the
+    float64 part as skipped, with the reason, where the device has no doubles."""
+    if not shader.has_fp64:
+        pytest.skip("float64 part skipped: the device has no cl_khr_fp64 (the test's other "
+                    "parts passed)")
 
 
 def assert_close(img, ref, precision, n_max=0.0, what="", weighted=None):

@@ -1,6 +1,7 @@
 """pyphongcl/_cl.py: memoised programs, kernels bound by name, local sizes from the limits,
 pooled per-frame buffers."""
 
+import re
 import types
 
 import numpy as np
@@ -102,3 +103,11 @@ def pp_ranged(rng):
 
     pos = rng.uniform(-3, 3, (40, 3))
     return pp.PointLights(pos, rng.uniform(0, 0.05, (40, 3)), range=2.0, falloff="linear")
+
+
+def test_group_counters_scratch_fits_every_local_size():
+    """kernels/group_counters.h sizes its local scratch for GROUP_MAX work-items; the local
+    sizes _cl picks never exceed PREFERRED_LOCAL_SIZE."""
+    text = (_cl.kernel_dir() / "group_counters.h").read_text()
+    group_max = int(re.search(r"#define GROUP_MAX (\d+)", text).group(1))
+    assert _cl.PREFERRED_LOCAL_SIZE <= group_max

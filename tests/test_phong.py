@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import pyphongcl as pp
-from conftest import (PRECISIONS, assert_close, random_gbuffer, random_lights,
-                      random_materials)
+from conftest import (PRECISIONS, assert_close, device_precisions, random_gbuffer,
+                      random_lights, random_materials, skip_float64_if_missing)
 
 LIGHT_COUNTS = (1, 7, 64, 1000)
 
@@ -130,8 +130,9 @@ def test_odd_image_sizes(shader, size):
     rng = np.random.default_rng(size[0] * 100 + size[1])
     gbuf = random_gbuffer(rng, *size)
     mats = random_materials(rng, 1)
-    for precision in PRECISIONS:
+    for precision in device_precisions(shader):
         _check(shader, gbuf, mats, random_lights(rng, 3, 1), precision)
+    skip_float64_if_missing(shader)
 
 
 def test_integer_and_general_exponent_variants_agree(shader):
@@ -145,12 +146,13 @@ def test_integer_and_general_exponent_variants_agree(shader):
     other = pp.Material(diffuse=(0.3, 0.3, 0.3), specular=(1, 1, 1), shininess=32.0 + 1e-9)
     general = shader.variant(dev, [m, other], lights)
     assert general.shininess_int is None and general.n_src == pp.variants.SRC_TABLE
-    for precision in PRECISIONS:
+    for precision in device_precisions(shader):
         a = shader.shade(dev, [m, m], lights, precision=precision)
         b = shader.shade(dev, [m, other], lights, precision=precision)
         ref = pp.reference.shade(gbuf, [m, m], lights)
         assert_close(a, ref, precision, 32)
         assert_close(b, ref, precision, 32)
+    skip_float64_if_missing(shader)
 
 
 @pytest.mark.parametrize("precision", ["float32", "fast"])

@@ -653,7 +653,13 @@ def test_device_normals_scaled_like_upload_for_tiny_and_huge_normals(shader):
     upload = shader.upload(dev.to_host())
     q = _host_planes(shader, upload)
     assert np.array_equal(nrm_p, q["normal"].reshape(3, dev.plane)[:, :dev.npix].T[hit])
-    assert np.all(np.abs(nrm_p).max(axis=1) >= 1) and np.all(np.abs(nrm_p).max(axis=1) < 2)
+    big = np.abs(nrm_p).max(axis=1)
+    if shader.device.single_fp_config & cl.device_fp_config.DENORM:
+        assert np.all(big >= 1) and np.all(big < 2)
+    else:   # float32 subnormals flushed to 0 on the device (e.g. Mesa rusticl): normal 0
+        on_sub = (ref["triangle_id"].reshape(-1) == 0)[hit]
+        assert np.all(big[on_sub] == 0)
+        assert np.all(big[~on_sub] >= 1) and np.all(big[~on_sub] < 2)
     lights = pp.PointLights([(1.0, 1.0, 2.0)], [(1.0, 1.0, 1.0)])
     assert np.array_equal(shader.shade(dev, mats, lights), shader.shade(upload, mats, lights))
 
@@ -677,3 +683,52 @@ def test_host_corners_match_device_corners(shader, sphere, monkeypatch):
     for k in ("position", "normal", "depth", "triangle_id", "material_id"):
         assert np.array_equal(a[k], b[k]), k
         assert np.array_equal(c[k], d[k]), k
+
+
+# -- the atomic path's self-check ----------------------------------------------------------------
+
+def test_atomic_self_check_passes_here(shader, sphere):
+    from pyphongcl.passes import raster as raster_pass
+
+    assert raster_pass.atomics_work(shader, "int32")
+    if has_int64_atomics(shader.device):
+        assert raster_pass.atomics_work(shader, "int64")
+    cam = Camera((0.0, 0.0, 4.0), (0.0, 0.0, 0.0), width=16, height=12)
+    want = "int64" if has_int64_atomics(shader.device) else "int32"
+    assert rasterize(shader, sphere, cam).atomics == want
+    assert rasterize_arrays(shader, sphere, cam, atomics="int32")["atomics"] == "int32"
+
+
+def test_atomic_self_check_falls_back_and_raises(shader, sphere, monkeypatch):
+    """A device whose int64 path fails the check rasterises with int32 ("auto"), or raises
+    naming the device (explicit "int64"); if int32 fails too, a RuntimeError, never an empty
+    image. A fresh context each time: the check is memoised per context."""
+    from pyphongcl.passes import raster as raster_pass
+
+    cam = Camera((0.4, 0.3, 3.5), (0.0, 0.0, 0.0), fov_y=50.0, width=24, height=18)
+    ref = rasterize_arrays(shader, sphere, cam, atomics="int32")
+    calls = []
+
+    def int64_broken(sh, kind):
+        calls.append(kind)
+        return kind != "int64"
+
+    monkeypatch.setattr(raster_pass, "probe_atomics", int64_broken)
+    fresh = pp.Shader(shader.device)
+    dev = rasterize(fresh, sphere, cam)
+    assert dev.atomics == "int32"
+    assert np.array_equal(dev.triangle_id, ref["triangle_id"])
+    rasterize(fresh, sphere, cam)
+    assert calls == (["int64", "int32"] if has_int64_atomics(shader.device) else ["int32"])
+    name = shader.device.name.strip()
+    if has_int64_atomics(shader.device):
+        with pytest.raises(RuntimeError, match="int64.*self-check") as exc:
+            rasterize(fresh, sphere, cam, atomics="int64")
+        assert name in str(exc.value)
+
+    monkeypatch.setattr(raster_pass, "probe_atomics", lambda sh, kind: False)
+    broken = pp.Shader(shader.device)
+    for atomics in ("auto", "int32"):
+        with pytest.raises(RuntimeError, match="self-check") as exc:
+            rasterize_arrays(broken, sphere, cam, atomics=atomics)
+        assert name in str(exc.value)

@@ -9,7 +9,8 @@ import pytest
 
 import pyphongcl as pp
 from pyphongcl import _cl
-from conftest import assert_close, random_gbuffer, random_lights, random_materials
+from conftest import (assert_close, device_precisions, random_gbuffer, random_lights,
+                      random_materials, skip_float64_if_missing)
 
 
 def test_shader_accepts_device_context_and_queue(shader):
@@ -70,6 +71,7 @@ def test_upload_once_then_only_lights_change(shader):
     assert shader.upload_count == uploads, "shading a DeviceGBuffer uploaded the G-buffer again"
     assert all(dev.planes(np.float32)[k] is v for k, v in planes.items())
     # float64 planes are made on first use, once
+    skip_float64_if_missing(shader)
     shader.shade(dev, mats, lights, precision="float64")
     after = shader.upload_count
     shader.shade(dev, mats, lights, precision="float64")
@@ -197,8 +199,9 @@ def test_out_buffer_is_reused_and_checked(shader):
     assert img2.buffer.int_ptr == img1.buffer.int_ptr
     np.testing.assert_array_equal(img2.get(), shader.shade(dev, mats, lights2))
     assert not np.array_equal(first, img2.get())
-    with pytest.raises(ValueError, match="out:"):
-        shader.enqueue_shade(dev, mats, lights2, precision="float64", out=img1)
+    if shader.has_fp64:   # else float64 is refused before `out` is looked at
+        with pytest.raises(ValueError, match="out:"):
+            shader.enqueue_shade(dev, mats, lights2, precision="float64", out=img1)
     small = shader.upload(random_gbuffer(rng, h=4, w=4))
     with pytest.raises(ValueError, match="out:"):
         shader.enqueue_shade(small, mats, lights2, out=img1)
@@ -216,12 +219,13 @@ def test_all_background_groups_get_the_background_exactly(shader):
     gbuf = pp.GBuffer(position=gbuf.position, normal=gbuf.normal,
                       camera_position=gbuf.camera_position, material_id=ids)
     mats, lights = random_materials(rng, 1), random_lights(rng, 8, 1)
-    for precision in pp.PRECISIONS:
+    for precision in device_precisions(shader):
         img = shader.shade(gbuf, mats, lights, precision=precision, background=(0.25, 0.5, 1))
         assert np.all(img[:4] == np.float32([0.25, 0.5, 1]))
         assert np.all(img[5, 3] == np.float32([0.25, 0.5, 1]))
         ref = pp.reference.shade(gbuf, mats, lights, background=(0.25, 0.5, 1))
         assert_close(img, ref, precision, mats[0].shininess)
+    skip_float64_if_missing(shader)
 
 
 @pytest.mark.parametrize("culling", [False, True])

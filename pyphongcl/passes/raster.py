@@ -12,6 +12,12 @@ winning triangle's barycentrics (ray/triangle, camera-relative float32) give the
 interpolated normal and material id. Triangles with more than SMALL_AREA pixels in their box are
 rasterised by many work-items, TILE x TILE pixels each. See kernels/raster.cl for the numerics.
 
+Atomics: devices without 64-bit atomics take a two-pass 32-bit path (same result). Since some
+drivers miscompile atomics (Mesa rusticl's llvmpipe dropped the 32-bit path's atomic_min; the
+kernel works around it), the first rasterisation on a context runs the path it takes once on a
+tiny known scene (atomics_work, memoised per context and path): "auto" falls back from int64 to
+int32 where int64 fails, and where nothing works a RuntimeError names the device.
+
 `rasterize` leaves everything on the device: raster_resolve_planar writes the float32 planes of
 kernels/phong.cl directly (camera-relative positions, origin = the camera position; normals
 scaled per pixel by a power of two; material ids, -1 on background and padding), and the key
@@ -46,14 +52,15 @@ from .. import _cl
 from ..gbuffer import GBuffer
 from ..layout import (BIG_TRIANGLE_F, BIG_TRIANGLE_I, PLANE_PAD, RASTER_CAMERA,
                       RASTER_COUNTERS, UPLOAD_COUNTERS)
+from ..materials import Material
 from ..meshes import MeshScene
 from ..scene import Camera
 from .upload import MAX_PIXELS as MAX_DEVICE_PIXELS
 from .upload import DeviceGBuffer, DevicePlanes
 
 __all__ = ["ATOMICS", "MAX_PIXELS", "MAX_SIDE", "MAX_TRIANGLES", "NEAR_RELATIVE", "SMALL_AREA",
-           "TILE", "RasterGBuffer", "camera_constants", "default_near", "has_int64_atomics",
-           "rasterize", "rasterize_arrays"]
+           "TILE", "RasterGBuffer", "atomics_work", "camera_constants", "default_near",
+           "has_int64_atomics", "rasterize", "rasterize_arrays"]
 
 #: triangles whose pixel box holds more pixels than this go to the tiled big-triangle kernel
 SMALL_AREA = 256
@@ -228,25 +235,106 @@ def _scene_data(ctx, scene, fp64):
     return data
 
 
-# -- visibility ---------------------------------------------------------------------------------
-class _Frame:
-    """One call's visibility result on the device: the keys and what resolving them needs."""
+# -- the atomic path's self-check, once per (context, path) --------------------------------------
+#: (context.int_ptr, "int64" | "int32") -> (context, works): what probe_atomics found
+_ATOMIC_CHECKS = {}
+_ATOMIC_LOCK = threading.Lock()
+PROBE_SIZE = 20   # pixels per side: 400 > SMALL_AREA, so the big triangles take raster_big
 
 
-def _visibility(shader, scene, camera, near, atomics, coverage, queue, wait_for):
-    """Upload (what is not cached), clear, setup and big-triangle kernels: a _Frame whose
-    `keys` hold the winning (depth, triangle) per pixel once `events` complete."""
-    waits = _check_args(shader, scene, camera, near, atomics, queue, wait_for)
-    q = queue or shader.queue
-    ctx, dev = shader.context, shader.device
-    pool = _cl.buffers(ctx)
+def _probe_scene():
+    """The probe: looking down -z from the origin (fov 90, PROBE_SIZE^2 pixels), two triangles
+    covering the whole image at view depth 2 (ids 0 and 2) with one at depth 1 between them
+    (id 1), and a small one at depth 0.5 (id 3) over the pixels (i, j) with i, j >= 2 and
+    i + j <= 10 (its corners at pixel coordinates (2, 2), (9.2, 2), (2, 9.2): no pixel centre
+    within 0.2 px of an edge). The expected triangle per pixel, and the scene."""
+    s = PROBE_SIZE
+
+    def world(px, py, d):   # pixel coordinates (px, py) at view depth d
+        return ((px / (s / 2.0) - 1.0) * d, (1.0 - py / (s / 2.0)) * d, -d)
+
+    def cover(d):
+        return [world(-s, -s, d), world(3 * s, -s, d), world(-s, 3 * s, d)]
+
+    tri = np.array([cover(2.0), cover(1.0), cover(2.0),
+                    [world(2.0, 2.0, 0.5), world(9.2, 2.0, 0.5), world(2.0, 9.2, 0.5)]])
+    j, i = np.mgrid[0:s, 0:s]   # rows j (py), columns i (px)
+    want = np.where((i >= 2) & (j >= 2) & (i + j <= 10), 3, 1).astype(np.int32)
+    nrm = np.tile((0.0, 0.0, 1.0), (4, 3, 1))
+    scene = MeshScene(tri, nrm, np.arange(4, dtype=np.int32), [Material()] * 4)
+    cam = Camera((0.0, 0.0, 0.0), (0.0, 0.0, -1.0), fov_y=90.0, width=s, height=s)
+    return scene, cam, want
+
+
+def probe_atomics(shader, kind):
+    """Run the probe scene through the `kind` ("int64" / "int32") atomic path on `shader`'s
+    device; True if every pixel holds the expected triangle and depth. Some drivers miscompile
+    atomics: Mesa rusticl (llvmpipe) dropped the int32 path's atomic_min of a computed depth,
+    which returned an empty G-buffer (kernels/raster.cl works around it)."""
+    scene, cam, want = _probe_scene()
+    f = _visibility(shader, scene, cam, None, kind, False, shader.queue, None, probe=True)
+    out, _, _ = _resolve_arrays(f)
+    depth = np.where(want == 3, 0.5, 1.0).astype(np.float32)
+    return bool(np.array_equal(out["triangle_id"], want)
+                and np.allclose(out["depth"], depth, rtol=1e-5, atol=0.0))
+
+
+def atomics_work(shader, kind):
+    """Whether the `kind` atomic path rasterises correctly on `shader`'s device: probe_atomics,
+    memoised per (context, kind) for the life of the process."""
+    ctx = shader.context
+    key = (ctx.int_ptr, kind)
+    with _ATOMIC_LOCK:
+        entry = _ATOMIC_CHECKS.get(key)
+    if entry is None:
+        entry = (ctx, probe_atomics(shader, kind))
+        with _ATOMIC_LOCK:
+            _ATOMIC_CHECKS[key] = entry
+    return entry[1]
+
+
+def _atomic_path(shader, atomics):
+    """The key width, True for 64-bit, for `atomics` on this device, after the self-check
+    (one tiny rasterisation per context and path, the first time): "auto" takes int64 where
+    the device has the extensions and the check passes, else int32; a path the caller names
+    must pass; if none works a RuntimeError names the device."""
+    dev = shader.device
+    name = f"{dev.name.strip()!r} ({dev.platform.name.strip()} {dev.platform.version.strip()})"
     key64 = has_int64_atomics(dev)
     if atomics == "int64" and not key64:
         raise ValueError(f"atomics='int64': device {dev.name.strip()!r} lacks "
                          f"{' or '.join(e for e in _INT64_EXTENSIONS if e not in dev.extensions)}"
                          "; use atomics='int32' (two-pass fallback) or 'auto'")
-    if atomics == "int32":
-        key64 = False
+    if atomics in ("auto", "int64") and key64:
+        if atomics_work(shader, "int64"):
+            return True
+        if atomics == "int64":
+            raise RuntimeError(f"atomics='int64': the 64-bit atomic rasteriser fails its "
+                               f"self-check on device {name}; use atomics='int32' or 'auto'")
+    if atomics_work(shader, "int32"):
+        return False
+    tried = "the 64-bit and the 32-bit atomic paths fail" if key64 and atomics == "auto" \
+        else "the 32-bit atomic path fails"
+    raise RuntimeError(f"rasterize: {tried} the rasteriser's self-check (a tiny known "
+                       f"scene came out with wrong or missing pixels) on device {name}: its "
+                       "OpenCL driver miscompiles the atomics; use another device "
+                       "(PYPHONGCL_DEVICE)")
+
+
+# -- visibility ---------------------------------------------------------------------------------
+class _Frame:
+    """One call's visibility result on the device: the keys and what resolving them needs."""
+
+
+def _visibility(shader, scene, camera, near, atomics, coverage, queue, wait_for, probe=False):
+    """Upload (what is not cached), clear, setup and big-triangle kernels: a _Frame whose
+    `keys` hold the winning (depth, triangle) per pixel once `events` complete. probe: the
+    self-check's own call (atomics "int64" or "int32", used as given)."""
+    waits = _check_args(shader, scene, camera, near, atomics, queue, wait_for)
+    q = queue or shader.queue
+    ctx, dev = shader.context, shader.device
+    pool = _cl.buffers(ctx)
+    key64 = atomics == "int64" if probe else _atomic_path(shader, atomics)
     fp64 = _has_fp64(dev)
     width, height = camera.width, camera.height
     npix, ntri = width * height, scene.triangle_count
@@ -415,17 +503,22 @@ def rasterize_arrays(shader, scene, camera, *, near=None, atomics="auto", covera
       material_id  (H, W) int32 from scene.material_ids (-1 on background)
       coverage     (H, W) uint32, only with coverage=True: fragments per pixel (overdraw)
       big_triangles  how many triangles went to the tiled kernel
+      atomics      the atomic path used, "int64" or "int32"
       timings      {phase: ms} from OpenCL profiling, only if the queue has profiling enabled
     near: view depth below which surfaces are clipped (> 0); None: NEAR_RELATIVE times the
     distance to the farthest corner of the scene's bounding box.
     atomics: "int64" (needs cl_khr_int64_base/extended_atomics), "int32" (two-pass fallback,
-    same result), "auto" (int64 where available).
+    same result), "auto" (int64 where available). The first call on a context checks the path
+    it takes by rasterising a tiny known scene (atomics_work, memoised per context): "auto"
+    falls back to int32 where int64 fails it; a RuntimeError naming the device is raised where
+    the path asked for (or, with "auto", both) fails, never an empty image.
     Blocking. Every enqueue runs on `queue` (default shader.queue) after `wait_for`.
     """
     f = _visibility(shader, scene, camera, near, atomics, coverage, queue, wait_for)
     result, res_events, read_events = _resolve_arrays(f, coverage)
     result["big_triangles"] = f.big_triangles
     result["near"] = f.near
+    result["atomics"] = "int64" if f.key64 else "int32"
     if _profiled(f.queue):
         result["timings"] = _timings(f, res_events, read_events)
     return result
@@ -437,7 +530,8 @@ class RasterGBuffer(DeviceGBuffer):
     planes the raster pass wrote, camera-relative with origin = camera_position = the camera's
     position; material ids index the scene's materials (-1 background).
 
-    Also: camera, near, big_triangles, timings ({phase: ms} when the queue profiles, else None);
+    Also: camera, near, big_triangles, atomics (the path used: "int64" or "int32"), timings
+    ({phase: ms} when the queue profiles, else None);
     `depth` and `triangle_id` ((H, W) float32 view depth, +inf on background; int32 triangle
     index, -1 on background), read back from the device on first use; `to_host()`, the host
     GBuffer with `.depth` and `.triangle_id` (what rasterize returned before it stayed on the
@@ -451,6 +545,7 @@ class RasterGBuffer(DeviceGBuffer):
         self.camera = frame.camera
         self.near = frame.near
         self.big_triangles = frame.big_triangles
+        self.atomics = "int64" if frame.key64 else "int32"
         self.timings = None
         self._host_keys = None
 
