@@ -20,7 +20,11 @@
   and the compiled kernel accept. Global sizes are rounded up to it (kernels test their index).
 - Per-frame buffers come from a pyopencl MemoryPool per context: a frame after the first reuses
   the previous frame's allocations (they return to the pool when the objects holding them, e.g.
-  a DeviceImage, are dropped). Uploads are non-blocking and ordered on the queue.
+  a DeviceImage, are dropped). Uploads are blocking writes (small: lights, tables, uniforms):
+  on PoCL a non-blocking write queued just before a kernel made that kernel's time bimodal
+  (median 5.0 -> 6-9 ms, 512x512 x 64 lights, fast; measured A/B), and a blocking write also
+  leaves no host array or pooled buffer whose lifetime depends on a pending command. On an
+  in-order queue it waits for the commands enqueued before it.
 """
 
 from __future__ import annotations
@@ -243,13 +247,13 @@ class Buffers:
         return self.pool.allocate(max(int(nbytes), 1))
 
     def upload(self, queue, array, wait_for=None):
-        """(buffer, event): a pooled copy of `array` (contiguous), written on `queue`. The
-        write is non-blocking; pyopencl keeps `array` alive until it completes."""
+        """(buffer, event): a pooled copy of `array` (contiguous), written on `queue`,
+        blocking (see the module docstring); the event is complete."""
         array = np.ascontiguousarray(array)
         buf = self.empty(array.nbytes)
         if array.nbytes == 0:
             return buf, None
-        evt = cl.enqueue_copy(queue, buf, array, is_blocking=False, wait_for=wait_for)
+        evt = cl.enqueue_copy(queue, buf, array, is_blocking=True, wait_for=wait_for)
         return buf, evt
 
     @property

@@ -210,7 +210,9 @@ class Shader:
                       model="phong", precision="float32", background=(0.0, 0.0, 0.0),
                       energy_conserving=False, queue=None, wait_for=None, out=None,
                       culling="auto", tile=16):
-        """Enqueue shading; returns (event, DeviceImage). Nothing here waits for the kernel.
+        """Enqueue shading; returns (event, DeviceImage). Nothing here waits for its kernel (the
+        small per-frame uploads are blocking writes: on an in-order queue they wait for what
+        was enqueued before them).
 
         out: a DeviceImage from an earlier call of the same size and precision, whose buffer
         is reused (no allocation per frame); the caller orders its reads by the events.
