@@ -14,8 +14,13 @@ from pathlib import Path
 
 import pytest
 
-from bench import registers
 from pyphongcl import export
+
+try:
+    from bench import registers             # a source checkout or editable install
+except ImportError:
+    from pyphongcl.bench import registers   # the installed wheel ships bench/ inside
+
 
 ROOT = Path(__file__).resolve().parents[1]
 GPUS = ("gfx906", "gfx1030")
