@@ -3,7 +3,8 @@ variant they need, and the launch of kernels/phong.cl over a DeviceGBuffer.
 
     inputs = scene_inputs(dev, planes, materials, lights, model)
     variant = choose_variant(dev, planes, inputs, model, precision, energy_conserving, ...)
-    event, out = enqueue(context, queue, dev, planes, inputs, variant, ia, bg, out, lists, ...)
+    event, keep = enqueue(context, queue, dev, planes, inputs, variant, ia, bg, out, lists, ...)
+    parts = split(inputs, max_lights, const_bytes)     # a frame too big for one launch
 
 Per frame this uploads only what is small and may change: the material table, the three light
 arrays and the uniforms, into pooled buffers (pyphongcl/_cl.py).
