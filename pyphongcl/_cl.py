@@ -257,16 +257,6 @@ class Buffers:
         return buf, evt
 
     @property
-    def held(self):
-        """Allocations the pool holds for reuse (not in use)."""
-        return self.pool.held_blocks
-
-    @property
-    def active(self):
-        """Allocations in use."""
-        return self.pool.active_blocks
-
-    @property
     def blocks(self):
         """Device allocations the pool owns (in use + held for reuse): constant from the
         second frame on."""

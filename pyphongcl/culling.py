@@ -191,8 +191,9 @@ class TileLists:
     intermediate bounds), with the events of the passes."""
 
     def __init__(self, tile, tiles_x, tiles_y, capacity, counts, lists, valid, events,
-                 coarse=None, n_ranged=0, n_unranged=0, queue=None):
+                 coarse=None, n_ranged=0, n_unranged=0, queue=None, keep=()):
         self.tile, self.tiles_x, self.tiles_y = tile, tiles_x, tiles_y
+        self.keep = list(keep)   # pooled intermediates, alive as long as the lists
         self.capacity, self.counts, self.lists, self.valid = capacity, counts, lists, valid
         self.events, self.coarse = events, coarse
         self.n_ranged, self.n_unranged, self.queue = n_ranged, n_unranged, queue

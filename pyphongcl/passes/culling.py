@@ -86,10 +86,8 @@ def build_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_f
         queue, n_tiles, wait_for=events[-1:], n_tiles=n_tiles, tiles_x=tiles_x, bounds=bounds,
         valid=valid, **common, **parent, capacity=capacity, compact=0, count=counts,
         out_sph=dummy, out_idx=lists, out_stride=0))
-    result = culling.TileLists((tw, th), tiles_x, tiles_y, capacity, counts, lists, valid, events,
-                       coarse, len(ranged), n_unranged, queue)
-    result.keep = keep   # pooled intermediates, alive as long as the lists
-    return result
+    return culling.TileLists((tw, th), tiles_x, tiles_y, capacity, counts, lists, valid, events,
+                             coarse, len(ranged), n_unranged, queue, keep)
 
 
 def local_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_for=None,
@@ -110,5 +108,5 @@ def local_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_f
                                counts, None, valid,
                                list(wait_for or []) + [e_sph], None, len(ranged), n_unranged,
                                queue)
-    result.spheres, result.n_spheres, result.keep = sph_buf, kpad, [sph_buf]
+    result.spheres, result.n_spheres = sph_buf, kpad
     return result

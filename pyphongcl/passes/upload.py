@@ -26,7 +26,8 @@ import pyopencl as cl
 
 from .. import _cl
 from ..gbuffer import GBuffer, is_device_array
-from ..layout import PIXEL_CHANNELS, PLANE_PAD, UPLOAD_COUNTERS
+from ..layout import (PIXEL_BITS, PIXEL_CHANNELS, PLANE_PAD, UPLOAD_COUNTERS,
+                      pixel_plane_offsets)
 
 #: largest image: 10 per-pixel material planes of 2^27 pixels stay below 2^31 elements
 MAX_PIXELS = 2**27 - 64
@@ -228,13 +229,13 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
         planes["view"] = cl.Buffer(ctx, mf.READ_WRITE, 3 * plane * item)
         planarize("view", gbuf.view, 3, planes["view"], scale_pow2=True)
     widths = dict(PIXEL_CHANNELS)
+    offsets = pixel_plane_offsets(sum(PIXEL_BITS[c] for c in dev.pixel_channels))
     n_mat_planes = sum(widths[c] for c in dev.pixel_channels)
     if n_mat_planes:
         planes["pixel_material"] = cl.Buffer(ctx, mf.READ_WRITE, n_mat_planes * plane * item)
-        offset = 0
         for c in dev.pixel_channels:
-            planarize(c, getattr(gbuf, c), widths[c], planes["pixel_material"], offset * plane)
-            offset += widths[c]
+            planarize(c, getattr(gbuf, c), widths[c], planes["pixel_material"],
+                      offsets[c] * plane)
     if gbuf.ambient_light is not None:
         planes["ambient_light"] = cl.Buffer(ctx, mf.READ_WRITE, 3 * plane * item)
         planarize("ambient_light", gbuf.ambient_light, 3, planes["ambient_light"])
