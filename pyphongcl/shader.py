@@ -276,21 +276,28 @@ class Shader:
 
     def shade(self, gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
               model="phong", precision="float32", background=(0.0, 0.0, 0.0),
-              energy_conserving=False, queue=None, wait_for=None, culling="auto", tile=16):
-        """Shade and return the (H, W, 3) float32 image (blocking; see enqueue_shade).
+              energy_conserving=False, queue=None, wait_for=None, culling="auto", tile=16,
+              out_dtype=None):
+        """Shade and return the (H, W, 3) image (blocking; see enqueue_shade): float64 for
+        precision="float64" (computed and returned in doubles end to end), float32 for
+        "float32" and "fast"; out_dtype (np.float32 or np.float64) asks for another type.
 
         Inputs are finite (validated), so an inf in the image means a sum of intensities
-        beyond the float32 range (~3.4e38): reported as a RuntimeWarning, never silent.
+        beyond the range of the device type (~3.4e38 in float32): reported as a
+        RuntimeWarning, never silent.
         """
+        if out_dtype is not None:
+            shading.check_out_dtype(out_dtype)
         _, image = self.enqueue_shade(gbuffer, materials, lights, ambient_light, model,
                                       precision, background, energy_conserving, queue,
                                       wait_for, culling=culling, tile=tile)
         with np.errstate(over="ignore"):
-            img = image.get()
+            img = image.get(out_dtype=out_dtype)
         # one max() pass (no NaN can occur; an overflow is +inf): counted only if present
         overflow = 0 if np.isfinite(img.max(initial=0.0)) else np.count_nonzero(~np.isfinite(img))
         if overflow:
-            warnings.warn(f"{overflow} image value(s) overflowed float32 (> 3.4e38): the "
-                          "light intensities sum beyond the float32 range; scale them down",
-                          RuntimeWarning, stacklevel=2)
+            limit = np.finfo(img.dtype).max
+            warnings.warn(f"{overflow} image value(s) overflowed {img.dtype.name} "
+                          f"(> {limit:.3g}): the light intensities sum beyond its range; "
+                          "scale them down", RuntimeWarning, stacklevel=2)
         return img

@@ -7,7 +7,11 @@ component-wise. The n_max term is the exponent's amplification: a relative error
 base R.V (or N.H) becomes about n * e in base^n. In Blinn-Phong e grows as 1/|L + V| near
 L = -V (H is then ill-conditioned): tests that meet such pixels pass `weighted`, the reference
 with each specular term scaled by max(1, 1/|L + V|), in place of ref in the n_max term.
-- float64: the image is returned as float32, so RTOL is float32 rounding (6e-8) with margin.
+- float64: doubles end to end (inputs, light loop, image). Per light term a handful of
+  roundings (eps = 1.1e-16) and exp2/log2 built-ins of at most 3 ulp (OpenCL's double bounds);
+  blocked summation of K lights adds ~(256 + K/256) eps: RTOL = 1e-12 (~4500 eps) covers 10^5
+  lights with a 10x margin. The base R.V carries a few eps of absolute error: N_RTOL = 1e-15
+  (~9 eps per unit of n). ATOL = 1e-14 absorbs roundings of results near 0.
 - float32: inputs are rounded to float32 (position, normal: 6e-8 each), a handful of
   roundings per dot product and a 1/sqrt of at most 1.53 ulp (IEEE 1/sqrt(x), or on AVX-512
   the hardware estimate with two Newton steps): ~1e-6 relative per light term, a few e-7 per
@@ -35,7 +39,7 @@ import pyphongcl as pp
 
 TOLERANCES = {
     # mode: (ATOL, RTOL, N_RTOL)
-    "float64": (1e-7, 2e-7, 0.0),
+    "float64": (1e-14, 1e-12, 1e-15),
     "float32": (1e-6, 1e-5, 1e-6),
     "fast": (1e-5, 1e-4, 2e-5),
 }

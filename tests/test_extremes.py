@@ -235,9 +235,16 @@ def test_tiny_and_huge_intensities(shader, precision):
             assert_close(img / scale, ref / scale, precision, 10)
         else:
             assert_close(img / scale, ref / scale, precision, 10)
-    # beyond float32: reported, never silent
-    with pytest.warns(RuntimeWarning, match="overflow"):
-        shader.shade(g, m, pp.PointLights(pos, np.full((8, 3), 3e38)), precision=precision)
+    # beyond float32: reported, never silent (float64 images hold it, float32 ones do not)
+    big = pp.PointLights(pos, np.full((8, 3), 3e38))
+    if precision == "float64":
+        img = shader.shade(g, m, big, precision=precision)
+        assert img.dtype == np.float64 and np.isfinite(img).all() and img.max() > 3.4e38
+        with pytest.warns(RuntimeWarning, match="overflowed float32"):
+            shader.shade(g, m, big, precision=precision, out_dtype=np.float32)
+    else:
+        with pytest.warns(RuntimeWarning, match="overflowed float32"):
+            shader.shade(g, m, big, precision=precision)
 
 
 def test_blocked_summation_over_many_dim_lights(shader):

@@ -15,7 +15,8 @@ LIGHT_COUNTS = (1, 7, 64, 1000)
 def _check(shader, gbuf, mats, lights, precision, model="phong", n_max=None, **kw):
     ref, weighted = pp.reference.shade_with_condition(gbuf, mats, lights, model=model, **kw)
     img = shader.shade(gbuf, mats, lights, model=model, precision=precision, **kw)
-    assert img.dtype == np.float32 and img.shape == (gbuf.height, gbuf.width, 3)
+    want = np.float64 if precision == "float64" else np.float32
+    assert img.dtype == want and img.shape == (gbuf.height, gbuf.width, 3)
     if n_max is None:
         n_max = max([m.shininess for m in mats] or [0])
         if gbuf.shininess is not None:

@@ -61,10 +61,14 @@ def scene_inputs(dev, planes, materials, lights, model, need_table=True):
     table = None
     if need_table:
         mats = collect_materials(materials)
-        if dev.has_ids and len(dev.pixel_channels) < len(PIXEL_BITS):
-            if planes.max_id >= max(len(mats), 1):
-                raise ValueError(f"material_id: ids go up to {planes.max_id} but "
-                                 f"{len(mats)} material(s) were given")
+        if len(dev.pixel_channels) < len(PIXEL_BITS):   # some channel is read from the table
+            if materials is not None and not mats:
+                raise ValueError("materials: an empty list, but the G-buffer's pixels read "
+                                 "their material from it; pass None for the default "
+                                 "material (pp.Material())")
+            if dev.has_ids and planes.max_id >= max(len(mats), 1):
+                raise ValueError(f"materials: {len(mats)} material(s) given, but material_id "
+                                 f"goes up to {planes.max_id}")
         table = material_table(mats[: planes.max_id + 1] if mats else mats, model)
     keep = pi.max(axis=1, initial=0.0) > 0
     pp, pi = pp[keep], pi[keep]
@@ -252,11 +256,24 @@ class DeviceImage:
         self.dtype, self.event = np.dtype(dtype), event
         self._keep = list(keep)
 
-    def get(self, queue=None, wait_for=None):
-        """Copy to the host (blocking) as an (H, W, 3) float32 array."""
+    def get(self, queue=None, wait_for=None, out_dtype=None):
+        """Copy to the host (blocking) as an (H, W, 3) array of the image's own type (float64
+        for precision "float64", else float32), or of `out_dtype` (float32 or float64)."""
+        dt = self.dtype if out_dtype is None else check_out_dtype(out_dtype)
         q = queue or self.queue
         npix = self.height * self.width
         host = np.empty((npix, 3), dtype=self.dtype)
         waits = [self.event] + list(wait_for or [])
         cl.enqueue_copy(q, host, self.buffer, wait_for=waits, is_blocking=True)
-        return host.reshape(self.height, self.width, 3).astype(np.float32, copy=False)
+        return host.reshape(self.height, self.width, 3).astype(dt, copy=False)
+
+
+def check_out_dtype(out_dtype):
+    """`out_dtype` as np.dtype float32 or float64, else a ValueError naming it."""
+    try:
+        dt = np.dtype(out_dtype)
+    except TypeError:
+        dt = None
+    if dt not in (np.dtype(np.float32), np.dtype(np.float64)):
+        raise ValueError(f"out_dtype: expected None, float32 or float64, got {out_dtype!r}")
+    return dt
