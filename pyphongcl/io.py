@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import errno
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from .color import linear_to_srgb, to_rgb8
+from .tonemap import TONEMAPS, aces, reinhard, tone_map  # noqa: F401 (exported)
 
 
 def _oiio():
@@ -29,12 +31,35 @@ _AOV_SUFFIXES = {1: ("V",), 2: ("X", "Y"), 3: ("R", "G", "B"), 4: ("R", "G", "B"
 # ---------------------------------------------------------------------------------------------
 # writing
 # ---------------------------------------------------------------------------------------------
-def write_image(path, image, *, encoding="srgb", half=False, aovs=None):
-    """Write an (H, W, 3) linear image (also (H, W, 1) or (H, W, 4)).
+def write_image(path, image, *, encoding="srgb", half=False, aovs=None, exposure=0.0,
+                tonemap="clamp", alpha=None):
+    """Write an (H, W, 3) linear image (also (H, W, 1) or (H, W, 4): R, G, B, A).
 
-    .exr: linear float32 (or half=True: float16), values as they are.
+    The colour channels go through, in this order, in every format:
+      exposure  stops: colour times 2**exposure (default 0: unchanged), a finite number in
+                [-32, 32]
+      tonemap   "clamp" (default): no curve; "reinhard": x / (1 + x) per channel (Reinhard et
+                al. 2002); "aces": Narkowicz's ACES filmic fit (2016), clipped to [0, 1].
+                Formulas and sources in pyphongcl.tonemap. "clamp" clips only where the
+                format does: 8-bit files clip to [0, 1], EXR keeps every value (so by default
+                an EXR holds the linear values as they are).
+    Alpha (an RGBA image's A, or `alpha=`) is never exposed, tone mapped or sRGB-encoded: it is
+    stored linearly (0.5 -> 128 in 8 bits).
+
+    .exr: float32 (or half=True: float16). Half floats end at 65504: finite values beyond
+    +-65504 are clamped to +-65504 with a RuntimeWarning saying how many; +-inf and NaN are
+    written as they are (float32 too).
     .png (and other 8-bit formats): encoding "srgb" (default) applies the sRGB curve after
-    clamping to [0, 1]; "linear" writes to_rgb8(image) unchanged.
+    clamping to [0, 1]; "linear" writes to_rgb8 of the colour unchanged. NaN is written as 0,
+    +inf as 255, -inf as 0.
+
+    alpha: optional (H, W) (or (H, W, 1)) coverage for an (H, W, 3) image, bool or floats in
+    [0, 1], e.g. gbuf.valid_mask(); written as a fourth channel A. The colour is taken as
+    straight (not premultiplied, as Shader.shade returns it): 8-bit files store it straight
+    (PNG's, TIFF's and TGA's convention), EXR files store colour times alpha (OpenEXR's
+    premultiplied convention; 0 where alpha is 0). An RGBA image is written as given, no
+    multiplication or division by its alpha in any format. JPEG has no alpha channel:
+    alpha= or an RGBA image raises ValueError there.
 
     aovs (EXR only): optional dict name -> (H, W) or (H, W, C) array, C = 1..4, written as extra
     float32 channels next to the image's R, G, B (whatever `half` says), named by C:
@@ -44,8 +69,10 @@ def write_image(path, image, *, encoding="srgb", half=False, aovs=None):
         C = 3             name.R, name.G, name.B
         C = 4             name.R, name.G, name.B, name.A
 
-    e.g. aovs={"depth": d, "albedo": kd} adds depth.V, albedo.R, albedo.G, albedo.B. Giving aovs
-    for an 8-bit format raises ValueError (it cannot hold them).
+    e.g. aovs={"depth": d, "albedo": kd} adds depth.V, albedo.R, albedo.G, albedo.B. AOVs are
+    written as given (no exposure, tone map or clamp). Giving aovs for an 8-bit format raises
+    ValueError (it cannot hold them).
+    Errors name the argument (image, encoding, exposure, tonemap, alpha, aovs, path).
     The file is written to a temporary name and renamed, so it is never left truncated.
     """
     path = Path(path)
@@ -54,25 +81,48 @@ def write_image(path, image, *, encoding="srgb", half=False, aovs=None):
         raise ValueError(f"image: expected shape (H, W, 3), got {img.shape}")
     if encoding not in ("srgb", "linear"):
         raise ValueError(f"encoding: expected 'srgb' or 'linear', got {encoding!r}")
-    oiio = _oiio()
     ext = path.suffix.lower()
+    if ext != ".exr" and ext not in _EIGHT_BIT:
+        raise ValueError(f"path: unsupported image extension {ext!r} (use .exr or .png)")
+    colour = tone_map(img[..., :3], tonemap, exposure)
+    if alpha is not None:
+        a = _coverage(alpha, img.shape)
+        if ext == ".exr":
+            with np.errstate(invalid="ignore"):  # inf * 0 where alpha is 0: written as 0
+                colour = np.where(a[..., None] > 0, colour * a[..., None], 0.0)
+    elif img.shape[2] == 4:
+        a = img[..., 3]
+    else:
+        a = None
+    if a is not None and ext in (".jpg", ".jpeg"):
+        what = "alpha" if alpha is not None else "image"
+        raise ValueError(f"{what}: {path.name}: JPEG has no alpha channel; write .png, .tif "
+                         f"or .exr, or drop the alpha")
+    oiio = _oiio()
     if ext == ".exr":
         fmt = "half" if half else "float"
-        pixels = np.ascontiguousarray(img, dtype=np.float32)
-    elif ext in _EIGHT_BIT:
+        planes = [colour] if a is None else [colour, a[..., None]]
+        pixels = np.concatenate(planes, axis=-1).astype(np.float32)
+        if half:
+            pixels = _clamp_half(pixels, path)
+    else:
         if aovs:
             raise ValueError(f"aovs: {path.name}: extra channels need an EXR file, not {ext}")
         fmt = "uint8"
-        lin = linear_to_srgb(img) if encoding == "srgb" else np.asarray(img, np.float64)
-        pixels = np.ascontiguousarray(to_rgb8(lin))
-    else:
-        raise ValueError(f"path: unsupported image extension {ext!r} (use .exr or .png)")
-    spec = oiio.ImageSpec(img.shape[1], img.shape[0], img.shape[2], fmt)
+        if encoding == "srgb":
+            colour = linear_to_srgb(colour)
+        planes = [to_rgb8(colour)] if a is None else [to_rgb8(colour), to_rgb8(a)[..., None]]
+        pixels = np.ascontiguousarray(np.concatenate(planes, axis=-1))
+    nchannels = pixels.shape[2]
+    spec = oiio.ImageSpec(img.shape[1], img.shape[0], nchannels, fmt)
     if fmt == "uint8" and encoding == "srgb":
         spec.attribute("oiio:ColorSpace", "sRGB")
+    if fmt == "uint8" and a is not None:
+        # the values are straight already: OpenImageIO must not divide them by alpha
+        spec.attribute("oiio:UnassociatedAlpha", 1)
     if ext == ".exr" and aovs:
         names = list(spec.channelnames)
-        planes = [pixels[..., c] for c in range(img.shape[2])]
+        planes = [pixels[..., c] for c in range(nchannels)]
         formats = [fmt] * len(planes)
         for name, arr, suffix in _aov_channels(aovs, img.shape[:2]):
             full = f"{name}.{suffix}"
@@ -83,8 +133,44 @@ def write_image(path, image, *, encoding="srgb", half=False, aovs=None):
             formats.append("float")
         spec = _exr_spec(oiio, names, formats, img.shape[:2])
         pixels = np.ascontiguousarray(np.stack(planes, axis=-1), dtype=np.float32)
-    _write_atomic(oiio, path, spec, pixels)
+    _write_atomic(oiio, path, spec, np.ascontiguousarray(pixels))
     return path
+
+
+HALF_MAX = 65504.0
+
+
+def _clamp_half(pixels, path):
+    """Finite values beyond +-65504 (float16's largest) clamped there, with a warning."""
+    big = np.isfinite(pixels) & (np.abs(pixels) > HALF_MAX)
+    n = int(np.count_nonzero(big))
+    if n:
+        warnings.warn(f"{path.name}: {n} value{'s' if n != 1 else ''} beyond the half-float "
+                      f"range clamped to +-{HALF_MAX:g} (half=True)", RuntimeWarning,
+                      stacklevel=3)
+        pixels = np.where(big, np.sign(pixels) * np.float32(HALF_MAX), pixels)
+    return pixels.astype(np.float32)
+
+
+def _coverage(alpha, shape):
+    """write_image's alpha= as an (H, W) float64 array in [0, 1]."""
+    if shape[2] != 3:
+        raise ValueError(f"alpha: needs an (H, W, 3) image, got one of shape {shape}"
+                         + (" (it has its own alpha channel)" if shape[2] == 4 else ""))
+    a = np.asarray(alpha)
+    if a.dtype == object or not (np.issubdtype(a.dtype, np.number) or a.dtype == bool):
+        raise TypeError(f"alpha: expected a bool or float (H, W) array, got dtype {a.dtype}")
+    if a.ndim == 3 and a.shape[2] == 1:
+        a = a[..., 0]
+    if a.ndim != 2 or a.shape != tuple(shape[:2]):
+        raise ValueError(f"alpha: expected shape {tuple(shape[:2])} (the image's H, W), got "
+                         f"{np.shape(alpha)}")
+    a = a.astype(np.float64)
+    bad = ~((a >= 0) & (a <= 1))
+    if bad.any():
+        raise ValueError(f"alpha: expected values in [0, 1], got {int(np.count_nonzero(bad))} "
+                         f"outside (or NaN), e.g. {float(a[bad][0])!r}")
+    return a
 
 
 def _aov_channels(aovs, hw):
@@ -190,11 +276,14 @@ def write_gbuffer(path, gbuf):
 # reading
 # ---------------------------------------------------------------------------------------------
 def read_image(path):
-    """Read an image as float32 (H, W, C); 8-bit files come back as value/255 (no decoding)."""
+    """Read an image as float32 (H, W, C); 8-bit files come back as value/255 (no decoding;
+    with alpha, the stored colour as it is, not multiplied by alpha)."""
     oiio = _oiio()
     if not Path(path).exists():
         raise FileNotFoundError(errno.ENOENT, "no such image file", str(path))
-    inp = oiio.ImageInput.open(str(path))
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)  # else PNG/TIFF colour comes back times alpha
+    inp = oiio.ImageInput.open(str(path), config)
     if inp is None:
         raise OSError(f"{path}: cannot open image: {oiio.geterror()}")
     try:

@@ -481,6 +481,194 @@ def test_aov_errors(tmp_path):
     write_image(tmp_path / "ok.png", img, aovs={})
 
 
+# --- write_image: alpha, half range, exposure and tone maps ------------------------------------
+def _raw(path):
+    """The stored values, as OpenImageIO reads them without touching alpha, as float32."""
+    cfg = oiio.ImageSpec()
+    cfg.attribute("oiio:UnassociatedAlpha", 1)
+    inp = oiio.ImageInput.open(str(path), cfg)
+    try:
+        fmt = "uint8" if inp.spec().format == oiio.TypeDesc("uint8") else "float"
+        return np.asarray(inp.read_image(fmt), np.float32), list(inp.spec().channelnames)
+    finally:
+        inp.close()
+
+
+def _srgb8(x):
+    x = np.clip(np.asarray(x, np.float64), 0, 1)
+    return np.rint(255 * np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055))
+
+
+def test_rgba_alpha_is_stored_linearly(tmp_path):
+    a = np.array([0.0, 0.2, 0.5, 1.0])
+    img = np.zeros((1, 4, 4))
+    img[..., :3] = 0.5
+    img[..., 3] = a
+    raw, names = _raw(write_image(tmp_path / "a.png", img))
+    assert names == ["R", "G", "B", "A"]
+    np.testing.assert_array_equal(raw[0, :, 3], [0, 51, 128, 255])   # round(a * 255), no curve
+    np.testing.assert_array_equal(raw[0, :, :3], 188)                # colour: sRGB, not / alpha
+    np.testing.assert_array_equal(np.rint(read_image(tmp_path / "a.png") * 255), raw)
+    raw, _ = _raw(write_image(tmp_path / "l.png", img, encoding="linear"))
+    np.testing.assert_array_equal(raw[0, :, 3], [0, 51, 128, 255])
+    np.testing.assert_array_equal(raw[0, :, :3], 128)
+    # half and float EXR: alpha as given, colour as given (no premultiplication of an RGBA image)
+    for half in (False, True):
+        raw, names = _raw(write_image(tmp_path / f"a{half}.exr", img, half=half))
+        assert names == ["R", "G", "B", "A"]
+        np.testing.assert_array_equal(raw[0], _halfround(img[0]) if half else np.float32(img[0]))
+
+
+def test_half_clamps_and_warns(tmp_path):
+    vals = np.array([1e5, -1e5, 70000.0, 65504.0, 1.5, np.inf, -np.inf, np.nan, 3e38])
+    img = np.repeat(vals[None, :, None], 3, axis=2)
+    with pytest.warns(RuntimeWarning, match=r"12 values beyond the half-float range clamped "
+                                             r"to \+-65504"):
+        got = read_image(write_image(tmp_path / "h.exr", img, half=True))[0, :, 0]
+    want = [65504, -65504, 65504, 65504, 1.5, np.inf, -np.inf, np.nan, 65504]
+    np.testing.assert_array_equal(got, np.float32(want))   # inf and NaN are written as they are
+    # float32 keeps them all, without a warning
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        got = read_image(write_image(tmp_path / "f.exr", img))[0, :, 0]
+        np.testing.assert_array_equal(got, np.float32(vals))
+        write_image(tmp_path / "ok.exr", np.full((2, 2, 3), 65504.0), half=True)  # in range
+
+
+def test_nonfinite_in_8bit(tmp_path):
+    img = np.zeros((1, 3, 3))
+    img[0, :, 0] = [np.nan, np.inf, -np.inf]
+    for tonemap in ("clamp", "reinhard", "aces"):
+        for encoding in ("srgb", "linear"):
+            got = np.rint(read_image(write_image(tmp_path / "n.png", img, tonemap=tonemap,
+                                                 encoding=encoding)) * 255)
+            np.testing.assert_array_equal(got[0, :, 0], [0, 255, 0])
+    got = read_image(write_image(tmp_path / "n.exr", img, tonemap="reinhard"))
+    np.testing.assert_array_equal(got[0, :, 0], [np.nan, 1, 0])
+
+
+def test_exposure(tmp_path):
+    img = np.zeros((1, 3, 4))
+    img[0, :, :3] = [[0.25, 0.125, 1.0], [4.0, 0.0, 2.0], [0.5, 0.5, 0.5]]
+    img[0, :, 3] = 0.5
+    raw, _ = _raw(write_image(tmp_path / "e.png", img, exposure=1))
+    np.testing.assert_array_equal(raw[0, :, :3], _srgb8(img[0, :, :3] * 2))
+    np.testing.assert_array_equal(raw[0, 0, :3], [188, 137, 255])
+    np.testing.assert_array_equal(raw[0, :, 3], 128)                 # alpha untouched
+    raw, _ = _raw(write_image(tmp_path / "e.exr", img, exposure=-2.0))
+    np.testing.assert_array_equal(raw[0, :, :3], np.float32(img[0, :, :3] / 4))
+    np.testing.assert_array_equal(raw[0, :, 3], 0.5)
+    raw, _ = _raw(write_image(tmp_path / "e0.exr", img, exposure=np.float32(0)))
+    np.testing.assert_array_equal(raw[0], np.float32(img[0]))
+
+
+def test_tonemaps_in_png_and_exr(tmp_path):
+    x = np.array([0.0, 0.18, 0.5, 1.0, 3.0, 16.0, 1e6])
+    img = np.repeat(x[None, :, None], 3, axis=2)
+    reinhard = x / (1 + x)
+    aces = np.clip(x * (2.51 * x + 0.03) / (x * (2.43 * x + 0.59) + 0.14), 0, 1)
+    for name, want in (("reinhard", reinhard), ("aces", aces)):
+        png = np.rint(read_image(write_image(tmp_path / f"{name}.png", img, tonemap=name)) * 255)
+        np.testing.assert_array_equal(png[0, :, 0], _srgb8(want))
+        exr = read_image(write_image(tmp_path / f"{name}.exr", img, tonemap=name))
+        np.testing.assert_array_equal(exr[0, :, 0], np.float32(want))
+        half = read_image(write_image(tmp_path / f"{name}h.exr", img, tonemap=name, half=True))
+        np.testing.assert_array_equal(half[0, :, 0], _halfround(want))
+    png = np.rint(read_image(tmp_path / "reinhard.png")[0, :, 0] * 255)
+    np.testing.assert_array_equal(png[[0, 3, 4]], [0, 188, 225])    # 0, 1/2, 3/4 in sRGB
+    np.testing.assert_allclose(aces[3], 2.54 / 3.16)                  # 1 -> 0.80
+    # "clamp": 8-bit clips, EXR keeps the linear values as they are
+    png = np.rint(read_image(write_image(tmp_path / "c.png", img, tonemap="clamp")) * 255)
+    np.testing.assert_array_equal(png[0, :, 0], _srgb8(x))
+    exr = read_image(write_image(tmp_path / "c.exr", img))
+    np.testing.assert_array_equal(exr[0, :, 0], np.float32(x))
+    # exposure comes first: 2 stops on 0.25 is reinhard(1) = 0.5
+    exr = read_image(write_image(tmp_path / "ex.exr", np.full((1, 1, 3), 0.25), exposure=2,
+                                 tonemap="reinhard"))
+    np.testing.assert_array_equal(exr, 0.5)
+
+
+@pytest.mark.parametrize("kwargs, exc, match", [
+    ({"exposure": np.float64(40.0)}, ValueError, r"^exposure: .*\[-32, 32\], got 40\.0$"),
+    ({"exposure": -33}, ValueError, r"exposure: .*got -33$"),
+    ({"exposure": float("nan")}, ValueError, r"exposure: .*got nan$"),
+    ({"exposure": np.inf}, ValueError, r"exposure: .*got inf$"),
+    ({"exposure": "1"}, TypeError, r"exposure: .*got '1' \(str\)"),
+    ({"exposure": True}, TypeError, r"exposure"),
+    ({"tonemap": "filmic"}, ValueError, r"^tonemap: expected one of 'clamp', 'reinhard', "
+                                        r"'aces', got 'filmic'$"),
+    ({"tonemap": np.str_("Reinhard")}, ValueError, r"tonemap: .*got 'Reinhard'$"),
+    ({"tonemap": None}, ValueError, r"tonemap: .*got None$"),
+])
+def test_exposure_and_tonemap_errors(tmp_path, kwargs, exc, match):
+    for name in ("x.png", "x.exr"):
+        with pytest.raises(exc, match=match) as info:
+            write_image(tmp_path / name, np.zeros((2, 2, 3)), **kwargs)
+        assert "np." not in str(info.value)
+    assert not list(tmp_path.iterdir())
+
+
+def test_alpha_from_coverage(tmp_path):
+    pos, nrm, kd, depth, bg = _scene()
+    ids = np.where(bg, -1, 0)
+    gbuf = pp.GBuffer(pos, nrm, camera_position=(0, 0, 9), material_id=ids)
+    mask = gbuf.valid_mask()
+    img = np.where(bg[..., None], np.float32([0.05, 0.06, 0.09]), kd).astype(np.float32)
+    raw, names = _raw(write_image(tmp_path / "m.png", img, alpha=mask))
+    assert names == ["R", "G", "B", "A"]
+    np.testing.assert_array_equal(raw[..., 3], np.where(bg, 0, 255))
+    np.testing.assert_array_equal(raw[..., :3], _srgb8(img))           # straight: colour kept
+    np.testing.assert_array_equal(np.rint(read_image(tmp_path / "m.png") * 255), raw)
+    # EXR: premultiplied (OpenEXR's convention): the background's colour becomes 0
+    for half in (False, True):
+        raw, names = _raw(write_image(tmp_path / f"m{half}.exr", img, alpha=mask, half=half))
+        assert names == ["R", "G", "B", "A"]
+        np.testing.assert_array_equal(raw[..., 3], np.where(bg, 0, 1))
+        want = np.where(bg[..., None], 0, img)
+        np.testing.assert_array_equal(raw[..., :3], _halfround(want) if half else want)
+    # float coverage, (H, W, 1) too; alpha is linear and not exposed or tone mapped
+    cov = np.linspace(0, 1, H * W).reshape(H, W)
+    cov[0, :3] = 0.5
+    raw, _ = _raw(write_image(tmp_path / "f.png", img, alpha=cov[..., None], exposure=3,
+                              tonemap="aces"))
+    np.testing.assert_array_equal(raw[..., 3], np.rint(cov * 255))
+    assert (raw[0, :3, 3] == 128).all()
+    raw, _ = _raw(write_image(tmp_path / "f.exr", img, alpha=cov, tonemap="reinhard"))
+    np.testing.assert_array_equal(raw[..., 3], np.float32(cov))
+    np.testing.assert_array_equal(raw[..., :3],
+                                  np.float32(img / (1.0 + np.float64(img)) * cov[..., None]))
+    # inf or NaN colour under alpha 0 is written as 0 in an EXR
+    img2 = img.copy()
+    img2[bg] = np.inf
+    raw, _ = _raw(write_image(tmp_path / "i.exr", img2, alpha=mask))
+    assert (raw[bg][:, :3] == 0).all()
+
+
+def test_alpha_errors(tmp_path):
+    img = np.zeros((H, W, 3))
+    with pytest.raises(ValueError, match=r"alpha: expected shape \(6, 9\).*got \(6, 8\)"):
+        write_image(tmp_path / "x.png", img, alpha=np.ones((H, W - 1), bool))
+    with pytest.raises(ValueError, match=r"alpha: expected shape"):
+        write_image(tmp_path / "x.exr", img, alpha=np.ones((H, W, 3)))
+    with pytest.raises(ValueError, match=r"alpha: .*own alpha channel"):
+        write_image(tmp_path / "x.png", np.zeros((H, W, 4)), alpha=np.ones((H, W)))
+    with pytest.raises(ValueError, match=r"alpha: .*\[0, 1\], got 1 outside.*2\.0"):
+        write_image(tmp_path / "x.png", img, alpha=np.pad([[2.0]], ((0, H - 1), (0, W - 1))))
+    with pytest.raises(ValueError, match=r"alpha: .*NaN"):
+        write_image(tmp_path / "x.png", img, alpha=np.full((H, W), np.nan))
+    with pytest.raises(TypeError, match=r"alpha: .*dtype"):
+        write_image(tmp_path / "x.png", img, alpha=np.full((H, W), "1"))
+    for name in ("x.jpg", "x.JPEG"):
+        with pytest.raises(ValueError, match=r"alpha: x\.(jpg|JPEG): JPEG has no alpha"):
+            write_image(tmp_path / name, img, alpha=np.ones((H, W)))
+        with pytest.raises(ValueError, match=r"image: .*JPEG has no alpha"):
+            write_image(tmp_path / name, np.zeros((H, W, 4)))
+    assert not list(tmp_path.iterdir())
+    raw, names = _raw(write_image(tmp_path / "ok.jpg", img))      # RGB JPEG is fine
+    assert names == ["R", "G", "B"]
+
+
 # --- bad files -----------------------------------------------------------------------------------
 def test_missing_file(tmp_path):
     with pytest.raises(FileNotFoundError, match="nothere.exr"):
