@@ -31,8 +31,14 @@ silently). Example, every key shown:
   also direction, inner_angle and outer_angle (degrees, required); "intensity" is one number (grey), one RGB triple for all, or one triple per light.
   "random" scatters `count` coloured point lights as the built-in demo does
   (pyphongcl.scene.demo_lights; its dim directional light is left out).
-- materials: a list; each entry's keys are pp.Material's (missing ones take its defaults), plus
-  an optional "name". Material ids of the G-buffer or scene index this list.
+- materials: a list of overrides of the scene's materials; each entry's keys are pp.Material's
+  (missing ones take its defaults), plus an optional "name". An entry with a name replaces the
+  scene's material of that name (case as written; an unknown name is an error listing the
+  scene's names: `pyphongcl render SCENE --list-materials` prints them); an entry without
+  one replaces the scene's material of its own position in this list (id i: entry i). The
+  scene's materials that no entry replaces stay as they are. A G-buffer file has no material
+  names: there this list is the material table, in order (ids index it), and names are labels.
+  pyphongcl.frame.apply_materials does the matching.
 - ambient_light, background: a number or an RGB triple.
 """
 
@@ -199,7 +205,8 @@ def parse_lights(value, where="lights"):
 
 
 def parse_materials(value, where="materials"):
-    """The "materials" list -> (list of Material, list of names)."""
+    """The "materials" list -> (list of Material, list of names: the entry's "name", None
+    where it has none). Two entries of one name are an error."""
     if not isinstance(value, list):
         raise ConfigError(f"{where}: expected a list of materials")
     mats, names = [], []
@@ -216,9 +223,12 @@ def parse_materials(value, where="materials"):
             mats.append(Material(**kw))
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"{w}: {exc}") from None
-        name = entry.get("name", f"material{i}")
-        if not isinstance(name, str):
-            raise ConfigError(f"{w}.name: expected a string")
+        name = entry.get("name")
+        if name is not None and (not isinstance(name, str) or not name):
+            raise ConfigError(f"{w}.name: expected a non-empty string, got {json.dumps(name)}")
+        if name is not None and name in names:
+            raise ConfigError(f"{w}.name: {name!r} is also materials[{names.index(name)}]'s "
+                              "name")
         names.append(name)
     return mats, names
 
@@ -258,11 +268,13 @@ def read_json(path, what="settings"):
 
 def load_config(path):
     """Read and check a settings file: a dict with the keys present, each parsed except
-    camera (kept raw: it needs the image size, see parse_camera)."""
+    camera (kept raw: it needs the image size, see parse_camera); "materials" comes with
+    "material_names" (None where an entry has no name), and "source" is the file's path (for
+    errors found later, such as a material name the scene lacks)."""
     path = Path(path)
     data = read_json(path)
     _check_keys(str(path), data, TOP_KEYS)
-    out = {}
+    out = {"source": str(path)}
     try:
         if "camera" in data:
             _check_keys("camera", data["camera"], CAMERA_KEYS)

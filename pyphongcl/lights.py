@@ -101,7 +101,7 @@ def _range_falloff(kind, count, range, falloff, falloff_start, min_distance,
     if np.any(np.isnan(r)) or np.any(r <= 0) or (not allow_infinite and
                                                  not np.all(np.isfinite(r))):
         bad = int(np.argmax(~(r > 0) | ~np.isfinite(r)))
-        raise ValueError(f"{kind}.range: must be finite and > 0; light {bad} has {r[bad]!r}")
+        raise ValueError(f"{kind}.range: must be finite and > 0; light {bad} has {float(r[bad])!r}")
     start = None
     if falloff == "linear":
         start = (np.zeros(count) if falloff_start is None
@@ -110,7 +110,7 @@ def _range_falloff(kind, count, range, falloff, falloff_start, min_distance,
         if np.any(bad):
             i = int(np.argmax(bad))
             raise ValueError(f"{kind}.falloff_start: must be in [0, range); light {i} has "
-                             f"falloff_start {start[i]!r}, range {r[i]!r}")
+                             f"falloff_start {float(start[i])!r}, range {float(r[i])!r}")
     elif falloff_start is not None:
         raise ValueError(f"{kind}.falloff_start: only used with falloff='linear', got "
                          f"falloff={falloff!r}")
@@ -122,7 +122,7 @@ def _range_falloff(kind, count, range, falloff, falloff_start, min_distance,
         if np.any(bad):
             i = int(np.argmax(bad))
             raise ValueError(f"{kind}.min_distance: must be finite and > 0; light {i} has "
-                             f"{dmin[i]!r}")
+                             f"{float(dmin[i])!r}")
     elif min_distance is not None:
         raise ValueError(f"{kind}.min_distance: only used with falloff='inverse-square'")
     return r, falloff, start, dmin
@@ -188,8 +188,8 @@ class SpotLights(_PositionedLights):
         if np.any(bad):
             i = int(np.argmax(bad))
             raise ValueError(f"SpotLights.inner_angle/outer_angle: need 0 <= inner <= outer < 90 "
-                             f"degrees; light {i} has inner {self.inner_angle[i]!r}, outer "
-                             f"{self.outer_angle[i]!r}")
+                             f"degrees; light {i} has inner {float(self.inner_angle[i])!r}, outer "
+                             f"{float(self.outer_angle[i])!r}")
         self.range, self.falloff, self.falloff_start, self.min_distance = _range_falloff(
             "SpotLights", k, range, falloff, falloff_start, min_distance)
 

@@ -37,7 +37,8 @@ def test_every_documented_key(tmp_path):
     np.testing.assert_array_equal(scattered.position,
                                   pp.scene.demo_lights(5, 1)[0].position)
     floor, other = cfg["materials"]
-    assert cfg["material_names"] == ["floor", "material1"]
+    assert cfg["material_names"] == ["floor", None]      # None: matched by position
+    assert cfg["source"] == str(tmp_path / "settings.json")
     np.testing.assert_array_equal(floor.diffuse, [0.5, 0.4, 0.3])
     assert floor.shininess == 8 and np.all(other.specular == 0.25)
     assert cfg["ambient_light"] == (0.2, 0.2, 0.2) and cfg["background"] == (0.1, 0.2, 0.3)
@@ -60,6 +61,10 @@ def test_every_documented_key(tmp_path):
     ({"materials": [{"diffuse": "red"}]}, r"materials\[0\]\.diffuse"),
     ({"materials": [{"shininess": -1}]}, r"materials\[0\]"),
     ({"materials": [{"shiny": 3}]}, r"materials\[0\].*'shiny'"),
+    ({"materials": [{"name": 3}]}, r"materials\[0\]\.name: expected a non-empty string"),
+    ({"materials": [{"name": ""}]}, r"materials\[0\]\.name"),
+    ({"materials": [{"name": "a"}, {"name": "a"}]}, r"materials\[1\]\.name: 'a' is also "
+                                                      r"materials\[0\]"),
     ({"ambient_light": [1, 2]}, "ambient_light"),
     ({"camera": {"position": [0, 0, 1], "lookat": [0, 0, 0]}}, r"camera.*'lookat'"),
     ("{not json", "not valid JSON"),
@@ -114,3 +119,20 @@ def test_ranged_and_spot_lights(tmp_path):
 def test_ranged_light_errors(tmp_path, group, message):
     with pytest.raises(ConfigError, match=message):
         load_config(write(tmp_path, {"lights": [group]}))
+
+
+def test_light_errors_show_plain_numbers(tmp_path):
+    """Numbers in messages read as written (40.0), not as NumPy reprs (np.float64(40.0))."""
+    groups = [
+        {"type": "spot", "position": [0, 5, 0], "direction": [0, -1, 0], "inner_angle": 40,
+         "outer_angle": 30},
+        {"type": "point", "position": [0, 1, 0], "range": 2, "falloff": "linear",
+         "falloff_start": 3},
+        {"type": "point", "position": [[0, 1, 0], [1, 1, 0]], "range": [2, -1]},
+        {"type": "point", "position": [0, 1, 0], "range": 2, "falloff": "inverse-square",
+         "min_distance": -0.5},
+    ]
+    for group, number in zip(groups, ("40.0", "3.0", "-1.0", "-0.5")):
+        with pytest.raises(ConfigError) as info:
+            load_config(write(tmp_path, {"lights": [group]}))
+        assert number in str(info.value) and "np." not in str(info.value), str(info.value)
