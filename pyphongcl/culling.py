@@ -87,12 +87,14 @@ def bounding_spheres(ranged, origin):
     return c, r
 
 
-def sphere_planes(ranged, origin, dtype):
+def sphere_planes(ranged, origin, dtype, scale=1.0):
     """The 4 planes (cx, cy, cz, r^2 inflated) padded to a multiple of 16 with r^2 = -1, and
-    the light indices."""
+    the light indices; in the device frame (x - origin) * scale (scale: a power of two, see
+    pyphongcl/passes/upload.py DeviceGBuffer.scale)."""
     k = len(ranged)
     kpad = max(16, -(-k // 16) * 16)
     c, r = bounding_spheres(ranged, origin)
+    c, r = c * scale, r * scale
     mag = np.max(np.abs(c), axis=1, initial=0.0) if k else np.zeros(0)
     rr = (r + RADIUS_ABS_MARGIN * (mag + np.where(np.isfinite(r), r, 0))) * (1 + RADIUS_REL_MARGIN)
     sph = np.zeros((4, kpad))

@@ -268,3 +268,64 @@ def test_blocked_summation_over_many_dim_lights(shader):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert err_plain <= (k + 10) * eps
+
+
+def _scaled_scene(k):
+    """A scene of unit size times k (camera, positions, every light; ranges and inverse-square
+    intensities scaled so that the world image is the same at every k) and its lights."""
+    rng = np.random.default_rng(11)
+    h, w = 6, 12
+    P = np.dstack([rng.uniform(-1, 1, (h, w)), rng.uniform(-1, 1, (h, w)),
+                   rng.uniform(-4, -3, (h, w))])
+    N = rng.normal(size=(h, w, 3))
+    N[..., 2] = np.abs(N[..., 2])
+    lp = rng.uniform(-3, 3, (6, 3))
+    li = rng.uniform(0, 0.3, (6, 3))
+    g = pp.GBuffer(position=P * k, normal=N, camera_position=np.array([0, 0.5, 1.0]) * k)
+    lights = [pp.PointLights(lp * k, li),
+              pp.PointLights(lp[:3] * k, li[:3], range=4.0 * k, falloff="linear",
+                             falloff_start=1.0 * k),
+              pp.PointLights(lp[3:] * k, li[3:] * k * k, range=6.0 * k,
+                             falloff="inverse-square", min_distance=0.05 * k),
+              pp.SpotLights(lp[:2] * k, [(0, 0, -1)] * 2, li[:2], inner_angle=20,
+                            outer_angle=40, range=8.0 * k),
+              pp.DirectionalLights([(0.3, 0.4, 1.0)], [(0.2, 0.2, 0.2)])]
+    return g, lights
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+@pytest.mark.parametrize("culling", [False, True])
+def test_scene_size_does_not_matter(shader, precision, culling):
+    """Shading is scale invariant, and so are the kernels: the host moves every scene to unit
+    size by a power of two (exact). A scene scaled by a power of two shades bit for bit as the
+    unit scene; one 1e-20 or 1e20 across within the mode's tolerance of the reference, where
+    without the rescaling float32 |L|^2 flushes to 0 or overflows."""
+    m = pp.Material(ambient=(0.1, 0.1, 0.1), diffuse=(0.6, 0.5, 0.4), specular=(0.5, 0.5, 0.5),
+                    shininess=24)
+    g1, l1 = _scaled_scene(1.0)
+    unit = shader.shade(g1, m, l1, precision=precision, culling=culling)
+    for k in (2.0 ** -66, 2.0 ** -40, 2.0 ** 40, 2.0 ** 66):
+        gk, lk = _scaled_scene(k)
+        np.testing.assert_array_equal(shader.shade(gk, m, lk, precision=precision,
+                                                   culling=culling), unit)
+    for k in (1e-20, 1e-10, 1e10, 1e20):
+        gk, lk = _scaled_scene(k)
+        ref = pp.reference.shade(gk, m, lk)
+        img = shader.shade(gk, m, lk, precision=precision, culling=culling)
+        assert_close(img, ref, precision, 24, what=f"scene scaled by {k:g}")
+        assert_close(ref, pp.reference.shade(g1, m, l1), "float64", 24)
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+def test_tiny_well_posed_scene(shader, precision):
+    """Camera 1e-19 and light 1e-20 from the shaded point, unit normal: |L|^2 = 1e-40 is
+    below float32's normal range, yet the image is the unit-scene one."""
+    g = pp.GBuffer(position=np.array([0.0, 0.0, -1e-19]).reshape(1, 1, 3),
+                   normal=np.array([0.0, 0.6, 0.8]).reshape(1, 1, 3), camera_position=(0, 0, 0))
+    lights = pp.PointLights([(0.0, 0.0, -1e-19 + 1e-20)], [(1, 1, 1)])
+    m = pp.Material(ambient=(0, 0, 0), diffuse=(0.5, 0.5, 0.5), specular=(0.5, 0.5, 0.5),
+                    shininess=8)
+    ref = pp.reference.shade(g, m, lights)
+    assert ref.min() > 0.4   # N.L = 0.8: diffuse 0.4 and a little specular
+    assert_close(shader.shade(g, m, lights, precision=precision), ref, precision, 8)
+    assert shader.upload(g).scale == 2.0 ** 63   # 2^-round(log2 1e-19)

@@ -27,7 +27,7 @@ def build_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_f
     n_tiles = tiles_x * tiles_y
     opts = ("-DCULL_DOUBLE",) if dtype == np.float64 else ()
     item = dtype.itemsize
-    sph, idx, kpad = culling.sphere_planes(ranged, dev.origin, dtype)
+    sph, idx, kpad = culling.sphere_planes(ranged, dev.origin, dtype, dev.scale)
     capacity = int(min(capacity, kpad))
     # the kernels index the lists with 32-bit ints, and one buffer holds them all: a smaller
     # capacity where many tiles would pass 2^31 entries or the device's largest allocation
@@ -101,7 +101,7 @@ def local_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_f
     tw, th = tile
     tiles_x, tiles_y = -(-dev.width // tw), -(-dev.height // th)
     n_tiles = tiles_x * tiles_y
-    sph, _, kpad = culling.sphere_planes(ranged, dev.origin, planes.dtype)
+    sph, _, kpad = culling.sphere_planes(ranged, dev.origin, planes.dtype, dev.scale)
     sph_buf, e_sph = pool.upload(queue, sph)
     counts, valid = pool.empty(4 * n_tiles), pool.empty(4 * n_tiles)
     result = culling.TileLists((tw, th), tiles_x, tiles_y, min(capacity, TILE_LIST_LOCAL),

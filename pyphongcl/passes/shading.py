@@ -74,8 +74,8 @@ def scene_inputs(dev, planes, materials, lights, model, need_table=True):
     pp, pi = pp[keep], pi[keep]
     keep = di.max(axis=1, initial=0.0) > 0
     dl, di = dl[keep], di[keep]
-    # far point lights become directional (FAR_LIGHT), in the camera-relative frame
-    rel = pp - dev.origin
+    # far point lights become directional (FAR_LIGHT), in the device frame
+    rel = dev.to_frame(pp)
     dist = np.linalg.norm(rel, axis=1)
     far = dist > FAR_LIGHT
     if np.any(far):
@@ -123,17 +123,22 @@ def choose_variant(dev, planes, inputs, model, precision, energy_conserving, lig
         pixel_planes=sum(PIXEL_BITS[c] for c in dev.pixel_channels)).canonical()
 
 
-def pack_ranged(rl, origin):
-    """The RANGED_LIGHTS rows (layout.py) of `rl` in the frame shifted by `origin`, float64."""
+def pack_ranged(rl, dev):
+    """The RANGED_LIGHTS rows (layout.py) of `rl` in the device frame of `dev`, float64:
+    positions (x - origin) * s and lengths times s (s = dev.scale, a power of two); the
+    inverse-square factor 1/d^2, computed there from scaled lengths, is s^-2 times the world
+    one, so those lights' intensities are multiplied by s^2 (exact)."""
     lin = rl.kind == FALLOFFS.index("linear")
     inv = rl.kind == FALLOFFS.index("inverse-square")
-    r = rl.range
-    span = np.where(lin, r - rl.falloff_start, 1.0)
+    s = dev.scale
+    r = rl.range * s
+    span = np.where(lin, r - rl.falloff_start * s, 1.0)
     with np.errstate(over="ignore"):
         r2 = r * r                                     # inf for an unbounded spot
-        dmin2 = np.where(inv, rl.min_distance ** 2, 1.0)
+        dmin2 = np.where(inv, (rl.min_distance * s) ** 2, 1.0)
         return RANGED_LIGHTS.pack(
-            len(rl), pos=rl.position - origin, intensity=rl.intensity, r2=r2,
+            len(rl), pos=dev.to_frame(rl.position),
+            intensity=rl.intensity * np.where(inv, s * s, 1.0)[:, None], r2=r2,
             lin_a=np.where(lin, 1.0 / span, 0.0), lin_b=np.where(lin, r / span, 1.0),
             inv_r4=np.where(inv, 1.0 / np.where(inv, r2 * r2, 1.0), 0.0), invsq=inv,
             inv_dmin2=np.where(inv, 1.0 / dmin2, 1.0), dmin2=np.where(inv, dmin2, 0.0),
@@ -193,12 +198,11 @@ def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, o
         waits.append(evt)
         return buf
 
-    origin = dev.origin
-    point = POINT_LIGHTS.pack(len(inputs.point_position), pos=inputs.point_position - origin,
+    point = POINT_LIGHTS.pack(len(inputs.point_position), pos=dev.to_frame(inputs.point_position),
                               intensity=inputs.point_intensity)
     direc = DIR_LIGHTS.pack(len(inputs.dir_to_light), dir=inputs.dir_to_light,
                             intensity=inputs.dir_intensity)
-    ranged = pack_ranged(inputs.ranged, origin)
+    ranged = pack_ranged(inputs.ranged, dev)
     uniforms = UNIFORMS.pack(1, ambient=ambient, background=background,
                              camera=dev.camera_relative)
     args = dict(

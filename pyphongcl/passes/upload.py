@@ -66,14 +66,17 @@ class DeviceGBuffer:
     """A G-buffer resident on one OpenCL context, in the planar layout of kernels/phong.cl.
 
     Made by `Shader.upload` (or `Shader.rasterize`). Attributes: height, width, npix, plane,
-    origin (the float64 point subtracted from positions and lights), camera_position (in world
+    origin (the float64 point subtracted from positions and lights), scale (the power of two
+    that then multiplies them: the device frame is (x - origin) * scale, see frame_scale),
+    camera_position (in world
     coordinates, or None with per-pixel view), pixel_channels, view_per_pixel,
     ambient_per_pixel, has_ids; source (the host GBuffer, or None); has_background, max_id, nonfinite_count and positive of the planes made
     first. `planes(dtype)` makes the planes of another real type on first use.
     """
 
     def __init__(self, context, height, width, origin, camera_position, pixel_channels,
-                 view_per_pixel, ambient_per_pixel, has_ids, make_planes, planes=None):
+                 view_per_pixel, ambient_per_pixel, has_ids, make_planes, planes=None,
+                 scale=1.0):
         self.context = context
         #: material ids index a table (else every valid pixel is material 0)
         self.has_ids = bool(has_ids)
@@ -82,6 +85,9 @@ class DeviceGBuffer:
         self.plane = _cl.round_up(self.npix, PLANE_PAD)
         self.origin = np.array(origin, np.float64)
         self.origin.setflags(write=False)
+        self.scale = float(scale)
+        if self.scale <= 0 or np.frexp(self.scale)[0] != 0.5:
+            raise ValueError(f"scale: expected a power of two, got {scale!r}")
         self.camera_position = (None if camera_position is None
                                 else np.array(camera_position, np.float64))
         self.pixel_channels = tuple(pixel_channels)
@@ -108,10 +114,15 @@ class DeviceGBuffer:
 
     @property
     def camera_relative(self):
-        """The camera position in the shifted frame (zeros with per-pixel view)."""
+        """The camera position in the device frame (zeros with per-pixel view)."""
         if self.camera_position is None:
             return np.zeros(3)
-        return self.camera_position - self.origin
+        return self.to_frame(self.camera_position)
+
+    def to_frame(self, points):
+        """World points (..., 3) in the device frame (points - origin) * scale, float64: exact
+        scaling (a power of two) of the float64 difference."""
+        return (np.asarray(points, np.float64) - self.origin) * self.scale
 
     def __repr__(self):
         return (f"DeviceGBuffer({self.height}x{self.width}, per-pixel={self.pixel_channels}, "
@@ -135,6 +146,29 @@ def default_origin(gbuf, origin):
     return np.zeros(3)
 
 
+def frame_scale(gbuf, origin):
+    """The power of two that brings the scene's extent near 1 in the device frame.
+
+    Phong shading is scale invariant, but float32 is not: a scene 1e-19 across has |L|^2 near
+    1e-40, flushed to 0, and one 1e20 across overflows |L|^2. Positions, the camera and the
+    lights are therefore multiplied (in float64, on the host, before rounding to the device
+    type) by 2^-round(log2 E), E the largest |coordinate| of the valid positions and the camera
+    relative to `origin`. A power of two scales exactly (barring under- and overflow), so a unit
+    scene shades as before, and a scene of any size from 1e-20 to 1e20 shades as a unit scene
+    does. Device-array positions keep scale 1 (their extent is not known on the host)."""
+    if gbuf.on_device:
+        return 1.0
+    valid = gbuf.valid_mask()
+    extent = 0.0
+    if valid.any():
+        extent = float(np.max(np.abs(np.asarray(gbuf.position[valid], np.float64) - origin)))
+    if gbuf.camera_position is not None:
+        extent = max(extent, float(np.max(np.abs(np.asarray(gbuf.camera_position) - origin))))
+    if not (np.isfinite(extent) and extent > 0):
+        return 1.0
+    return float(2.0 ** -round(np.log2(extent)))
+
+
 def upload(context, queue, gbuf, dtype, origin=None, wait_for=None, on_host_copy=None):
     """A DeviceGBuffer of `gbuf` with its planes of `dtype` made now (blocking: returns when
     the checks have run). on_host_copy: called once per host array copied to the device."""
@@ -151,9 +185,10 @@ def upload(context, queue, gbuf, dtype, origin=None, wait_for=None, on_host_copy
     def make(dt, q, waits):
         return _planarize(context, q or queue, gbuf, dev, np.dtype(dt), waits, on_host_copy)
 
-    dev = DeviceGBuffer(context, gbuf.height, gbuf.width, default_origin(gbuf, origin),
-                        gbuf.camera_position, pixel_channels, gbuf.view is not None,
-                        gbuf.ambient_light is not None, gbuf.material_id is not None, make)
+    o = default_origin(gbuf, origin)
+    dev = DeviceGBuffer(context, gbuf.height, gbuf.width, o, gbuf.camera_position,
+                        pixel_channels, gbuf.view is not None, gbuf.ambient_light is not None,
+                        gbuf.material_id is not None, make, scale=frame_scale(gbuf, o))
     dev.source = gbuf
     dev.planes(dtype, queue, wait_for)
     return dev
@@ -206,8 +241,8 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
                 origin = tuple(dev.origin)   # subtracted on the device, in the input type
         else:
             host = arr
-            if name == "position":  # float64 shift on the host, then the real type
-                host = np.asarray(arr, np.float64) - dev.origin
+            if name == "position":  # float64 shift and scale on the host, then the real type
+                host = dev.to_frame(arr)
             buf, in_dtype = src_buffer(host, dtype)
         in_t = "double" if in_dtype == np.float64 else "float"
         opts = (f"-DIN_T={in_t}", f"-DOUT_T={out_t}")
