@@ -1,8 +1,10 @@
 """pyphongcl benchmark: speed and accuracy of every precision mode, model and kernel variant.
 
     python -m bench [--quick] [--out DIR] ...        (source checkout, from the repository root)
-    pyphongcl bench -- [--quick] ...                 (installed: runs pyphongcl.bench)
+    pyphongcl bench [--quick] [--out DIR] ...        (installed too: runs pyphongcl.bench)
 
+DIR defaults to bench/results for `python -m bench` (the checkout's results folder) and to
+pyphongcl-bench-results for `pyphongcl bench`, both relative to the current directory.
 Writes DIR/bench.json (everything), DIR/bench.txt (the printed tables) and DIR/bench.png (error
 against throughput); --quick writes bench-quick.* instead. See bench/README.md for the columns.
 
@@ -39,13 +41,21 @@ def _csv(text):
     return [x.strip() for x in text.split(",") if x.strip()]
 
 
-def build_parser():
-    p = argparse.ArgumentParser(prog="python -m bench", description=__doc__.splitlines()[0])
+#: the default output directory of each way to run the benchmark (relative to the current
+#: directory): the checkout's results folder, or one named after the package where
+#: `pyphongcl bench` runs from anywhere
+DEFAULT_OUT = {"python -m bench": os.path.join("bench", "results"),
+               "pyphongcl bench": "pyphongcl-bench-results"}
+
+
+def build_parser(prog="python -m bench"):
+    out = DEFAULT_OUT.get(prog, DEFAULT_OUT["python -m bench"])
+    p = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true",
                    help="small sizes and light counts (under a minute on 2 CPU cores)")
-    p.add_argument("--out", default=os.path.join("bench", "results"),
-                   help="output directory (default: bench/results, relative to the current "
-                        "directory)")
+    p.add_argument("--out", default=out, metavar="DIR",
+                   help=f"output directory, created if missing (default: {out}, relative to "
+                        "the current directory)")
     p.add_argument("--precisions", default=",".join(PRECISIONS),
                    help="comma list of precision modes (default: %(default)s)")
     p.add_argument("--models", default=",".join(MODELS),
@@ -100,9 +110,11 @@ def _settings(args):
 
 # ---------------------------------------------------------------------------------------------
 # the run and its output files
-def main(argv=None):
-    """Run the benchmark; returns the exit code (0 ok, 1 failure, 2 bad command line)."""
-    parser = build_parser()
+def main(argv=None, prog="python -m bench"):
+    """Run the benchmark; returns the exit code (0 ok, 1 failure, 2 bad command line).
+    `prog`: how it was called ("pyphongcl bench" from the pyphongcl command), for the usage
+    line and the default output directory."""
+    parser = build_parser(prog)
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["--"]:  # `pyphongcl bench -- --quick` passes the separator through
         argv = argv[1:]
@@ -113,7 +125,7 @@ def main(argv=None):
     try:
         s = _settings(args)
     except ValueError as exc:
-        print(f"bench: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
 
     cache_dir, old_cache = None, os.environ.get("POCL_CACHE_DIR")
@@ -140,7 +152,7 @@ def main(argv=None):
         print("wrote " + ", ".join(str(p) for p in written))
         return 0
     except (ValueError, TypeError, RuntimeError, OSError, cl.Error) as exc:
-        print(f"bench: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 1
     finally:
         if cache_dir is not None:

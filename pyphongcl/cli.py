@@ -4,6 +4,10 @@
                                    the demo scene (no SCENE) or a mesh/scene file, rasterised
     pyphongcl shade GBUFFER.exr -o out.png [--config settings.json] ...
                                    a G-buffer EXR (e.g. from Blender) with lights/materials JSON
+                                   (no materials: the default material, as the API's None)
+    pyphongcl render [SCENE] --list-materials
+                                   the scene's material names in id order (what the settings
+                                   file's named materials match), then exit
     pyphongcl render-sequence [SCENE] --frames N --out DIR ...
     pyphongcl shade-many GBUFFER_FILES... --out DIR ...
                                    frame sequences on Dask (pyphongcl.sequence)
@@ -110,6 +114,13 @@ def _camera(args, cfg, default):
     return base
 
 
+def _shader(args):
+    """The Shader on --device (PYPHONGCL_DEVICE syntax), else pyphongcl's default device."""
+    from . import Shader
+
+    return Shader(args.device)
+
+
 def _options(args, cfg):
     """The frame's Shading from the settings file and the options (pyphongcl.frame)."""
     return frame.shading(cfg, ambient=args.ambient, model=args.model, precision=args.precision,
@@ -118,51 +129,80 @@ def _options(args, cfg):
 
 
 def _shade_and_write(args, shader, gbuf, materials, lights, options, steps, t0, what):
+    """`what`: the scene, its materials and lights as the summary line says them."""
     steps.step("shade")
     img = frame.shade(shader, gbuf, materials, lights, options)
     steps.step("write")
-    frame.write(args.output, img, options)
+    frame.write(args.output, img, options, exposure=args.exposure, tonemap=args.tonemap,
+                alpha=frame.coverage(gbuf) if args.alpha else None)
     steps.close()
     if not args.quiet:
-        n_lights = sum(len(s) for s in lights)
-        print(f"wrote {args.output}: {gbuf.width}x{gbuf.height}, {what}, {n_lights} lights, "
-              f"{args.model}, {args.precision}, on {shader.device.name.strip()} "
-              f"({time.perf_counter() - t0:.2f} s)")
+        tone = "" if args.exposure == 0 and args.tonemap == "clamp" else (
+            f", exposure {args.exposure:+g}, {args.tonemap}")
+        print(f"wrote {args.output}: {gbuf.width}x{gbuf.height}, {what}, {args.model}, "
+              f"{args.precision}{tone}{', alpha' if args.alpha else ''}, on "
+              f"{shader.device.name.strip()} ({time.perf_counter() - t0:.2f} s)")
+    return 0
+
+
+def _list_materials(materials, names, replaced):
+    """`render --list-materials`: one line per material, in id order."""
+    for i, (name, m) in enumerate(zip(names, materials)):
+        def col(v):
+            return ",".join(f"{x:g}" for x in v)
+        print(f"{i:3d}  {name:<20s} diffuse {col(m.diffuse)}  specular {col(m.specular)}  "
+              f"ambient {col(m.ambient)}  shininess {m.shininess:g}"
+              f"{'  (settings file)' if i in replaced else ''}")
     return 0
 
 
 def _cmd_render(args):
-    from . import Shader
+    from .scene import demo_materials
 
     t0 = time.perf_counter()
+    if args.list_materials:
+        cfg = frame.load_settings(args.config)
+        if args.scene is None:
+            base, names = demo_materials(), frame.DEMO_MATERIAL_NAMES
+        else:
+            from .meshes import load_scene
+
+            mesh = load_scene(args.scene)
+            base, names = mesh.materials, mesh.material_names
+        return _list_materials(*frame.apply_materials(cfg, base, names))
     _check_output(args.output)
     steps = _Steps(["load", "rasterize", "shade", "write"] if args.scene else
                    ["load", "shade", "write"], args.quiet)
     steps.step("load")
     cfg = frame.load_settings(args.config)
     options = _options(args, cfg)
-    shader = Shader()
+    shader = _shader(args)
+    scattered = args.lights is not None or cfg.get("lights") is None
     if args.scene is None:
         camera = _camera(args, cfg, lambda w, h, fov: frame.demo_view(args.spheres, args.seed,
                                                                       w, h, fov))
         gbuf = frame.demo_gbuffer(camera, args.spheres, args.seed)
-        materials, lights = frame.demo_materials_and_lights(cfg, args.lights, args.seed)
+        _, lights = frame.demo_materials_and_lights(cfg, args.lights, args.seed)
+        materials, names, replaced = frame.apply_materials(
+            cfg, demo_materials(), frame.DEMO_MATERIAL_NAMES)
         what = "demo scene"
     else:
         from .meshes import load_scene
 
         mesh = load_scene(args.scene)
         camera = _camera(args, cfg, lambda w, h, fov: frame.mesh_view(mesh, w, h, fov))
+        _, lights = frame.mesh_materials_and_lights(cfg, mesh, args.lights, args.seed)
+        materials, names, replaced = frame.apply_materials(cfg, mesh.materials,
+                                                           mesh.material_names)
         steps.step("rasterize")
         gbuf = shader.rasterize(mesh, camera)
-        materials, lights = frame.mesh_materials_and_lights(cfg, mesh, args.lights, args.seed)
         what = f"{mesh.triangle_count} triangles"
+    what += (f", {frame.describe_materials(names, replaced)}, "
+             f"{frame.describe_lights(lights, demo_sun=args.scene is None and scattered)}")
     return _shade_and_write(args, shader, gbuf, materials, lights, options, steps, t0, what)
 
 
 def _cmd_shade(args):
-    from . import Shader
-
     t0 = time.perf_counter()
     _check_output(args.output)
     steps = _Steps(["read", "shade", "write"], args.quiet)
@@ -175,9 +215,13 @@ def _cmd_shade(args):
     lights = frame.choose_lights(cfg.get("lights"), args.lights,
                                  lambda n: frame.gbuffer_lights(gbuf, n, args.seed),
                                  default=None)
-    shader = Shader()
-    return _shade_and_write(args, shader, gbuf, frame.choose_materials(cfg, None), lights,
-                            options, steps, t0, f"G-buffer {args.gbuffer}")
+    shader = _shader(args)
+    materials, names, _ = frame.apply_materials(cfg, None)
+    what = (f"G-buffer {args.gbuffer}, "
+            + (frame.describe_materials(names) + " from the settings file" if materials
+               else "the default material (no materials in the settings)")
+            + f", {frame.describe_lights(lights)}")
+    return _shade_and_write(args, shader, gbuf, materials, lights, options, steps, t0, what)
 
 
 def _cmd_devices(args):
@@ -200,7 +244,7 @@ def _cmd_bench(args):
         from bench.__main__ import main as bench_main  # a source checkout
     except ImportError:
         from .bench.__main__ import main as bench_main  # the installed wheel
-    return bench_main(args.bench_args)
+    return bench_main(args.bench_args, prog="pyphongcl bench")
 
 
 def _int_at_least(low):
@@ -213,6 +257,24 @@ def _int_at_least(low):
             raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
         return value
     parse.__name__ = f"integer >= {low}"
+    return parse
+
+
+def _float_in(low, high):
+    """A finite number in the open interval (low, high) (None: unbounded on that side)."""
+    def parse(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not math.isfinite(value) or (low is not None and not value > low) or (
+                high is not None and not value < high):
+            where = ("a finite number" if low is None and high is None else
+                     f"in ({low}, {high})" if low is not None and high is not None else
+                     f"> {low}" if low is not None else f"< {high}")
+            raise argparse.ArgumentTypeError(f"must be {where}, got {text}")
+        return value
+    parse.__name__ = "number"
     return parse
 
 
@@ -250,9 +312,29 @@ def _frame_options(p):
                         "stderr)")
 
 
-def _shading_options(p):
-    p.add_argument("-o", "--output", default="demo.png",
-                   help="output file: .png (8-bit sRGB) or .exr (linear float)")
+#: write_image's tone curves (pyphongcl.io)
+TONEMAPS = ("clamp", "reinhard", "aces")
+
+
+def _shading_options(p, output):
+    """The options of render and shade: `output` the default output file."""
+    p.add_argument("-o", "--output", default=output,
+                   help=f"output file: .png (8-bit sRGB) or .exr (linear float); default: "
+                        f"{output} in the current directory")
+    p.add_argument("--device", default=None, metavar="SPEC",
+                   help="OpenCL device, PYPHONGCL_DEVICE syntax: 1:0 (platform:device as "
+                        "`pyphongcl devices` lists them), 1, gpu, cpu, or text of its "
+                        "\"platform | version | device\" line (default: PYPHONGCL_DEVICE, "
+                        "else the first GPU, else the first CPU)")
+    p.add_argument("--exposure", type=_float_in(None, None), default=0.0, metavar="STOPS",
+                   help="exposure in stops: the image times 2**STOPS when written "
+                        "(default 0; pyphongcl.io.write_image)")
+    p.add_argument("--tonemap", choices=TONEMAPS, default="clamp",
+                   help="tone curve when written (pyphongcl.io.write_image): clamp "
+                        "(default), reinhard or aces")
+    p.add_argument("--alpha", action="store_true",
+                   help="write coverage as alpha (RGBA: 1 on surfaces, 0 on background, from "
+                        "the G-buffer's valid pixels)")
     _frame_options(p)
 
 
@@ -267,34 +349,42 @@ def build_parser():
                        "OpenCL device, shade it under many lights, write PNG or EXR.")
     r.add_argument("scene", nargs="?", default=None,
                    help="mesh or scene file; omitted: the built-in demo scene")
-    _shading_options(r)
-    r.add_argument("--width", type=int, default=None,
+    _shading_options(r, "demo.png")
+    r.add_argument("--list-materials", action="store_true",
+                   help="print the scene's materials in id order (names as the settings "
+                        "file's named materials match them; with --config, after its "
+                        "overrides) and exit")
+    r.add_argument("--width", type=_int_at_least(1), default=None,
                    help=f"image width in pixels (default: the settings file's camera, else "
                         f"{DEFAULT_SIZE[0]})")
-    r.add_argument("--height", type=int, default=None,
+    r.add_argument("--height", type=_int_at_least(1), default=None,
                    help=f"image height in pixels (default: the settings file's camera, else "
                         f"{DEFAULT_SIZE[1]})")
     r.add_argument("--lights", type=_int_at_least(0), default=None, metavar="N",
                    help=f"number of coloured point lights scattered with --seed (default: the "
                         f"settings file's lights, else {frame.DEFAULT_LIGHTS}; given, it wins "
                         "over the settings file's lights)")
-    r.add_argument("--spheres", type=int, default=9, help="spheres of the demo scene")
+    r.add_argument("--spheres", type=_int_at_least(1), default=9,
+                   help="spheres of the demo scene (default 9)")
     r.add_argument("--camera-position", type=_vec3, metavar="X,Y,Z",
                    help="camera position (with --look-at); default: the settings file's "
                         "camera, else the demo's or one that frames the whole scene")
     r.add_argument("--look-at", type=_vec3, metavar="X,Y,Z", help="point the camera looks at")
     r.add_argument("--up", type=_vec3, metavar="X,Y,Z",
                    help="camera up direction (default 0,1,0)")
-    r.add_argument("--fov", type=float, default=None, help="vertical field of view, degrees "
+    r.add_argument("--fov", type=_float_in(0, 180), default=None,
+                   help="vertical field of view, degrees, in (0, 180) "
                    "(default: the settings file's, else 50 for the demo, 45 for a scene file)")
     r.set_defaults(func=_cmd_render)
 
     s = sub.add_parser("shade", help="shade a G-buffer EXR with lights and materials from JSON",
                        description="Shade a G-buffer read from an EXR file (plain channel "
                        "names or Blender multilayer; see the README) with the lights and "
-                       "materials of a settings file.")
+                       "materials of a settings file. Without materials there, every pixel "
+                       "gets the default material (pp.Material(): kd 0.8 grey), except the "
+                       "file's own per-pixel passes.")
     s.add_argument("gbuffer", help="G-buffer EXR file")
-    _shading_options(s)
+    _shading_options(s, "shaded.png")
     s.add_argument("--layer", default=None, help="layer of a multilayer EXR (default: the one "
                    "holding Position and Normal)")
     s.add_argument("--material", choices=("auto", "index"), default="auto",
@@ -305,7 +395,7 @@ def build_parser():
     s.add_argument("--lights", type=_int_at_least(0), default=None, metavar="N",
                    help="scatter this many coloured point lights over the G-buffer's bounds "
                         "(wins over the settings file's lights)")
-    s.set_defaults(func=_cmd_shade, output="shaded.png")
+    s.set_defaults(func=_cmd_shade)
 
     d = sub.add_parser("devices", help="list OpenCL devices and the one pyphongcl would use")
     d.set_defaults(func=_cmd_devices)
@@ -325,6 +415,8 @@ def build_parser():
     b.set_defaults(func=_cmd_bench)
 
     register_cli(sub)
+    #: the subcommands' parsers, for their own usage in errors found after parsing
+    parser.commands = {"render": r, "shade": s}
     return parser
 
 
@@ -476,14 +568,8 @@ def main(argv=None):
     else:
         args = parser.parse_args(argv)
     if args.command == "render":
-        for name in ("width", "height", "spheres"):
-            if getattr(args, name) is not None and getattr(args, name) < 1:
-                parser.error(f"--{name} must be >= 1")
         if (args.camera_position is None) != (args.look_at is None) and not args.config:
-            parser.error("--camera-position and --look-at go together")
-    if args.command in ("render", "shade"):
-        if getattr(args, "fov", None) is not None and not 0 < args.fov < 180:
-            parser.error("--fov must be in (0, 180) degrees")
+            parser.commands["render"].error("--camera-position and --look-at go together")
     try:
         return args.func(args)
     except (ValueError, TypeError, RuntimeError, OSError) as exc:

@@ -12,8 +12,17 @@ Settings and options
 --------------------
 An option given (not None) wins over the settings file (pyphongcl.config), which wins over the
 defaults: ambient light 0.25 (grey), background (0.05, 0.06, 0.09), Blinn-Phong, float32,
-sRGB 8-bit PNG (or linear float EXR), 960x600. The settings file's materials replace the
-scene's (the demo's, a mesh's own; a G-buffer file's per-pixel passes).
+sRGB 8-bit PNG (or linear float EXR), 960x600.
+
+Materials (apply_materials)
+---------------------------
+The settings file's materials override the scene's (the demo's: DEMO_MATERIAL_NAMES; a mesh's
+own, named as in its file): an entry with a "name" replaces the scene's material of that name
+(case as written; an unknown name is an error that lists the scene's names), an entry without
+one replaces the material of its position in the list (id i: entry i, as ids index the list);
+the scene's other materials stay. A G-buffer file (shade, shade-many) has no material names:
+the settings file's list is its table, in order; without one, every pixel gets the default
+material pp.Material() (materials=None, as in the API; default_materials).
 
 Lights (--lights N)
 -------------------
@@ -32,7 +41,9 @@ import dataclasses
 import numpy as np
 
 from . import io, scene
-from .config import load_config, parse_camera
+from .config import ConfigError, load_config, parse_camera
+from .lights import DirectionalLights, PointLights, SpotLights
+from .materials import Material
 from .variants import MODELS, PRECISIONS
 
 DEFAULT_SIZE = (960, 600)
@@ -45,6 +56,9 @@ DEFAULT_PRECISION = "float32"
 DEMO_FOV, MESH_FOV = 50.0, 45.0
 #: image formats of frames named by a format (sequences); PNG is 8-bit sRGB, EXR linear float
 FORMATS = ("png", "exr")
+#: names of the demo's materials (pyphongcl.scene.demo_materials), in id order: the plane,
+#: then the five sphere materials
+DEMO_MATERIAL_NAMES = ("floor", "red", "green", "blue", "gold", "silver")
 
 
 def rgb3(name, value):
@@ -133,9 +147,78 @@ def choose_lights(given, count, scatter, default=DEFAULT_LIGHTS):
     return scatter(default)
 
 
-def choose_materials(settings, default):
-    """The settings file's materials, else `default` (the scene's; None: per-pixel passes)."""
-    return settings.get("materials", default)
+def _names(names, count):
+    names = list(names or [])
+    return names + [f"material{i}" for i in range(len(names), count)]
+
+
+def _name_list(names, limit=40):
+    shown = ", ".join(f"{i} {n!r}" for i, n in enumerate(names[:limit]))
+    more = f", ... ({len(names) - limit} more)" if len(names) > limit else ""
+    return (shown + more) if names else "none"
+
+
+def apply_materials(settings, materials, names=None, where=None):
+    """The frame's material table under the settings file's "materials" (see the module
+    docstring): returns (materials, names, replaced), `replaced` the set of ids the settings
+    file set. `materials`: the scene's list (None: a G-buffer file, no scene materials);
+    `names`: the scene's material names in id order (default material0, material1, ...)."""
+    given = settings.get("materials")
+    if where is None:
+        where = (f"{settings['source']}: " if "source" in settings else "") + "materials"
+    if given is None:
+        mats = None if materials is None else list(materials)
+        return mats, _names(names, 0 if mats is None else len(mats)), set()
+    given_names = settings.get("material_names") or [None] * len(given)
+    if materials is None:   # a G-buffer file: the list is the table ([]: none, the default)
+        if not given:
+            return None, [], set()
+        return (list(given), [n or f"material{i}" for i, n in enumerate(given_names)],
+                set(range(len(given))))
+    table = list(materials)
+    table_names = _names(names, len(table))
+    owner = {}              # scene id -> the settings entry that replaces it
+    for i, (mat, name) in enumerate(zip(given, given_names)):
+        if name is None:
+            targets = [i]
+        else:
+            targets = [j for j, n in enumerate(table_names) if n == name]
+            if not targets:
+                raise ConfigError(f"{where}[{i}].name: the scene has no material {name!r}; its "
+                                  f"materials, by id: {_name_list(table_names)}")
+        for j in targets:
+            if j in owner:
+                raise ConfigError(f"{where}[{owner[j]}] and [{i}] both replace material {j} "
+                                  f"({table_names[j]!r})")
+            owner[j] = i
+            if j == len(table):     # unnamed entries past the scene's: more ids
+                table.append(mat)
+                table_names.append(f"material{j}")
+            elif j > len(table):
+                table.extend([Material()] * (j - len(table)) + [mat])
+                table_names.extend(f"material{k}" for k in range(len(table_names), j + 1))
+            else:
+                table[j] = mat
+    return table, table_names, set(owner)
+
+
+def choose_materials(settings, default, names=None):
+    """The frame's materials: `default` (the scene's; None for a G-buffer file) with the
+    settings file's over it (apply_materials)."""
+    return apply_materials(settings, default, names)[0]
+
+
+def default_materials(gbuf, materials):
+    """What a frame is shaded with: `materials`, or for None (a G-buffer file shaded without
+    materials) the default material pp.Material(): None where the API's None covers the ids
+    (all <= 0), else that material for every id of the host G-buffer."""
+    if materials is not None:
+        return materials
+    ids = getattr(gbuf, "material_id", None)
+    if not isinstance(ids, np.ndarray) or ids.size == 0:
+        return None
+    top = int(ids.max())
+    return None if top <= 0 else [Material()] * (top + 1)
 
 
 def mesh_lights(mesh, count=DEFAULT_LIGHTS, seed=0):
@@ -155,14 +238,42 @@ def gbuffer_lights(gbuf, count=DEFAULT_LIGHTS, seed=0):
 
 def demo_materials_and_lights(settings, count=None, seed=0):
     """(materials, lights) of the demo scene under the settings and --lights `count`."""
-    return (choose_materials(settings, scene.demo_materials()),
+    return (choose_materials(settings, scene.demo_materials(), DEMO_MATERIAL_NAMES),
             choose_lights(settings.get("lights"), count, lambda n: scene.demo_lights(n, seed)))
 
 
 def mesh_materials_and_lights(settings, mesh, count=None, seed=0):
     """(materials, lights) of a MeshScene under the settings and --lights `count`."""
-    return (choose_materials(settings, mesh.materials),
+    return (choose_materials(settings, mesh.materials, mesh.material_names),
             choose_lights(settings.get("lights"), count, lambda n: mesh_lights(mesh, n, seed)))
+
+
+def describe_lights(lights, demo_sun=False):
+    """'16 lights', '2 point + 1 spot + 1 directional lights', or with `demo_sun` (the
+    demo's own lights: the last set is its dim directional light) '16 lights + the demo's
+    sun'."""
+    lights = list(lights or [])
+    if demo_sun and lights and isinstance(lights[-1], DirectionalLights):
+        return f"{sum(len(s) for s in lights[:-1])} lights + the demo's sun"
+    kinds = {}
+    for s in lights:
+        kind = ("point" if isinstance(s, PointLights) else "spot" if isinstance(s, SpotLights)
+                else "directional")
+        kinds[kind] = kinds.get(kind, 0) + len(s)
+    total = sum(kinds.values())
+    if set(kinds) <= {"point"}:
+        return f"{total} light{'' if total == 1 else 's'}"
+    return " + ".join(f"{n} {k}" for k, n in kinds.items()) + " lights"
+
+
+def describe_materials(names, replaced=(), limit=8):
+    """'6 materials (floor*, red, ...; * from the settings file)' for a summary line: the
+    names in id order, the first `limit` of them."""
+    marked = [n + ("*" if i in replaced else "") for i, n in enumerate(names)]
+    shown = ", ".join(marked[:limit]) + (f", +{len(marked) - limit} more"
+                                         if len(marked) > limit else "")
+    note = "; * from the settings file" if replaced else ""
+    return f"{len(names)} material{'' if len(names) == 1 else 's'} ({shown}{note})"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -211,14 +322,33 @@ def read_gbuffer(path, layer=None, material="auto", camera_position=None):
 # shade and write
 # ---------------------------------------------------------------------------------------------
 def shade(shader, gbuf, materials, lights, options):
-    """The (H, W, 3) float32 image; `options`: a Shading (or an object with its attributes,
-    such as a sequence's SceneData)."""
+    """The (H, W, 3) image; `options`: a Shading (or an object with its attributes, such as a
+    sequence's SceneData). materials None: the default material (default_materials)."""
+    materials = default_materials(gbuf, materials)
     return shader.shade(gbuf, materials, lights, ambient_light=options.ambient_light,
                         model=options.model, precision=options.precision,
                         background=options.background,
                         energy_conserving=options.energy_conserving)
 
 
-def write(path, img, options):
-    """Write the image (the format from the suffix; options' encoding and half)."""
-    return io.write_image(path, img, encoding=options.encoding, half=options.half)
+#: write_image's defaults of the tone options (pyphongcl.io): not passed when unchanged
+TONE_DEFAULTS = {"exposure": 0.0, "tonemap": "clamp", "alpha": None}
+
+
+def coverage(gbuf):
+    """(H, W) float32: 1 where the G-buffer has a surface, 0 on background (the alpha of
+    --alpha). A rasterised G-buffer's from its triangle ids, a host one's from its valid
+    pixels."""
+    tid = getattr(gbuf, "triangle_id", None)
+    mask = (np.asarray(tid) >= 0) if tid is not None else gbuf.valid_mask()
+    return mask.astype(np.float32)
+
+
+def write(path, img, options, **tone):
+    """Write the image (the format from the suffix; options' encoding and half). `tone`:
+    write_image's exposure (stops), tonemap and alpha ((H, W) mask, a 4th channel), passed
+    only where they differ from its defaults."""
+    kw = {k: v for k, v in tone.items()
+          if v is not None and not (k in TONE_DEFAULTS and not isinstance(v, np.ndarray)
+                                    and v == TONE_DEFAULTS[k])}
+    return io.write_image(path, img, encoding=options.encoding, half=options.half, **kw)

@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from pyphongcl import cli
 from pyphongcl.io import read_image
@@ -50,10 +51,19 @@ def test_devices_command_via_module():
 
 
 def test_bench_options_pass_through(capsys):
-    # "pyphongcl bench --help" reaches the benchmark's own parser (not the top-level one)
+    # "pyphongcl bench --help" reaches the benchmark's own parser (not the top-level one),
+    # named as it was called, with its default output folder stated
     assert cli.main(["bench", "--help"]) == 0   # the benchmark's parser exits 0 on --help
     out = capsys.readouterr().out
-    assert "--quick" in out and "python -m bench" in out
+    assert "--quick" in out and "usage: pyphongcl bench" in out
+    assert "python -m bench" not in out and "pyphongcl-bench-results" in " ".join(out.split())
+    try:
+        from bench.__main__ import build_parser
+    except ImportError:
+        from pyphongcl.bench.__main__ import build_parser
+    assert build_parser("pyphongcl bench").get_default("out") == "pyphongcl-bench-results"
+    plain = build_parser()
+    assert plain.prog == "python -m bench" and plain.get_default("out").endswith("results")
 
 
 def test_shade_gbuffer_exr_with_settings(tmp_path, capsys):
@@ -145,3 +155,151 @@ def test_options_win_over_the_settings_camera(tmp_path):
         assert exc.code == 2
     else:
         raise AssertionError("--camera-position without --look-at accepted")
+
+
+def _two_quads(tmp_path):
+    """Two quads on the ground, x < 0 and x > 0, with materials 'red' and 'floor'."""
+    (tmp_path / "two.mtl").write_text("newmtl red\nKd 0.8 0.05 0.05\nKs 0 0 0\n"
+                                      "newmtl floor\nKd 0.5 0.5 0.5\nKs 0 0 0\n")
+    (tmp_path / "two.obj").write_text(
+        "mtllib two.mtl\nv -2 0 -1\nv 0 0 -1\nv 0 0 1\nv -2 0 1\nv 2 0 -1\nv 2 0 1\n"
+        "vn 0 1 0\nusemtl red\nf 1//1 3//1 2//1\nf 1//1 4//1 3//1\n"
+        "usemtl floor\nf 2//1 6//1 5//1\nf 2//1 3//1 6//1\n")
+    return tmp_path / "two.obj"
+
+
+def _render_two(tmp_path, *extra):
+    out = tmp_path / "two.exr"
+    code = cli.main(["render", str(_two_quads(tmp_path)), "-o", str(out), "--width", "40",
+                     "--height", "20", "--camera-position", "0,4,0.01", "--look-at", "0,0,0",
+                     "--ambient", "1", "--lights", "0", *extra])
+    return code, out
+
+
+def test_settings_materials_match_scene_materials_by_name(tmp_path, capsys):
+    import json
+
+    import pyphongcl as pp
+
+    names = pp.load_scene(_two_quads(tmp_path)).material_names
+    assert sorted(names) == ["floor", "red"]
+    # the settings file names them in the other order than the scene's: each still gets its own
+    colours = {"red": [0.9, 0.0, 0.0], "floor": [0.0, 0.0, 0.9]}
+    entries = [{"name": n, "ambient": colours[n], "diffuse": 0} for n in reversed(names)]
+    (tmp_path / "s.json").write_text(json.dumps({"materials": entries}))
+    code, out = _render_two(tmp_path, "--config", str(tmp_path / "s.json"))
+    assert code == 0
+    img = read_image(out)   # ambient only: Ia (1) * ka, exactly; x < 0 is red, x > 0 floor
+    np.testing.assert_allclose(img[10, 12], colours["red"], atol=1e-6)
+    np.testing.assert_allclose(img[10, 27], colours["floor"], atol=1e-6)
+    summary = capsys.readouterr().out
+    assert f"2 materials ({names[0]}*, {names[1]}*; * from the settings file)" in summary
+    # an unknown name is an error that lists the scene's names (case as written)
+    (tmp_path / "bad.json").write_text(json.dumps({"materials": [{"name": "Floor"}]}))
+    code, _ = _render_two(tmp_path, "--config", str(tmp_path / "bad.json"))
+    err = capsys.readouterr().err
+    assert code == 1 and "bad.json: materials[0].name" in err and "'Floor'" in err
+    assert f"0 {names[0]!r}, 1 {names[1]!r}" in err
+    # an unnamed, short list replaces material 0 and keeps the others
+    (tmp_path / "one.json").write_text(json.dumps({"materials": [{"ambient": 0.5,
+                                                                  "diffuse": 0}]}))
+    assert _render_two(tmp_path, "--config", str(tmp_path / "one.json"), "-q")[0] == 0
+
+
+def test_list_materials(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "never.png"
+    assert cli.main(["render", "--list-materials", "-o", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[:2] for line in lines] == [
+        [str(i), n] for i, n in enumerate(["floor", "red", "green", "blue", "gold", "silver"])]
+    assert not out.exists()
+    (tmp_path / "s.json").write_text(json.dumps({"materials": [{"name": "gold",
+                                                                "diffuse": 0.25}]}))
+    assert cli.main(["render", str(_two_quads(tmp_path)), "--list-materials"]) == 0
+    assert sorted(line.split()[1] for line in capsys.readouterr().out.splitlines()) == [
+        "floor", "red"]
+    assert cli.main(["render", "--list-materials", "--config", str(tmp_path / "s.json")]) == 0
+    gold = capsys.readouterr().out.splitlines()[4]
+    assert gold.split()[:4] == ["4", "gold", "diffuse", "0.25,0.25,0.25"]
+    assert gold.endswith("(settings file)")
+
+
+def test_readme_settings_example_renders_the_demo(tmp_path, capsys):
+    # the settings object of the README's "Command line" section, on the demo
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    blocks = re.findall(r"```json\n(.*?)```", readme, re.S)
+    assert blocks
+    for i, block in enumerate(blocks):
+        (tmp_path / f"s{i}.json").write_text(block)
+        assert cli.main(["render", "-o", str(tmp_path / "r.png"), "--config",
+                         str(tmp_path / f"s{i}.json"), "--width", "24", "--height", "16",
+                         "-q"]) == 0, capsys.readouterr().err
+
+
+def test_shade_without_materials_uses_the_default_material(tmp_path, shader):
+    """A G-buffer as write_gbuffer writes it (ids 0 and 1), no settings file: every pixel
+    gets the default material pp.Material(), as the API's materials=None does."""
+    import pyphongcl as pp
+    from pyphongcl.io import write_gbuffer
+
+    gbuf, _ = pp.scene.demo_gbuffer(24, 16)
+    gbuf = pp.GBuffer(position=gbuf.position, normal=gbuf.normal,
+                      camera_position=gbuf.camera_position,
+                      material_id=np.minimum(gbuf.material_id, 1))
+    assert gbuf.material_id.max() == 1
+    f = write_gbuffer(tmp_path / "g.exr", gbuf)
+    out = tmp_path / "s.exr"
+    assert cli.main(["shade", str(f), "--lights", "3", "-o", str(out), "-q"]) == 0
+    from pyphongcl import frame
+
+    read = pp.read_gbuffer(f)
+    one = pp.GBuffer(position=read.position, normal=read.normal,
+                     camera_position=read.camera_position,
+                     material_id=np.minimum(read.material_id, 0))
+    ref = shader.shade(one, None, frame.gbuffer_lights(read, 3, 0), ambient_light=(0.25,) * 3,
+                       model="blinn-phong", background=(0.05, 0.06, 0.09))
+    np.testing.assert_array_equal(read_image(out), ref)
+
+
+def test_device_option_and_summary(tmp_path, capsys):
+    out = tmp_path / "d.png"
+    assert cli.main(["render", "-o", str(out), "--width", "16", "--height", "12",
+                     "--lights", "16", "--device", "cpu"]) == 0
+    summary = capsys.readouterr().out
+    assert "16 lights + the demo's sun" in summary and "17 lights" not in summary
+    assert "6 materials (floor, red, green, blue, gold, silver)" in summary
+    assert cli.main(["render", "-o", str(out), "--width", "8", "--height", "8",
+                     "--device", "no such device xyz"]) == 1
+    assert "no such device xyz" in capsys.readouterr().err
+
+
+def test_help_states_defaults(capsys):
+    for command, default in (("render", "demo.png"), ("shade", "shaded.png")):
+        try:
+            cli.main([command, "--help"])
+        except SystemExit as exc:
+            assert exc.code == 0
+        text = " ".join(capsys.readouterr().out.split())
+        assert f"default: {default}" in text and "--device" in text
+        assert "PYPHONGCL_DEVICE" in text and "--exposure" in text and "--alpha" in text
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["render", "--width", "0"], "--width: must be >= 1"),
+    (["render", "--spheres", "0"], "--spheres: must be >= 1"),
+    (["render", "--fov", "400"], "--fov: must be in (0, 180)"),
+    (["render", "--camera-position", "0,1,0"], "--camera-position and --look-at"),
+    (["shade", "g.exr", "--lights", "-1"], "--lights: must be >= 0"),
+    (["shade", "g.exr", "--exposure", "nan"], "--exposure"),
+])
+def test_option_errors_print_the_subcommand_usage(argv, message, capsys):
+    with pytest.raises(SystemExit) as info:
+        cli.main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert f"usage: pyphongcl {argv[0]} " in err and message in err

@@ -45,13 +45,15 @@ def test_demo_and_mesh_defaults():
     assert any(isinstance(s, pp.DirectionalLights) for s in lights)  # the demo's dim sun
     mine = [pp.Material(diffuse=(1, 0, 0))]
     mats, lights = frame.demo_materials_and_lights({"materials": mine}, 4)
-    assert mats is mine and len(_positions(lights)) == 4
+    # an unnamed entry replaces the material of its position; the demo's others stay
+    assert mats[0] is mine[0] and len(mats) == len(demo_materials())
+    assert len(_positions(lights)) == 4
     # a mesh: lights over its bounding box (x, z within 1.5x of it, y in its upper half)
     tri = np.array([[[0, 0, 0], [10, 0, 0], [0, 2, 10]]], float)
     mesh = pp.MeshScene(tri, np.tile([0.0, 0.0, 1.0], (1, 3, 1)), np.array([0]), mine)
     mats, lights = frame.mesh_materials_and_lights({}, mesh, None, seed=1)
     pos = _positions(lights)
-    assert mats is mine and len(pos) == 16
+    assert mats == mine and len(pos) == 16
     assert np.all(np.abs(pos[:, [0, 2]] - 5) <= 7.5 + 1e-9) and np.all(pos[:, 1] >= 1.0)
 
 
@@ -135,3 +137,106 @@ def test_shade_command_lights_n_over_the_gbuffer(tmp_path, shader):
                        frame.gbuffer_lights(read, 6, 2), ambient_light=(0.25,) * 3,
                        model="blinn-phong", background=(0.05, 0.06, 0.09))
     np.testing.assert_array_equal(read_image(out), ref)
+
+
+def _mat(v):
+    return pp.Material(diffuse=(v,) * 3)
+
+
+def test_settings_materials_override_the_scene_by_name_else_by_position():
+    scene_mats, names = [_mat(0.1), _mat(0.2), _mat(0.3)], ["red", "floor", "Glass"]
+    red, floor = _mat(0.7), _mat(0.9)
+    # named entries replace the scene's material of that name, whatever their order
+    settings = {"materials": [floor, red], "material_names": ["floor", "red"]}
+    mats, got_names, replaced = frame.apply_materials(settings, scene_mats, names)
+    assert mats == [red, floor, scene_mats[2]] and got_names == names and replaced == {0, 1}
+    # unnamed entries keep their meaning (entry i is id i); a short list keeps the rest
+    mats, _, replaced = frame.apply_materials({"materials": [red]}, scene_mats, names)
+    assert mats == [red] + scene_mats[1:] and replaced == {0}
+    mats, _, _ = frame.apply_materials({"materials": [red, floor], "material_names":
+                                        [None, "Glass"]}, scene_mats, names)
+    assert mats == [red, scene_mats[1], floor]
+    # a longer unnamed list: more ids, as before
+    mats, got_names, _ = frame.apply_materials({"materials": [red] * 4}, scene_mats, names)
+    assert len(mats) == 4 and got_names[3] == "material3"
+    # an unknown name (case as written) lists the scene's names
+    with pytest.raises(ValueError, match=r"s\.json: materials\[0\]\.name: the scene has no "
+                                         r"material 'glass'.* 0 'red', 1 'floor', 2 'Glass'"):
+        frame.apply_materials({"materials": [red], "material_names": ["glass"],
+                               "source": "s.json"}, scene_mats, names)
+    # two entries for one material
+    with pytest.raises(ValueError, match=r"materials\[0\] and \[1\] both replace material 0"):
+        frame.apply_materials({"materials": [red, floor], "material_names": [None, "red"]},
+                              scene_mats, names)
+    # no settings materials: the scene's; a G-buffer file (None): the list as it is, in order
+    assert frame.apply_materials({}, scene_mats, names)[0] == scene_mats
+    mats, got_names, _ = frame.apply_materials(settings, None)
+    assert mats == [floor, red] and got_names == ["floor", "red"]
+    assert frame.apply_materials({"materials": []}, None)[0] is None
+    assert frame.apply_materials({}, None)[0] is None
+
+
+def test_demo_materials_have_names():
+    assert len(frame.DEMO_MATERIAL_NAMES) == len(demo_materials())
+    floor = pp.Material(diffuse=(0.5, 0.4, 0.3))
+    mats, _ = frame.demo_materials_and_lights({"materials": [floor],
+                                               "material_names": ["floor"]})
+    assert mats[0] is floor and len(mats) == len(demo_materials())   # the rest: the demo's
+    mats, _ = frame.demo_materials_and_lights({"materials": [floor],
+                                               "material_names": ["silver"]})
+    assert mats[5] is floor and mats[0].diffuse.tolist() == demo_materials()[0].diffuse.tolist()
+
+
+def test_no_materials_is_the_default_material():
+    gbuf, _ = demo_gbuffer(8, 6)                 # ids 0..5
+    mats = frame.default_materials(gbuf, None)
+    assert len(mats) == gbuf.material_id.max() + 1
+    assert all(repr(m) == repr(pp.Material()) for m in mats)
+    one = pp.GBuffer(position=gbuf.position, normal=gbuf.normal,
+                     camera_position=gbuf.camera_position,
+                     material_id=np.minimum(gbuf.material_id, 0))
+    assert frame.default_materials(one, None) is None   # the API's None covers id 0
+    own = [pp.Material()]
+    assert frame.default_materials(gbuf, own) is own
+
+
+def test_describe_lights_and_materials():
+    assert frame.describe_lights(demo_lights(16, 0), demo_sun=True) == \
+        "16 lights + the demo's sun"
+    assert frame.describe_lights(demo_lights(16, 0)) == "16 point + 1 directional lights"
+    assert frame.describe_lights([pp.PointLights([(0, 1, 0)], [(1, 1, 1)])]) == "1 light"
+    assert frame.describe_lights([]) == "0 lights"
+    assert frame.describe_materials(["a", "b"], {1}) == \
+        "2 materials (a, b*; * from the settings file)"
+    assert frame.describe_materials([f"m{i}" for i in range(10)], limit=3) == \
+        "10 materials (m0, m1, m2, +7 more)"
+
+
+def test_tone_options_reach_write_image(tmp_path, monkeypatch):
+    """--exposure, --tonemap and --alpha go to write_image as keywords (alpha: the
+    G-buffer's coverage); left at their defaults, they are not passed at all."""
+    calls = []
+
+    def fake_write_image(path, img, **kw):
+        calls.append(kw)
+        return path
+
+    monkeypatch.setattr(pp.io, "write_image", fake_write_image)
+    base = ["render", "-o", str(tmp_path / "x.png"), "--width", "12", "--height", "8", "-q",
+            "--lights", "2"]
+    assert cli.main(base) == 0
+    assert calls[-1] == {"encoding": "srgb", "half": False}
+    assert cli.main(base + ["--exposure", "-1.5", "--tonemap", "aces", "--alpha"]) == 0
+    kw = calls[-1]
+    assert kw["exposure"] == -1.5 and kw["tonemap"] == "aces"
+    cam = pp.scene.demo_camera(9, 0, 12, 8, 50.0)
+    valid = demo_gbuffer(12, 8, camera=cam)[0].valid_mask()
+    assert not valid.all() and valid.any()
+    np.testing.assert_array_equal(kw["alpha"], valid.astype(np.float32))
+    # shade takes them too
+    gbuf, _ = demo_gbuffer(12, 8)
+    f = write_gbuffer(tmp_path / "g.exr", gbuf)
+    assert cli.main(["shade", str(f), "--lights", "2", "-q", "-o", str(tmp_path / "s.png"),
+                     "--tonemap", "reinhard", "--alpha"]) == 0
+    assert calls[-1]["tonemap"] == "reinhard" and "exposure" not in calls[-1]
+    np.testing.assert_array_equal(calls[-1]["alpha"], gbuf.valid_mask().astype(np.float32))
