@@ -15,7 +15,7 @@ export (every kernel variant as a file), cli (the `pyphongcl` command).
 """
 
 from . import culling, reference
-from .color import linear_to_srgb, to_rgb8
+from .color import linear_to_srgb, srgb_to_linear, to_rgb8
 from .device import choose_device, describe_devices, list_devices
 from .gbuffer import GBuffer
 from .io import read_gbuffer, read_image, write_gbuffer, write_image
@@ -32,5 +32,5 @@ __all__ = [
     "Camera", "MeshScene", "load_scene", "read_gbuffer", "read_image", "write_gbuffer",
     "write_image", "DeviceGBuffer", "DeviceImage", "DirectionalLights", "GBuffer", "Material", "PRECISIONS",
     "PointLights", "Shader", "SpotLights", "Variant", "choose_device", "describe_devices", "linear_to_srgb",
-    "list_devices", "culling", "reference", "specular_normalisation", "to_rgb8",
+    "list_devices", "culling", "reference", "specular_normalisation", "srgb_to_linear", "to_rgb8",
 ]

@@ -6,12 +6,35 @@ Arrays are (H, W, ...) row-major, row 0 at the top:
     normal         (H, W, 3) float, any length (normalised by the kernel); 0 = unlit
     camera_position (3,)  -- or --  view (H, W, 3): directions toward the viewer (any length)
     material_id    (H, W) int, -1 = background; omitted = material 0 everywhere
-    ambient, diffuse, specular   optional (H, W, 3) per-pixel ka, kd, ks (uint8 = value/255)
+    ambient, diffuse, specular   optional (H, W, 3) per-pixel ka, kd, ks
     shininess      optional (H, W) per-pixel exponent n >= 0
     ambient_light  optional (H, W, 3) per-pixel ambient intensity, replacing the uniform Ia
 
+Number types. Reals (position, normal, view, shininess) may be any integer or float type;
+float32 and float64 arrays are kept as they are, others become float64. The colour images
+(ambient, diffuse, specular, ambient_light) follow one rule:
+    uint8, uint16   fixed point: value/255, value/65535 (as 8- and 16-bit image files hold
+                    colour); with colour_encoding="srgb", ambient/diffuse/specular of these
+                    types are sRGB-encoded and decoded (pp.srgb_to_linear)
+    float32/64      linear values as given (colour_encoding does not apply: float colour data
+                    is linear; decode sRGB floats with pp.srgb_to_linear first)
+    other integers  (int8..int64, uint32, uint64) the numbers they hold
+The same rule holds for uint8/uint16 colours and intensities elsewhere (Material, lights,
+ambient_light and background of `shade`), where no sRGB decoding is done.
+colour_encoding="srgb" with colour images given but none of them uint8/uint16 is a
+ValueError (it would change nothing: surely a mistake).
+
+Arrays from other libraries are accepted wherever a NumPy array is: objects with `__dlpack__`
+(PyTorch and JAX CPU tensors: read with np.from_dlpack, sharing their memory) or `__array__`.
+A tensor in GPU memory is a TypeError naming the argument: copy it to the host first.
+
 Any of these may be a pyopencl Array instead of a NumPy array (same shape); such a G-buffer is
 checked on its device when it is uploaded (`Shader.upload`), and never copied to the host.
+
+No copies are made where the type and layout allow: the GBuffer holds your arrays (or views
+of them), and `Shader.upload` reads them again for the planes it makes later (the float64
+planes on first use). The checks run once, in the constructor; so do not modify the arrays
+while the GBuffer or a DeviceGBuffer uploaded from it is in use (pass copies if you must).
 
 Background pixels are not read for shading: their position/normal may hold anything, NaN
 included. On the other pixels NaN or Inf raises ValueError, unless `nonfinite="background"`,
@@ -22,7 +45,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validate import as_float_array, require_finite, require_nonnegative
+from ._validate import (UNORM_SCALE, as_float_array, as_real_array, host_array, require_finite,
+                        require_nonnegative)
+from .color import srgb_to_linear
 
 try:  # pyopencl is a hard dependency, but keep this module importable for the reference alone
     import pyopencl.array as cl_array
@@ -32,6 +57,7 @@ except ImportError:  # pragma: no cover
 _FLOAT_CHANNELS = ("position", "normal", "view", "ambient", "diffuse", "specular",
                    "ambient_light")
 COLOUR_CHANNELS = ("ambient", "diffuse", "specular")
+COLOUR_ENCODINGS = ("linear", "srgb")
 
 
 def is_device_array(value):
@@ -43,10 +69,14 @@ class GBuffer:
 
     def __init__(self, position, normal, camera_position=None, view=None, material_id=None,
                  ambient=None, diffuse=None, specular=None, shininess=None,
-                 ambient_light=None, nonfinite="raise"):
+                 ambient_light=None, nonfinite="raise", colour_encoding="linear"):
         if nonfinite not in ("raise", "background"):
             raise ValueError(f"nonfinite: expected 'raise' or 'background', got {nonfinite!r}")
+        if colour_encoding not in COLOUR_ENCODINGS:
+            raise ValueError(f"colour_encoding: expected 'linear' or 'srgb', got "
+                             f"{colour_encoding!r}")
         self.nonfinite_policy = nonfinite
+        self.colour_encoding = colour_encoding
         if (camera_position is None) == (view is None):
             raise ValueError("camera_position / view: give exactly one of them (the viewer "
                              "position, or per-pixel directions toward the viewer)")
@@ -54,6 +84,15 @@ class GBuffer:
                       diffuse=diffuse, specular=specular, ambient_light=ambient_light)
         self.on_device = any(is_device_array(v) for v in
                              list(inputs.values()) + [material_id, shininess])
+        if colour_encoding == "srgb":
+            given = [c for c in COLOUR_CHANNELS if inputs[c] is not None]
+            for c in given:
+                if not is_device_array(inputs[c]):
+                    inputs[c] = host_array(c, inputs[c])   # no copy; read once
+            if given and not any(inputs[c].dtype in UNORM_SCALE for c in given):
+                raise ValueError(f"colour_encoding='srgb' decodes uint8/uint16 colour images, "
+                                 f"but {', '.join(given)} hold(s) no such image (floats are "
+                                 "linear: decode sRGB floats with pp.srgb_to_linear)")
         if self.on_device:
             self._init_device(inputs, camera_position, material_id, shininess)
             return
@@ -75,12 +114,13 @@ class GBuffer:
         valid = self.material_id >= 0 if self.material_id is not None else None
 
         self.ambient, self.diffuse, self.specular = (
-            self._colour_image(name, v) for name, v in
-            (("ambient", ambient), ("diffuse", diffuse), ("specular", specular)))
+            self._colour_image(name, inputs[name]) for name in COLOUR_CHANNELS)
         self.ambient_light = self._colour_image("ambient_light", ambient_light)
         self.shininess = None
         if shininess is not None:
-            n = as_float_array("shininess", shininess, ndim=2)
+            n = as_real_array("shininess", shininess)
+            if n.ndim != 2:
+                raise ValueError(f"shininess: expected 2 dimensions, got shape {n.shape}")
             self._check_hw("shininess", n)
             self.shininess = n
 
@@ -112,7 +152,7 @@ class GBuffer:
     def _float_image(self, name, value):
         if value is None:
             raise TypeError(f"{name}: expected an (H, W, 3) array, got None")
-        arr = np.asarray(value)
+        arr = host_array(name, value)
         if arr.dtype not in (np.float32, np.float64):
             # other real types (ints, float16) are converted; bool, complex, objects are not
             if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.integer)
@@ -131,7 +171,10 @@ class GBuffer:
     def _colour_image(self, name, value):
         if value is None:
             return None
-        arr = as_float_array(name, value, allow_uint8=True)
+        arr = host_array(name, value)
+        srgb = (self.colour_encoding == "srgb" and name in COLOUR_CHANNELS
+                and arr.dtype in UNORM_SCALE)
+        arr = srgb_to_linear(arr) if srgb else as_real_array(name, arr, unorm=True)
         if arr.ndim != 3 or arr.shape[2] != 3:
             raise ValueError(f"{name}: expected shape (H, W, 3), got {arr.shape}")
         self._check_hw(name, arr)
@@ -145,7 +188,7 @@ class GBuffer:
     def _ids(self, material_id):
         if material_id is None:
             return None
-        ids = np.asarray(material_id)
+        ids = host_array("material_id", material_id)
         if not (np.issubdtype(ids.dtype, np.integer)):
             raise TypeError(f"material_id: expected an integer array, got dtype {ids.dtype}")
         if ids.ndim != 2:

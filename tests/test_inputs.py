@@ -153,3 +153,93 @@ def test_empty_light_list_is_ambient_only(shader):
     for lights in (None, [], pp.PointLights(np.zeros((0, 3)), np.zeros((0, 3)))):
         img = shader.shade(g, m, lights, ambient_light=(1, 1, 1))
         np.testing.assert_allclose(img, np.broadcast_to([0.5, 0.25, 1.0], img.shape))
+
+
+# -- integer colours: uint8 and uint16 are fixed point, other integers are numbers ------------
+
+def test_uint16_colours_mean_value_over_65535():
+    full = np.full((H, W, 3), 65535, np.uint16)
+    half = np.full((H, W, 3), 32768, np.uint16)
+    g = pp.GBuffer(**arrays(diffuse=full, specular=half, ambient=half, ambient_light=full))
+    assert g.diffuse.max() == 1.0 and g.ambient_light.max() == 1.0
+    np.testing.assert_array_equal(g.specular, 32768 / 65535)
+    np.testing.assert_array_equal(g.ambient, 32768 / 65535)
+    m = pp.Material(diffuse=np.array([65535, 13107, 0], np.uint16))
+    np.testing.assert_allclose(m.diffuse, [1.0, 0.2, 0.0])
+    # light intensities follow the same rule as colours (uint8 = value/255 was documented)
+    lights = pp.PointLights([(0, 0, 3)], np.array([[65535, 0, 0]], np.uint16))
+    np.testing.assert_array_equal(lights.intensity, [[1.0, 0, 0]])
+
+
+@pytest.mark.parametrize("dtype", [np.int8, np.int16, np.int32, np.int64, np.uint32,
+                                   np.uint64])
+def test_other_integer_colours_are_numbers(dtype):
+    g = pp.GBuffer(**arrays(diffuse=np.full((H, W, 3), 2, dtype)))
+    np.testing.assert_array_equal(g.diffuse, 2.0)
+    assert pp.Material(diffuse=np.array([2, 0, 1], dtype)).diffuse[0] == 2.0
+
+
+def test_uint16_diffuse_shades_as_its_float_value(shader):
+    rng = np.random.default_rng(3)
+    kd16 = rng.integers(0, 65536, size=(H, W, 3)).astype(np.uint16)
+    lights = pp.PointLights([(0.5, 1, 4)], [(1, 1, 1)])
+    img16 = shader.shade(pp.GBuffer(**arrays(diffuse=kd16)), None, lights)
+    img = shader.shade(pp.GBuffer(**arrays(diffuse=kd16 / 65535.0)), None, lights)
+    np.testing.assert_array_equal(img16, img)
+    assert img16.max() <= 1.0
+
+
+# -- sRGB-encoded inputs -------------------------------------------------------------------
+
+def _srgb_decode_exact(c):
+    """IEC 61966-2-1 inverse transfer function, one Python float at a time."""
+    return c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4
+
+
+def test_srgb_to_linear_is_the_iec_formula():
+    x = np.linspace(-0.1, 1.2, 1301)
+    np.testing.assert_array_equal(pp.srgb_to_linear(x), [_srgb_decode_exact(c) for c in x])
+    u8 = np.arange(256, dtype=np.uint8)
+    np.testing.assert_array_equal(pp.srgb_to_linear(u8), [_srgb_decode_exact(k / 255) for k in range(256)])
+    u16 = np.array([0, 1, 2650, 2651, 32768, 65535], np.uint16)
+    np.testing.assert_array_equal(pp.srgb_to_linear(u16),
+                                  [_srgb_decode_exact(int(k) / 65535) for k in u16])
+    assert pp.srgb_to_linear(np.uint8(255)) == 1.0 and pp.srgb_to_linear(0.0) == 0.0
+    # known value: sRGB 0.5 is 21.404% linear; 8-bit 128 is 21.586%
+    assert abs(pp.srgb_to_linear(0.5) - 0.214041140) < 1e-9
+    assert abs(pp.srgb_to_linear(np.uint8(128)) - 0.215860500) < 1e-9
+    assert np.isnan(pp.srgb_to_linear(np.nan))
+    with pytest.raises(TypeError, match="x"):
+        pp.srgb_to_linear(np.array([True]))
+
+
+def test_srgb_round_trip():
+    x = np.linspace(0, 1, 10001)
+    np.testing.assert_allclose(pp.srgb_to_linear(pp.linear_to_srgb(x)), x, rtol=0, atol=1e-15)
+    # the two segments of the standard meet within 3e-8 (0.04045 / 12.92 != 0.0031308)
+    np.testing.assert_allclose(pp.linear_to_srgb(pp.srgb_to_linear(x)), x, rtol=0, atol=5e-8)
+
+
+def test_gbuffer_srgb_colour_encoding_decodes_integer_colour_images():
+    rng = np.random.default_rng(1)
+    kd8 = rng.integers(0, 256, size=(H, W, 3)).astype(np.uint8)
+    ka16 = rng.integers(0, 65536, size=(H, W, 3)).astype(np.uint16)
+    ks = rng.random((H, W, 3)).astype(np.float32)
+    ia8 = np.full((H, W, 3), 51, np.uint8)
+    g = pp.GBuffer(**arrays(diffuse=kd8, ambient=ka16, specular=ks, ambient_light=ia8),
+                   colour_encoding="srgb")
+    np.testing.assert_array_equal(g.diffuse, pp.srgb_to_linear(kd8))
+    np.testing.assert_array_equal(g.ambient, pp.srgb_to_linear(ka16))
+    assert g.specular is ks                              # floats are linear, kept as given
+    np.testing.assert_array_equal(g.ambient_light, 0.2)  # an intensity, never decoded
+    lin = pp.GBuffer(**arrays(diffuse=kd8))              # default: linear, value/255
+    np.testing.assert_array_equal(lin.diffuse, kd8 / 255.0)
+
+
+def test_gbuffer_srgb_colour_encoding_rejects_what_it_cannot_decode():
+    with pytest.raises(ValueError, match="colour_encoding"):
+        pp.GBuffer(**arrays(), colour_encoding="sRGB-ish")
+    with pytest.raises(ValueError, match="colour_encoding.*diffuse"):
+        pp.GBuffer(**arrays(diffuse=np.ones((H, W, 3), np.float32)), colour_encoding="srgb")
+    # nothing to decode at all is not an error (generic code may always pass the flag)
+    assert pp.GBuffer(**arrays(), colour_encoding="srgb").diffuse is None
