@@ -183,7 +183,12 @@ def upload(context, queue, gbuf, dtype, origin=None, wait_for=None, on_host_copy
     dev = None
 
     def make(dt, q, waits):
-        return _planarize(context, q or queue, gbuf, dev, np.dtype(dt), waits, on_host_copy)
+        q = q or queue
+        try:
+            return _planarize(context, q, gbuf, dev, np.dtype(dt), waits, on_host_copy)
+        except BaseException:
+            q.finish()  # kernels may still read host arrays used in place (_host_source)
+            raise
 
     o = default_origin(gbuf, origin)
     dev = DeviceGBuffer(context, gbuf.height, gbuf.width, o, gbuf.camera_position,
@@ -202,6 +207,7 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
     device = ctx.devices[0]
     has_fp64 = "cl_khr_fp64" in device.extensions
     waits = list(wait_for or [])
+    kept = []  # host arrays read in place: alive until the kernels have run (the end, or make)
 
     def src_buffer(arr, host_dtype):
         if is_device_array(arr):
@@ -214,7 +220,7 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
         host = np.ascontiguousarray(arr, dtype=host_dtype)
         if on_host_copy is not None:
             on_host_copy()
-        return cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=host), host.dtype
+        return _host_source(ctx, host, kept), host.dtype
 
     counters = {}
 
@@ -309,3 +315,22 @@ def _checked_planes(ctx, q, gbuf, dev, dtype, planes, counters, bad):
                              "non-background pixels; must be >= 0")
         positive[name] = bool(c[_COUNTERS["any"]])
     return DevicePlanes(dtype, planes, max_id, has_background, positive, nonfinite_count)
+
+def _host_source(ctx, host, kept):
+    """A read-only buffer of the C-contiguous host array `host`, which one upload kernel reads.
+
+    On a CPU device (its memory is the host's) an aligned array is used in place,
+    CL_MEM_USE_HOST_PTR: no copy (PoCL reads it where it is). Elsewhere, and for unaligned or
+    empty arrays, CL_MEM_COPY_HOST_PTR copies it. Only the upload kernels read these
+    buffers, and the upload waits for them; `kept` holds the in-place ones until then (pyopencl
+    drops its reference to the array with the Buffer, not when the kernel has run). The
+    DeviceGBuffer's own planes are never host memory: they are the kernels' output, in the
+    planar layout."""
+    mf = cl.mem_flags
+    in_place = (host.nbytes > 0 and host.flags.c_contiguous and host.flags.aligned
+                and all(d.type & cl.device_type.CPU for d in ctx.devices))
+    if not in_place:
+        return cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=host)
+    buf = cl.Buffer(ctx, mf.READ_ONLY | mf.USE_HOST_PTR, hostbuf=host)
+    kept.append(buf)
+    return buf
