@@ -260,17 +260,20 @@ def _int_at_least(low):
     return parse
 
 
-def _float_in(low, high):
-    """A finite number in the open interval (low, high) (None: unbounded on that side)."""
+def _float_in(low, high, closed=False):
+    """A finite number in the interval (low, high), or [low, high] when `closed` (None:
+    unbounded on that side)."""
     def parse(text):
         try:
             value = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not math.isfinite(value) or (low is not None and not value > low) or (
-                high is not None and not value < high):
+        above = low is None or (value >= low if closed else value > low)
+        below = high is None or (value <= high if closed else value < high)
+        if not math.isfinite(value) or not above or not below:
+            o, c = "[]" if closed else "()"
             where = ("a finite number" if low is None and high is None else
-                     f"in ({low}, {high})" if low is not None and high is not None else
+                     f"in {o}{low}, {high}{c}" if low is not None and high is not None else
                      f"> {low}" if low is not None else f"< {high}")
             raise argparse.ArgumentTypeError(f"must be {where}, got {text}")
         return value
@@ -326,9 +329,10 @@ def _shading_options(p, output):
                         "`pyphongcl devices` lists them), 1, gpu, cpu, or text of its "
                         "\"platform | version | device\" line (default: PYPHONGCL_DEVICE, "
                         "else the first GPU, else the first CPU)")
-    p.add_argument("--exposure", type=_float_in(None, None), default=0.0, metavar="STOPS",
-                   help="exposure in stops: the image times 2**STOPS when written "
-                        "(default 0; pyphongcl.io.write_image)")
+    p.add_argument("--exposure", type=_float_in(-32, 32, closed=True), default=0.0,
+                   metavar="STOPS",
+                   help="exposure in stops, in [-32, 32]: the colour times 2**STOPS when "
+                        "written (default 0; pyphongcl.io.write_image)")
     p.add_argument("--tonemap", choices=TONEMAPS, default="clamp",
                    help="tone curve when written (pyphongcl.io.write_image): clamp "
                         "(default), reinhard or aces")

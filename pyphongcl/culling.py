@@ -149,6 +149,18 @@ class CullingStats:
         return int((self.shaded.astype(np.int64) * self.valid).sum()
                    + self.n_unranged * int(self.valid.sum()))
 
+    def __repr__(self):
+        """One line: the per-tile arrays summarised, not printed."""
+        ty, tx = self.counts.shape
+        tw, th = self.tile
+        occupied = int(np.count_nonzero(self.valid > 0))
+        return (f"CullingStats({tx}x{ty} tiles of {tw}x{th} px ({occupied} with pixels), "
+                f"{self.n_ranged} ranged + {self.n_unranged} unranged lights, lights per tile "
+                f"mean {self.mean_lights_per_tile:.1f} max {self.max_lights_per_tile}, "
+                f"{self.overflow_tiles} overflowed tiles (capacity {self.capacity}), "
+                f"{self.coarse_overflow_tiles} overflowed coarse tiles, "
+                f"{self.evaluations:,} light-pixel evaluations)")
+
 
 def merge_stats(parts, n_unranged=None):
     """One CullingStats for a frame culled in several launches (its ranged lights split):

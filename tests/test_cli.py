@@ -295,7 +295,8 @@ def test_help_states_defaults(capsys):
     (["render", "--fov", "400"], "--fov: must be in (0, 180)"),
     (["render", "--camera-position", "0,1,0"], "--camera-position and --look-at"),
     (["shade", "g.exr", "--lights", "-1"], "--lights: must be >= 0"),
-    (["shade", "g.exr", "--exposure", "nan"], "--exposure"),
+    (["shade", "g.exr", "--exposure", "nan"], "--exposure: must be in [-32, 32]"),
+    (["render", "--exposure", "40"], "--exposure: must be in [-32, 32], got 40"),
 ])
 def test_option_errors_print_the_subcommand_usage(argv, message, capsys):
     with pytest.raises(SystemExit) as info:
@@ -303,3 +304,26 @@ def test_option_errors_print_the_subcommand_usage(argv, message, capsys):
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert f"usage: pyphongcl {argv[0]} " in err and message in err
+
+
+def test_exposure_tonemap_and_alpha(tmp_path):
+    """--exposure, --tonemap and --alpha reach the written file (pyphongcl.io.write_image)."""
+    size = ["--width", "24", "--height", "16", "--lights", "3", "-q"]
+
+    def render(name, *extra):
+        assert cli.main(["render", "-o", str(tmp_path / name), *size, *extra]) == 0
+        return read_image(tmp_path / name)
+
+    plain = render("plain.exr")
+    np.testing.assert_allclose(render("bright.exr", "--exposure", "1"), 2 * plain, rtol=1e-6)
+    np.testing.assert_allclose(render("soft.exr", "--tonemap", "reinhard"),
+                               plain / (1 + plain), rtol=1e-5, atol=1e-7)
+    rgba = render("cut.png", "--alpha")
+    assert rgba.shape == (16, 24, 4)
+    import pyphongcl as pp
+
+    cam = pp.scene.demo_camera(9, 0, 24, 16, 50.0)
+    valid = pp.scene.demo_gbuffer(24, 16, camera=cam)[0].valid_mask()
+    assert valid.any() and not valid.all()                  # sky at the top
+    np.testing.assert_array_equal(rgba[..., 3], valid.astype(np.float32))
+    np.testing.assert_array_equal(rgba[..., :3], render("cut3.png"))
