@@ -85,6 +85,16 @@
 #define BTI_UNUSED 6
 #define BTI_ROWS 8
 
+/* TEXTURE_F: 3 rows */
+#define TXF_KD 0
+#define TXF_ROWS 3
+
+/* TEXTURE_I: 3 rows */
+#define TXI_OFFSET 0
+#define TXI_WIDTH 1
+#define TXI_HEIGHT 2
+#define TXI_ROWS 3
+
 /* material channel sources (*_SRC) */
 #define SRC_CONST 0
 #define SRC_TABLE 1
@@ -104,5 +114,6 @@
 #define LIST_PAD 16
 #define TILE_LIST_LOCAL 1024
 #define BOUNDS_STRIDE 16
+#define TEXEL_CHANNELS 3
 
 #endif

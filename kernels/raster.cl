@@ -10,6 +10,10 @@
  *   raster_resolve_planar  one work-item per pixel (+ padding): key -> triangle -> ray/triangle
  *                   barycentrics -> the planar G-buffer the shading kernels read (position,
  *                   normal, material ids); the keys stay on the device (depth, triangle id).
+ *   raster_resolve_textured  the same, and also the per-pixel diffuse planes: each material's
+ *                   kd times its base-colour texture's bilinear sample at the interpolated texture
+ *                   coordinates (kernels/texture.h), kd alone where untextured. Only scenes with
+ *                   a texture run it; raster_resolve_planar is the same code without that part.
  *   raster_resolve  the same per pixel, interleaved host arrays (rasterize_arrays, to_host).
  *
  * Coordinates. `tri` holds camera-relative world corners (the host subtracts the camera position
@@ -53,6 +57,7 @@
  */
 #pragma OPENCL FP_CONTRACT OFF
 #include "layout.h"
+#include "texture.h"
 #if KEY64
 #pragma OPENCL EXTENSION cl_khr_int64_base_atomics : enable
 #pragma OPENCL EXTENSION cl_khr_int64_extended_atomics : enable
@@ -304,11 +309,12 @@ __kernel void raster_big(__global const float *rec_f, __global const int *rec_i,
  * camera-relative float32 (the eye is the origin, so T = -v0 carries no cancellation); the
  * position is the pixel ray at the depth that won the depth test, z d(q). Returns 0 on
  * background; else the triangle id in *t, the view depth (world units) in *zw, the
- * camera-relative position and the interpolated (un-normalised) normal. */
+ * camera-relative position, the interpolated (un-normalised) normal and the barycentric weights
+ * of the three corners. */
 static int resolve_pixel(__global const key_t *keys, __global const float *tri,
                          __global const float *nrm, __constant const float *cam,
                          const int width, const int npix, const int p, uint *t_out,
-                         float *zw_out, float3 *pos_out, float3 *n_out)
+                         float *zw_out, float3 *pos_out, float3 *n_out, float3 *bary_out)
 {
 #if KEY64
     const ulong key = keys[p];
@@ -349,6 +355,7 @@ static int resolve_pixel(__global const key_t *keys, __global const float *tri,
     for (int c = 0; c < 3; ++c)
         n[c] = w * nrm[9 * t + c] + u * nrm[9 * t + 3 + c] + v * nrm[9 * t + 6 + c];
     *n_out = (float3)(n[0], n[1], n[2]);
+    *bary_out = (float3)(w, u, v);   /* the weights of corners 0, 1, 2 */
     *t_out = t;
     *zw_out = zw;
     return 1;
@@ -367,8 +374,8 @@ __kernel void raster_resolve(__global const key_t *keys, __global const float *t
     if (p >= npix) return;
     uint t;
     float zw;
-    float3 wp, n;
-    if (!resolve_pixel(keys, tri, nrm, cam, width, npix, p, &t, &zw, &wp, &n)) {
+    float3 wp, n, bary;
+    if (!resolve_pixel(keys, tri, nrm, cam, width, npix, p, &t, &zw, &wp, &n, &bary)) {
         for (int c = 0; c < 3; ++c) position[3 * p + c] = normal[3 * p + c] = 0.0f;
         depth[p] = INFINITY;
         tri_id[p] = -1;
@@ -408,13 +415,18 @@ static int is_finite_bits(float x) { return (as_uint(x) & 0x7fffffffu) < 0x7f800
  * Background and padding pixels hold position = normal = 0. counters (UPLOAD_COUNTERS, zeroed
  * by the host; nothing here reads them): CNT_NONFINITE non-finite values on covered pixels,
  * CNT_ANY 1 if any pixel is background, CNT_MAX_ID the largest material id on a covered
- * pixel. */
-__kernel void raster_resolve_planar(__global const key_t *keys, __global const float *tri,
-                                    __global const float *nrm, __global const int *material,
-                                    __constant const float *cam, const int width,
-                                    const int npix, const int plane,
-                                    __global float *position, __global float *normal,
-                                    __global int *ids, __global int *counters)
+ * pixel. This is the body of both planar resolves; `textured` (a constant in each kernel, so
+ * raster_resolve_planar compiles without the texture code; it passes its pointers as 0): also
+ * the diffuse planes (raster_resolve_textured). */
+static inline void resolve_planar(__global const key_t *keys, __global const float *tri,
+                                  __global const float *nrm, __global const int *material,
+                                  __constant const float *cam, const int width,
+                                  const int npix, const int plane,
+                                  __global float *position, __global float *normal,
+                                  __global int *ids, __global int *counters, const int textured,
+                                  __global const float *uv, __global const float *tex_f,
+                                  __global const int *tex_i, const int n_materials,
+                                  __global const float *texels, __global float *diffuse)
 {
     const int p = get_global_id(0);
     int nonfinite = 0, id = -1;
@@ -426,9 +438,10 @@ __kernel void raster_resolve_planar(__global const key_t *keys, __global const f
     } else {
         uint t;
         float zw;
-        float3 wp, n;
+        float3 wp, n, bary;
         int finite = 0;
-        if (p < npix && resolve_pixel(keys, tri, nrm, cam, width, npix, p, &t, &zw, &wp, &n)) {
+        if (p < npix && resolve_pixel(keys, tri, nrm, cam, width, npix, p, &t, &zw, &wp, &n,
+                                      &bary)) {
             /* the normal divided by 2^ilogb(max |n_c|), exactly as planarize's ldexp (its
              * largest component then in [1, 2)). PoCL compiles this kernel to scalar code, its
              * builtins (fmax, fabs, ilogb, ldexp) to calls: the usual case (a normal maximum
@@ -456,8 +469,21 @@ __kernel void raster_resolve_planar(__global const key_t *keys, __global const f
             normal[p] = n.x;
             normal[plane + p] = n.y;
             normal[2 * plane + p] = n.z;
+            if (textured) {
+                /* the texture coordinates: 6 floats per triangle, (s, t) per corner */
+                const float s = bary.x * uv[6 * t] + bary.y * uv[6 * t + 2]
+                                + bary.z * uv[6 * t + 4];
+                const float tc = bary.x * uv[6 * t + 1] + bary.y * uv[6 * t + 3]
+                                 + bary.z * uv[6 * t + 5];
+                const float3 kd = tex_diffuse(tex_f, tex_i, n_materials, texels, id, s, tc);
+                diffuse[p] = kd.x;
+                diffuse[plane + p] = kd.y;
+                diffuse[2 * plane + p] = kd.z;
+            }
         } else {   /* background, padding, or non-finite */
             for (int c = 0; c < 3; ++c) position[c * plane + p] = normal[c * plane + p] = 0.0f;
+            if (textured)
+                for (int c = 0; c < 3; ++c) diffuse[c * plane + p] = 0.0f;
         }
         ids[p] = id;
     }
@@ -480,6 +506,36 @@ __kernel void raster_resolve_planar(__global const key_t *keys, __global const f
             atomic_or(&counters[CNT_ANY], 1);
         }
     }
+}
+
+__kernel void raster_resolve_planar(__global const key_t *keys, __global const float *tri,
+                                    __global const float *nrm, __global const int *material,
+                                    __constant const float *cam, const int width,
+                                    const int npix, const int plane,
+                                    __global float *position, __global float *normal,
+                                    __global int *ids, __global int *counters)
+{
+    resolve_planar(keys, tri, nrm, material, cam, width, npix, plane, position, normal, ids,
+                   counters, 0, 0, 0, 0, 0, 0, 0);
+}
+
+/* raster_resolve_planar, and the diffuse planes (3 of `plane` floats; 0 on background and
+ * padding): material m's kd times its texture sampled at the pixel's interpolated texture
+ * coordinates (kernels/texture.h), kd alone where m has no texture or the triangle no
+ * coordinates (NaN). uv: (s, t) of corners 0, 1, 2 per triangle; tex_f, tex_i: layout.h
+ * TEXTURE_F, TEXTURE_I, n_materials columns; texels: the packed linear RGB texels. */
+__kernel void raster_resolve_textured(__global const key_t *keys, __global const float *tri,
+                                      __global const float *nrm, __global const int *material,
+                                      __constant const float *cam, const int width,
+                                      const int npix, const int plane,
+                                      __global float *position, __global float *normal,
+                                      __global int *ids, __global int *counters,
+                                      __global const float *uv, __global const float *tex_f,
+                                      __global const int *tex_i, const int n_materials,
+                                      __global const float *texels, __global float *diffuse)
+{
+    resolve_planar(keys, tri, nrm, material, cam, width, npix, plane, position, normal, ids,
+                   counters, 1, uv, tex_f, tex_i, n_materials, texels, diffuse);
 }
 
 #if HAS_FP64

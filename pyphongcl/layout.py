@@ -17,12 +17,16 @@ Each packed array is a table of named rows (planes): the host packs it by name w
 | UPLOAD_COUNTERS   | CNT_          | kernels/gbuffer.cl's check counters                          |
 | RASTER_COUNTERS   | RC_           | kernels/raster.cl's big-triangle counters                    |
 | BIG_TRIANGLE_F/_I | BTF_, BTI_    | kernels/raster.cl's big-triangle records (one per triangle)  |
+| TEXTURE_F/_I      | TXF_, TXI_    | base-colour textures, one column per material: kd rgb (the   |
+|                   |               | texture's factor); first texel, width, height (0: untextured)|
 
 Per-pixel material planes: PIXEL_CHANNELS in this order, each present channel packed as its
 planes (3 for colours, 1 for n) in one buffer; a variant's PIXEL_PLANES define holds one bit per
 packed channel (PIXEL_BITS), from which the kernel derives each channel's plane offset.
 PLANE_PAD: planes are padded to a multiple of this many pixels (a multiple of every LANES);
 LIST_PAD: the slack after each per-tile light list (kernels/cull.cl writes padding there).
+Texels: every texture of a scene in one buffer, TEXEL_CHANNELS (linear RGB) reals per texel,
+rows from the top of the image; texture m's texel (i, j) is texel TXI_OFFSET + j * width + i.
 """
 
 from __future__ import annotations
@@ -125,8 +129,18 @@ BIG_TRIANGLE_I = Rows("BIG_TRIANGLE_I", "BTI_", [
     ("own", 1),                # edge ownership bits (top-left rule)
     ("unused", 2),
 ])
+#: a scene's base-colour textures per material (kernels/raster.cl raster_resolve_textured,
+#: kernels/texture.h), column m = material m: floats, then ints
+TEXTURE_F = Rows("TEXTURE_F", "TXF_", [
+    ("kd", 3),                 # the material's diffuse: the texture's factor (alone: untextured)
+])
+TEXTURE_I = Rows("TEXTURE_I", "TXI_", [
+    ("offset", 1),             # first texel in the packed texel buffer
+    ("width", 1), ("height", 1),   # texels; width 0: no texture (the constant kd)
+])
 LAYOUTS = (MATERIAL, POINT_LIGHTS, DIR_LIGHTS, RANGED_LIGHTS, UNIFORMS, RASTER_CAMERA,
-           UPLOAD_COUNTERS, RASTER_COUNTERS, BIG_TRIANGLE_F, BIG_TRIANGLE_I)
+           UPLOAD_COUNTERS, RASTER_COUNTERS, BIG_TRIANGLE_F, BIG_TRIANGLE_I, TEXTURE_F,
+           TEXTURE_I)
 
 #: per-pixel material channels, in packing order, with their plane counts and PIXEL_PLANES bits
 PIXEL_CHANNELS = (("ambient", 3), ("diffuse", 3), ("specular", 3), ("shininess", 1))
@@ -141,6 +155,8 @@ LIST_PAD = 16
 TILE_LIST_LOCAL = 1024
 #: reals per tile in the tile-bounds buffer (two boxes of lo xyz_, hi xyz_)
 BOUNDS_STRIDE = 16
+#: reals per texel in the packed texture buffer (linear RGB)
+TEXEL_CHANNELS = 3
 
 
 def pixel_plane_offsets(bits):
@@ -174,7 +190,8 @@ def header_text():
         lines.append(f"#define PIX_PLANES_{name.upper()} {planes}")
     lines += ["", f"#define PLANE_PAD {PLANE_PAD}", f"#define LIST_PAD {LIST_PAD}",
               f"#define TILE_LIST_LOCAL {TILE_LIST_LOCAL}",
-              f"#define BOUNDS_STRIDE {BOUNDS_STRIDE}", "", "#endif", ""]
+              f"#define BOUNDS_STRIDE {BOUNDS_STRIDE}",
+              f"#define TEXEL_CHANNELS {TEXEL_CHANNELS}", "", "#endif", ""]
     return "\n".join(lines)
 
 

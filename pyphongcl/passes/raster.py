@@ -32,6 +32,17 @@ the scene lives (its arrays are assumed not to change in place; assigning new ar
 scene is noticed). With float64 on the device the camera-relative float32 corners are then made
 there each call (raster_corners: the same float64 difference, scale and rounding as the host's).
 
+Textures (a MeshScene with scene.has_textures): raster_resolve_textured replaces
+raster_resolve_planar and also writes the per-pixel diffuse planes ("pixel_material", the
+upload pass's layout with the diffuse channel alone, so the G-buffer has pixel_channels
+("diffuse",)): per pixel the material's diffuse colour (from scene.materials at the call) times
+its base-colour texture, bilinear with repeat wrap (kernels/texture.h) at the interpolated
+texture coordinates, or that colour alone for untextured materials and triangles without
+coordinates. The coordinates, the texels (linear RGB float32, all textures in one buffer) and
+their TEXTURE_I table are uploaded once per scene; the TEXTURE_F table of diffuse colours per
+call. Scenes without textures run exactly the untextured kernel and planes.
+rasterize_arrays does not sample textures (its dict has no diffuse; to_host() has).
+
 Conventions: exactly those of pyphongcl.scene.Camera.ray_directions (pixel centres at +0.5,
 row 0 at the top). Depth is the distance along camera.forward (view depth, not ray length).
 No back-face culling: both sides of every triangle are drawn, and the normal is the
@@ -50,8 +61,9 @@ import pyopencl as cl
 
 from .. import _cl
 from ..gbuffer import GBuffer
-from ..layout import (BIG_TRIANGLE_F, BIG_TRIANGLE_I, PLANE_PAD, RASTER_CAMERA,
-                      RASTER_COUNTERS, UPLOAD_COUNTERS)
+from ..layout import (BIG_TRIANGLE_F, BIG_TRIANGLE_I, PIXEL_BITS, PLANE_PAD, RASTER_CAMERA,
+                      RASTER_COUNTERS, TEXEL_CHANNELS, TEXTURE_F, TEXTURE_I, UPLOAD_COUNTERS,
+                      pixel_plane_offsets)
 from ..materials import Material
 from ..meshes import MeshScene
 from ..scene import Camera
@@ -162,12 +174,21 @@ def _check_args(shader, scene, camera, near, atomics, queue, wait_for):
 
 
 # -- the scene, uploaded once per (context, MeshScene) ------------------------------------------
+#: most reals in a scene's packed texel buffer (int32 indices)
+MAX_TEXEL_REALS = 2 ** 31 - 1
+
+
 class _SceneData:
     """What a MeshScene's rasterisation needs that does not depend on the camera: its box,
-    and on the device its float32 normals, material ids and (with fp64) float64 corners."""
+    and on the device its float32 normals, material ids and (with fp64) float64 corners; for
+    a textured scene also its float32 texture coordinates (each triangle's shifted by whole
+    periods so that its smallest is in [0, 1): repeat wrap makes that the same, and it keeps
+    float32 digits for coordinates far from 0), its textures packed into one texel buffer and
+    the TEXTURE_I table that locates them."""
 
     def __init__(self, ctx, scene, fp64):
-        self.arrays = (scene.triangles, scene.normals, scene.material_ids)
+        self.arrays = (scene.triangles, scene.normals, scene.material_ids, scene.uvs)
+        self.textures = tuple(scene.textures)
         self.ntri = scene.triangle_count
         flat = scene.triangles.reshape(-1, 3)
         self.lo, self.hi = flat.min(axis=0), flat.max(axis=0)
@@ -183,6 +204,23 @@ class _SceneData:
 
         self.nrm = upload(nrm.astype(np.float32).reshape(self.ntri, 9))
         self.mat = upload(np.ascontiguousarray(scene.material_ids, np.int32))
+        self.textured = scene.has_textures
+        if self.textured:
+            uv = scene.uvs
+            with np.errstate(invalid="ignore"):
+                uv = uv - np.floor(uv.min(axis=1, keepdims=True))   # NaN rows stay NaN
+            self.uv = upload(uv.astype(np.float32).reshape(self.ntri, 6))
+            sizes = [(0, 0) if t is None else (t.width, t.height) for t in self.textures]
+            counts = [w * h for w, h in sizes]
+            offsets = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+            if TEXEL_CHANNELS * sum(counts) > MAX_TEXEL_REALS:
+                raise ValueError(f"scene.textures: {sum(counts)} texels in all; at most "
+                                 f"{MAX_TEXEL_REALS // TEXEL_CHANNELS}")
+            self.tex_i = upload(TEXTURE_I.pack(
+                len(sizes), offset=offsets, width=[w for w, _ in sizes],
+                height=[h for _, h in sizes]).astype(np.int32))
+            self.texels = upload(np.concatenate(
+                [t.image.reshape(-1, TEXEL_CHANNELS) for t in self.textures if t is not None]))
         self.world = None
         if fp64:
             self.world_buffer(ctx)
@@ -197,7 +235,9 @@ class _SceneData:
 
     def fresh(self, scene):
         return all(a is b for a, b in zip(self.arrays, (scene.triangles, scene.normals,
-                                                        scene.material_ids)))
+                                                        scene.material_ids, scene.uvs))) \
+            and len(self.textures) == len(scene.textures) \
+            and all(a is b for a, b in zip(self.textures, scene.textures))
 
     def extent(self, camera_position):
         """max |corner - camera| over every coordinate, in float64: exactly that of the corners
@@ -535,12 +575,15 @@ class RasterGBuffer(DeviceGBuffer):
     `depth` and `triangle_id` ((H, W) float32 view depth, +inf on background; int32 triangle
     index, -1 on background), read back from the device on first use; `to_host()`, the host
     GBuffer with `.depth` and `.triangle_id` (what rasterize returned before it stayed on the
-    device). The frame's key buffer and the scene's device copy stay alive with it."""
+    device). The frame's key buffer and the scene's device copy stay alive with it.
+    A textured scene's G-buffer also holds per-pixel diffuse planes (pixel_channels
+    ("diffuse",)): each material's diffuse colour times its texture's sample, at the time of
+    the call; the shading then takes kd from them, and ka, ks, n from its material table."""
 
-    def __init__(self, frame, planes32, make_planes):
+    def __init__(self, frame, planes32, make_planes, pixel_channels=()):
         super().__init__(frame.context, frame.height, frame.width, frame.camera.position,
-                         frame.camera.position, (), False, False, True, make_planes,
-                         planes={np.dtype(np.float32): planes32})
+                         frame.camera.position, pixel_channels, False, False, True,
+                         make_planes, planes={np.dtype(np.float32): planes32})
         self._frame = frame
         self.camera = frame.camera
         self.near = frame.near
@@ -584,11 +627,22 @@ class RasterGBuffer(DeviceGBuffer):
     def to_host(self):
         """The host GBuffer of this frame (position float64 world: the camera + the float32
         camera-relative position; interpolated normal, un-normalised; material_id, -1
-        background; camera_position), with `.depth` and `.triangle_id` attached: the arrays of
+        background; camera_position; for a textured scene the per-pixel diffuse, float32, 0 on
+        background), with `.depth` and `.triangle_id` attached: the arrays of
         rasterize_arrays for the same scene and camera. Blocking."""
         out, _, _ = _resolve_arrays(self._frame)
+        diffuse = None
+        if "diffuse" in self.pixel_channels:   # the planes the textured resolve wrote
+            planes = self.planes(np.float32)
+            host = np.empty((3, self.plane), np.float32)
+            at = pixel_plane_offsets(PIXEL_BITS["diffuse"])["diffuse"] * self.plane * 4
+            cl.enqueue_copy(self._frame.queue, host, planes["pixel_material"],
+                            src_offset=at, wait_for=self._frame.events, is_blocking=True)
+            diffuse = np.ascontiguousarray(host[:, :self.npix].T).reshape(
+                self.height, self.width, 3)
         gbuf = GBuffer(position=out["position"], normal=out["normal"],
-                       camera_position=self.camera.position, material_id=out["material_id"])
+                       camera_position=self.camera.position, material_id=out["material_id"],
+                       diffuse=diffuse)
         gbuf.depth = out["depth"]
         gbuf.triangle_id = out["triangle_id"]
         return gbuf
@@ -598,18 +652,35 @@ class RasterGBuffer(DeviceGBuffer):
                 f"max_id={self.max_id})")
 
 
+def _check_textured(scene):
+    """The textured resolve indexes its per-material tables by material id: the scene's
+    materials and textures (either may have been replaced since it was made) must cover them."""
+    n = len(scene.materials)
+    if len(scene.textures) != n:
+        raise ValueError(f"scene.textures: {len(scene.textures)} entries for {n} materials "
+                         "(one Texture or None per material)")
+    if scene.triangle_count and int(scene.material_ids.max()) >= n:
+        raise ValueError(f"scene.materials: material ids go up to "
+                         f"{int(scene.material_ids.max())} but there are {n} materials")
+
+
 def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, wait_for=None):
     """Rasterise `scene` into a RasterGBuffer: a device-resident DeviceGBuffer (shade it with
     shader.shade; its float32 planes are written by the raster pass, float64 ones widened from
     them on first use), camera-relative with origin = camera.position; `.depth`,
-    `.triangle_id` and `.to_host()` bring the host arrays back on demand. See rasterize_arrays
-    for the arguments. Blocking: returns when the planes are written and checked."""
+    `.triangle_id` and `.to_host()` bring the host arrays back on demand. A textured scene's
+    also holds the per-pixel diffuse planes (textures sampled; see the module docstring). See
+    rasterize_arrays for the arguments. Blocking: returns when the planes are written and
+    checked."""
     if isinstance(camera, Camera) and camera.width * camera.height > MAX_DEVICE_PIXELS:
         raise ValueError(f"camera: {camera.width}x{camera.height} is too large for a device "
                          f"G-buffer (at most {MAX_DEVICE_PIXELS} pixels); rasterize_arrays "
                          f"goes to {MAX_PIXELS}")
+    if isinstance(scene, MeshScene) and scene.has_textures:
+        _check_textured(scene)
     f = _visibility(shader, scene, camera, near, atomics, False, queue, wait_for)
     ctx, q, npix, pool = f.context, f.queue, f.npix, _cl.buffers(f.context)
+    sd = f.scene_data
     plane = _cl.round_up(npix, PLANE_PAD)
     position = pool.empty((3 * plane + PLANE_PAD) * 4)
     normal = pool.empty(3 * plane * 4)
@@ -617,10 +688,24 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
     counters = pool.empty(UPLOAD_COUNTERS.size * 4)
     e_zero = cl.enqueue_fill_buffer(q, counters, np.int32(0), 0, UPLOAD_COUNTERS.size * 4,
                                     wait_for=f.events)
-    e_res = _cl.kernel(ctx, "raster.cl", f.options, "raster_resolve_planar")(
-        q, plane + PLANE_PAD, wait_for=f.events + [e_zero], keys=f.keys, tri=f.tri,
-        nrm=f.scene_data.nrm, material=f.scene_data.mat, cam=f.cam, width=f.width, npix=npix,
-        plane=plane, position=position, normal=normal, ids=ids, counters=counters)
+    args = dict(keys=f.keys, tri=f.tri, nrm=sd.nrm, material=sd.mat, cam=f.cam,
+                width=f.width, npix=npix, plane=plane, position=position, normal=normal,
+                ids=ids, counters=counters)
+    waits, pixel_channels, extra, kd_positive = f.events + [e_zero], (), {}, None
+    if sd.textured:
+        # the diffuse colours per call (scene.materials may have been replaced), the texels
+        # once per scene (_SceneData)
+        kd = np.array([m.diffuse for m in scene.materials], np.float64)
+        tex_f, e_tex = pool.upload(q, TEXTURE_F.pack(len(kd), kd=kd).astype(np.float32))
+        waits.append(e_tex)
+        pixel_material = pool.empty(3 * plane * 4)
+        args.update(uv=sd.uv, tex_f=tex_f, tex_i=sd.tex_i, n_materials=len(kd),
+                    texels=sd.texels, diffuse=pixel_material)
+        pixel_channels, extra = ("diffuse",), {"pixel_material": pixel_material}
+        kd_positive = bool(np.any(kd > 0))
+    e_res = _cl.kernel(ctx, "raster.cl", f.options, "raster_resolve_textured" if sd.textured
+                       else "raster_resolve_planar")(q, plane + PLANE_PAD, wait_for=waits,
+                                                     **args)
     c = np.empty(UPLOAD_COUNTERS.size, np.int32)
     e_read = cl.enqueue_copy(q, c, counters, wait_for=[e_res], is_blocking=True)
     f.events, f.temps = [e_res], None
@@ -629,9 +714,10 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
                          "Inf) on non-background pixels (the scene's coordinates or normals "
                          "overflow float32 here)")
     facts = dict(max_id=int(c[_CNT["max_id"]]), has_background=bool(c[_CNT["any"]]),
-                 positive={}, nonfinite_count=0)
-    planes32 = DevicePlanes(np.float32, {"position": position, "normal": normal, "ids": ids},
-                            **facts)
+                 positive={} if kd_positive is None else {"diffuse": kd_positive},
+                 nonfinite_count=0)
+    planes32 = DevicePlanes(np.float32, {"position": position, "normal": normal, "ids": ids,
+                                         **extra}, **facts)
 
     def widen(dtype, q2=None, waits=None):
         dtype = np.dtype(dtype)
@@ -643,15 +729,16 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
         qq = q2 or q
         k = _cl.kernel(ctx, "raster.cl", f.options, "raster_widen")
         out, events = {"ids": ids}, []
-        for name, src, n in (("position", position, 3 * plane + PLANE_PAD),
-                             ("normal", normal, 3 * plane)):
+        items = [("position", position, 3 * plane + PLANE_PAD), ("normal", normal, 3 * plane)]
+        items += [(name, buf, 3 * plane) for name, buf in extra.items()]   # diffuse planes
+        for name, src, n in items:
             out[name] = pool.empty(n * 8)
             events.append(k(qq, n, wait_for=list(waits or []) + [e_res], src=src, n=n,
                             dst=out[name]))
         cl.wait_for_events(events)
         return DevicePlanes(np.float64, out, **facts)
 
-    dev = RasterGBuffer(f, planes32, widen)
+    dev = RasterGBuffer(f, planes32, widen, pixel_channels)
     if _profiled(q):
         dev.timings = _timings(f, [e_res], [e_read])
     return dev
