@@ -28,7 +28,8 @@ silently). Example, every key shown:
 - lights: a list of light groups. "point", "spot" and "directional" take one vector or a
   list of vectors; point and spot groups take the optional range, falloff, falloff_start and
   min_distance of pp.PointLights / pp.SpotLights (a number or one per light), spot groups
-  also direction, inner_angle and outer_angle (degrees, required); "intensity" is one number (grey), one RGB triple for all, or one triple per light.
+  also direction, inner_angle and outer_angle (degrees, required); "intensity" is one number
+  (grey), one RGB triple for all, or one triple per light.
   "random" scatters `count` coloured point lights as the built-in demo does
   (pyphongcl.scene.demo_lights; its dim directional light is left out).
 - materials: a list of overrides of the scene's materials; each entry's keys are pp.Material's

@@ -67,7 +67,8 @@ def rgb3(name, value):
         return (float(value),) * 3
     arr = np.asarray(value, dtype=np.float64).reshape(-1)
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: expected a number or [r, g, b], got {value!r}")
+        shown = value.tolist() if isinstance(value, np.ndarray) else value
+        raise ValueError(f"{name}: expected a number or [r, g, b], got {shown!r}")
     return tuple(float(v) for v in arr)
 
 

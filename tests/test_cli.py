@@ -204,6 +204,11 @@ def test_settings_materials_match_scene_materials_by_name(tmp_path, capsys):
     (tmp_path / "one.json").write_text(json.dumps({"materials": [{"ambient": 0.5,
                                                                   "diffuse": 0}]}))
     assert _render_two(tmp_path, "--config", str(tmp_path / "one.json"), "-q")[0] == 0
+    # --alpha on a rasterised scene: its coverage (the quads end at x = +-2, inside the view)
+    assert _render_two(tmp_path, "--alpha", "-q")[0] == 0
+    alpha = read_image(out)[..., 3]
+    assert alpha[10, 12] == 1 and alpha[10, 27] == 1 and alpha[10, 0] == 0
+    assert set(np.unique(alpha)) == {0.0, 1.0}
 
 
 def test_list_materials(tmp_path, capsys):

@@ -86,6 +86,8 @@ def test_shading_options_win_over_settings_over_defaults():
         frame.shading({}, model="lambert")
     with pytest.raises(ValueError, match="precision"):
         frame.shading({}, precision="float16")
+    with pytest.raises(ValueError, match=r"ambient: .* got \[1.0, 2.0\]$"):   # no array(...)
+        frame.shading({}, ambient=np.array([1.0, 2.0]))
 
 
 def test_gbuffer_eye():
