@@ -179,14 +179,19 @@ def read_texture(path, srgb=None):
                          f"({oiio.geterror().strip() or 'unknown format'})")
     try:
         spec = inp.spec()
-        pixels = inp.read_image(0, 0, 0, spec.nchannels, "float")
         fmt = spec.format.basetype
+        # 8 and 16 bits as stored, scaled here in float64 (OpenImageIO's float conversion
+        # rounds v / 255 to float32 first); other formats as float
+        native = {oiio.UINT8: ("uint8", 255.0), oiio.UINT16: ("uint16", 65535.0)}.get(fmt)
+        pixels = inp.read_image(0, 0, 0, spec.nchannels, native[0] if native else "float")
         names = list(spec.channelnames)
     finally:
         inp.close()
     if pixels is None:
         raise ValueError(f"{path}: cannot read the texture image ({oiio.geterror().strip()})")
     pixels = np.asarray(pixels, np.float64).reshape(spec.height, spec.width, spec.nchannels)
+    if native:
+        pixels /= native[1]
     integer = fmt not in (oiio.HALF, oiio.FLOAT, oiio.DOUBLE)
     upper = [n.upper() for n in names]
     if all(c in upper for c in "RGB"):

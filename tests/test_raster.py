@@ -30,9 +30,11 @@ trimesh = pytest.importorskip("trimesh")
 from trimesh.ray.ray_triangle import ray_triangle_id  # noqa: E402
 from trimesh.triangles import points_to_barycentric  # noqa: E402
 
+from conftest import assert_close, device_precisions  # noqa: E402
+
 import pyphongcl as pp  # noqa: E402
 from pyphongcl.meshes import MeshScene  # noqa: E402
-from pyphongcl import _cl  # noqa: E402
+from pyphongcl import _cl, layout  # noqa: E402
 from pyphongcl.passes.raster import (SMALL_AREA, RasterGBuffer, camera_constants,  # noqa: E402
                                      has_int64_atomics, rasterize, rasterize_arrays)
 from pyphongcl.scene import Camera  # noqa: E402
@@ -732,3 +734,252 @@ def test_atomic_self_check_falls_back_and_raises(shader, sphere, monkeypatch):
         with pytest.raises(RuntimeError, match="self-check") as exc:
             rasterize_arrays(broken, sphere, cam, atomics=atomics)
         assert name in str(exc.value)
+
+
+# -- base-colour textures (kernels/texture.h, raster_resolve_textured) ---------------------------
+# Reference: per covered pixel, the camera's float64 ray met with the plane of the triangle the
+# kernel chose, its barycentrics (trimesh.triangles.points_to_barycentric) and the corners'
+# texture coordinates give the exact (s, t); the expected diffuse is the material's float32 kd
+# times the bilinear, repeat-wrapped sample of the float32 texels (NumPy, float64). Nearest-texel
+# expectations come from trimesh's own lookup, trimesh.visual.color.uv_to_color, on the 8-bit
+# image, sRGB-decoded.
+#
+# Tolerance (texture_tolerance), derived, not fitted: the kernel's barycentrics carry the
+# error this file's header bounds for the quantities made from them (2e-6 relative; observed
+# < 3e-7), so its (s, t), a sum of three corner coordinates times barycentrics, is within
+# UV_ERR = 3 * 2e-6 * (1 + the corners' largest |coordinate| after the host's shift by whole
+# periods), plus float32 rounding of the corners themselves (2^-24 relative, inside that).
+# The bilinear sample is Lipschitz in the texel coordinates (x = s W, y = t H) with constant
+# L = the largest difference between two neighbouring texels (wrap included), per axis, so
+# the sample moves by at most L (W + H) UV_ERR; the blend itself is 6 float32 operations on
+# values <= max texel, and the product with kd one more: 8 ulp of the largest texel. Both times
+# kd. Observed: well inside (the test prints nothing; the assertion reports the ratio).
+UV_BARY_ERR = 2e-6
+
+
+def _pixel_uvs(scene, camera, tri_id):
+    """(mask of covered pixels, (n, 2) float64 texture coordinates there)."""
+    hit = tri_id >= 0
+    t = tri_id[hit]
+    corners = scene.triangles[t]
+    d = camera.ray_directions()[hit]
+    n = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    dist = np.einsum("ij,ij->i", corners[:, 0] - camera.position, n) / np.einsum("ij,ij->i",
+                                                                                   d, n)
+    points = camera.position + dist[:, None] * d
+    bary = points_to_barycentric(corners, points)
+    return hit, np.einsum("ik,ikc->ic", bary, scene.uvs[t])
+
+
+def _bilinear(image, s, t):
+    """The bilinear, repeat-wrapped sample of (H, W, 3) `image` at (n,) s, t (texel (i, j),
+    row j from the top, centred at ((i + 0.5) / W, 1 - (j + 0.5) / H)), float64."""
+    img = np.asarray(image, np.float64)
+    h, w = img.shape[:2]
+    x = (s - np.floor(s)) * w - 0.5
+    y = (1.0 - (t - np.floor(t))) * h - 0.5
+    x0, y0 = np.floor(x), np.floor(y)
+    ax, ay = (x - x0)[:, None], (y - y0)[:, None]
+    i0, j0 = x0.astype(np.int64) % w, y0.astype(np.int64) % h
+    i1, j1 = (i0 + 1) % w, (j0 + 1) % h
+    top = (1 - ax) * img[j0, i0] + ax * img[j0, i1]
+    bottom = (1 - ax) * img[j1, i0] + ax * img[j1, i1]
+    return (1 - ay) * top + ay * bottom
+
+
+def texture_tolerance(image, kd, uv_extent):
+    """The bound derived above for one material: (3,) per channel."""
+    img = np.asarray(image, np.float64)
+    h, w = img.shape[:2]
+    lip = max(np.abs(np.roll(img, -1, axis=1) - img).max(),
+              np.abs(np.roll(img, -1, axis=0) - img).max())
+    uv_err = 3 * UV_BARY_ERR * (1.0 + uv_extent)
+    kd = np.asarray(kd, np.float32).astype(np.float64)
+    return kd * (lip * (w + h) * uv_err + 8 * 2.0 ** -24 * img.max())
+
+
+def _expected_diffuse(scene, camera, tri_id):
+    """(mask, (n, 3) expected diffuse, (n, 3) tolerance) from the scene's float32 data."""
+    hit, uv = _pixel_uvs(scene, camera, tri_id)
+    mats = scene.material_ids[tri_id[hit]]
+    want, tol = np.zeros((len(uv), 3)), np.zeros((len(uv), 3))
+    for m, (mat, tex) in enumerate(zip(scene.materials, scene.textures)):
+        sel = mats == m
+        kd = np.float32(mat.diffuse).astype(np.float64)
+        nan = sel & np.isnan(uv[:, 0])
+        want[nan] = kd
+        tol[nan] = 2.0 ** -24 * kd
+        sel &= ~nan
+        if tex is None:
+            want[sel] = kd
+            tol[sel] = 2.0 ** -24 * kd
+            continue
+        s, t = uv[sel, 0], uv[sel, 1]
+        want[sel] = kd * _bilinear(tex.image, s, t)
+        corners = scene.uvs[tri_id[hit][sel]]
+        extent = np.abs(corners - np.floor(corners.min(axis=1, keepdims=True))).max()
+        tol[sel] = texture_tolerance(tex.image, kd, extent)
+    return hit, uv, want, tol
+
+
+def _check_diffuse(shader, scene, camera, what=""):
+    dev = shader.rasterize(scene, camera)
+    assert dev.pixel_channels == ("diffuse",)
+    host = dev.to_host()
+    tri_id = np.asarray(dev.triangle_id)
+    hit, uv, want, tol = _expected_diffuse(scene, camera, tri_id)
+    got = np.asarray(host.diffuse, np.float64)
+    assert np.all(got[~hit] == 0)
+    err = np.abs(got[hit] - want)
+    worst = np.unravel_index(np.argmax(err / np.maximum(tol, 1e-30)), err.shape)
+    assert np.all(err <= tol), (f"{what}: diffuse error {err[worst]:.3g} > {tol[worst]:.3g} "
+                                f"(x{(err / np.maximum(tol, 1e-30)).max():.2f}) at covered pixel "
+                                f"{worst[0]}, uv {uv[worst[0]]}")
+    return dev, host, hit, uv, got
+
+
+def _quad_camera(n):
+    """Looking down -z at the quad [0, 1]^2 (z = 0), which fills the n x n image exactly."""
+    d = 2.0
+    return Camera((0.5, 0.5, d), (0.5, 0.5, 0.0), up=(0.0, 1.0, 0.0),
+                  fov_y=2.0 * np.degrees(np.arctan(0.5 / d)), width=n, height=n)
+
+
+class _Image:
+    """The members of a PIL image that trimesh.visual.color.uv_to_color uses (Pillow is not a
+    dependency): width, height, convert("RGBA")."""
+
+    def __init__(self, rgb8):
+        self.height, self.width = rgb8.shape[:2]
+        self._rgba = np.concatenate([rgb8, np.full(rgb8.shape[:2] + (1,), 255, np.uint8)], 2)
+
+    def convert(self, mode):
+        assert mode == "RGBA"
+        return self._rgba
+
+
+@pytest.mark.parametrize("kind", ["obj", "glb"])
+def test_texture_bilinear_matches_trimesh_lookup(shader, tmp_path, kind):
+    """A 4x4 sRGB PNG on a quad over 12x12 pixels (3 pixels per texel), loaded from an OBJ/MTL
+    (map_Kd, Kd multiplied) or a GLB (baseColorTexture, baseColorFactor multiplied): bilinear
+    everywhere; at the pixels on texel centres (every third) trimesh's nearest lookup; and
+    elsewhere clearly not nearest (the filter is bilinear)."""
+    from test_texture import random_rgb8, write_image, write_quad_gltf, write_quad_obj
+
+    rgb8 = random_rgb8(np.random.default_rng(11), 4, 4)
+    png = write_image(tmp_path / "tex.png", rgb8)
+    path = (write_quad_obj(tmp_path) if kind == "obj"
+            else write_quad_gltf(tmp_path / "quad.glb", [png]))
+    scene = pp.load_scene(path)
+    assert scene.has_textures
+    cam = _quad_camera(12)
+    dev, host, hit, uv, got = _check_diffuse(shader, scene, cam, kind)
+    assert hit.all()
+    kd = np.float32(scene.materials[0].diffuse).astype(np.float64)
+    assert not np.allclose(kd, 1.0)   # the factor is in the test
+    # texel coordinates of the pixels; on texel centres every third pixel
+    x, y = uv[:, 0] * 4 - 0.5, (1 - uv[:, 1]) * 4 - 0.5
+    centre = (np.abs(x - np.round(x)) < 1e-6) & (np.abs(y - np.round(y)) < 1e-6)
+    assert centre.sum() == 16
+    nearest = kd * pp.meshes.srgb_to_linear(
+        trimesh.visual.color.uv_to_color(uv, _Image(rgb8))[:, :3] / 255.0)
+    tol = texture_tolerance(scene.textures[0].image, kd, 1.0) + kd * 2e-6 * 8
+    assert np.all(np.abs(got[hit][centre] - nearest[centre]) <= tol)
+    assert np.abs(got[hit][~centre] - nearest[~centre]).max() > 100 * tol.max()
+
+
+def test_texture_repeat_wrap_several_textures_and_untextured(shader):
+    """Three quads side by side: texture coordinates far outside [0, 1] (repeat), a 3x5
+    texture; an untextured material (constant kd); a 2x1 texture with coordinates near 1000
+    (the host's shift by whole periods keeps their digits). One triangle without coordinates
+    (NaN): its material's kd."""
+    rng = np.random.default_rng(12)
+    quad = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], np.float64)
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    tris, uvs, ids = [], [], []
+    span = [(-1.25, 2.75), (0.0, 1.0), (1000.1, 1002.6)]
+    for k, (lo, hi) in enumerate(span):
+        q = quad + (k, 0, 0)
+        tris.append(q[faces])
+        uvs.append((lo + (hi - lo) * quad[:, :2])[faces])
+        ids += [k, k]
+    tri, uv = np.concatenate(tris), np.concatenate(uvs)
+    uv[1] = np.nan   # quad 0's second triangle has no coordinates
+    nrm = np.tile((0.0, 0.0, 1.0), (len(tri), 3, 1))
+    mats = [pp.Material(diffuse=(0.9, 0.6, 0.3)), pp.Material(diffuse=(0.2, 0.4, 0.8)),
+            pp.Material(diffuse=(1.0, 1.0, 1.0))]
+    texs = [pp.meshes.Texture(rng.uniform(0, 1, (5, 3, 3))), None,
+            pp.meshes.Texture(rng.uniform(0, 2, (1, 2, 3)))]
+    scene = MeshScene(tri, nrm, ids, mats, uvs=uv, textures=texs)
+    d = 2.0
+    cam = Camera((1.5, 0.5, d), (1.5, 0.5, 0.0), up=(0.0, 1.0, 0.0),
+                 fov_y=2.0 * np.degrees(np.arctan(0.5 / d)), width=36, height=12)
+    dev, host, hit, uvp, got = _check_diffuse(shader, scene, cam, "wrap")
+    mat = scene.material_ids[dev.triangle_id[hit]]
+    assert hit.all() and set(mat) == {0, 1, 2}
+    outside = (mat == 0) & ((uvp[:, 0] < 0) | (uvp[:, 0] > 1))
+    assert outside.sum() > 20
+    assert np.all(got[hit][mat == 1] == np.float32(mats[1].diffuse))
+    assert np.all(got[hit][np.isnan(uvp[:, 0])] == np.float32(mats[0].diffuse))
+
+
+def test_texture_gbuffer_shades_like_its_host_copy(shader, tmp_path):
+    """The per-pixel diffuse planes feed the shading: the device G-buffer shades as its host
+    copy (with .diffuse) does, in every precision (float64: planes widened), and the kd of the
+    materials given to shade no longer matters; diffuse colours are taken at the call, so a
+    replaced scene.materials is seen by the next rasterize."""
+    from test_texture import random_rgb8, write_image, write_quad_obj
+
+    write_image(tmp_path / "tex.png", random_rgb8(np.random.default_rng(13), 4, 4))
+    scene = pp.load_scene(write_quad_obj(tmp_path))
+    cam = Camera((0.6, 0.4, 1.6), (0.5, 0.5, 0.0), up=(0.0, 1.0, 0.0), fov_y=50.0, width=20,
+                 height=16)
+    lights = pp.PointLights([(0.5, 1.5, 2.0)], [(1.0, 0.9, 0.8)])
+    dev = shader.rasterize(scene, cam)
+    host = dev.to_host()
+    assert host.diffuse is not None and dev.has_background
+    other = [pp.Material(diffuse=(0.0, 0.0, 0.0), specular=(0.3,) * 3, shininess=20)]
+    for precision in device_precisions(shader):
+        a = shader.shade(dev, other, lights, model="blinn-phong", precision=precision)
+        b = shader.shade(host, other, lights, model="blinn-phong", precision=precision)
+        assert np.array_equal(a, b), precision
+        ref = pp.reference.shade(host, other, lights, model="blinn-phong")
+        assert_close(a, ref, precision, n_max=20, what="textured")
+        assert a[..., 0].std() > 0.01
+    v = shader.variant(dev, other, lights)
+    assert v.kd_src == layout.SRC_PIXEL and v.pixel_planes == layout.PIXEL_BITS["diffuse"]
+
+    scene.materials = [pp.Material(diffuse=(0.25, 0.5, 0.125))]
+    _check_diffuse(shader, scene, cam, "replaced materials")
+
+
+def test_untextured_scene_variant_and_planes_unchanged(shader, sphere, tmp_path, monkeypatch):
+    """No texture: the untextured resolve, no diffuse planes, the variant of before (kd from
+    the table); also for a scene with coordinates but no texture (an OBJ with vt, no map_Kd),
+    and for textures=[None]."""
+    from pyphongcl.passes import raster as raster_pass
+    from test_texture import write_quad_obj
+
+    names = []
+    real = raster_pass._cl.kernel
+
+    def recording(ctx, source, options, name, **kw):
+        names.append(name)
+        return real(ctx, source, options, name, **kw)
+
+    monkeypatch.setattr(raster_pass._cl, "kernel", recording)
+    vt_only = pp.load_scene(write_quad_obj(tmp_path, map_kd=""))
+    with_uvs = MeshScene(sphere.triangles, sphere.normals, sphere.material_ids,
+                         sphere.materials, uvs=np.zeros(sphere.triangles.shape[:2] + (2,)),
+                         textures=[None])
+    lights = pp.PointLights([(0.0, 2.0, 3.0)], [(1.0, 1.0, 1.0)])
+    for scene in (sphere, vt_only, with_uvs):
+        cam = Camera((0.2, 0.3, 4.0), (0.0, 0.0, 0.0), width=16, height=12)
+        names.clear()
+        dev = shader.rasterize(scene, cam)
+        assert "raster_resolve_planar" in names and "raster_resolve_textured" not in names
+        assert dev.pixel_channels == ()
+        assert set(dev.planes(np.float32)) == {"position", "normal", "ids"}
+        assert dev.to_host().diffuse is None
+        v = shader.variant(dev, scene.materials, lights)
+        assert v.kd_src == layout.SRC_CONST and v.pixel_planes == 0
