@@ -27,6 +27,18 @@ static inline float3 tex_texel(__global const float *texels, const int offset, c
     return (float3)(texels[at], texels[at + 1], texels[at + 2]);
 }
 
+/* floor(x) without the builtin (PoCL compiles the resolve to scalar code and builtins to
+ * out-of-line calls); x finite. |x| >= 2^23 is an integer already; below, the conversion toward
+ * zero is exact. */
+static inline float tex_floor(const float x)
+{
+    if (!(x < 8388608.0f && x > -8388608.0f)) return x;
+    const float t = (float)(int)x;
+    return t > x ? t - 1.0f : t;
+}
+
+static inline int tex_finite(const float x) { return (as_uint(x) & 0x7fffffffu) < 0x7f800000u; }
+
 /* index k in [-1, n] wrapped into [0, n) */
 static inline int tex_wrap(const int k, const int n)
 {
@@ -38,11 +50,11 @@ static inline int tex_wrap(const int k, const int n)
 static inline float3 tex_bilinear(__global const float *texels, const int offset, const int w,
                                   const int h, const float s, const float t)
 {
-    const float fs = s - floor(s), ft = t - floor(t);   /* exact; in [0, 1] (1 by rounding) */
+    const float fs = s - tex_floor(s), ft = t - tex_floor(t);   /* exact; in [0, 1] */
     /* continuous texel coordinates, centres at integers: x in [-0.5, w - 0.5] */
     const float x = fs * (float)w - 0.5f;
     const float y = (1.0f - ft) * (float)h - 0.5f;
-    const float x0 = floor(x), y0 = floor(y);
+    const float x0 = tex_floor(x), y0 = tex_floor(y);
     const float ax = x - x0, ay = y - y0;               /* exact; in [0, 1) */
     const int i0 = tex_wrap((int)x0, w), j0 = tex_wrap((int)y0, h);
     const int i1 = tex_wrap(i0 + 1, w), j1 = tex_wrap(j0 + 1, h);
@@ -62,7 +74,7 @@ static inline float3 tex_diffuse(__global const float *tex_f, __global const int
     const float3 kd = (float3)(tex_f[TXF_KD * n + m], tex_f[(TXF_KD + 1) * n + m],
                                tex_f[(TXF_KD + 2) * n + m]);
     const int w = tex_i[TXI_WIDTH * n + m];
-    if (w <= 0 || !(isfinite(s) && isfinite(t))) return kd;
+    if (w <= 0 || !(tex_finite(s) && tex_finite(t))) return kd;
     return kd * tex_bilinear(texels, tex_i[TXI_OFFSET * n + m], w, tex_i[TXI_HEIGHT * n + m],
                              s, t);
 }
