@@ -86,10 +86,13 @@ coordinates, times the material's diffuse colour: the per-pixel diffuse of the G
   Pillow, and Pillow reads 16-bit RGB PNGs as 8 bits and no EXR): OBJ: the file `map_Kd`
   names (options such as `-s`, `-o`, `-clamp` are parsed and ignored, with a warning),
   relative to the MTL's folder, else the OBJ's; glTF/GLB: the material's image, from its
-  file, data URI or buffer view (GLB binary chunk), found by reading the file's JSON and
-  matched to trimesh's materials by name and factors. Only where that finds nothing (a
-  trimesh object loaded elsewhere, an ambiguous match) is an 8-bit PIL image that trimesh
-  loaded itself used.
+  file, data URI or buffer view (GLB binary chunk), found by reading the file's JSON.
+  trimesh keeps no glTF material index: its material objects are bound to the file's
+  materials through the primitives (one geometry per triangle primitive, in the file's order,
+  checked against their vertex counts), else matched by name and factors (materials that
+  trimesh cannot tell apart but whose images differ: untextured, with a warning). Only
+  where that finds nothing (a trimesh object made elsewhere) is an 8-bit PIL image that
+  trimesh loaded itself used (Pillow installed).
 - Colour: integer images (8- and 16-bit) are sRGB-decoded to linear (IEC 61966-2-1): glTF
   specifies sRGB base colour, and an MTL `map_Kd` is sRGB by convention; float images (EXR,
   HDR, float TIFF) are taken as linear. Grey images are replicated to RGB; alpha is ignored;
