@@ -205,6 +205,20 @@ static inline realv exp2_poly(realv y) {
     return EXP2_P(f) * scale;
 }
 
+/* log2(x) for x = 1 - d, x in [0, 1] normal or 0 (HIGH_N, kernels/phong.cl spec_pow_1m): as
+ * log2_poly, except that where x lies in [sqrt(1/2), sqrt(2)) (e = 0) the reduced argument
+ * u = x - 1 is taken as -d, exactly, instead of from the rounded x. Precision: the rounding of
+ * 1 - d costs up to 2^-24 absolute in x, i.e. n * 2^-24 relative in x^n (0.06 at n = 1e6);
+ * from d itself the relative error of log2 is LOG2_REL_ERR plus d's own relative error. */
+static inline realv log2_1m(realv x, realv d) {
+    intv bits = AS_INTV(x);
+    intv e = (bits - (intv)0x3F3504F3) >> 23;
+    realv m = AS_REALV(bits - AS_INTV(AS_UINTV(e) << 23));
+    realv u = WHERE(e == (intv)0, -d, m - R(1));
+    realv ef = AS_REALV(e + (intv)MAGIC_I) - MAGIC_F;
+    return ef + u * LOG2_Q(u);
+}
+
 /* x^n for x in [0, 1] and n >= 0, as exp2(n * log2(x)). x < FLT_MIN gives 0 (n > 0) or 1 (n = 0),
  * matching pow(0, n) (C99 F.9.4.4). Relative error <= ln2 * |n log2 x| * LOG2_REL_ERR +
  * EXP2_REL_ERR + the float32 rounding of n * log2 x (<= |n log2 x| * 2^-24 * ln 2). */

@@ -8,7 +8,8 @@
  *   [0] non-finite values on valid pixels   [1] negative values on valid pixels
  *   [2] planarize: 1 if any value on a valid pixel is > 0;
  *       resolve_ids: 1 if any real (unpadded) pixel is background
- *   [3] resolve_ids: max material id
+ *   [3] resolve_ids: max material id; planarize: the bits of the largest |value| on a valid
+ *       pixel, as a float32 rounded to nearest (non-negative floats order as their bits)
  * Each kernel reduces them over its work-group and adds them with atomics (group_counters.h):
  * no plain access to a counter races with another work-item's.
  */
@@ -45,7 +46,7 @@ __kernel void planarize(__global const IN_T *src, const int channels, const int 
     const int i = get_global_id(0);
     OUT_T v[3] = {0, 0, 0};
     const int valid = i < npix && ids[i] >= 0;
-    int n_nonfinite = 0, n_negative = 0, any_positive = 0;
+    int n_nonfinite = 0, n_negative = 0, any_positive = 0, max_bits = -1;
     if (i < npix) {
         const IN_T origin[3] = {ox, oy, oz};
         IN_T w[3] = {0, 0, 0};
@@ -79,12 +80,15 @@ __kernel void planarize(__global const IN_T *src, const int channels, const int 
             n_nonfinite = !finite;
             n_negative = negative;
             any_positive = positive;
+            if (finite)
+                for (int c = 0; c < channels; ++c)
+                    max_bits = max(max_bits, as_int((float)fabs(v[c])));
         }
     }
     if (i < plane)
         for (int c = 0; c < channels; ++c) dst[dst_offset + c * plane + i] = v[c];
     /* every work-item, in range or not, reaches the group's barrier */
-    group_counters(scratch, n_nonfinite, n_negative, any_positive, -1, counters);
+    group_counters(scratch, n_nonfinite, n_negative, any_positive, max_bits, counters);
 }
 
 /* pixels marked bad become background (GBuffer nonfinite="background") */

@@ -191,6 +191,56 @@ static inline realv spec_base(realv ndl, realv ldv, realv ndv) {
 #define SPEC_WEIGHT(s, dif) (s)
 #endif
 
+#if defined(HIGH_N)
+/* High exponents (HIGH_N: the host sets it where the scene's largest n exceeds
+ * variants.HIGH_N_MIN). S = (1 - d)^n with the complement d computed without cancellation:
+ *   Phong:        d = 1 - R.V = |R - V|^2 / 2,  R = 2 (N.L) N - L
+ *   Blinn-Phong:  d = 1 - N.H = |N - H|^2 / 2,  H = (L + V) / |L + V|
+ * (N, V, L, R, H unit vectors). Its error is about theta * eps (theta the angle between R and V,
+ * or N and H) instead of the eps of 1 - R.V near 1, so the error of n * d, and of S, grows as
+ * sqrt(n) * eps instead of n * eps: S matters only where n theta^2 is O(1).
+ * Precision note: d's error scales with the accuracy of L's normalisation (RSQRT) too. */
+static inline realv spec_complement(const pixels *q, realv ndl, realv lx, realv ly, realv lz) {
+#if defined(MODEL_PHONG)
+    const realv t = R(2) * ndl;
+    const realv wx = t * q->nx - lx - q->vx, wy = t * q->ny - ly - q->vy;
+    const realv wz = t * q->nz - lz - q->vz;
+#else
+    /* |L + V| = 0 (L = -V): 0 * inf = NaN, and spec_pow_1m maps NaN to S = 0 (n > 0) */
+    const realv hx = lx + q->vx, hy = ly + q->vy, hz = lz + q->vz;
+    const realv ih = RSQRT(hx * hx + hy * hy + hz * hz);
+    const realv wx = q->nx - hx * ih, wy = q->ny - hy * ih, wz = q->nz - hz * ih;
+#endif
+    return RC(0.5) * (wx * wx + wy * wy + wz * wz);
+}
+
+/* (1 - d)^n, d >= 0: 0 where 1 - d < FLT_MIN (R.V <= 0, or NaN) for n > 0, 1 for n = 0 */
+static inline realv spec_pow_1m(realv d, realv n) {
+    const realv x = R(1) - d;
+#if defined(PRECISION_FLOAT64)
+    /* log1p: accurate near x = 1 (OpenCL: 2 ulp), built-in as in the float64 spec_pow */
+    const realv p = exp2(n * (log1p(-d) * RC(1.44269504088896340736)));
+    return WHERE(x > R(0), p, WHERE(n > R(0), R(0), R(1)));
+#else
+    const realv p = exp2_poly(n * log2_1m(x, d));
+    return WHERE(x >= FLT_MIN, p, WHERE(n > R(0), R(0), R(1)));
+#endif
+}
+#endif
+
+/* S before the lit mask, for unit L = (lx, ly, lz) with N.L = ndl, L.V = ldv. The base is
+ * clamped to [0, 1]: rounding can push R.V or N.H above 1, and S must never exceed 1. HIGH_N
+ * reads L's components (spec_complement); elsewhere they are unused and compiled away. */
+static inline realv spec_s(const pixels *q, realv ndl, realv ldv, realv lx, realv ly, realv lz) {
+#if defined(HIGH_N)
+    return spec_pow_1m(spec_complement(q, ndl, lx, ly, lz), q->n);
+#else
+    realv base = POS(spec_base(ndl, ldv, q->ndv));
+    base = WHERE(base < R(1), base, R(1));
+    return spec_pow(base, q->n);
+#endif
+}
+
 /* Accumulate one light of intensity (ir, ig, ib) given N.L and L.V (L unit length) into the
  * block sums. NaN from degenerate geometry (L = 0) fails the N.L > 0 test and is masked to an
  * exact 0. N.L is clamped to 1: a light closer than float precision can resolve (|L|^2 flushed
@@ -198,16 +248,14 @@ static inline realv spec_base(realv ndl, realv ldv, realv ndv) {
  * Ik*(kd + ks). The specular base is clamped to [0, 1]: rounding can push R.V or N.H above 1,
  * and S must never exceed 1. */
 static inline void add_light(sums *b, const pixels *q, real ir, real ig, real ib, realv ndl,
-                             realv ldv) {
+                             realv ldv, realv lx, realv ly, realv lz) {
     const intv lit = ndl > R(0);
     const realv dif = WHERE(lit, WHERE(ndl < R(1), ndl, R(1)), R(0));
 #if defined(HAS_DIFFUSE)
     b->dr += ir * dif; b->dg += ig * dif; b->db += ib * dif;
 #endif
 #if defined(HAS_SPECULAR)
-    realv base = POS(spec_base(ndl, ldv, q->ndv));
-    base = WHERE(base < R(1), base, R(1));
-    const realv s = WHERE(lit, SPEC_WEIGHT(spec_pow(base, q->n), dif), R(0));
+    const realv s = WHERE(lit, SPEC_WEIGHT(spec_s(q, ndl, ldv, lx, ly, lz), dif), R(0));
     b->sr += ir * s; b->sg += ig * s; b->sb += ib * s;
 #endif
 }
@@ -219,7 +267,8 @@ static inline void add_light(sums *b, const pixels *q, real ir, real ig, real ib
  * point, where N.L is NaN and lit is false anyway) never reaches the sums. In energy-
  * conserving mode the specular weight is the unattenuated N.L times att. */
 static inline void add_light_att(sums *b, const pixels *q, __global const real *in, int stride,
-                                 realv ndl, realv ldv, intv inr, realv att) {
+                                 realv ndl, realv ldv, realv lx, realv ly, realv lz, intv inr,
+                                 realv att) {
     const intv lit = (ndl > R(0)) & inr;
     const realv cl = WHERE(ndl < R(1), ndl, R(1));
 #if defined(HAS_DIFFUSE)
@@ -227,9 +276,7 @@ static inline void add_light_att(sums *b, const pixels *q, __global const real *
     b->dr += in[0] * difa; b->dg += in[stride] * difa; b->db += in[2 * stride] * difa;
 #endif
 #if defined(HAS_SPECULAR)
-    realv base = POS(spec_base(ndl, ldv, q->ndv));
-    base = WHERE(base < R(1), base, R(1));
-    const realv s = WHERE(lit, SPEC_WEIGHT(spec_pow(base, q->n), cl) * att, R(0));
+    const realv s = WHERE(lit, SPEC_WEIGHT(spec_s(q, ndl, ldv, lx, ly, lz), cl) * att, R(0));
     b->sr += in[0] * s; b->sg += in[stride] * s; b->sb += in[2 * stride] * s;
 #endif
 }
@@ -244,7 +291,7 @@ static inline void point_light(sums *b, const pixels *q, LIGHT_MEM const real *p
     const realv ndl = (q->nx * ux + q->ny * uy + q->nz * uz) * inv;
     const realv ldv = (ux * q->vx + uy * q->vy + uz * q->vz) * inv;
     add_light(b, q, LROW(pl, count, PL_INTENSITY, k), LROW(pl, count, PL_INTENSITY + 1, k),
-              LROW(pl, count, PL_INTENSITY + 2, k), ndl, ldv);
+              LROW(pl, count, PL_INTENSITY + 2, k), ndl, ldv, ux * inv, uy * inv, uz * inv);
 }
 
 /* directional light k */
@@ -255,7 +302,8 @@ static inline void dir_light(sums *b, const pixels *q, LIGHT_MEM const real *dl,
     const realv ndl = q->nx * lx + q->ny * ly + q->nz * lz;
     const realv ldv = lx * q->vx + ly * q->vy + lz * q->vz;
     add_light(b, q, LROW(dl, count, DL_INTENSITY, k), LROW(dl, count, DL_INTENSITY + 1, k),
-              LROW(dl, count, DL_INTENSITY + 2, k), ndl, ldv);
+              LROW(dl, count, DL_INTENSITY + 2, k), ndl, ldv, (realv)(lx), (realv)(ly),
+              (realv)(lz));
 }
 
 #if defined(HAS_RANGED)
@@ -313,7 +361,8 @@ static inline void ranged_light(sums *b, const pixels *q, __global const real *r
     const realv ldv = (ux * q->vx + uy * q->vy + uz * q->vz) * inv;
     const intv inr = (masked ? d2 + lane_off : d2) <= LROW(rl, count, RL_R2, k);
     const realv att = ranged_att(rl, count, k, ux, uy, uz, d2, inv);
-    add_light_att(b, q, rl + RL_INTENSITY * count + k, count, ndl, ldv, inr, att);
+    add_light_att(b, q, rl + RL_INTENSITY * count + k, count, ndl, ldv, ux * inv, uy * inv,
+                  uz * inv, inr, att);
 }
 #endif
 
@@ -374,8 +423,10 @@ __kernel void shade(const int n_groups, const int plane,
     /* camera position relative to the host's origin (0 with the default origin = camera) */
     realv vx = uniforms[U_CAMERA] - px, vy = uniforms[U_CAMERA + 1] - py, vz = uniforms[U_CAMERA + 2] - pz;
 #endif
+    /* V = 0 (the camera at the point, or a zero view vector): no view direction, no specular
+     * (masked once per pixel at the end; the light loops need no test) */
+    const realv v2 = vx * vx + vy * vy + vz * vz;
     {
-        realv v2 = vx * vx + vy * vy + vz * vz;
         realv inv = WHERE(v2 > R(0), RSQRT_PIXEL(v2), R(0));
         vx *= inv; vy *= inv; vz *= inv;
     }
@@ -574,7 +625,8 @@ __kernel void shade(const int n_groups, const int plane,
     }
 #endif
     const realv dr = total.dr, dg = total.dg, db = total.db;
-    const realv sr = total.sr, sg = total.sg, sb = total.sb;
+    const realv sr = WHERE(v2 > R(0), total.sr, R(0)), sg = WHERE(v2 > R(0), total.sg, R(0));
+    const realv sb = WHERE(v2 > R(0), total.sb, R(0));
 
     /* ---- combine with the material ---- */
 #if defined(AMBIENT_PER_PIXEL)

@@ -22,7 +22,7 @@ own, named as in its file): an entry with a "name" replaces the scene's material
 one replaces the material of its position in the list (id i: entry i, as ids index the list);
 the scene's other materials stay. A G-buffer file (shade, shade-many) has no material names:
 the settings file's list is its table, in order; without one, every pixel gets the default
-material pp.Material() (materials=None, as in the API; default_materials).
+material pp.Material() (materials=None, as in the API).
 
 Lights (--lights N)
 -------------------
@@ -209,19 +209,6 @@ def choose_materials(settings, default, names=None):
     return apply_materials(settings, default, names)[0]
 
 
-def default_materials(gbuf, materials):
-    """What a frame is shaded with: `materials`, or for None (a G-buffer file shaded without
-    materials) the default material pp.Material(): None where the API's None covers the ids
-    (all <= 0), else that material for every id of the host G-buffer."""
-    if materials is not None:
-        return materials
-    ids = getattr(gbuf, "material_id", None)
-    if not isinstance(ids, np.ndarray) or ids.size == 0:
-        return None
-    top = int(ids.max())
-    return None if top <= 0 else [Material()] * (top + 1)
-
-
 def mesh_lights(mesh, count=DEFAULT_LIGHTS, seed=0):
     """`count` coloured point lights over a MeshScene's bounding box
     (pyphongcl.scene.scatter_lights)."""
@@ -324,8 +311,7 @@ def read_gbuffer(path, layer=None, material="auto", camera_position=None):
 # ---------------------------------------------------------------------------------------------
 def shade(shader, gbuf, materials, lights, options):
     """The (H, W, 3) image; `options`: a Shading (or an object with its attributes, such as a
-    sequence's SceneData). materials None: the default material (default_materials)."""
-    materials = default_materials(gbuf, materials)
+    sequence's SceneData). materials None: the default material for every pixel."""
     return shader.shade(gbuf, materials, lights, ambient_light=options.ambient_light,
                         model=options.model, precision=options.precision,
                         background=options.background,

@@ -6,11 +6,15 @@ yardstick of every kernel test.
                  the kernel uses the identity R.V = 2 (N.L)(N.V) - L.V)
     Blinn-Phong: S = max(N.H, 0)^n with H = normalize(L + V) (the kernel uses
                  N.H = (N.L + N.V) / sqrt(2 + 2 L.V))
+    Both as S = (1 - c)^n = exp(n log1p(-c)) with the complement c = |R - V|^2 / 2 (or
+    |N - H|^2 / 2): accurate to n = 1e6 and beyond (the kernels' HIGH_N variants do the same).
 
 Conventions shared with the kernel (documented in the README):
 - bases R.V and N.H are clamped to [0, 1] before the power; 0^0 = 1;
-- a zero normal, a zero view vector, a light exactly at the shaded point (L = 0), or L = -V in
-  Blinn-Phong give no diffuse/specular from that light (exact 0), never NaN;
+- a zero normal or a light exactly at the shaded point (L = 0) give no diffuse and no
+  specular from that light, a zero view vector (or the camera at the point) and L = -V in
+  Blinn-Phong no specular (exact 0), never NaN;
+- materials=None is the default material pp.Material() for every pixel, whatever its id;
 - energy_conserving: kd/pi * N.L and ks * c(n) * S * N.L (pyphongcl.materials).
 
 Ranged point lights and spot lights (pyphongcl.lights has the formulas and their sources):
@@ -59,9 +63,14 @@ def _pixel_materials(gbuf, materials, model):
            else gbuf.material_id.reshape(-1).astype(np.int64))
     needs_table = any(getattr(gbuf, c) is None for c in ("ambient", "diffuse", "specular",
                                                          "shininess"))
+    if needs_table and materials is not None and not collect_materials(materials):
+        raise ValueError("materials: an empty list, but the G-buffer's pixels read their "
+                         "material from it; pass None for the default material")
+    if materials is None:   # the default material, whatever the ids
+        ids = np.minimum(ids, 0)
     if needs_table and ids.max(initial=0) >= len(mats):
-        raise ValueError(f"material_id: ids go up to {ids.max()} but {len(mats)} "
-                         "material(s) were given")
+        raise ValueError(f"materials: {len(mats)} material(s) given, but material_id goes "
+                         f"up to {ids.max()}")
     safe = np.clip(ids, 0, len(mats) - 1)
 
     def channel(name, per_material):
@@ -164,19 +173,28 @@ def shade_with_condition(gbuffer, materials=None, lights=None, ambient_light=(0.
         att: (p, k) attenuation (distance falloff times spot cone) or None."""
         ndl = np.einsum("pkc,pc->pk", L, N_)
         lit = ndl > 0
+        # the complement 1 - base, without cancellation: 1 - R.V = |R - V|^2 / 2 and
+        # 1 - N.H = |N - H|^2 / 2 for unit vectors (exact identities); its error is about
+        # theta * eps instead of eps, which matters for large n (error ~ n * eps otherwise)
         if model == "phong":
             R = 2.0 * ndl[..., None] * N_[:, None, :] - L
-            base = np.einsum("pkc,pc->pk", R, V_)
+            comp = 0.5 * np.sum((R - V_[:, None, :]) ** 2, axis=-1)
         else:
             H = _normalise(L + V_[:, None, :])
-            base = np.einsum("pkc,pc->pk", H, N_)
-            base = np.where(np.linalg.norm(L + V_[:, None, :], axis=-1) > 0, base, 0.0)
+            comp = 0.5 * np.sum((N_[:, None, :] - H) ** 2, axis=-1)
+            comp = np.where(np.linalg.norm(L + V_[:, None, :], axis=-1) > 0, comp, 1.0)
         kappa = 1.0
         if model != "phong":
             kappa = 1.0 / np.maximum(np.linalg.norm(L + V_[:, None, :], axis=-1), 1e-300)
             kappa = np.maximum(kappa, 1.0)
-        base = np.clip(base, 0.0, 1.0)
-        S = np.where(lit, np.power(base, n_[:, None]), 0.0)
+        # no view direction (V = 0: camera at the point, or a zero view vector): no specular
+        comp = np.where(np.any(V_ != 0, axis=-1)[:, None], comp, 1.0)
+        comp = np.minimum(comp, 1.0)           # base = 1 - comp clamped to [0, 1]
+        nn = np.broadcast_to(n_[:, None], comp.shape)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            pw = np.exp(nn * np.log1p(-comp))  # base^n; 0^0 = 1 below
+        pw = np.where(comp >= 1.0, np.where(nn == 0, 1.0, 0.0), pw)
+        S = np.where(lit, pw, 0.0)
         dif = np.where(lit, ndl, 0.0)
         if energy_conserving:
             S = S * dif

@@ -36,6 +36,11 @@ TARGET_DEFINES = {"cpu": None, "gpu": "-DTARGET_GPU"}
 
 #: largest exponent compiled as repeated squaring (13 bits, kernels/phong.cl spec_pow)
 MAX_INT_SHININESS = 4096
+#: exponents above which a variant computes the specular complement 1 - R.V (1 - N.H) without
+#: cancellation (HIGH_N, kernels/phong.cl spec_complement). Below, the classic base is as
+#: accurate as the rest of the mode's arithmetic; above, its error n * eps grows past it.
+#: Measured (python -m bench.accuracy --exponents): see README "Precision modes".
+HIGH_N_MIN = {"float64": 1000.0, "float32": 1000.0, "fast": 1000.0}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,6 +74,8 @@ class Variant:
     #: which channels the G-buffer packs as per-pixel planes (bits: 1 ka, 2 kd, 4 ks, 8 n):
     #: the planes' layout, independent of which channels this variant reads
     pixel_planes: int = 0
+    #: the specular complement without cancellation (exponents above HIGH_N_MIN)
+    high_n: bool = False
 
     def canonical(self):
         """The equivalent variant with every flag that cannot change the result normalised."""
@@ -93,7 +100,9 @@ class Variant:
             v = dataclasses.replace(v, kd_src=SRC_CONST)
         if not v.has_specular:
             v = dataclasses.replace(v, ks_src=SRC_CONST, n_src=SRC_CONST, shininess_int=None,
-                                    model="phong")
+                                    model="phong", high_n=False)
+        if v.high_n:   # repeated squaring of the rounded base is what HIGH_N avoids
+            v = dataclasses.replace(v, shininess_int=None)
         if not (v.has_diffuse or v.has_specular):
             v = dataclasses.replace(v, energy_conserving=False, light_block=0)
         if SRC_PIXEL not in (v.ka_src, v.kd_src, v.ks_src, v.n_src):
@@ -128,7 +137,8 @@ class Variant:
                          ("ENERGY_CONSERVING", v.energy_conserving),
                          ("HAS_RANGED", v.has_ranged), ("RANGE_LINEAR", v.range_linear),
                          ("RANGE_INVSQ", v.range_invsq), ("HAS_SPOT", v.has_spot),
-                         ("TILED", v.tiled), ("TILE_LOCAL", v.tile_local)):
+                         ("TILED", v.tiled), ("TILE_LOCAL", v.tile_local),
+                         ("HIGH_N", v.high_n)):
             if on:
                 opts.append("-D" + flag)
         for name, src in (("KA_SRC", v.ka_src), ("KD_SRC", v.kd_src), ("KS_SRC", v.ks_src),

@@ -189,17 +189,15 @@ def test_demo_materials_have_names():
     assert mats[5] is floor and mats[0].diffuse.tolist() == demo_materials()[0].diffuse.tolist()
 
 
-def test_no_materials_is_the_default_material():
+def test_no_materials_is_the_default_material(shader):
+    """materials=None (a G-buffer file shaded without a materials file) is pp.Material() for
+    every pixel, whatever its id: the frame passes None on, and the API covers every id."""
     gbuf, _ = demo_gbuffer(8, 6)                 # ids 0..5
-    mats = frame.default_materials(gbuf, None)
-    assert len(mats) == gbuf.material_id.max() + 1
-    assert all(repr(m) == repr(pp.Material()) for m in mats)
-    one = pp.GBuffer(position=gbuf.position, normal=gbuf.normal,
-                     camera_position=gbuf.camera_position,
-                     material_id=np.minimum(gbuf.material_id, 0))
-    assert frame.default_materials(one, None) is None   # the API's None covers id 0
-    own = [pp.Material()]
-    assert frame.default_materials(gbuf, own) is own
+    lights = [pp.PointLights([(0, 2, 3)], [(1, 1, 1)])]
+    opts = frame.Shading()
+    one = [pp.Material()] * (int(gbuf.material_id.max()) + 1)
+    np.testing.assert_array_equal(frame.shade(shader, gbuf, None, lights, opts),
+                                  frame.shade(shader, gbuf, one, lights, opts))
 
 
 def test_describe_lights_and_materials():

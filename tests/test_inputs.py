@@ -123,10 +123,15 @@ def test_shade_rejects_bad_arguments(shader):
     g = pp.GBuffer(**arrays(material_id=np.array([[0, 1, 2, 0, 0]] * H)))
     mats = [pp.Material()] * 3
     lights = pp.PointLights([(0, 0, 3)], [(1, 1, 1)])
-    with pytest.raises(ValueError, match="material_id"):
+    with pytest.raises(ValueError, match="materials: 2 material.*material_id goes up to 2"):
         shader.shade(g, mats[:2], lights)
-    with pytest.raises(ValueError, match="material_id"):
-        shader.shade(g, None, lights)
+    with pytest.raises(ValueError, match="materials: an empty list"):
+        shader.shade(g, [], lights)
+    with pytest.raises(ValueError, match="materials: an empty list"):
+        pp.reference.shade(g, [], lights)
+    # None: the default material for every pixel, whatever its id (as the reference does)
+    np.testing.assert_allclose(shader.shade(g, None, lights), pp.reference.shade(g, None, lights),
+                               rtol=1e-5, atol=1e-6)
     with pytest.raises(ValueError, match="model"):
         shader.shade(g, mats, lights, model="cook-torrance")
     with pytest.raises(ValueError, match="precision"):

@@ -152,7 +152,8 @@ def test_integer_and_general_exponent_variants_agree(shader):
         b = shader.shade(dev, [m, other], lights, precision=precision)
         ref = pp.reference.shade(gbuf, [m, m], lights)
         assert_close(a, ref, precision, 32)
-        assert_close(b, ref, precision, 32)
+        # n = 32 + 1e-9 differs from 32 by ~1e-9 relative: visible at float64's tolerance
+        assert_close(b, pp.reference.shade(gbuf, [m, other], lights), precision, 32)
     skip_float64_if_missing(shader)
 
 

@@ -22,7 +22,7 @@ from ..layout import (DIR_LIGHTS, MATERIAL, PIXEL_BITS, POINT_LIGHTS, RANGED_LIG
                       SRC_CONST, SRC_PIXEL, SRC_TABLE, UNIFORMS)
 from ..lights import FALLOFFS, RangedLights, collect_lights
 from ..materials import collect_materials, material_table
-from ..variants import Variant
+from ..variants import HIGH_N_MIN, Variant
 
 #: most lights one launch of the shading kernel loops over (Shader(max_lights_per_launch=)):
 #: more are split across launches that add into the image. Some implementations stop long
@@ -66,7 +66,7 @@ def scene_inputs(dev, planes, materials, lights, model, need_table=True):
                 raise ValueError("materials: an empty list, but the G-buffer's pixels read "
                                  "their material from it; pass None for the default "
                                  "material (pp.Material())")
-            if dev.has_ids and planes.max_id >= max(len(mats), 1):
+            if materials is not None and dev.has_ids and planes.max_id >= max(len(mats), 1):
                 raise ValueError(f"materials: {len(mats)} material(s) given, but material_id "
                                  f"goes up to {planes.max_id}")
         table = material_table(mats[: planes.max_id + 1] if mats else mats, model)
@@ -103,6 +103,7 @@ def choose_variant(dev, planes, inputs, model, precision, energy_conserving, lig
 
     n_rows = MATERIAL.rows("n")
     n_src = source("shininess", n_rows)
+    n_max = max_shininess(dev, planes, table)
     shininess_int = None
     if n_src == SRC_CONST and float(table[n_rows][0, 0]).is_integer():
         shininess_int = int(table[n_rows][0, 0])
@@ -120,7 +121,18 @@ def choose_variant(dev, planes, inputs, model, precision, energy_conserving, lig
         range_linear=bool(np.any(ranged.kind == FALLOFFS.index("linear"))),
         range_invsq=bool(np.any(ranged.kind == FALLOFFS.index("inverse-square"))),
         has_spot=bool(np.any(ranged.is_spot)), tiled=bool(tiled),
+        high_n=bool(n_max > HIGH_N_MIN[precision]),
         pixel_planes=sum(PIXEL_BITS[c] for c in dev.pixel_channels)).canonical()
+
+
+def max_shininess(dev, planes, table):
+    """The largest exponent n any valid pixel can read: the table's (all of it is used: it is
+    cut to the largest id) or the per-pixel plane's (its upload check's maximum; inf where
+    not known)."""
+    if "shininess" in dev.pixel_channels:
+        top = planes.maximum.get("shininess") if planes.maximum is not None else None
+        return float("inf") if top is None else top
+    return float(np.max(table[MATERIAL.rows("n")]))
 
 
 def pack_ranged(rl, dev):

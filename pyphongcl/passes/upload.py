@@ -38,13 +38,16 @@ _COUNTERS = UPLOAD_COUNTERS.offset
 class DevicePlanes(Mapping):
     """The device buffers of one real type (a read-only mapping: name -> cl.Buffer) and what
     the upload's checks found: max_id, has_background, positive {channel: bool},
-    nonfinite_count (pixels turned background by nonfinite="background")."""
+    nonfinite_count (pixels turned background by nonfinite="background"), maximum {channel:
+    an upper bound of its largest value on valid pixels} (None: not known, e.g. rasterised)."""
 
-    def __init__(self, dtype, buffers, max_id, has_background, positive, nonfinite_count):
+    def __init__(self, dtype, buffers, max_id, has_background, positive, nonfinite_count,
+                 maximum=None):
         self.dtype = np.dtype(dtype)
         self._buffers = types.MappingProxyType(dict(buffers))
         self.max_id, self.has_background = int(max_id), bool(has_background)
         self.positive = types.MappingProxyType(dict(positive))
+        self.maximum = None if maximum is None else types.MappingProxyType(dict(maximum))
         self.nonfinite_count = int(nonfinite_count)
 
     def __getitem__(self, name):
@@ -306,7 +309,7 @@ def _checked_planes(ctx, q, gbuf, dev, dtype, planes, counters, bad):
             q, dev.npix, bad=bad, npix=dev.npix, ids=planes["ids"]).wait()
         has_background = True
         nonfinite_count += total_bad
-    positive = {}
+    positive, maximum = {}, {}
     for name, c in channels.items():
         if name in ("position", "normal", "view"):
             continue
@@ -314,7 +317,12 @@ def _checked_planes(ctx, q, gbuf, dev, dtype, planes, counters, bad):
             raise ValueError(f"{name}: {int(c[_COUNTERS['negative']])} negative value(s) on "
                              "non-background pixels; must be >= 0")
         positive[name] = bool(c[_COUNTERS["any"]])
-    return DevicePlanes(dtype, planes, max_id, has_background, positive, nonfinite_count)
+        # the float32 bits of the largest value, rounded to nearest: one ulp up bounds it
+        top = np.array([max(int(c[_COUNTERS["max_id"]]), 0)], np.int32).view(np.float32)[0]
+        maximum[name] = float(top) * (1 + 2.0 ** -23)
+    return DevicePlanes(dtype, planes, max_id, has_background, positive, nonfinite_count,
+                        maximum)
+
 
 def _host_source(ctx, host, kept):
     """A read-only buffer of the C-contiguous host array `host`, which one upload kernel reads.
