@@ -89,24 +89,11 @@ def poly_pow_flops(precision):
 
 
 def rsqrt_kind(context, precision):
-    """kernels/common.h's RSQRT_KIND for `precision` on the device of `context` (a probe
-    kernel): which reciprocal square root the light loop uses there."""
-    import numpy as np
-    import pyopencl as cl
+    """kernels/common.h's RSQRT_KIND for `precision` on the device of `context` (cpu target):
+    which reciprocal square root the light loop uses there (pyphongcl.precision.rsqrt_kind)."""
+    from pyphongcl.precision import rsqrt_kind as kind
 
-    from pyphongcl._cl import load_source
-    from pyphongcl.variants import PRECISION_OPTIONS
-
-    src = load_source("common.h") + (
-        "\n__kernel void kind(__global int *out) { out[0] = RSQRT_KIND; }\n")
-    opts = list(PRECISION_OPTIONS[precision]) + ["-DPRECISION_" + precision.upper()]
-    prg = cl.Program(context, src).build(options=opts)
-    out = np.zeros(1, np.int32)
-    queue = cl.CommandQueue(context)
-    buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, 4)
-    prg.kind(queue, (1,), (1,), buf)
-    cl.enqueue_copy(queue, out, buf)
-    return int(out[0])
+    return kind(context, precision)
 
 
 def per_light(model, precision, shininess_int=None, rsqrt=None):

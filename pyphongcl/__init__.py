@@ -5,7 +5,8 @@
     img = shader.shade(gbuf, materials, lights, precision="fast")
 
 Modules: device (platform/device and target choice), gbuffer (GBuffer), lights, materials,
-culling (tiled light culling: stats, heat map), variants (kernel feature flags and build
+culling (tiled light culling: stats, heat map), precision (error bounds, precision="auto"),
+variants (kernel feature flags and build
 options), layout (the packed layouts shared with the kernels), shader (Shader, the facade over
 passes/: upload, shading, culling, raster), _cl (programs, kernels, buffers), reference (NumPy
 float64 twin), color, meshes (MeshScene, load_scene via trimesh), io (EXR/PNG via OpenImageIO:
@@ -14,14 +15,14 @@ frame (one frame as every command makes it), sequence (frame sequences on Dask; 
 export (every kernel variant as a file), cli (the `pyphongcl` command).
 """
 
-from . import culling, reference
+from . import culling, precision, reference
 from .color import linear_to_srgb, srgb_to_linear, to_rgb8
 from .device import choose_device, describe_devices, list_devices
 from .gbuffer import GBuffer
-from .io import read_gbuffer, read_image, write_gbuffer, write_image
+from .io import TONEMAPS, read_gbuffer, read_image, tone_map, write_gbuffer, write_image
 from .lights import DirectionalLights, PointLights, SpotLights
 from .materials import Material, specular_normalisation
-from .meshes import MeshScene, load_scene
+from .meshes import MeshScene, Texture, load_scene
 from .scene import Camera
 from .shader import DeviceGBuffer, DeviceImage, Shader
 from .variants import PRECISIONS, Variant
@@ -32,5 +33,5 @@ __all__ = [
     "Camera", "MeshScene", "load_scene", "read_gbuffer", "read_image", "write_gbuffer",
     "write_image", "DeviceGBuffer", "DeviceImage", "DirectionalLights", "GBuffer", "Material", "PRECISIONS",
     "PointLights", "Shader", "SpotLights", "Variant", "choose_device", "describe_devices", "linear_to_srgb",
-    "list_devices", "culling", "reference", "specular_normalisation", "srgb_to_linear", "to_rgb8",
+    "list_devices", "culling", "precision", "reference", "TONEMAPS", "tone_map", "Texture", "specular_normalisation", "srgb_to_linear", "to_rgb8",
 ]

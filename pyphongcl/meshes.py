@@ -123,13 +123,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .color import srgb_to_linear
 from .materials import Material
-
-
-def srgb_to_linear(x):
-    """The sRGB decoding (IEC 61966-2-1) of encoded values in [0, 1], in float64."""
-    x = np.asarray(x, np.float64)
-    return np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4)
 
 
 class Texture:

@@ -27,6 +27,7 @@ import pyopencl as cl
 from . import _cl
 from . import culling as culling_mod
 from . import device as device_mod
+from . import precision as precision_mod
 from .gbuffer import GBuffer
 from .passes import shading
 from .passes.culling import build_tile_lists, local_tile_lists
@@ -41,6 +42,11 @@ __all__ = ["DeviceGBuffer", "DeviceImage", "Shader"]
 
 def _real(precision):
     return np.float64 if precision == "float64" else np.float32
+
+
+def _plain(value):
+    """A value as a message shows it: 40.0, not np.float64(40.0)."""
+    return repr(value.item()) if isinstance(value, np.generic) else repr(value)
 
 
 class Shader:
@@ -99,10 +105,22 @@ class Shader:
         #: covers them all)
         self.last_tile_lists = None
         self._frame_tile_lists, self._frame_unranged = [], 0
+        #: the mode the last shade ran in ("auto" resolved) and its a-priori bound of the
+        #: largest absolute error in any channel (pyphongcl/precision.py); None before
+        self.last_precision = self.last_error_bound = None
+        self._fast_rsqrt_kind = None
 
     def __repr__(self):
         return (f"Shader({self.device.name.strip()!r} on {self.device.platform.name.strip()!r}, "
                 f"target={self.target!r})")
+
+    @property
+    def fast_rsqrt_kind(self):
+        """kernels/common.h RSQRT_KIND of this device's fast kernels (a probe, once): which
+        reciprocal square root their light loop uses; the error bounds depend on it."""
+        if self._fast_rsqrt_kind is None:
+            self._fast_rsqrt_kind = precision_mod.rsqrt_kind(self.context, "fast", self.target)
+        return self._fast_rsqrt_kind
 
     @property
     def has_fp64(self):
@@ -209,10 +227,19 @@ class Shader:
     def enqueue_shade(self, gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
                       model="phong", precision="float32", background=(0.0, 0.0, 0.0),
                       energy_conserving=False, queue=None, wait_for=None, out=None,
-                      culling="auto", tile=16):
+                      culling="auto", tile=16, tolerance=None):
         """Enqueue shading; returns (event, DeviceImage). Nothing here waits for its kernel (the
         small per-frame uploads are blocking writes: on an in-order queue they wait for what
         was enqueued before them).
+
+        precision: "float64", "float32", "fast" (pyphongcl.variants.PRECISIONS) or "auto":
+        the cheapest mode whose a-priori error bound for this scene (pyphongcl/precision.py:
+        its exponents, lights, intensities and materials) is at most `tolerance`, the
+        largest absolute error allowed in any channel, in linear units (default
+        precision.DEFAULT_TOLERANCE, half an 8-bit level); a ValueError naming `tolerance`
+        when no mode reaches it. After the call `last_precision` is the mode that ran and
+        `last_error_bound` its bound (None where the bound cannot be formed, e.g. a device
+        G-buffer's per-pixel planes of unknown range with an explicit mode).
 
         out: a DeviceImage from an earlier call of the same size and precision, whose buffer
         is reused (no allocation per frame); the caller orders its reads by the events.
@@ -221,17 +248,49 @@ class Shader:
         the tile size, an int or (width, height) in pixels (pyphongcl.culling)."""
         if model not in ("phong", "blinn-phong"):
             raise ValueError(f"model: expected 'phong' or 'blinn-phong', got {model!r}")
-        self._check_precision(precision)
+        auto = precision == "auto"
+        if not auto:
+            self._check_precision(precision)
+            if tolerance is not None:
+                raise ValueError("tolerance: only with precision='auto' (an explicit mode "
+                                 "runs as asked; its bound is in last_error_bound)")
+        else:
+            tolerance = precision_mod.DEFAULT_TOLERANCE if tolerance is None else tolerance
+            if (isinstance(tolerance, bool) or not isinstance(tolerance, (int, float, np.number))
+                    or not tolerance > 0):
+                raise ValueError(f"tolerance: expected a number > 0 (the largest absolute "
+                                 f"error in any channel), got {_plain(tolerance)}")
         if not isinstance(energy_conserving, (bool, np.bool_)):
             raise TypeError("energy_conserving: expected True or False")
         ia = rgb("ambient_light", ambient_light)
         bg = rgb("background", background)
         q = queue or self.queue
-        dev = self.upload(gbuffer, precision=precision, queue=q, wait_for=wait_for)
-        real = _real(precision)
-        planes = dev.planes(real, q, wait_for)
-        tile = culling_mod.tile_shape(tile)
+        dev = self.upload(gbuffer, precision="float32" if auto else precision, queue=q,
+                          wait_for=wait_for)
+        self.last_precision = self.last_error_bound = None
+        planes = dev.planes(_real("float32" if auto else precision), q, wait_for)
         inputs = shading.scene_inputs(dev, planes, materials, lights, model)
+        try:
+            maxima = precision_mod.scene_maxima(dev, planes, inputs, model, ia, bg,
+                                                bool(energy_conserving))
+        except ValueError:
+            if auto:
+                raise
+            maxima = None
+        if auto:
+            available = [p for p in PRECISIONS if p != "float64" or self.has_fp64]
+            precision, bound = precision_mod.choose(maxima, model, float(tolerance), available,
+                                                    self.fast_rsqrt_kind)
+            if precision == "float64":
+                planes = dev.planes(np.float64, q, wait_for)
+                inputs = shading.scene_inputs(dev, planes, materials, lights, model)
+        else:
+            bound = (None if maxima is None else
+                     maxima.bound(precision, model, self.fast_rsqrt_kind))
+        #: the mode the last shade ran in, and its a-priori error bound (pyphongcl/precision.py)
+        self.last_precision, self.last_error_bound = precision, bound
+        real = _real(precision)
+        tile = culling_mod.tile_shape(tile)
         tiled = self._use_culling(culling, inputs.ranged)
         variant = self._variant(dev, planes, inputs, model, precision, energy_conserving, tiled,
                                 tile)
@@ -277,7 +336,7 @@ class Shader:
     def shade(self, gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
               model="phong", precision="float32", background=(0.0, 0.0, 0.0),
               energy_conserving=False, queue=None, wait_for=None, culling="auto", tile=16,
-              out_dtype=None):
+              out_dtype=None, tolerance=None):
         """Shade and return the (H, W, 3) image (blocking; see enqueue_shade): float64 for
         precision="float64" (computed and returned in doubles end to end), float32 for
         "float32" and "fast"; out_dtype (np.float32 or np.float64) asks for another type.
@@ -290,7 +349,8 @@ class Shader:
             shading.check_out_dtype(out_dtype)
         _, image = self.enqueue_shade(gbuffer, materials, lights, ambient_light, model,
                                       precision, background, energy_conserving, queue,
-                                      wait_for, culling=culling, tile=tile)
+                                      wait_for, culling=culling, tile=tile,
+                                      tolerance=tolerance)
         with np.errstate(over="ignore"):
             img = image.get(out_dtype=out_dtype)
         # one max() pass (no NaN can occur; an overflow is +inf): counted only if present

@@ -37,12 +37,9 @@ import pytest
 
 import pyphongcl as pp
 
-TOLERANCES = {
-    # mode: (ATOL, RTOL, N_RTOL)
-    "float64": (1e-14, 1e-12, 1e-15),
-    "float32": (1e-6, 1e-5, 1e-6),
-    "fast": (1e-5, 1e-4, 2e-5),
-}
+#: mode: (ATOL, RTOL, N_RTOL), from pyphongcl/precision.py (one source: the bounds that
+#: precision="auto" promises are the ones every kernel test asserts)
+TOLERANCES = {m: (e.atol, e.rtol, e.n_rtol) for m, e in pp.precision.MODE_ERRORS.items()}
 PRECISIONS = tuple(TOLERANCES)
 
 
@@ -126,17 +123,24 @@ def skip_float64_if_missing(shader):
                     "parts passed)")
 
 
-def assert_close(img, ref, precision, n_max=0.0, what="", weighted=None):
+def assert_close(img, ref, precision, n_max=0.0, what="", weighted=None, peak=None):
     """Assert the per-mode tolerance; the message reports the worst pixel. `weighted`: the
     reference with each specular term scaled by its condition number
-    (pp.reference.shade_with_condition); the exponent term then scales with it."""
+    (pp.reference.shade_with_condition); the exponent term then scales with it. `peak`: the
+    specular peak sum_k Ik * ks (times kappa for Blinn-Phong) of each pixel, a scalar or an
+    array like ref: where n_max is above variants.HIGH_N_MIN the complement's sqrt(n) term
+    (pyphongcl/precision.py) then applies where it is the smaller."""
     atol, rtol, n_rtol = TOLERANCES[precision]
     img = np.asarray(img, np.float64)
     ref = np.asarray(ref, np.float64)
     assert img.shape == ref.shape, (img.shape, ref.shape)
     assert np.all(np.isfinite(img)), f"{what}: non-finite output"
     cond = np.abs(ref) if weighted is None else np.asarray(weighted, np.float64)
-    bound = atol + rtol * np.abs(ref) + n_max * n_rtol * cond
+    term = n_max * n_rtol * cond
+    if peak is not None and pp.precision.uses_high_n(precision, n_max):
+        e = pp.precision.MODE_ERRORS[precision]
+        term = np.minimum(term, e.exponent_term(n_max, True) * np.asarray(peak, np.float64))
+    bound = atol + rtol * np.abs(ref) + term
     err = np.abs(img - ref)
     worst = np.unravel_index(np.argmax(err - bound), err.shape)
     assert np.all(err <= bound), (

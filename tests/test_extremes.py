@@ -36,11 +36,6 @@ def phong_views(target_s, n):
 SUN = pp.DirectionalLights([(0, 0, -1)], [(1, 1, 1)])
 S_TARGETS = np.array([1.0, 0.99, 0.9, 0.5, 0.1, 1e-2, 1e-3])
 
-# Exponents up to which each mode keeps its tolerance (README): a base error e becomes n*e in
-# base^n, and the base itself carries float32 (or fast rsqrt) rounding.
-EXPONENT_LIMIT = {"float64": 1e6, "float32": 1e4, "fast": 1e4}
-
-
 @pytest.mark.parametrize("precision", PRECISIONS)
 @pytest.mark.parametrize("n", [0.0, 1e-3, 1.0, 128.0, 1e4, 1e6])
 @pytest.mark.parametrize("model", ["phong", "blinn-phong"])
@@ -53,9 +48,59 @@ def test_exponents(shader, precision, n, model):
     assert np.all(np.isfinite(img)) and np.all(img >= 0) and np.all(img <= 1.0)
     if n == 0:
         np.testing.assert_array_equal(img, 1.0)  # S = 1 wherever N.L > 0, no pow(0, 0) NaN
-    if n <= EXPONENT_LIMIT[precision]:
-        assert_close(img, ref, precision, n_max=n)
-        assert np.all(img[ref > 1e-3] > 0)  # no spurious zeros
+    # every mode holds its tolerance at every exponent (n > 1000: the HIGH_N complement);
+    # the specular peak here is Ik * ks = 1
+    assert_close(img, ref, precision, n_max=n, peak=1.0)
+    assert np.all(img[ref > 1e-3] > 0)  # no spurious zeros
+
+
+def highlight_scene(n, model, mirror_exact, count=4096, seed=0):
+    """Random unit normals and per-pixel views, one directional light: the view either exactly
+    in the mirror direction (Phong: V = R, Blinn-Phong: H = N) or at random angles up to
+    3/sqrt(n) from it, where S = base^n is still visible. Returns (GBuffer, lights)."""
+    rng = np.random.default_rng(seed)
+    L = np.array([0.3, -0.2, 0.93])
+    L /= np.linalg.norm(L)
+    N = rng.normal(size=(count, 3))
+    N[:, 2] = np.abs(N[:, 2]) + 0.5
+    N /= np.linalg.norm(N, axis=1)[:, None]
+    theta = np.zeros(count) if mirror_exact else rng.uniform(0, 3, count) / np.sqrt(n)
+    if model == "phong":
+        mirror = 2 * (N @ L)[:, None] * N - L
+        axis = np.cross(mirror, rng.normal(size=(count, 3)))
+        axis /= np.linalg.norm(axis, axis=1)[:, None]
+        V = mirror * np.cos(theta)[:, None] + axis * np.sin(theta)[:, None]
+    else:
+        axis = np.cross(N, rng.normal(size=(count, 3)))
+        axis /= np.linalg.norm(axis, axis=1)[:, None]
+        H = N * np.cos(theta / 2)[:, None] + axis * np.sin(theta / 2)[:, None]
+        V = 2 * (H @ L)[:, None] * H - L
+    keep = (N @ L > 0.1) & (np.einsum("ij,ij->i", N, V) > 0.05)
+    g = pp.GBuffer(position=np.zeros((1, int(keep.sum()), 3)), normal=N[keep][None],
+                   view=V[keep][None])
+    return g, pp.DirectionalLights([-L], [(1, 1, 1)])
+
+
+#: the targets at n = 1e6 (largest error in units of the specular peak Ik * ks = 1)
+TARGET_1E6 = {"float64": 1e-9, "float32": 1e-3, "fast": 1e-2}
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+@pytest.mark.parametrize("model", ["phong", "blinn-phong"])
+@pytest.mark.parametrize("mirror_exact", [True, False])
+def test_mirror_highlights_at_n_1e6(shader, precision, model, mirror_exact):
+    """n = 1e6 on mirror-exact and near-mirror random geometry: float32 <= 1e-3, fast <= 1e-2,
+    float64 <= 1e-9 (the classic base gave 0.16 / 0.9 in float32 / fast, 4.7e-9 in float64)."""
+    n = 1e6
+    g, sun = highlight_scene(n, model, mirror_exact)
+    m = spec_material(n)
+    assert shader.variant(g, m, sun, model=model, precision=precision).high_n
+    ref = pp.reference.shade(g, m, sun, model=model)
+    if mirror_exact:
+        np.testing.assert_allclose(ref, 1.0, rtol=1e-9)
+    img = shader.shade(g, m, sun, model=model, precision=precision)
+    err = np.abs(np.asarray(img, np.float64) - ref).max()
+    assert err <= TARGET_1E6[precision], f"{precision} {model}: max error {err:.3g}"
 
 
 @pytest.mark.parametrize("precision", PRECISIONS)

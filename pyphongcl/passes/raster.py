@@ -691,7 +691,7 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
     args = dict(keys=f.keys, tri=f.tri, nrm=sd.nrm, material=sd.mat, cam=f.cam,
                 width=f.width, npix=npix, plane=plane, position=position, normal=normal,
                 ids=ids, counters=counters)
-    waits, pixel_channels, extra, kd_positive = f.events + [e_zero], (), {}, None
+    waits, pixel_channels, extra, kd_positive, kd_max = f.events + [e_zero], (), {}, None, None
     if sd.textured:
         # the diffuse colours per call (scene.materials may have been replaced), the texels
         # once per scene (_SceneData)
@@ -703,6 +703,10 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
                     texels=sd.texels, diffuse=pixel_material)
         pixel_channels, extra = ("diffuse",), {"pixel_material": pixel_material}
         kd_positive = bool(np.any(kd > 0))
+        # an upper bound of the diffuse plane (pyphongcl/precision.py): kd times its texels'
+        # largest value (bilinear weights are convex), 1 where untextured
+        tex_top = [1.0 if t is None else float(np.max(t.image)) for t in scene.textures]
+        kd_max = float(np.max(kd * np.array(tex_top)[:, None], initial=0.0)) * (1 + 2.0 ** -20)
     e_res = _cl.kernel(ctx, "raster.cl", f.options, "raster_resolve_textured" if sd.textured
                        else "raster_resolve_planar")(q, plane + PLANE_PAD, wait_for=waits,
                                                      **args)
@@ -715,7 +719,7 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
                          "overflow float32 here)")
     facts = dict(max_id=int(c[_CNT["max_id"]]), has_background=bool(c[_CNT["any"]]),
                  positive={} if kd_positive is None else {"diffuse": kd_positive},
-                 nonfinite_count=0)
+                 nonfinite_count=0, maximum={} if kd_max is None else {"diffuse": kd_max})
     planes32 = DevicePlanes(np.float32, {"position": position, "normal": normal, "ids": ids,
                                          **extra}, **facts)
 
