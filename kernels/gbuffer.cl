@@ -97,3 +97,11 @@ __kernel void apply_bad(__global const uchar *bad, const int npix, __global int 
     const int i = get_global_id(0);
     if (i < npix && bad[i]) ids[i] = -1;
 }
+
+/* positions times a power of two s, in place (the device frame's scale, pyphongcl/passes/
+ * upload.py frame_scale): exact for every normal OUT_T value, so done after the rounding */
+__kernel void scale_planes(__global OUT_T *dst, const int n, const OUT_T s)
+{
+    const int i = get_global_id(0);
+    if (i < n) dst[i] *= s;
+}

@@ -90,26 +90,33 @@ def mode_error(precision, rsqrt_kind=None):
     return MODE_ERRORS[precision]
 
 
+_KINDS = {}
+
+
 def rsqrt_kind(context, precision, target="cpu"):
     """kernels/common.h's RSQRT_KIND for `precision` and `target` on the device of `context`
-    (a probe kernel): which reciprocal square root the light loop uses there."""
+    (a probe kernel, run once per context, mode and target): which reciprocal square root
+    the light loop uses there."""
     import pyopencl as cl
 
-    from ._cl import load_source
+    from . import _cl
     from .variants import PRECISION_OPTIONS, TARGET_DEFINES
 
-    src = load_source("common.h") + (
-        "\n__kernel void kind(__global int *out) { out[0] = RSQRT_KIND; }\n")
-    opts = list(PRECISION_OPTIONS[precision]) + ["-DPRECISION_" + precision.upper()]
-    if TARGET_DEFINES[target]:
-        opts.append(TARGET_DEFINES[target])
-    prg = cl.Program(context, src).build(options=opts)
-    out = np.zeros(1, np.int32)
-    queue = cl.CommandQueue(context)
-    buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, 4)
-    prg.kind(queue, (1,), (1,), buf)
-    cl.enqueue_copy(queue, out, buf)
-    return int(out[0])
+    key = (context.int_ptr, precision, target)
+    if key not in _KINDS:
+        src = _cl.load_source("common.h") + (
+            "\n__kernel void kind(__global int *out) { out[0] = RSQRT_KIND; }\n")
+        opts = list(PRECISION_OPTIONS[precision]) + ["-DPRECISION_" + precision.upper()]
+        if TARGET_DEFINES[target]:
+            opts.append(TARGET_DEFINES[target])
+        k = _cl.kernel(context, "common.h", tuple(opts), "kind", source=src)
+        queue = cl.CommandQueue(context)
+        buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, 4)
+        k(queue, 1, out=buf)
+        out = np.zeros(1, np.int32)
+        cl.enqueue_copy(queue, out, buf)
+        _KINDS[key] = int(out[0])
+    return _KINDS[key]
 
 
 def uses_high_n(precision, n_max):

@@ -88,9 +88,10 @@ class DeviceGBuffer:
         self.plane = _cl.round_up(self.npix, PLANE_PAD)
         self.origin = np.array(origin, np.float64)
         self.origin.setflags(write=False)
-        self.scale = float(scale)
-        if self.scale <= 0 or np.frexp(self.scale)[0] != 0.5:
-            raise ValueError(f"scale: expected a power of two, got {scale!r}")
+        #: None until the first planes are made (upload: frame_scale of their extent)
+        self.scale = None if scale is None else float(scale)
+        if self.scale is not None and (self.scale <= 0 or np.frexp(self.scale)[0] != 0.5):
+            raise ValueError(f"scale: expected a power of two, got {float(scale)!r}")
         self.camera_position = (None if camera_position is None
                                 else np.array(camera_position, np.float64))
         self.pixel_channels = tuple(pixel_channels)
@@ -149,24 +150,18 @@ def default_origin(gbuf, origin):
     return np.zeros(3)
 
 
-def frame_scale(gbuf, origin):
-    """The power of two that brings the scene's extent near 1 in the device frame.
+def frame_scale(extent):
+    """The power of two that brings a scene of `extent` (the largest |coordinate| of its valid
+    positions and camera relative to the origin) near 1 in the device frame: 2^-round(log2 E).
 
     Phong shading is scale invariant, but float32 is not: a scene 1e-19 across has |L|^2 near
     1e-40, flushed to 0, and one 1e20 across overflows |L|^2. Positions, the camera and the
-    lights are therefore multiplied (in float64, on the host, before rounding to the device
-    type) by 2^-round(log2 E), E the largest |coordinate| of the valid positions and the camera
-    relative to `origin`. A power of two scales exactly (barring under- and overflow), so a unit
-    scene shades as before, and a scene of any size from 1e-20 to 1e20 shades as a unit scene
-    does. Device-array positions keep scale 1 (their extent is not known on the host)."""
-    if gbuf.on_device:
-        return 1.0
-    valid = gbuf.valid_mask()
-    extent = 0.0
-    if valid.any():
-        extent = float(np.max(np.abs(np.asarray(gbuf.position[valid], np.float64) - origin)))
-    if gbuf.camera_position is not None:
-        extent = max(extent, float(np.max(np.abs(np.asarray(gbuf.camera_position) - origin))))
+    lights are therefore multiplied by this power of two: positions on the device, right after
+    their rounding to the device type (kernels/gbuffer.cl scale_planes), the camera and the
+    lights on the host in float64. A power of two scales exactly (barring under- and
+    overflow), so a unit scene shades as before, and a scene of any size from 1e-20 to 1e20
+    shades as a unit scene does. The extent is the upload check's largest |position| (no host
+    pass over the pixels)."""
     if not (np.isfinite(extent) and extent > 0):
         return 1.0
     return float(2.0 ** -round(np.log2(extent)))
@@ -196,7 +191,7 @@ def upload(context, queue, gbuf, dtype, origin=None, wait_for=None, on_host_copy
     o = default_origin(gbuf, origin)
     dev = DeviceGBuffer(context, gbuf.height, gbuf.width, o, gbuf.camera_position,
                         pixel_channels, gbuf.view is not None, gbuf.ambient_light is not None,
-                        gbuf.material_id is not None, make, scale=frame_scale(gbuf, o))
+                        gbuf.material_id is not None, make, scale=None)
     dev.source = gbuf
     dev.planes(dtype, queue, wait_for)
     return dev
@@ -250,8 +245,8 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
                 origin = tuple(dev.origin)   # subtracted on the device, in the input type
         else:
             host = arr
-            if name == "position":  # float64 shift and scale on the host, then the real type
-                host = dev.to_frame(arr)
+            if name == "position":  # float64 shift on the host, then the real type
+                host = np.asarray(arr, np.float64) - dev.origin
             buf, in_dtype = src_buffer(host, dtype)
         in_t = "double" if in_dtype == np.float64 else "float"
         opts = (f"-DIN_T={in_t}", f"-DOUT_T={out_t}")
@@ -287,6 +282,17 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
     cl.wait_for_events(events)
     for host, buf in counters.values():
         cl.enqueue_copy(q, host, buf, is_blocking=True)
+    if dev.scale is None:   # the first planes fix the device frame's scale (frame_scale)
+        top = counters["position"][0][_COUNTERS["max_id"]]
+        extent = float(np.array([max(int(top), 0)], np.int32).view(np.float32)[0])
+        if dev.camera_position is not None:
+            extent = max(extent, float(np.max(np.abs(dev.camera_position - dev.origin))))
+        dev.scale = frame_scale(extent)
+    if dev.scale != 1.0:
+        n = 3 * plane + PLANE_PAD
+        _cl.kernel(ctx, "gbuffer.cl", (f"-DIN_T={out_t}", f"-DOUT_T={out_t}")
+                   + (("-DUSE_FP64",) if out_t == "double" else ()), "scale_planes")(
+            q, n, dst=planes["position"], n=n, s=dtype.type(dev.scale)).wait()
     return _checked_planes(ctx, q, gbuf, dev, dtype, planes, counters, bad)
 
 
