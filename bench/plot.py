@@ -52,3 +52,42 @@ def plot(result, path):
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return True
+
+
+def plot_accuracy(acc, path):
+    """Measured error (solid) and the a-priori bound (dashed) over the exponent n, per mode,
+    one panel per model (bench.accuracy's shininess sweep). False if matplotlib is missing."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("note: matplotlib is not installed; no plot (pip install matplotlib)",
+              file=sys.stderr)
+        return False
+    colours = {"fast": "tab:red", "float32": "tab:blue", "float64": "tab:green"}
+    models = sorted({r["model"] for r in acc["shininess"]})
+    fig, axes = plt.subplots(1, len(models), figsize=(5.5 * len(models), 4.5), squeeze=False)
+    for ax, model in zip(axes[0], models):
+        for prec in PRECISIONS:
+            rows = [r for r in acc["shininess"] if r["model"] == model and r["precision"] == prec]
+            if not rows:
+                continue
+            n = [r["shininess"] for r in rows]
+            ax.plot(n, [max(r["max_abs"], 1e-17) for r in rows], "-o", ms=3,
+                    color=colours[prec], label=f"{prec} measured")
+            ax.plot(n, [r["bound"] for r in rows], "--", color=colours[prec],
+                    label=f"{prec} bound")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.axhline(0.5 / 255, color="grey", lw=0.8, ls=":")
+        ax.set_title(f"{model}: max abs error and a-priori bound ({acc['size']}, "
+                     f"{acc['lights']} lights)", fontsize=9)
+        ax.set_xlabel("shininess n")
+        ax.set_ylabel("absolute error (linear units); dotted: half an 8-bit level")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return True

@@ -37,10 +37,12 @@ TARGET_DEFINES = {"cpu": None, "gpu": "-DTARGET_GPU"}
 #: largest exponent compiled as repeated squaring (13 bits, kernels/phong.cl spec_pow)
 MAX_INT_SHININESS = 4096
 #: exponents above which a variant computes the specular complement 1 - R.V (1 - N.H) without
-#: cancellation (HIGH_N, kernels/phong.cl spec_complement). Below, the classic base is as
-#: accurate as the rest of the mode's arithmetic; above, its error n * eps grows past it.
-#: Measured (python -m bench.accuracy --exponents): see README "Precision modes".
-HIGH_N_MIN = {"float64": 1000.0, "float32": 1000.0, "fast": 1000.0}
+#: cancellation (HIGH_N, kernels/phong.cl spec_complement). The classic base's error grows as
+#: n * eps: measured (python -m bench.accuracy, exponent sweep, near-mirror random geometry)
+#: 2.6e-6 * n in float32 Blinn-Phong and 4.9e-6 * n in fast (the portable rsqrt), i.e. a
+#: quarter of an 8-bit level near n = 200 .. 380; 5e-15 * n in float64. Below the threshold
+#: the classic base keeps integer exponents on repeated squaring (cheaper than any pow).
+HIGH_N_MIN = {"float64": 1000.0, "float32": 256.0, "fast": 256.0}
 
 
 @dataclasses.dataclass(frozen=True)
