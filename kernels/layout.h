@@ -95,6 +95,71 @@
 #define TXI_HEIGHT 2
 #define TXI_ROWS 3
 
+/* SHADOW_LIGHTS: 26 rows */
+#define SL_POINT 0
+#define SL_POS 1
+#define SL_INTENSITY 4
+#define SL_R2 7
+#define SL_LIN_A 8
+#define SL_LIN_B 9
+#define SL_INV_R4 10
+#define SL_INVSQ 11
+#define SL_INV_DMIN2 12
+#define SL_DMIN2 13
+#define SL_AXIS 14
+#define SL_COS_OUTER 17
+#define SL_SPOT_SCALE 18
+#define SL_FACE0 19
+#define SL_FACES 20
+#define SL_WIDTH 21
+#define SL_HEIGHT 22
+#define SL_PCF 23
+#define SL_BIAS 24
+#define SL_NORMAL_OFFSET 25
+#define SL_ROWS 26
+
+/* SHADOW_FACES: 17 rows */
+#define SF_M 0
+#define SF_TEXEL 16
+#define SF_ROWS 17
+
+/* SHADOW_FACES_I: 1 rows */
+#define SFI_TEXEL0 0
+#define SFI_ROWS 1
+
+/* SHADOW_RASTER_F: 16 rows */
+#define SRF_M 0
+#define SRF_ROWS 16
+
+/* SHADOW_RASTER_I: 6 rows */
+#define SRI_WIDTH 0
+#define SRI_HEIGHT 1
+#define SRI_TILES_X 2
+#define SRI_TILES_Y 3
+#define SRI_TILE0 4
+#define SRI_TEXEL0 5
+#define SRI_ROWS 6
+
+/* SHADOW_TRI_F: 12 rows */
+#define STF_EDGES 0
+#define STF_Z 9
+#define STF_ROWS 12
+
+/* SHADOW_TRI_I: 8 rows */
+#define STI_X0 0
+#define STI_Y0 1
+#define STI_X1 2
+#define STI_Y1 3
+#define STI_OWN 4
+#define STI_FACE 5
+#define STI_UNUSED 6
+#define STI_ROWS 8
+
+/* SHADOW_COUNTERS: 4 rows */
+#define SC_TOTAL 0
+#define SC_UNUSED 1
+#define SC_ROWS 4
+
 /* material channel sources (*_SRC) */
 #define SRC_CONST 0
 #define SRC_TABLE 1
@@ -115,5 +180,6 @@
 #define TILE_LIST_LOCAL 1024
 #define BOUNDS_STRIDE 16
 #define TEXEL_CHANNELS 3
+#define SHADOW_TILE 16
 
 #endif

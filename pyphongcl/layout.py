@@ -19,6 +19,13 @@ Each packed array is a table of named rows (planes): the host packs it by name w
 | BIG_TRIANGLE_F/_I | BTF_, BTI_    | kernels/raster.cl's big-triangle records (one per triangle)  |
 | TEXTURE_F/_I      | TXF_, TXI_    | base-colour textures, one column per material: kd rgb (the   |
 |                   |               | texture's factor); first texel, width, height (0: untextured)|
+| SHADOW_LIGHTS     | SL_           | shadowed lights (kernels/shadow.h): the RANGED_LIGHTS rows,  |
+|                   |               | a point flag, their map: first face, faces, size, PCF, biases|
+| SHADOW_FACES(_I)  | SF_, SFI_     | one column per map face: clip matrix (device frame), texel   |
+|                   |               | size at w = 1; first texel in the depth buffer               |
+| SHADOW_RASTER_F/_I| SRF_, SRI_    | the depth-only rasteriser's faces (kernels/raster.cl)        |
+| SHADOW_TRI_F/_I   | STF_, STI_    | its per (triangle, face) records                             |
+| SHADOW_COUNTERS   | SC_           | its list length                                              |
 
 Per-pixel material planes: PIXEL_CHANNELS in this order, each present channel packed as its
 planes (3 for colours, 1 for n) in one buffer; a variant's PIXEL_PLANES define holds one bit per
@@ -138,9 +145,56 @@ TEXTURE_I = Rows("TEXTURE_I", "TXI_", [
     ("offset", 1),             # first texel in the packed texel buffer
     ("width", 1), ("height", 1),   # texels; width 0: no texture (the constant kd)
 ])
+#: shadowed lights (pyphongcl/shadows.py, kernels/shadow.h), one column per light: the
+#: RANGED_LIGHTS fields (a directional light: pos = the to-light unit vector, r2 = inf and
+#: neutral falloff), then its map's faces and filter
+SHADOW_LIGHTS = Rows("SHADOW_LIGHTS", "SL_", [
+    ("point", 1),              # 1: point or spot light (pos is a position), 0: directional
+    ("pos", 3), ("intensity", 3), ("r2", 1), ("lin_a", 1), ("lin_b", 1), ("inv_r4", 1),
+    ("invsq", 1), ("inv_dmin2", 1), ("dmin2", 1), ("axis", 3), ("cos_outer", 1),
+    ("spot_scale", 1),         # as RANGED_LIGHTS
+    ("face0", 1), ("faces", 1),   # its first face (SHADOW_FACES column) and face count
+    ("width", 1), ("height", 1),  # texels per face
+    ("pcf", 1),                # filter kernel size n (n x n taps)
+    ("bias", 1),               # depth bias, in the map's depth units
+    ("normal_offset", 1),      # normal offset, in texels
+])
+#: one column per shadow-map face
+SHADOW_FACES = Rows("SHADOW_FACES", "SF_", [
+    ("m", 16),                 # 4x4 row-major: clip = M (p, 1), p in the device frame
+    ("texel", 1),              # device-frame size of one texel at clip w = 1
+])
+SHADOW_FACES_I = Rows("SHADOW_FACES_I", "SFI_", [
+    ("texel0", 1),             # the face's first texel in the depth buffer
+])
+#: the depth-only rasteriser's faces (kernels/raster.cl, SHADOW_DEPTH), one column per face
+SHADOW_RASTER_F = Rows("SHADOW_RASTER_F", "SRF_", [
+    ("m", 16),                 # 4x4 row-major: clip = M (v, 1), v an uploaded corner
+])
+SHADOW_RASTER_I = Rows("SHADOW_RASTER_I", "SRI_", [
+    ("width", 1), ("height", 1), ("tiles_x", 1), ("tiles_y", 1),
+    ("tile0", 1),              # the face's first tile in the per-tile arrays
+    ("texel0", 1),             # the face's first texel in the depth buffer
+])
+#: its record per (triangle, face), row-major: floats, then ints
+SHADOW_TRI_F = Rows("SHADOW_TRI_F", "STF_", [
+    ("edges", 9),              # a, b, c per edge (interior positive)
+    ("z", 3),                  # NDC depth = za px + zb py + zc (texel coordinates)
+])
+SHADOW_TRI_I = Rows("SHADOW_TRI_I", "STI_", [
+    ("x0", 1), ("y0", 1), ("x1", 1), ("y1", 1),   # inclusive texel box (x0 > x1: culled)
+    ("own", 1),                # edge ownership bits (top-left rule)
+    ("face", 1),
+    ("unused", 2),
+])
+SHADOW_COUNTERS = Rows("SHADOW_COUNTERS", "SC_", [
+    ("total", 1),              # entries in all tile lists
+    ("unused", 3),
+])
 LAYOUTS = (MATERIAL, POINT_LIGHTS, DIR_LIGHTS, RANGED_LIGHTS, UNIFORMS, RASTER_CAMERA,
            UPLOAD_COUNTERS, RASTER_COUNTERS, BIG_TRIANGLE_F, BIG_TRIANGLE_I, TEXTURE_F,
-           TEXTURE_I)
+           TEXTURE_I, SHADOW_LIGHTS, SHADOW_FACES, SHADOW_FACES_I, SHADOW_RASTER_F,
+           SHADOW_RASTER_I, SHADOW_TRI_F, SHADOW_TRI_I, SHADOW_COUNTERS)
 
 #: per-pixel material channels, in packing order, with their plane counts and PIXEL_PLANES bits
 PIXEL_CHANNELS = (("ambient", 3), ("diffuse", 3), ("specular", 3), ("shininess", 1))
@@ -157,6 +211,8 @@ TILE_LIST_LOCAL = 1024
 BOUNDS_STRIDE = 16
 #: reals per texel in the packed texture buffer (linear RGB)
 TEXEL_CHANNELS = 3
+#: texels per side of the depth-only rasteriser's tiles (kernels/raster.cl SHADOW_DEPTH)
+SHADOW_TILE = 16
 
 
 def pixel_plane_offsets(bits):
@@ -191,7 +247,8 @@ def header_text():
     lines += ["", f"#define PLANE_PAD {PLANE_PAD}", f"#define LIST_PAD {LIST_PAD}",
               f"#define TILE_LIST_LOCAL {TILE_LIST_LOCAL}",
               f"#define BOUNDS_STRIDE {BOUNDS_STRIDE}",
-              f"#define TEXEL_CHANNELS {TEXEL_CHANNELS}", "", "#endif", ""]
+              f"#define TEXEL_CHANNELS {TEXEL_CHANNELS}",
+              f"#define SHADOW_TILE {SHADOW_TILE}", "", "#endif", ""]
     return "\n".join(lines)
 
 
