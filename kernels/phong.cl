@@ -44,6 +44,7 @@
  */
 #include "layout.h"
 #include "common.h"
+#include "output.h"
 
 /* plane offsets inside pixel_material, from the channels the G-buffer packs (PIXEL_PLANES
  * bits: 1 ka, 2 kd, 4 ks, 8 n), not from the *_SRC this variant reads: a per-pixel channel
@@ -708,10 +709,16 @@ __kernel void shade(const int n_groups, const int plane,
 #if defined(TILE_LOCAL)
     if (!inside) return;
 #endif
+#if defined(OUTPUT_ENCODED)
+    /* half or 8-bit (kernels/output.h): a frame in one launch only (accumulate is 0; split
+     * frames are shaded in float and encoded by kernels/encode.cl) */
+    STORE_ENCODED(out, g, o0, o1, o2);
+#else
     if (accumulate) {
         o0 += VLOAD(out, 3 * g); o1 += VLOAD(out, 3 * g + 1); o2 += VLOAD(out, 3 * g + 2);
     }
     VSTORE(out, 3 * g, o0);
     VSTORE(out, 3 * g + 1, o1);
     VSTORE(out, 3 * g + 2, o2);
+#endif
 }

@@ -227,7 +227,7 @@ class Shader:
     def enqueue_shade(self, gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
                       model="phong", precision="float32", background=(0.0, 0.0, 0.0),
                       energy_conserving=False, queue=None, wait_for=None, out=None,
-                      culling="auto", tile=16, tolerance=None):
+                      culling="auto", tile=16, tolerance=None, output="float"):
         """Enqueue shading; returns (event, DeviceImage). Nothing here waits for its kernel (the
         small per-frame uploads are blocking writes: on an in-order queue they wait for what
         was enqueued before them).
@@ -241,13 +241,21 @@ class Shader:
         `last_error_bound` its bound (None where the bound cannot be formed, e.g. a device
         G-buffer's per-pixel planes of unknown range with an explicit mode).
 
-        out: a DeviceImage from an earlier call of the same size and precision, whose buffer
-        is reused (no allocation per frame); the caller orders its reads by the events.
+        output: the image format stored on the device: "float" (float64 for
+        precision="float64", else float32), "half" (float16, linear), "srgb8" ((H, W, 3)
+        uint8, sRGB-encoded and clamped: the bytes write_image puts in a PNG) or "linear8"
+        (uint8, round(clamp(x, 0, 1) * 255), as to_rgb8). A frame split across launches
+        (max_lights_per_launch) sums in float and is encoded after its last launch.
+
+        out: a DeviceImage from an earlier call of the same size, precision and output,
+        whose buffer is reused (no allocation per frame); the caller orders its reads by the
+        events.
         culling: "auto" (tiled culling from culling.AUTO_MIN_LIGHTS ranged lights on), True
         (always, when there are ranged lights), False (brute force over every light); tile:
         the tile size, an int or (width, height) in pixels (pyphongcl.culling)."""
         if model not in ("phong", "blinn-phong"):
             raise ValueError(f"model: expected 'phong' or 'blinn-phong', got {model!r}")
+        shading.check_output(output)
         auto = precision == "auto"
         if not auto:
             self._check_precision(precision)
@@ -294,22 +302,33 @@ class Shader:
         tiled = self._use_culling(culling, inputs.ranged)
         variant = self._variant(dev, planes, inputs, model, precision, energy_conserving, tiled,
                                 tile)
-        nbytes = shading.image_bytes(dev, real)
+        dtype = shading.output_dtype(output, real)
+        nbytes = shading.image_bytes(dev, dtype)
         if out is None:
             out_buf = _cl.buffers(self.context).empty(nbytes)   # back to the pool with the image
         elif not isinstance(out, DeviceImage):
             raise TypeError(f"out: expected a DeviceImage, got {type(out).__name__}")
-        elif (out.dtype != real or out.queue.context != self.context
+        elif (out.dtype != dtype or out.output != output or out.queue.context != self.context
               or (out.height, out.width) != (dev.height, dev.width)):
-            raise ValueError(f"out: a {out.height}x{out.width} {np.dtype(out.dtype).name} "
-                             f"image cannot hold this {dev.height}x{dev.width} "
-                             f"{np.dtype(real).name} result")
+            raise ValueError(f"out: a {out.height}x{out.width} {out.output!r} "
+                             f"{np.dtype(out.dtype).name} image cannot hold this "
+                             f"{dev.height}x{dev.width} {output!r} {dtype.name} result")
         else:
             out_buf = out.buffer
         # more lights than one launch may loop over: several launches adding into the image
         const_bytes = self.device.max_constant_buffer_size if self.target == "gpu" else None
         parts = shading.split(inputs, self.max_lights_per_launch, const_bytes,
                               np.dtype(real).itemsize)
+        # the output format: stored by the shading kernel when the frame is one launch (and
+        # its build still takes a tile per work-group); else a float sum, encoded at the end
+        shade_variant, shade_buf, encoded = variant, out_buf, None
+        if output != "float":
+            encoded = dataclasses.replace(variant, output=output).canonical()
+            if len(parts) == 1 and (not encoded.tile_local or shading.local_tiles_fit(
+                    self.context, encoded, tile)):
+                shade_variant, encoded = encoded, None
+            else:
+                shade_buf = _cl.buffers(self.context).empty(shading.image_bytes(dev, real))
         waits = list(wait_for or [])
         self.last_tile_lists, self._frame_tile_lists = None, []
         self._frame_unranged = inputs.n_unranged
@@ -325,34 +344,47 @@ class Shader:
             if lists is not None:
                 self._frame_tile_lists.append(lists)
                 keep.append(lists)
-            event, part_keep = shading.enqueue(self.context, q, dev, planes, part, variant, ia,
-                                               bg, out_buf, lists, tile, waits,
-                                               accumulate=i > 0)
+            event, part_keep = shading.enqueue(self.context, q, dev, planes, part,
+                                               shade_variant, ia, bg, shade_buf, lists, tile,
+                                               waits, accumulate=i > 0)
             keep += part_keep
             waits = [event]
+        if encoded is not None:
+            event = shading.enqueue_encode(self.context, q, dev, encoded, shade_buf, out_buf,
+                                           waits)
+            keep.append(shade_buf)
         self.last_tile_lists = self._frame_tile_lists[0] if self._frame_tile_lists else None
-        return event, DeviceImage(q, out_buf, dev.height, dev.width, real, event, keep)
+        return event, DeviceImage(q, out_buf, dev.height, dev.width, dtype, event, keep,
+                                  output=output)
 
     def shade(self, gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
               model="phong", precision="float32", background=(0.0, 0.0, 0.0),
               energy_conserving=False, queue=None, wait_for=None, culling="auto", tile=16,
-              out_dtype=None, tolerance=None):
+              out_dtype=None, tolerance=None, output="float"):
         """Shade and return the (H, W, 3) image (blocking; see enqueue_shade): float64 for
         precision="float64" (computed and returned in doubles end to end), float32 for
         "float32" and "fast"; out_dtype (np.float32 or np.float64) asks for another type.
+        output: "float" (that), "half" (float16), "srgb8" or "linear8" (uint8), encoded on
+        the device (enqueue_shade); out_dtype only applies to output="float".
 
         Inputs are finite (validated), so an inf in the image means a sum of intensities
         beyond the range of the device type (~3.4e38 in float32): reported as a
         RuntimeWarning, never silent.
         """
+        shading.check_output(output)
         if out_dtype is not None:
+            if output != "float":
+                raise ValueError(f"out_dtype: only for output='float' (output={output!r} "
+                                 f"returns {shading.output_dtype(output, np.float32).name})")
             shading.check_out_dtype(out_dtype)
         _, image = self.enqueue_shade(gbuffer, materials, lights, ambient_light, model,
                                       precision, background, energy_conserving, queue,
                                       wait_for, culling=culling, tile=tile,
-                                      tolerance=tolerance)
+                                      tolerance=tolerance, output=output)
         with np.errstate(over="ignore"):
             img = image.get(out_dtype=out_dtype)
+        if img.dtype.kind != "f":   # 8-bit: clamped on the device, nothing can overflow
+            return img
         # one max() pass (no NaN can occur; an overflow is +inf): counted only if present
         overflow = 0 if np.isfinite(img.max(initial=0.0)) else np.count_nonzero(~np.isfinite(img))
         if overflow:

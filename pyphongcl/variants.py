@@ -27,6 +27,10 @@ PRECISION_OPTIONS = {
 }
 PRECISIONS = tuple(PRECISION_OPTIONS)
 MODELS = ("phong", "blinn-phong")
+#: image formats the shading kernel stores (kernels/output.h): -D define of each ("float": none)
+OUTPUT_DEFINES = {"float": None, "half": "-DOUTPUT_HALF", "srgb8": "-DOUTPUT_SRGB8",
+                  "linear8": "-DOUTPUT_LINEAR8"}
+OUTPUTS = tuple(OUTPUT_DEFINES)
 #: -cl-fp32-correctly-rounded-divide-sqrt: added to float32 builds where the device offers it
 #:   (CL_DEVICE_SINGLE_FP_CONFIG): OpenCL otherwise allows 2.5 ulp division and 3 ulp sqrt,
 #:   and float32's error bound assumes correctly rounded ones (README "Precision modes").
@@ -78,6 +82,8 @@ class Variant:
     pixel_planes: int = 0
     #: the specular complement without cancellation (exponents above HIGH_N_MIN)
     high_n: bool = False
+    #: the image format the kernel stores (OUTPUTS): "float" (real), "half", "srgb8", "linear8"
+    output: str = "float"
 
     def canonical(self):
         """The equivalent variant with every flag that cannot change the result normalised."""
@@ -88,6 +94,8 @@ class Variant:
         if self.target not in TARGET_DEFINES:
             raise ValueError(f"target: expected one of {tuple(TARGET_DEFINES)}, got "
                              f"{self.target!r}")
+        if self.output not in OUTPUT_DEFINES:
+            raise ValueError(f"output: expected one of {OUTPUTS}, got {self.output!r}")
         v = self
         if v.precision != "float32":
             v = dataclasses.replace(v, correct_div_sqrt=False)
@@ -129,6 +137,8 @@ class Variant:
             opts.append(CORRECT_DIV_SQRT_OPTION)
         if TARGET_DEFINES[v.target]:
             opts.append(TARGET_DEFINES[v.target])
+        if OUTPUT_DEFINES[v.output]:
+            opts.append(OUTPUT_DEFINES[v.output])
         opts.append("-DPRECISION_" + v.precision.upper())
         opts.append("-DMODEL_PHONG" if v.model == "phong" else "-DMODEL_BLINN")
         for flag, on in (("HAS_POINT", v.has_point), ("HAS_DIRECTIONAL", v.has_directional),

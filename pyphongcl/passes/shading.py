@@ -5,6 +5,11 @@ variant they need, and the launch of kernels/phong.cl over a DeviceGBuffer.
     variant = choose_variant(dev, planes, inputs, model, precision, energy_conserving, ...)
     event, keep = enqueue(context, queue, dev, planes, inputs, variant, ia, bg, out, lists, ...)
     parts = split(inputs, max_lights, const_bytes)     # a frame too big for one launch
+    event = enqueue_encode(context, queue, dev, variant, image, out, [event])   # split + 8-bit
+
+Output formats (Variant.output, kernels/output.h): "float" (the precision's real type),
+"half" (float16), "srgb8" and "linear8" (uint8), stored by the shading kernel itself; a frame
+split across launches sums in a float image and is encoded at the end by kernels/encode.cl.
 
 Per frame this uploads only what is small and may change: the material table, the three light
 arrays and the uniforms, into pooled buffers (pyphongcl/_cl.py).
@@ -22,7 +27,7 @@ from ..layout import (DIR_LIGHTS, MATERIAL, PIXEL_BITS, POINT_LIGHTS, RANGED_LIG
                       SRC_CONST, SRC_PIXEL, SRC_TABLE, UNIFORMS)
 from ..lights import FALLOFFS, RangedLights, collect_lights
 from ..materials import collect_materials, material_table
-from ..variants import HIGH_N_MIN, Variant
+from ..variants import HIGH_N_MIN, OUTPUTS, Variant
 
 #: most lights one launch of the shading kernel loops over (Shader(max_lights_per_launch=)):
 #: more are split across launches that add into the image. Some implementations stop long
@@ -157,6 +162,19 @@ def pack_ranged(rl, dev):
             axis=rl.direction, cos_outer=rl.cos_outer, spot_scale=rl.spot_scale)
 
 
+def check_output(output):
+    """`output` if it is one of OUTPUTS, else a ValueError naming it."""
+    if not isinstance(output, str) or output not in OUTPUTS:
+        raise ValueError(f"output: expected one of {OUTPUTS}, got {output!r}")
+    return output
+
+
+def output_dtype(output, real):
+    """Host dtype of an image in format `output` shaded with the device type `real`."""
+    return np.dtype({"float": real, "half": np.float16, "srgb8": np.uint8,
+                     "linear8": np.uint8}[check_output(output)])
+
+
 def image_bytes(dev, dtype):
     """Bytes of the (plane, 3) interleaved image of `dev` in `dtype`."""
     return dev.plane * 3 * np.dtype(dtype).itemsize
@@ -193,7 +211,11 @@ def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, o
             tile_lists=None, tile=(16, 16), wait_for=None, accumulate=False):
     """Enqueue kernels/phong.cl into the buffer `out`; returns (event, per-frame buffers that
     must stay alive until the event completes). accumulate: add these lights' light to `out`
-    (a later part of a frame split by `split`) instead of writing the whole colour."""
+    (a later part of a frame split by `split`) instead of writing the whole colour; only for
+    variant.output "float" (an encoded store cannot be added to)."""
+    if accumulate and variant.output != "float":
+        raise ValueError(f"accumulate: a {variant.output!r} image cannot be added to; shade "
+                         "split frames in float and encode them (enqueue_encode)")
     real = planes.dtype
     pool, dummy = _cl.buffers(context), _cl.dummy(context)
     waits = list(wait_for or [])
@@ -254,6 +276,18 @@ def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, o
     return event, keep
 
 
+def enqueue_encode(context, queue, dev, variant, image, out, wait_for=None):
+    """Enqueue kernels/encode.cl: the float image buffer `image` (dev.plane pixels of the
+    precision's real type, interleaved rgb) into `out` in variant.output; returns the event."""
+    if variant.output == "float":
+        raise ValueError("output: 'float' needs no encoding")
+    opts = Variant(precision=variant.precision, target=variant.target,
+                   output=variant.output).build_options()
+    kernel = _cl.kernel(context, "encode.cl", opts, "encode")
+    n_groups = dev.plane // variant.lanes
+    return kernel(queue, n_groups, wait_for=wait_for, n_groups=n_groups, image=image, out=out)
+
+
 def local_tiles_fit(context, variant, tile):
     """Whether the tile_local build of `variant` can run one work-group per `tile`."""
     kernel = _cl.kernel(context, "phong.cl", variant.build_options(), "shade")
@@ -261,20 +295,27 @@ def local_tiles_fit(context, variant, tile):
 
 
 class DeviceImage:
-    """A shaded image in device memory: (H, W, 3) interleaved, dtype float32 or float64.
+    """A shaded image in device memory: (H, W, 3) interleaved, in format `output` ("float":
+    dtype float32 or float64; "half": float16; "srgb8", "linear8": uint8); `dtype` is the
+    host dtype `get` returns.
 
     Holds the frame's pooled input buffers (lights, table, uniforms) until it is dropped; on
     an in-order queue (the default) their reuse by a later frame is ordered after this
     frame's kernel. With several queues, keep the image until its event has completed."""
 
-    def __init__(self, queue, buffer, height, width, dtype, event, keep=()):
+    def __init__(self, queue, buffer, height, width, dtype, event, keep=(), output="float"):
         self.queue, self.buffer, self.height, self.width = queue, buffer, height, width
         self.dtype, self.event = np.dtype(dtype), event
+        self.output = check_output(output)
         self._keep = list(keep)
 
     def get(self, queue=None, wait_for=None, out_dtype=None):
         """Copy to the host (blocking) as an (H, W, 3) array of the image's own type (float64
-        for precision "float64", else float32), or of `out_dtype` (float32 or float64)."""
+        for precision "float64", else float32; float16 for output "half", uint8 for "srgb8"
+        and "linear8"), or, for output "float" only, of `out_dtype` (float32 or float64)."""
+        if out_dtype is not None and self.output != "float":
+            raise ValueError(f"out_dtype: only for output='float'; this image is "
+                             f"{self.output!r} ({self.dtype.name})")
         dt = self.dtype if out_dtype is None else check_out_dtype(out_dtype)
         q = queue or self.queue
         npix = self.height * self.width
