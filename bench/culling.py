@@ -23,6 +23,20 @@ Per scene (1280x720 and 1920x1080; 256, 1024, 4096, 16384 lights) and tile size:
   G eval/s       light-pixel evaluations actually performed (list length x valid pixels per
                  tile, CullingStats.evaluations) per second of shading kernel
 Writes DIR/culling.json and DIR/culling.txt (default bench/results; --quick: culling-quick.*).
+
+Side by side with ISPC (`--ispc PEER`, the folder of ISPC's examples/cpu/deferred built for
+the machine, with its gen_deferred_input.py; --ispc-binary names a rebuilt deferred_shading):
+the peer's own scene (its generator writes the ISPC input and the same G-buffer as an .npz),
+shaded by both in one run, in alternating rounds. ISPC prints the mean over its frames per
+sample in rdtsc "million cycles" (2^20 ticks), converted with the TSC frequency (--tsc-mhz,
+else the kernel's "tsc: Detected" line or /proc/cpuinfo where the TSC frequency is known).
+pyphongcl: the peer README's equivalent call (per-pixel diffuse = albedo, specular = albedo *
+amount * (p + 2) / 8, shininess = p, ranged point lights with linear falloff, Blinn-Phong,
+culling on, 16x16 tiles), a full `shade()` from the uploaded G-buffer to an image in host
+memory, timed the same way (mean over the sample's frames): output="srgb8" (an 8-bit image,
+as ISPC's frame ends) and output="float". Prints medians and ranges over the samples and
+the ratio pyphongcl srgb8 / ISPC (median over median, and the range of the per-round ratios);
+writes DIR/culling-ispc.json and .txt.
 """
 
 from __future__ import annotations
@@ -30,7 +44,12 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
+import signal
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -166,6 +185,180 @@ def time_case(shader, dev, lights, precision, culling, tile, repeats):
     return out
 
 
+# -- side by side with ISPC's examples/cpu/deferred ----------------------------------------------
+def ispc_inputs(peer, size, workdir):
+    """(scene_WxH.bin, scene_WxH.npz) made by the peer's generator in `workdir`."""
+    w, h = size
+    bin_path = Path(workdir) / f"scene_{w}x{h}.bin"
+    npz_path = Path(workdir) / f"scene_{w}x{h}.npz"
+    if not (bin_path.is_file() and npz_path.is_file()):
+        subprocess.run([sys.executable, str(Path(peer) / "gen_deferred_input.py"), "--sizes",
+                        f"{w}x{h}", "--bin-dir", str(workdir), "--npz-dir", str(workdir)],
+                       check=True, stdout=subprocess.DEVNULL)
+    return bin_path, npz_path
+
+
+def ispc_scene(npz_path):
+    """(GBuffer, PointLights, lights per 16x16 tile as ISPC counts them) of the peer's .npz,
+    as its README maps them: camera at the view-space origin, per-pixel diffuse = albedo,
+    specular = albedo * amount * (p + 2) / 8, shininess = p, linear falloff from
+    attenuation_begin to attenuation_end."""
+    z = np.load(npz_path)
+    albedo = z["albedo"].astype(np.float64)
+    p = z["specular_power"].astype(np.float64)
+    spec = albedo * (z["specular_amount"].astype(np.float64) * (p + 2.0) / 8.0)[..., None]
+    valid = z["valid_mask"]
+    gbuf = pp.GBuffer(position=z["position_view"], normal=z["normal_view"],
+                      camera_position=(0.0, 0.0, 0.0),
+                      material_id=np.where(valid, 0, -1).astype(np.int32), diffuse=albedo,
+                      specular=spec, shininess=np.where(valid, p, 1.0))
+    lights = pp.PointLights(z["light_position_view"].astype(np.float64),
+                            z["light_color"].astype(np.float64),
+                            range=z["light_attenuation_end"].astype(np.float64),
+                            falloff="linear",
+                            falloff_start=z["light_attenuation_begin"].astype(np.float64))
+    return gbuf, lights, z["ispc_tile_light_count"]
+
+
+def tsc_mhz():
+    """(MHz, where it came from): the TSC frequency rdtsc counts at."""
+    try:
+        log = subprocess.run(["dmesg"], capture_output=True, text=True, timeout=10).stdout
+    except (OSError, subprocess.SubprocessError):
+        log = ""
+    m = (re.findall(r"tsc: Refined TSC clocksource calibration: ([0-9.]+) MHz", log)
+         or re.findall(r"tsc: Detected ([0-9.]+) MHz", log))
+    if m:
+        return float(m[-1]), "kernel log"
+    info = Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").is_file() else ""
+    flags = re.search(r"^flags\s*:(.*)$", info, re.M)
+    mhz = re.search(r"^cpu MHz\s*:\s*([0-9.]+)", info, re.M)
+    if flags and mhz and {"constant_tsc", "tsc_known_freq"} <= set(flags.group(1).split()):
+        return float(mhz.group(1)), "/proc/cpuinfo (tsc_known_freq)"
+    raise SystemExit("bench.culling --ispc: the TSC frequency is not known here; pass "
+                     "--tsc-mhz (ISPC times its frames in rdtsc ticks)")
+
+
+def read_ppm(path):
+    """An 8-bit binary PPM (P6) as an (H, W, 3) uint8 array."""
+    data = Path(path).read_bytes()
+    m = re.match(rb"P6\s+(\d+)\s+(\d+)\s+255\s", data)
+    w, h = int(m.group(1)), int(m.group(2))
+    return np.frombuffer(data, np.uint8, w * h * 3, m.end()).reshape(h, w, 3)
+
+
+def ispc_run(binary, bin_path, samples, frames, mhz, image=False):
+    """Frame times in ms, one per sample (each the mean over `frames` frames), of one run of
+    ISPC's deferred_shading (its serial C++ reference skipped); with `image`, also the frame
+    it wrote."""
+    with tempfile.TemporaryDirectory() as cwd:   # it writes .ppm images where it runs
+        r = subprocess.run([str(binary), str(bin_path), str(samples), "0", str(frames)],
+                           cwd=cwd, capture_output=True, text=True)
+        frame = (read_ppm(Path(cwd) / "deferred-ispc-static.ppm")
+                 if image and r.returncode == 0 else None)
+    if r.returncode == -signal.SIGILL or r.returncode == 128 + signal.SIGILL:
+        raise SystemExit(f"bench.culling --ispc: {binary} stopped on an illegal instruction: "
+                         "it was compiled for an instruction set this CPU lacks (the peer's "
+                         "build targets AVX-512); rebuild ISPC's examples/cpu/deferred for "
+                         "this CPU and pass it as --ispc-binary")
+    if r.returncode != 0:
+        raise SystemExit(f"bench.culling --ispc: {binary} failed ({r.returncode}):\n"
+                         f"{r.stdout[-2000:]}{r.stderr[-2000:]}")
+    mcyc = [float(v) for v in re.findall(r"ISPC \+ TASKS run:.*?\[([0-9.]+)\]", r.stdout)]
+    if len(mcyc) != samples:
+        raise SystemExit(f"bench.culling --ispc: expected {samples} timings from {binary}, "
+                         f"got:\n{r.stdout[-2000:]}")
+    ms = [m * 1048576 / (mhz * 1e3) for m in mcyc]
+    return (ms, frame) if image else ms
+
+
+def pyphongcl_run(shader, dev, lights, output, precision, samples, frames):
+    """Frame times in ms, one per sample (each the mean over `frames` full shade() calls)."""
+    kw = dict(model="blinn-phong", precision=precision, culling=True, tile=16, output=output)
+    out = []
+    for _ in range(samples):
+        t0 = time.perf_counter()
+        for _ in range(frames):
+            img = shader.shade(dev, None, lights, **kw)
+        out.append(1e3 * (time.perf_counter() - t0) / frames)
+    assert img.dtype == (np.uint8 if output == "srgb8" else np.float32)
+    return out
+
+
+def spread(values):
+    return f"{statistics.median(values):6.2f} ({min(values):.2f}-{max(values):.2f})"
+
+
+def ispc_main(args, shader):
+    peer = Path(args.ispc)
+    binary = Path(args.ispc_binary) if args.ispc_binary else peer / "deferred_shading"
+    if not binary.is_file():
+        raise SystemExit(f"bench.culling --ispc: no ISPC binary at {binary}")
+    mhz, mhz_from = (args.tsc_mhz, "--tsc-mhz") if args.tsc_mhz else tsc_mhz()
+    size = (1280, 720)
+    workdir = Path(args.ispc_inputs or tempfile.mkdtemp(prefix="ispc-inputs-"))
+    workdir.mkdir(parents=True, exist_ok=True)
+    bin_path, npz_path = ispc_inputs(peer, size, workdir)
+    gbuf, lights, ispc_counts = ispc_scene(npz_path)
+    dev = shader.upload(gbuf, precision=args.precision)
+    device = f"{shader.device.name.strip()} | {shader.device.platform.version.strip()}"
+    lines = [f"bench.culling --ispc on {device}: ISPC {binary} (TSC {mhz:.1f} MHz from "
+             f"{mhz_from}) against pyphongcl, precision {args.precision}, ISPC's scene "
+             f"{size[0]}x{size[1]}, {len(lights)} lights; {args.rounds} rounds of "
+             f"{args.samples} samples x {args.frames} frames each; ms per frame, median "
+             f"(range) over samples; load before: {os.getloadavg()[0]:.2f}"]
+    print(lines[0], flush=True)
+    # warm-up: builds, pools, ISPC's page cache
+    for output in ("srgb8", "float"):
+        pyphongcl_run(shader, dev, lights, output, args.precision, 1, 3)
+    _, ispc_img = ispc_run(binary, bin_path, 1, 3, mhz, image=True)
+    img8 = shader.shade(dev, None, lights, model="blinn-phong", precision=args.precision,
+                        culling=True, tile=16, output="srgb8")
+    stats = shader.last_culling_stats
+    # the same scene: ISPC's frame (gamma 1/2.2, its own specular weighting) beside ours
+    diff = np.abs(ispc_img.astype(int) - img8.astype(int))
+    lines.append(f"lights per 16x16 tile: pyphongcl mean {stats.mean_lights_per_tile:.1f} max "
+                 f"{stats.max_lights_per_tile}; ISPC mean {ispc_counts.mean():.1f} max "
+                 f"{ispc_counts.max()}; srgb8 image {img8.nbytes / 1e6:.2f} MB, float "
+                 f"{img8.size * 4 / 1e6:.2f} MB; |pyphongcl - ISPC| mean {diff.mean():.2f}, "
+                 f"median {np.median(diff):.0f}, 99th percentile "
+                 f"{np.percentile(diff, 99):.0f} levels")
+    print(lines[-1], flush=True)
+    runs = {"ispc": [], "srgb8": [], "float": []}
+    ratios = []
+    for r in range(args.rounds):
+        rnd = {"ispc": ispc_run(binary, bin_path, args.samples, args.frames, mhz)}
+        for output in ("srgb8", "float"):
+            rnd[output] = pyphongcl_run(shader, dev, lights, output, args.precision,
+                                        args.samples, args.frames)
+        for k, v in rnd.items():
+            runs[k] += v
+        ratios.append(statistics.median(rnd["srgb8"]) / statistics.median(rnd["ispc"]))
+        line = (f"round {r + 1}: ISPC {spread(rnd['ispc'])}  pyphongcl srgb8 "
+                f"{spread(rnd['srgb8'])}  float {spread(rnd['float'])}  ratio {ratios[-1]:.2f}")
+        print(line, flush=True)
+        lines.append(line)
+    ratio = statistics.median(runs["srgb8"]) / statistics.median(runs["ispc"])
+    summary = [f"ISPC frame            {spread(runs['ispc'])} ms",
+               f"pyphongcl srgb8 frame {spread(runs['srgb8'])} ms (8-bit image in host memory)",
+               f"pyphongcl float frame {spread(runs['float'])} ms (float32 image)",
+               f"ratio pyphongcl srgb8 / ISPC: {ratio:.2f} (rounds {min(ratios):.2f}-"
+               f"{max(ratios):.2f}); float / ISPC: "
+               f"{statistics.median(runs['float']) / statistics.median(runs['ispc']):.2f}; "
+               f"load after: {os.getloadavg()[0]:.2f}"]
+    for line in summary:
+        print(line)
+    lines += summary
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "culling-ispc.json").write_text(json.dumps(dict(
+        device=device, ispc_binary=str(binary), tsc_mhz=mhz, precision=args.precision,
+        rounds=args.rounds, samples=args.samples, frames=args.frames, ms=runs,
+        round_ratios=ratios, ratio=ratio), indent=1))
+    (out / "culling-ispc.txt").write_text("\n".join(lines) + "\n")
+    print(f"wrote {out / 'culling-ispc.json'} and {out / 'culling-ispc.txt'}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m bench.culling", description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="1280x720 only, 256/1024/4096 lights")
@@ -179,11 +372,25 @@ def main(argv=None):
                          "scene (and the shaded frame beside it as *-frame.png)")
     ap.add_argument("--calibrate", action="store_true",
                     help="print the 16x16 mean list length at 1024 lights for a few ranges")
+    ap.add_argument("--ispc", metavar="PEER",
+                    help="side by side with ISPC's deferred example: the folder holding it "
+                         "and its gen_deferred_input.py (e.g. ../shared/peers/ispc-deferred)")
+    ap.add_argument("--ispc-binary", metavar="PATH",
+                    help="ISPC's deferred_shading to run (default PEER/deferred_shading)")
+    ap.add_argument("--ispc-inputs", metavar="DIR",
+                    help="where the generated ISPC input is kept (default: a temporary folder)")
+    ap.add_argument("--tsc-mhz", type=float, help="TSC frequency for ISPC's cycle counts")
+    ap.add_argument("--rounds", type=int, default=5, help="--ispc: alternating rounds")
+    ap.add_argument("--samples", type=int, default=3, help="--ispc: samples per round")
+    ap.add_argument("--frames", type=int, default=20, help="--ispc: frames per sample")
     args = ap.parse_args(argv)
     tiles = [int(t) for t in args.tiles.split(",") if t]
     ctx = pp.Shader().context
     q = cl.CommandQueue(ctx, properties=cl.command_queue_properties.PROFILING_ENABLE)
     shader = pp.Shader(q)
+    if args.ispc:
+        ispc_main(args, shader)
+        return
     if args.heatmap:
         gbuf = room_gbuffer(1280, 720)
         dev = shader.upload(gbuf)
