@@ -20,7 +20,7 @@
  *   point_lights  6 planes of n_point: position xyz (camera-relative), intensity rgb
  *   dir_lights    6 planes of n_dir: unit vector toward the light xyz, intensity rgb
  *   uniforms      Ia rgb, background rgb, camera position rgb (in the shifted frame)
- *   out           interleaved rgb per pixel
+ *   out           interleaved rgb per pixel: real, or the OUTPUT_* format (kernels/output.h)
  *   ranged_lights RANGED_PLANES planes of n_ranged (HAS_RANGED: ranged point and spot lights,
  *                 pyphongcl/lights.py RangedLights): position xyz, intensity rgb, r^2, linear
  *                 falloff a, b, inverse-square 1/r^4, invsq flag, 1/d_min^2, d_min^2, spot
@@ -40,7 +40,8 @@
  *   0 = one block). Ranged lights: HAS_RANGED, RANGE_LINEAR, RANGE_INVSQ (falloff terms
  *   compiled in; "none" needs neither), HAS_SPOT; TILED (loop over the tile's light list
  *   instead of all ranged lights). Scenes without ranged lights compile exactly the kernel
- *   they did before ranges existed.
+ *   they did before ranges existed. Output: OUTPUT_HALF | OUTPUT_SRGB8 | OUTPUT_LINEAR8
+ *   (kernels/output.h; none for float), stored by the epilogue; never with accumulate.
  */
 #include "layout.h"
 #include "common.h"
