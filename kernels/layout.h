@@ -155,6 +155,15 @@
 #define STI_UNUSED 6
 #define STI_ROWS 8
 
+/* SHADOW_ENTRY: 16 rows */
+#define SE_EDGES 0
+#define SE_Z 9
+#define SE_Y0 12
+#define SE_Y1 13
+#define SE_OWN 14
+#define SE_UNUSED 15
+#define SE_ROWS 16
+
 /* SHADOW_COUNTERS: 4 rows */
 #define SC_TOTAL 0
 #define SC_UNUSED 1

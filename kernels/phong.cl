@@ -377,6 +377,10 @@ static inline int ordered_int(float f) {
 static inline float from_ordered_int(int i) { return as_float(i ^ ((i >> 31) & 0x7fffffff)); }
 #endif
 
+#if defined(HAS_SHADOWS)
+#include "shadow.h"
+#endif
+
 __kernel void shade(const int n_groups, const int plane,
                     __global const real *position, __global const real *normal,
                     __global const real *view, __global const int *material_id,
@@ -390,7 +394,10 @@ __kernel void shade(const int n_groups, const int plane,
                     const int tile_capacity, const int width, const int npix,
                     const int tile_w, const int tile_h, const int tiles_x,
                     const int accumulate, __global const real *spheres, const int n_spheres,
-                    const int height, __global int *tile_valid)
+                    const int height, __global int *tile_valid,
+                    __global const real *shadow_lights, const int n_shadow,
+                    __global const real *shadow_faces, const int n_shadow_faces,
+                    __global const int *shadow_faces_i, __global const float *shadow_depth)
 {
 #if defined(TILE_LOCAL)
     /* gpu target, tiled: one work-group per tile (tile_w x tile_h work-items, one pixel
@@ -634,6 +641,16 @@ __kernel void shade(const int n_groups, const int plane,
             dir_light(&b, &q, dir_lights, n_dir, k);
         sums_add(&total, &b);
     }
+#endif
+#if defined(HAS_SHADOWS)
+    /* shadowed lights (kernels/shadow.h): a loop of their own, each light times its visibility */
+#if defined(HAS_BACKGROUND)
+    const int n_shadow_used = any_shaded ? n_shadow : 0;
+#else
+    const int n_shadow_used = n_shadow;
+#endif
+    shadow_lights_add(&total, &q, shadow_lights, n_shadow_used, shadow_faces, n_shadow_faces,
+                      shadow_faces_i, shadow_depth);
 #endif
     const realv dr = total.dr, dg = total.dg, db = total.db;
     const realv sr = total.sr, sg = total.sg, sb = total.sb;

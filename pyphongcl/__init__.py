@@ -12,7 +12,8 @@ passes/: upload, shading, culling, raster), _cl (programs, kernels, buffers), re
 float64 twin), color, meshes (MeshScene, load_scene via trimesh), io (EXR/PNG via OpenImageIO:
 write_image, read_gbuffer), config (JSON settings), scene (Camera, the built-in demo scene),
 frame (one frame as every command makes it), sequence (frame sequences on Dask; optional),
-export (every kernel variant as a file), cli (the `pyphongcl` command).
+export (every kernel variant as a file), cli (the `pyphongcl` command), shadows (ShadowMap:
+shadow maps as data, their conventions).
 """
 
 from . import culling, precision, reference
@@ -25,6 +26,7 @@ from .materials import Material, specular_normalisation
 from .meshes import MeshScene, Texture, load_scene
 from .scene import Camera
 from .shader import DeviceGBuffer, DeviceImage, Shader
+from .shadows import ShadowMap
 from .variants import PRECISIONS, Variant
 
 __version__ = "0.1.0"
@@ -32,6 +34,6 @@ __version__ = "0.1.0"
 __all__ = [
     "Camera", "MeshScene", "load_scene", "read_gbuffer", "read_image", "write_gbuffer",
     "write_image", "DeviceGBuffer", "DeviceImage", "DirectionalLights", "GBuffer", "Material", "PRECISIONS",
-    "PointLights", "Shader", "SpotLights", "Variant", "choose_device", "describe_devices", "linear_to_srgb",
+    "PointLights", "Shader", "ShadowMap", "SpotLights", "Variant", "choose_device", "describe_devices", "linear_to_srgb",
     "list_devices", "culling", "precision", "reference", "TONEMAPS", "tone_map", "Texture", "specular_normalisation", "srgb_to_linear", "to_rgb8",
 ]

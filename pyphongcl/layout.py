@@ -25,6 +25,7 @@ Each packed array is a table of named rows (planes): the host packs it by name w
 |                   |               | size at w = 1; first texel in the depth buffer               |
 | SHADOW_RASTER_F/_I| SRF_, SRI_    | the depth-only rasteriser's faces (kernels/raster.cl)        |
 | SHADOW_TRI_F/_I   | STF_, STI_    | its per (triangle, face) records                             |
+| SHADOW_ENTRY      | SE_           | its tile lists' entries (copies of the records' fields)      |
 | SHADOW_COUNTERS   | SC_           | its list length                                              |
 
 Per-pixel material planes: PIXEL_CHANNELS in this order, each present channel packed as its
@@ -187,6 +188,14 @@ SHADOW_TRI_I = Rows("SHADOW_TRI_I", "STI_", [
     ("face", 1),
     ("unused", 2),
 ])
+#: an entry of a tile's list: a copy of the record's fields the tile needs (read in order, one
+#: cache line, instead of a random access into the records); ints as their float bit patterns
+SHADOW_ENTRY = Rows("SHADOW_ENTRY", "SE_", [
+    ("edges", 9), ("z", 3),
+    ("y0", 1), ("y1", 1),      # the record's rows (as_float of the int)
+    ("own", 1),                # edge ownership bits (as_float of the int)
+    ("unused", 1),
+])
 SHADOW_COUNTERS = Rows("SHADOW_COUNTERS", "SC_", [
     ("total", 1),              # entries in all tile lists
     ("unused", 3),
@@ -194,7 +203,7 @@ SHADOW_COUNTERS = Rows("SHADOW_COUNTERS", "SC_", [
 LAYOUTS = (MATERIAL, POINT_LIGHTS, DIR_LIGHTS, RANGED_LIGHTS, UNIFORMS, RASTER_CAMERA,
            UPLOAD_COUNTERS, RASTER_COUNTERS, BIG_TRIANGLE_F, BIG_TRIANGLE_I, TEXTURE_F,
            TEXTURE_I, SHADOW_LIGHTS, SHADOW_FACES, SHADOW_FACES_I, SHADOW_RASTER_F,
-           SHADOW_RASTER_I, SHADOW_TRI_F, SHADOW_TRI_I, SHADOW_COUNTERS)
+           SHADOW_RASTER_I, SHADOW_TRI_F, SHADOW_TRI_I, SHADOW_ENTRY, SHADOW_COUNTERS)
 
 #: per-pixel material channels, in packing order, with their plane counts and PIXEL_PLANES bits
 PIXEL_CHANNELS = (("ambient", 3), ("diffuse", 3), ("specular", 3), ("shininess", 1))

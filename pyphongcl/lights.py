@@ -128,7 +128,34 @@ def _range_falloff(kind, count, range, falloff, falloff_start, min_distance,
     return r, falloff, start, dmin
 
 
-class _PositionedLights:
+def _shadow_maps(kind, maps, count):
+    """None, or `maps` as a tuple of one pyphongcl.shadows.ShadowMap per light."""
+    if maps is None:
+        return None
+    from .shadows import check_maps
+
+    return check_maps(kind, maps, count)
+
+
+class _ShadowCasting:
+    """What every light set shares: optional shadow maps, one per light (pyphongcl.shadows)."""
+
+    shadow_maps = None
+
+    @property
+    def shadowed(self):
+        """True if the set has shadow maps (its lights are shaded in the shadowed loop)."""
+        return self.shadow_maps is not None
+
+    def with_shadow_maps(self, maps):
+        """A copy of this set with `maps` (one ShadowMap per light; None: no shadows)."""
+        out = object.__new__(type(self))
+        out.__dict__.update(self.__dict__)
+        out.shadow_maps = _shadow_maps(type(self).__name__, maps, len(self))
+        return out
+
+
+class _PositionedLights(_ShadowCasting):
     """What point and spot lights share: K positions, an optional range."""
 
     @property
@@ -145,14 +172,16 @@ class PointLights(_PositionedLights):
     range: None (unranged, the classic model) or a scalar / (K,) array of finite ranges > 0;
     falloff: "none" | "linear" | "inverse-square" (module docstring); falloff_start: for
     "linear", a scalar / (K,) in [0, range) (default 0); min_distance: for "inverse-square",
-    the d_min guard (default range / 100)."""
+    the d_min guard (default range / 100); shadow_maps: None, or one ShadowMap per light
+    (pyphongcl.shadows: six faces each, as shader.shadow_maps makes them)."""
 
     def __init__(self, position, intensity, range=None, falloff="none", falloff_start=None,
-                 min_distance=None):
+                 min_distance=None, shadow_maps=None):
         self.position, self.intensity = _light_arrays("PointLights", "position", position,
                                                       intensity)
         self.range, self.falloff, self.falloff_start, self.min_distance = _range_falloff(
             "PointLights", len(self.position), range, falloff, falloff_start, min_distance)
+        self.shadow_maps = _shadow_maps("PointLights", shadow_maps, len(self.position))
 
     def __repr__(self):
         extra = f", range, falloff={self.falloff!r}" if self.ranged else ""
@@ -163,10 +192,11 @@ class SpotLights(_PositionedLights):
     """K spot lights: position (K, 3), direction (K, 3) of the cone axis (where the light
     travels; normalised here), intensity (K, 3), inner_angle / outer_angle cone half-angles in
     degrees (scalars or (K,), 0 <= inner <= outer < 90), and range / falloff / falloff_start /
-    min_distance as for PointLights (range=None: unbounded, never culled)."""
+    min_distance as for PointLights (range=None: unbounded, never culled); shadow_maps: None,
+    or one ShadowMap per light (pyphongcl.shadows)."""
 
     def __init__(self, position, direction, intensity, inner_angle, outer_angle, range=None,
-                 falloff="none", falloff_start=None, min_distance=None):
+                 falloff="none", falloff_start=None, min_distance=None, shadow_maps=None):
         self.position, self.intensity = _light_arrays("SpotLights", "position", position,
                                                       intensity)
         k = len(self.position)
@@ -192,21 +222,24 @@ class SpotLights(_PositionedLights):
                              f"{float(self.outer_angle[i])!r}")
         self.range, self.falloff, self.falloff_start, self.min_distance = _range_falloff(
             "SpotLights", k, range, falloff, falloff_start, min_distance)
+        self.shadow_maps = _shadow_maps("SpotLights", shadow_maps, k)
 
     def __repr__(self):
         return f"SpotLights({len(self)} lights)"
 
 
-class DirectionalLights:
-    """J directional lights: `direction` (J, 3) the light travels (normalised here), `intensity`."""
+class DirectionalLights(_ShadowCasting):
+    """J directional lights: `direction` (J, 3) the light travels (normalised here), `intensity`;
+    shadow_maps: None, or one ShadowMap per light (pyphongcl.shadows)."""
 
-    def __init__(self, direction, intensity):
+    def __init__(self, direction, intensity, shadow_maps=None):
         d, self.intensity = _light_arrays("DirectionalLights", "direction", direction, intensity)
         length = np.linalg.norm(d, axis=1)
         if np.any(length == 0):
             raise ValueError(f"DirectionalLights.direction: light {int(np.argmin(length))} has "
                              "zero length; a direction is needed")
         self.direction = d / length[:, None]
+        self.shadow_maps = _shadow_maps("DirectionalLights", shadow_maps, len(d))
 
     def __len__(self):
         return self.direction.shape[0]
@@ -301,6 +334,12 @@ def light_sets(lights):
             raise TypeError(f"lights[{i}]: expected PointLights, SpotLights or "
                             f"DirectionalLights, got {type(s).__name__}")
     return sets
+
+
+def split_shadowed(lights):
+    """(unshadowed, shadowed): the light sets of `lights` without and with shadow maps."""
+    sets = light_sets(lights)
+    return [s for s in sets if not s.shadowed], [s for s in sets if s.shadowed]
 
 
 def collect_lights(lights, ranged=False):

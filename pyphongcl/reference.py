@@ -21,6 +21,10 @@ Ranged point lights and spot lights (pyphongcl.lights has the formulas and their
 I_k becomes att(d) * spot * I_k, exactly 0 where d^2 > r^2 (the kernel makes the same test on
 d^2, so a light at exactly its range is judged alike when d^2 and r^2 are exact).
 
+Shadowed lights (a light set with shadow_maps, pyphongcl.shadows): each light's diffuse and
+specular times shadow_visibility (below: kernels/shadow.h's test in float64, from each
+ShadowMap's own depth, matrices and filter settings).
+
 Independence from the host's packing: the materials are read from each Material's own
 attributes and the lights from each light set's own attributes (positions, intensities, range,
 falloff, cone angles in degrees), never from the packed material table or the merged / packed
@@ -117,6 +121,67 @@ def spot_factor(cos_t, cos_inner, cos_outer):
         t = np.where(diff > 0, np.clip((cos_t - co) / np.where(diff > 0, diff, 1.0), 0, 1),
                      np.where(cos_t > co, 1.0, 0.0))
     return t * t * (3.0 - 2.0 * t)
+
+
+def shadow_visibility(shadow_map, points, normals, to_light):
+    """(P,) visibility in [0, 1] of world `points` (P, 3) with unit `normals` for a light
+    whose unit vectors toward it are `to_light` (P, 3), from `shadow_map` (a ShadowMap): the
+    test of pyphongcl.shadows (face farthest inside, normal offset, bias, n x n PCF), float64."""
+    m = shadow_map
+    P = np.asarray(points, np.float64).reshape(-1, 3)
+    N = np.asarray(normals, np.float64).reshape(-1, 3)
+    L = np.asarray(to_light, np.float64).reshape(-1, 3)
+    ph = np.concatenate([P, np.ones((len(P), 1))], axis=1)
+    texel = m.texel_size
+    best_m = np.full(len(P), -1.0)
+    best_w = np.ones(len(P))
+    clip = np.zeros((len(P), 4))
+    clip[:, 3] = 1.0
+    mn = np.zeros((len(P), 4))
+    tex = np.zeros(len(P))
+    face = np.zeros(len(P), np.int64)
+    for f in range(m.faces):
+        c = ph @ m.matrix[f].T
+        x, y, z, w = c.T
+        marg = w - np.maximum(np.abs(x), np.abs(y))
+        better = (w > 0) & (marg >= 0) & (z >= 0) & (z <= w) & (marg * best_w > best_m * w)
+        best_m = np.where(better, marg, best_m)
+        best_w = np.where(better, w, best_w)
+        clip[better] = c[better]
+        mn[better] = N[better] @ m.matrix[f][:, :3].T
+        tex[better] = texel[f]
+        face[better] = f
+    have = best_m >= 0
+    cos = np.minimum(np.einsum("pc,pc->p", N, L), 1.0)
+    sin = np.sqrt(np.maximum(1.0 - cos * cos, 0.0))
+    n = m.pcf
+    delta = m.normal_offset * (1.0 + (n - 1) * 0.5) * tex * clip[:, 3] * sin
+    c2 = clip + delta[:, None] * mn
+    w2 = np.where(c2[:, 3] > 0, c2[:, 3], 1.0)
+    s = (c2[:, 0] / w2 + 1.0) * (0.5 * m.width)
+    r = (1.0 - c2[:, 1] / w2) * (0.5 * m.height)
+    zr = c2[:, 2] / w2 - m.bias
+    s = np.clip(np.nan_to_num(s, nan=-4.0), -4.0, m.width + 4.0)
+    r = np.clip(np.nan_to_num(r, nan=-4.0), -4.0, m.height + 4.0)
+    i0 = np.floor(s + 0.5 - 0.5 * n).astype(np.int64)
+    j0 = np.floor(r + 0.5 - 0.5 * n).astype(np.int64)
+    depth = m.depth
+    lit = np.zeros(len(P))
+    for dj in range(n):
+        j = np.clip(j0 + dj, 0, m.height - 1)
+        for di in range(n):
+            i = np.clip(i0 + di, 0, m.width - 1)
+            lit += zr <= depth[face, j, i]
+    return np.where(have, lit / (n * n), 1.0)
+
+
+def _visibility(ls, k, P, N, L):
+    """(p, k) visibility of the lights k (a slice) of the set `ls` (None: no shadow maps),
+    L (p, k, 3) the unit vectors toward them."""
+    if not getattr(ls, "shadowed", False):
+        return None
+    maps = ls.shadow_maps[k]
+    return np.stack([shadow_visibility(mp, P, N, L[:, j]) for j, mp in enumerate(maps)], axis=1)
 
 
 def shade(gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0), model="phong",
@@ -221,7 +286,7 @@ def shade_with_condition(gbuffer, materials=None, lights=None, ambient_light=(0.
         for start in range(0, len(ls.position), LIGHT_BATCH):
             k = slice(start, start + LIGHT_BATCH)
             L = _normalise(ls.position[k][None, :, :] - P_[:, None, :])  # 0 where light at P
-            add(*accumulate(L, ls.intensity[k]))
+            add(*accumulate(L, ls.intensity[k], _visibility(ls, k, P_, N_, L)))
     for ls in ranged_sets:
         spot = isinstance(ls, SpotLights)
         if spot:
@@ -241,13 +306,14 @@ def shade_with_condition(gbuffer, materials=None, lights=None, ambient_light=(0.
             if spot:
                 cos_t = -np.einsum("pkc,kc->pk", L, ls.direction[k])
                 att = att * spot_factor(cos_t, cos_inner[k], cos_outer[k])
-            add(*accumulate(L, ls.intensity[k], att))
+            vis = _visibility(ls, k, P_, N_, L)
+            add(*accumulate(L, ls.intensity[k], att if vis is None else att * vis))
     for ls in dir_sets:
         to_light = ls.to_light
         for start in range(0, len(to_light), LIGHT_BATCH):
             k = slice(start, start + LIGHT_BATCH)
             L = np.broadcast_to(to_light[k][None, :, :], (P_.shape[0], len(to_light[k]), 3))
-            add(*accumulate(L, ls.intensity[k]))
+            add(*accumulate(L, ls.intensity[k], _visibility(ls, k, P_, N_, L)))
     diffuse_sum[valid] = dsum
     specular_sum[valid] = ssum
     weighted_sum[valid] = wsum

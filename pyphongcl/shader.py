@@ -138,6 +138,23 @@ class Shader:
         return rasterize(self, scene, camera, near=near, atomics=atomics, queue=queue,
                          wait_for=wait_for)
 
+    def shadow_maps(self, scene, lights, size=2048, pcf=3, bias=None, normal_offset=None,
+                    bounds=None, queue=None, wait_for=None):
+        """Shadow maps of a MeshScene for `lights` (a light set: a list of one ShadowMap per
+        light; a list of sets: one such list per set), rasterised depth-only on the device,
+        all in one buffer that stays there (pyphongcl/passes/shadows.py; conventions in
+        pyphongcl/shadows.py): directional lights orthographic, fitted to the scene's
+        bounding box (or `bounds`, (lo, hi): the region the maps must hold); spot lights their
+        cone; point lights six cube faces; size x size texels per face; pcf, bias,
+        normal_offset: the maps' filter (ShadowMap; None: its defaults).
+        Attach them with set.with_shadow_maps(maps) or shadow_maps=maps. Not blocking but
+        for one small read-back (the tile lists' length)."""
+        from .passes.shadows import make_maps
+
+        return make_maps(self, scene, lights, size=size, pcf=pcf, bias=bias,
+                         normal_offset=normal_offset, bounds=bounds, queue=queue,
+                         wait_for=wait_for)
+
     # -- upload --------------------------------------------------------------------------------
     def upload(self, gbuffer, precision="float32", origin=None, queue=None, wait_for=None):
         """Copy `gbuffer` to the device once; the result can be shaded frame after frame.

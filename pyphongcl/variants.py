@@ -82,6 +82,9 @@ class Variant:
     pixel_planes: int = 0
     #: the specular complement without cancellation (exponents above HIGH_N_MIN)
     high_n: bool = False
+    #: shadowed lights (pyphongcl/shadows.py): their own loop with shadow-map visibility
+    #: (kernels/shadow.h); without them the kernel is the one it was before shadows
+    has_shadows: bool = False
     #: the image format the kernel stores (OUTPUTS): "float" (real), "half", "srgb8", "linear8"
     output: str = "float"
 
@@ -104,7 +107,7 @@ class Variant:
                                     tiled=False)
         if not (v.tiled and v.target == "gpu"):
             v = dataclasses.replace(v, tile_local=False)
-        if not (v.has_point or v.has_directional or v.has_ranged):
+        if not (v.has_point or v.has_directional or v.has_ranged or v.has_shadows):
             v = dataclasses.replace(v, has_diffuse=False, has_specular=False)
         if not v.has_diffuse:
             v = dataclasses.replace(v, kd_src=SRC_CONST)
@@ -150,7 +153,7 @@ class Variant:
                          ("HAS_RANGED", v.has_ranged), ("RANGE_LINEAR", v.range_linear),
                          ("RANGE_INVSQ", v.range_invsq), ("HAS_SPOT", v.has_spot),
                          ("TILED", v.tiled), ("TILE_LOCAL", v.tile_local),
-                         ("HIGH_N", v.high_n)):
+                         ("HIGH_N", v.high_n), ("HAS_SHADOWS", v.has_shadows)):
             if on:
                 opts.append("-D" + flag)
         for name, src in (("KA_SRC", v.ka_src), ("KD_SRC", v.kd_src), ("KS_SRC", v.ks_src),

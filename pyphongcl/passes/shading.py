@@ -25,7 +25,7 @@ import pyopencl as cl
 from .. import _cl
 from ..layout import (DIR_LIGHTS, MATERIAL, PIXEL_BITS, POINT_LIGHTS, RANGED_LIGHTS,
                       SRC_CONST, SRC_PIXEL, SRC_TABLE, UNIFORMS)
-from ..lights import FALLOFFS, RangedLights, collect_lights
+from ..lights import FALLOFFS, RangedLights, collect_lights, split_shadowed
 from ..materials import collect_materials, material_table
 from ..variants import HIGH_N_MIN, OUTPUTS, Variant
 
@@ -52,6 +52,9 @@ class ShadingInputs:
     dir_to_light: np.ndarray
     dir_intensity: np.ndarray
     ranged: RangedLights
+    #: light sets with shadow maps (pyphongcl.shadows): shaded in their own loop
+    #: (kernels/shadow.h), never merged into the arrays above
+    shadowed: tuple = ()
 
     @property
     def n_unranged(self):
@@ -60,6 +63,7 @@ class ShadingInputs:
 
 def scene_inputs(dev, planes, materials, lights, model, need_table=True):
     """ShadingInputs for shading `dev` (its `planes`) with `materials` and `lights`."""
+    lights, shadowed = split_shadowed(lights)
     (pp, pi), (dl, di), rl = collect_lights(lights, ranged=True)
     # a light with zero intensity adds nothing: leave it out of the loop
     rl = rl.select(rl.intensity.max(axis=1, initial=0.0) > 0)
@@ -87,7 +91,7 @@ def scene_inputs(dev, planes, materials, lights, model, need_table=True):
         dl = np.concatenate([dl, rel[far] / dist[far, None]])
         di = np.concatenate([di, pi[far]])
         pp, pi = pp[~far], pi[~far]
-    return ShadingInputs(table, pp, pi, dl, di, rl)
+    return ShadingInputs(table, pp, pi, dl, di, rl, tuple(shadowed))
 
 
 def choose_variant(dev, planes, inputs, model, precision, energy_conserving, light_block,
@@ -127,7 +131,8 @@ def choose_variant(dev, planes, inputs, model, precision, energy_conserving, lig
         range_invsq=bool(np.any(ranged.kind == FALLOFFS.index("inverse-square"))),
         has_spot=bool(np.any(ranged.is_spot)), tiled=bool(tiled),
         high_n=bool(n_max > HIGH_N_MIN[precision]),
-        pixel_planes=sum(PIXEL_BITS[c] for c in dev.pixel_channels)).canonical()
+        pixel_planes=sum(PIXEL_BITS[c] for c in dev.pixel_channels),
+        has_shadows=bool(inputs.shadowed)).canonical()
 
 
 def max_shininess(dev, planes, table):
@@ -204,6 +209,8 @@ def split(inputs, max_lights, const_bytes=None, itemsize=4):
                                    inputs.dir_intensity[d:d1],
                                    inputs.ranged.select(slice(r, r1))))
         p, r, d = p1, r1, d1
+    if parts and inputs.shadowed:   # the shadowed lights (a few) go with the first launch
+        parts[0] = dataclasses.replace(parts[0], shadowed=inputs.shadowed)
     return parts
 
 
@@ -252,6 +259,7 @@ def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, o
         width=dev.width, height=dev.height, npix=dev.npix, plane=dev.plane,
         tile_w=tile[0], tile_h=tile[1], accumulate=int(bool(accumulate)),
         spheres=dummy, n_spheres=0, tile_valid=dummy)
+    args.update(shadow_args(context, queue, dev, inputs, variant, upload, keep, waits))
     kernel = _cl.kernel(context, "phong.cl", variant.build_options(), "shade")
     n_groups = dev.plane // variant.lanes
     work_items, local = n_groups, None
@@ -286,6 +294,28 @@ def enqueue_encode(context, queue, dev, variant, image, out, wait_for=None):
     kernel = _cl.kernel(context, "encode.cl", opts, "encode")
     n_groups = dev.plane // variant.lanes
     return kernel(queue, n_groups, wait_for=wait_for, n_groups=n_groups, image=image, out=out)
+
+
+def shadow_args(context, queue, dev, inputs, variant, upload, keep, waits):
+    """The shadowed loop's kernel arguments (kernels/shadow.h): dummies where the frame (or
+    this launch of it) has no shadowed lights."""
+    dummy = _cl.dummy(context)
+    if not (variant.has_shadows and inputs.shadowed):
+        return dict(shadow_lights=dummy, n_shadow=0, shadow_faces=dummy, n_shadow_faces=0,
+                    shadow_faces_i=dummy, shadow_depth=dummy)
+    from . import shadows as shadow_pass
+
+    rows, faces, faces_i, depth, events, held = shadow_pass.pack_shadowed(
+        context, queue, dev, inputs.shadowed, pack_ranged)
+    keep.extend(held)
+    waits.extend(events)
+    buf, evt = _cl.buffers(context).upload(queue, faces_i)
+    keep.append(buf)
+    if evt is not None:
+        waits.append(evt)
+    return dict(shadow_lights=upload(rows), n_shadow=rows.shape[1],
+                shadow_faces=upload(faces), n_shadow_faces=faces.shape[1],
+                shadow_faces_i=buf, shadow_depth=depth)
 
 
 def local_tiles_fit(context, variant, tile):
