@@ -66,7 +66,24 @@ static inline realv shadow_visibility(const pixels *q, realv ndl, __global const
     realv cx = R(0), cy = R(0), cz = R(0), cw = R(1), mx = R(0), my = R(0), mz = R(0);
     realv mw = R(0), texel = R(0);
     intv off = (intv)(0);
-    for (int f = f0; f < f0 + nf; ++f) {
+    if (nf == 1) {   /* one face (spot and directional lights): no choice to make */
+#define SHADOW_M(i) LROW(sf, n_faces, SF_M + (i), f0)
+        cx = SHADOW_M(0) * q->px + SHADOW_M(1) * q->py + SHADOW_M(2) * q->pz + SHADOW_M(3);
+        cy = SHADOW_M(4) * q->px + SHADOW_M(5) * q->py + SHADOW_M(6) * q->pz + SHADOW_M(7);
+        cz = SHADOW_M(8) * q->px + SHADOW_M(9) * q->py + SHADOW_M(10) * q->pz + SHADOW_M(11);
+        cw = SHADOW_M(12) * q->px + SHADOW_M(13) * q->py + SHADOW_M(14) * q->pz + SHADOW_M(15);
+        const realv ax = WHERE(cx < R(0), -cx, cx), ay = WHERE(cy < R(0), -cy, cy);
+        bm = WHERE((cw > R(0)) & (cz >= R(0)) & (cz <= cw), cw - WHERE(ax > ay, ax, ay),
+                   (realv)(R(-1)));
+        mx = SHADOW_M(0) * q->nx + SHADOW_M(1) * q->ny + SHADOW_M(2) * q->nz;
+        my = SHADOW_M(4) * q->nx + SHADOW_M(5) * q->ny + SHADOW_M(6) * q->nz;
+        mz = SHADOW_M(8) * q->nx + SHADOW_M(9) * q->ny + SHADOW_M(10) * q->nz;
+        mw = SHADOW_M(12) * q->nx + SHADOW_M(13) * q->ny + SHADOW_M(14) * q->nz;
+        texel = (realv)(LROW(sf, n_faces, SF_TEXEL, f0));
+        off = (intv)(sfi[SFI_TEXEL0 * n_faces + f0]);
+#undef SHADOW_M
+    }
+    for (int f = f0; nf > 1 && f < f0 + nf; ++f) {
 #define SHADOW_M(i) LROW(sf, n_faces, SF_M + (i), f)
         const realv x = SHADOW_M(0) * q->px + SHADOW_M(1) * q->py + SHADOW_M(2) * q->pz + SHADOW_M(3);
         const realv y = SHADOW_M(4) * q->px + SHADOW_M(5) * q->py + SHADOW_M(6) * q->pz + SHADOW_M(7);
@@ -154,7 +171,9 @@ static inline void shadow_light(sums *b, const pixels *q, __global const real *s
     const realv ldv = (ux * q->vx + uy * q->vy + uz * q->vz) * inv;
     const intv inr = d2 <= LROW(sl, count, SL_R2, k);
     realv att = shadow_att(sl, count, k, ux, uy, uz, d2, inv);
-    if (ANY((ndl > R(0)) & inr))
+    /* the map only where the light reaches (lit, in range, inside the cone: most pixels
+     * are outside a spot light's cone) */
+    if (ANY((ndl > R(0)) & inr & (att > R(0))))
         att *= shadow_visibility(q, ndl, sl, count, k, sf, n_faces, sfi, depth);
     add_light_att(b, q, sl + SL_INTENSITY * count + k, count, ndl, ldv, ux * inv, uy * inv,
                   uz * inv, inr, att);
