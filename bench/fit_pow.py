@@ -133,16 +133,46 @@ def rsqrt_fast_error():
     return (raw.min(), raw.max()), (centred.min(), centred.max())
 
 
+def rsqrt_avx_error(seed_error=1.5 * 2.0 ** -12):
+    """Float32 error range of kernels/common.h rsqrt_avx (RSQRT_KIND 5: one step in correction
+    form; 6: a plain step then one in correction form) over [1, 4) (every 7th float), for seeds
+    at +-seed_error (Intel's documented bound for vrsqrtps; the error after a step grows with
+    the seed's), the multiply-adds fused as clang contracts them."""
+    x = np.arange(0x3F800000, 0x40800000, 7, dtype=np.uint32).view(np.float32)
+    exact = 1.0 / np.sqrt(x.astype(np.float64))
+    hx = np.float32(0.5) * x
+    f32 = np.float32
+
+    def fma(a, b, c):   # one rounding
+        return (a.astype(np.float64) * b.astype(np.float64) + c).astype(np.float32)
+
+    out = {}
+    for kind in (5, 6):
+        lo = hi = 0.0
+        for e0 in (-seed_error, seed_error):
+            y = (exact * (1.0 + e0)).astype(np.float32)
+            if kind == 6:
+                y = (y * fma(-(hx * y).astype(f32), y, 1.5)).astype(np.float32)
+            y = fma(y, fma(-(hx * y).astype(f32), y, 0.5), y.astype(np.float64))
+            rel = y.astype(np.float64) / exact - 1.0
+            lo, hi = min(lo, rel.min()), max(hi, rel.max())
+        out[kind] = (lo, hi)
+    return out
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--write", action="store_true", help="rewrite kernels/pow_poly.h")
     parser.add_argument("--rsqrt", action="store_true",
-                        help="print the error range of the fast rsqrt instead")
+                        help="print the error ranges of the rsqrt approximations instead")
     args = parser.parse_args(argv)
     if args.rsqrt:
         (lo, hi), (clo, chi) = rsqrt_fast_error()
         print(f"two Newton steps: rel. error {lo:.3e} .. {hi:.3e}; centred by 1.0000023: "
               f"{clo:.3e} .. {chi:.3e}")
+        for kind, (lo, hi) in rsqrt_avx_error().items():
+            print(f"vrsqrtps (seed error 1.5 * 2^-12), RSQRT_KIND {kind}: rel. error "
+                  f"{lo:.3e} .. {hi:.3e}")
         return
     text = header()
     if args.write:

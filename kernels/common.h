@@ -108,10 +108,17 @@ typedef uint16 uintv;
  * (rel. error <= 2^-14) is refined by Newton steps y' = y (1.5 - 0.5 x y^2):
  *   fast:    1 step,  max 1.96 ulp (1.32e-7 rel.), 5 operations
  *   float32: 2 steps, max 1.53 ulp (1.2e-7 rel.); IEEE 1/sqrt(x) is 1.49 ulp (two roundings)
+ * On x86 with AVX but not AVX-512 (e.g. AMD Zen 2/3), the 8-lane estimate vrsqrtps on each
+ * half (Intel documents rel. error <= 1.5 * 2^-12; Zen 3 measured 2.6e-4), the last step in
+ * correction form y' = y + y (0.5 - 0.5 x y^2) (one rounding of a small correction):
+ *   fast:    1 step,  2.91e-7 rel. for any seed within Intel's bound (`python -m
+ *            bench.fit_pow --rsqrt` simulates it; Zen 3: 1.67e-7), 4 operations + the estimate
+ *   float32: 2 steps, max 1.00 ulp (7.5e-8 rel.): more accurate than IEEE 1/sqrt(x)
+ * (Zen 3: with IEEE sqrt and division in its place fast Phong ran 1.56x slower, DEVELOPERS.md.)
  * Elsewhere: fast uses a bit-trick seed and two Newton steps (2.46e-6 rel.); float32 uses the
  * IEEE 1/sqrt(x). x = +0 gives +inf or NaN (hardware) or a huge finite value (bit trick):
  * callers mask the result by their own tests (N.L > 0 fails on NaN; N.L is clamped to 1). */
-/* PYPHONGCL_PORTABLE (tests only) selects the portable paths on an AVX-512 CPU too. */
+/* PYPHONGCL_PORTABLE (tests only) selects the portable paths on an AVX or AVX-512 CPU too. */
 #if defined(__AVX512F__) && LANES == 16 && !defined(PRECISION_FLOAT64) && !defined(PYPHONGCL_PORTABLE)
 #define RSQRT_SEED(x) __builtin_ia32_rsqrt14ps512_mask((x), (realv)(0.0f), (ushort)0xffff)
 #define NEWTON_RSQRT(y, hx) ((y) * (RC(1.5) - (hx) * (y) * (y)))
@@ -130,6 +137,22 @@ static inline realv rsqrt_hw2(realv x) {
 #else
 #define RSQRT(x) rsqrt_hw2(x)
 #define RSQRT_KIND 2
+#endif
+#elif defined(__AVX__) && LANES == 16 && !defined(PRECISION_FLOAT64) && !defined(PYPHONGCL_PORTABLE)
+#define RSQRT_SEED(x) ((realv)(__builtin_ia32_rsqrtps256((x).lo), __builtin_ia32_rsqrtps256((x).hi)))
+static inline realv rsqrt_avx(realv x) {
+    const realv hx = RC(0.5) * x;
+    realv y = RSQRT_SEED(x);
+#if defined(PRECISION_FLOAT32)
+    y = y * (RC(1.5) - hx * y * y);
+#endif
+    return y + y * (RC(0.5) - hx * y * y);
+}
+#define RSQRT(x) rsqrt_avx(x)
+#if defined(PRECISION_FAST)
+#define RSQRT_KIND 5
+#else
+#define RSQRT_KIND 6
 #endif
 #elif defined(PRECISION_FAST) && defined(TARGET_GPU)
 /* gpu target: the built-in rsqrt (one hardware instruction and a fix-up on GPUs; OpenCL's

@@ -146,6 +146,9 @@ typedef struct {
     realv nx, ny, nz;   /* unit normal, 0 = unlit */
     realv vx, vy, vz;   /* unit vector toward the viewer */
     realv ndv;          /* N.V */
+#if defined(MODEL_PHONG)
+    realv rx, ry, rz;   /* V reflected about N, 2 (N.V) N - V (spec_dot) */
+#endif
     realv n;            /* exponent (unused with SHININESS_INT) */
 } pixels;
 
@@ -178,13 +181,27 @@ static inline int block_end(int k0, int count) {
     return (count - k0 < BLOCK_LEN) ? count : k0 + BLOCK_LEN;
 }
 
-/* The specular base before clamping: Phong R.V, Blinn-Phong N.H (|L+V|^2 = 2 + 2 L.V clamped
- * at 0: rounding can make it slightly negative near L = -V) */
-static inline realv spec_base(realv ndl, realv ldv, realv ndv) {
+/* The specular dot product of a light direction (x, y, z), what spec_base reads: Phong
+ * (x, y, z).Rv with Rv = 2 (N.V) N - V (pixels.rx, ry, rz), since for unit L
+ * R.V = (2 (N.L) N - L).V = L.(2 (N.V) N - V): one dot product per light instead of L.V and
+ * then 2 (N.L)(N.V) - L.V; Blinn-Phong (x, y, z).V. (V = 0: N.V reads -2, so Rv = -4 N and
+ * R.V = -4 N.L, as 2 (N.L)(N.V) - L.V gave: base 0 for every lit light.) */
+static inline realv spec_dot(const pixels *q, realv x, realv y, realv z) {
 #if defined(MODEL_PHONG)
-    return R(2) * ndl * ndv - ldv;
+    return x * q->rx + y * q->ry + z * q->rz;
 #else
-    return (ndl + ndv) * RSQRT(POS(R(2) + R(2) * ldv));
+    return x * q->vx + y * q->vy + z * q->vz;
+#endif
+}
+
+/* The specular base before clamping from sdot = spec_dot(L) of unit L: Phong R.V = sdot,
+ * Blinn-Phong N.H (|L+V|^2 = 2 + 2 L.V clamped at 0: rounding can make it slightly negative
+ * near L = -V) */
+static inline realv spec_base(realv ndl, realv sdot, realv ndv) {
+#if defined(MODEL_PHONG)
+    return sdot;
+#else
+    return (ndl + ndv) * RSQRT(POS(R(2) + R(2) * sdot));
 #endif
 }
 #if defined(ENERGY_CONSERVING)
@@ -230,34 +247,35 @@ static inline realv spec_pow_1m(realv d, realv n) {
 }
 #endif
 
-/* S before the lit mask, for unit L = (lx, ly, lz) with N.L = ndl, L.V = ldv. The base is
- * clamped to [0, 1]: rounding can push R.V or N.H above 1, and S must never exceed 1. HIGH_N
- * reads L's components (spec_complement); elsewhere they are unused and compiled away. */
-static inline realv spec_s(const pixels *q, realv ndl, realv ldv, realv lx, realv ly, realv lz) {
+/* S before the lit mask, for unit L = (lx, ly, lz) with N.L = ndl, sdot = spec_dot(L). The
+ * base is clamped to [0, 1]: rounding can push R.V or N.H above 1, and S must never exceed 1.
+ * HIGH_N reads L's components (spec_complement); elsewhere they are unused and compiled away
+ * (and sdot is unused with HIGH_N). */
+static inline realv spec_s(const pixels *q, realv ndl, realv sdot, realv lx, realv ly, realv lz) {
 #if defined(HIGH_N)
     return spec_pow_1m(spec_complement(q, ndl, lx, ly, lz), q->n);
 #else
-    realv base = POS(spec_base(ndl, ldv, q->ndv));
+    realv base = POS(spec_base(ndl, sdot, q->ndv));
     base = WHERE(base < R(1), base, R(1));
     return spec_pow(base, q->n);
 #endif
 }
 
-/* Accumulate one light of intensity (ir, ig, ib) given N.L and L.V (L unit length) into the
- * block sums. NaN from degenerate geometry (L = 0) fails the N.L > 0 test and is masked to an
- * exact 0. N.L is clamped to 1: a light closer than float precision can resolve (|L|^2 flushed
- * to 0 while L is not) gives an inf or huge N.L; clamped, its contribution stays within
- * Ik*(kd + ks). The specular base is clamped to [0, 1]: rounding can push R.V or N.H above 1,
+/* Accumulate one light of intensity (ir, ig, ib) given N.L and sdot = spec_dot(L) (L unit
+ * length) into the block sums. NaN from degenerate geometry (L = 0) fails the N.L > 0 test
+ * and is masked to an exact 0. N.L is clamped to 1: a light closer than float precision can
+ * resolve (|L|^2 flushed to 0 while L is not) gives an inf or huge N.L; clamped, its
+ * contribution stays within Ik*(kd + ks). The specular base is clamped to [0, 1]: rounding can push R.V or N.H above 1,
  * and S must never exceed 1. */
 static inline void add_light(sums *b, const pixels *q, real ir, real ig, real ib, realv ndl,
-                             realv ldv, realv lx, realv ly, realv lz) {
-    const intv lit = ndl > R(0);
-    const realv dif = WHERE(lit, WHERE(ndl < R(1), ndl, R(1)), R(0));
+                             realv sdot, realv lx, realv ly, realv lz) {
+    const realv pos = POS(ndl);                        /* NaN -> 0: a max */
+    const realv dif = WHERE(pos < R(1), pos, R(1));    /* a min (not a compare and a blend) */
 #if defined(HAS_DIFFUSE)
     b->dr += ir * dif; b->dg += ig * dif; b->db += ib * dif;
 #endif
 #if defined(HAS_SPECULAR)
-    const realv s = WHERE(lit, SPEC_WEIGHT(spec_s(q, ndl, ldv, lx, ly, lz), dif), R(0));
+    const realv s = WHERE(ndl > R(0), SPEC_WEIGHT(spec_s(q, ndl, sdot, lx, ly, lz), dif), R(0));
     b->sr += ir * s; b->sg += ig * s; b->sb += ib * s;
 #endif
 }
@@ -268,9 +286,9 @@ static inline void add_light(sums *b, const pixels *q, real ir, real ig, real ib
  * att multiplies inside the lit select, so a NaN att (d = 0 * inf at a light exactly on the
  * point, where N.L is NaN and lit is false anyway) never reaches the sums. In energy-
  * conserving mode the specular weight is the unattenuated N.L times att. */
-static inline void add_light_att(sums *b, const pixels *q, __global const real *in, int stride,
-                                 realv ndl, realv ldv, realv lx, realv ly, realv lz, intv inr,
-                                 realv att) {
+static inline void add_light_att_dot(sums *b, const pixels *q, __global const real *in,
+                                     int stride, realv ndl, realv sdot, realv lx, realv ly,
+                                     realv lz, intv inr, realv att) {
     const intv lit = (ndl > R(0)) & inr;
     const realv cl = WHERE(ndl < R(1), ndl, R(1));
 #if defined(HAS_DIFFUSE)
@@ -278,9 +296,21 @@ static inline void add_light_att(sums *b, const pixels *q, __global const real *
     b->dr += in[0] * difa; b->dg += in[stride] * difa; b->db += in[2 * stride] * difa;
 #endif
 #if defined(HAS_SPECULAR)
-    const realv s = WHERE(lit, SPEC_WEIGHT(spec_s(q, ndl, ldv, lx, ly, lz), cl) * att, R(0));
+    const realv s = WHERE(lit, SPEC_WEIGHT(spec_s(q, ndl, sdot, lx, ly, lz), cl) * att, R(0));
     b->sr += in[0] * s; b->sg += in[stride] * s; b->sb += in[2 * stride] * s;
 #endif
+}
+
+/* add_light_att_dot given L.V = ldv instead of spec_dot(L) (kernels/shadow.h) */
+static inline void add_light_att(sums *b, const pixels *q, __global const real *in, int stride,
+                                 realv ndl, realv ldv, realv lx, realv ly, realv lz, intv inr,
+                                 realv att) {
+#if defined(MODEL_PHONG)
+    const realv sdot = R(2) * ndl * q->ndv - ldv;
+#else
+    const realv sdot = ldv;
+#endif
+    add_light_att_dot(b, q, in, stride, ndl, sdot, lx, ly, lz, inr, att);
 }
 
 /* unranged point light k */
@@ -291,9 +321,9 @@ static inline void point_light(sums *b, const pixels *q, LIGHT_MEM const real *p
     const realv ux = lx - q->px, uy = ly - q->py, uz = lz - q->pz;   /* unnormalised L */
     const realv inv = RSQRT(ux * ux + uy * uy + uz * uz);
     const realv ndl = (q->nx * ux + q->ny * uy + q->nz * uz) * inv;
-    const realv ldv = (ux * q->vx + uy * q->vy + uz * q->vz) * inv;
+    const realv sdot = spec_dot(q, ux, uy, uz) * inv;
     add_light(b, q, LROW(pl, count, PL_INTENSITY, k), LROW(pl, count, PL_INTENSITY + 1, k),
-              LROW(pl, count, PL_INTENSITY + 2, k), ndl, ldv, ux * inv, uy * inv, uz * inv);
+              LROW(pl, count, PL_INTENSITY + 2, k), ndl, sdot, ux * inv, uy * inv, uz * inv);
 }
 
 /* directional light k */
@@ -302,9 +332,9 @@ static inline void dir_light(sums *b, const pixels *q, LIGHT_MEM const real *dl,
     const real lx = LROW(dl, count, DL_DIR, k), ly = LROW(dl, count, DL_DIR + 1, k);
     const real lz = LROW(dl, count, DL_DIR + 2, k);
     const realv ndl = q->nx * lx + q->ny * ly + q->nz * lz;
-    const realv ldv = lx * q->vx + ly * q->vy + lz * q->vz;
+    const realv sdot = spec_dot(q, (realv)(lx), (realv)(ly), (realv)(lz));
     add_light(b, q, LROW(dl, count, DL_INTENSITY, k), LROW(dl, count, DL_INTENSITY + 1, k),
-              LROW(dl, count, DL_INTENSITY + 2, k), ndl, ldv, (realv)(lx), (realv)(ly),
+              LROW(dl, count, DL_INTENSITY + 2, k), ndl, sdot, (realv)(lx), (realv)(ly),
               (realv)(lz));
 }
 
@@ -360,11 +390,11 @@ static inline void ranged_light(sums *b, const pixels *q, __global const real *r
     const realv d2 = ux * ux + uy * uy + uz * uz;
     const realv inv = RSQRT(d2);
     const realv ndl = (q->nx * ux + q->ny * uy + q->nz * uz) * inv;
-    const realv ldv = (ux * q->vx + uy * q->vy + uz * q->vz) * inv;
+    const realv sdot = spec_dot(q, ux, uy, uz) * inv;
     const intv inr = (masked ? d2 + lane_off : d2) <= LROW(rl, count, RL_R2, k);
     const realv att = ranged_att(rl, count, k, ux, uy, uz, d2, inv);
-    add_light_att(b, q, rl + RL_INTENSITY * count + k, count, ndl, ldv, ux * inv, uy * inv,
-                  uz * inv, inr, att);
+    add_light_att_dot(b, q, rl + RL_INTENSITY * count + k, count, ndl, sdot, ux * inv,
+                      uy * inv, uz * inv, inr, att);
 }
 #endif
 
@@ -464,6 +494,9 @@ __kernel void shade(const int n_groups, const int plane,
     q.nx = nx; q.ny = ny; q.nz = nz;
     q.vx = vx; q.vy = vy; q.vz = vz;
     q.ndv = WHERE(has_view, nx * vx + ny * vy + nz * vz, (realv)(R(-2)));
+#if defined(MODEL_PHONG)
+    q.rx = R(2) * q.ndv * nx - vx; q.ry = R(2) * q.ndv * ny - vy; q.rz = R(2) * q.ndv * nz - vz;
+#endif
 #if defined(HAS_SPECULAR) && !defined(SHININESS_INT)
     q.n = field(&mat, N_SRC, MAT_N, OFF_N);
 #else

@@ -117,7 +117,9 @@ def test_pow_poly_error_bound(evaluate, precision, n):
 
 # kernels/common.h RSQRT_KIND -> (name, max relative error stated there)
 RSQRT_BOUNDS = {0: ("IEEE 1/sqrt", 9.0e-8), 1: ("vrsqrt14 + 1 Newton step", 1.33e-7),
-                2: ("vrsqrt14 + 2 Newton steps", 1.22e-7), 3: ("bit trick + 2 steps", 2.47e-6)}
+                2: ("vrsqrt14 + 2 Newton steps", 1.22e-7), 3: ("bit trick + 2 steps", 2.47e-6),
+                5: ("vrsqrtps + 1 step (correction form)", 2.92e-7),
+                6: ("vrsqrtps + 2 steps (the last in correction form)", 7.5e-8)}
 
 
 @pytest.mark.parametrize("portable", [False, True])
@@ -125,7 +127,7 @@ RSQRT_BOUNDS = {0: ("IEEE 1/sqrt", 9.0e-8), 1: ("vrsqrt14 + 1 Newton step", 1.33
 def test_reciprocal_square_root(evaluate, precision, portable):
     # portable: the paths of devices without AVX-512 (GPUs, other CPUs), forced here
     kind = int(evaluate(precision, 4, [1.0], portable=portable)[0])
-    assert kind in ((1, 3) if precision == "fast" else (0, 2))
+    assert kind in ((1, 3, 5) if precision == "fast" else (0, 2, 6))
     if portable:
         assert kind == (3 if precision == "fast" else 0)
     x = np.concatenate([np.geomspace(1e-37, 1e37, 100001),

@@ -1,0 +1,167 @@
+"""A/B timing of two kernel trees in one process, alternating, for a loaded machine.
+
+    python -m bench.ab --a HEAD~1 [--b WORKTREE] [--cases n32:phong:fast,n37.5:phong:fast]
+                       [--size 1024x1024] [--lights 256] [--rounds 7] [--culled 1024]
+
+--a / --b: a git revision (its kernels/ are extracted with `git show REV:kernels/...` into a
+temporary folder) or a folder holding the .cl and .h files; `WORKTREE` (the default for --b)
+is the checkout's kernels/. Both trees are built once; then every round times each case on A
+and on B, alternating which goes first, each a median of --per kernel runs (OpenCL profiling).
+Printed per case: the ranges of A and B in G light-pixel/s (brute force) or kernel ms, the
+median of the per-round ratios A_time / B_time (> 1: B is faster) and their range, and the
+load average before and after. Cases are SCENE:MODEL:PRECISION with SCENE a bench/scenes.py
+variant; `--culled K` adds the culled scene of bench/culling.py (1280x720 room, K ranged lights,
+Blinn-Phong, 16x16 tiles): its shading kernel and its list build times.
+
+The switch between trees is pyphongcl._cl's kernel folder (and its by-name memo, cleared); the
+programs stay memoised by source text, so nothing is rebuilt between rounds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import pyopencl as cl
+
+import pyphongcl as pp
+from pyphongcl import _cl, variants
+
+from . import scenes
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def kernel_tree(spec):
+    """A folder with the kernel sources of `spec` (a folder, WORKTREE, or a git revision)."""
+    if spec in (None, "WORKTREE"):
+        return ROOT / "kernels"
+    if os.path.isdir(spec):
+        return Path(spec)
+    out = Path(tempfile.mkdtemp(prefix="pyphongcl-ab-"))
+    names = subprocess.run(["git", "ls-tree", "--name-only", f"{spec}:kernels"], cwd=ROOT,
+                           check=True, capture_output=True, text=True).stdout.split()
+    for name in names:
+        text = subprocess.run(["git", "show", f"{spec}:kernels/{name}"], cwd=ROOT, check=True,
+                              capture_output=True, text=True).stdout
+        (out / name).write_text(text)
+    return out
+
+
+_LANES = variants.Variant.lanes
+
+
+def use_tree(path, float_lanes=None):
+    """Shade with the kernels of `path`; float_lanes: the host's pixels per work-item for the
+    cpu target's float32/fast builds (an experiment's kernel tree with another LANES)."""
+    _cl._KERNEL_DIRS = (Path(path),)
+    _cl._BY_NAME.clear()
+    if float_lanes:
+        variants.Variant.lanes = property(
+            lambda v: float_lanes if (v.target == "cpu" and v.precision != "float64")
+            else _LANES.fget(v))
+    else:
+        variants.Variant.lanes = _LANES
+
+
+def seconds(evt):
+    return (evt.profile.end - evt.profile.start) * 1e-9
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="python -m bench.ab", description=__doc__.split("\n")[0])
+    ap.add_argument("--a", required=True)
+    ap.add_argument("--b", default="WORKTREE")
+    ap.add_argument("--cases", default="n32:phong:fast,n32:phong:float32")
+    ap.add_argument("--size", default="1024x1024")
+    ap.add_argument("--lights", type=int, default=256)
+    ap.add_argument("--rounds", type=int, default=7)
+    ap.add_argument("--per", type=int, default=3, help="kernel runs per case per round")
+    ap.add_argument("--culled", type=int, default=0, metavar="K")
+    ap.add_argument("--culled-precision", default="fast")
+    ap.add_argument("--a-lanes", type=int, help="host lanes for A's float kernels (experiments)")
+    ap.add_argument("--b-lanes", type=int, help="host lanes for B's float kernels (experiments)")
+    args = ap.parse_args(argv)
+    trees = {"A": kernel_tree(args.a), "B": kernel_tree(args.b)}
+    lanes = {"A": args.a_lanes, "B": args.b_lanes}
+    ctx = pp.Shader().context
+    q = cl.CommandQueue(ctx, properties=cl.command_queue_properties.PROFILING_ENABLE)
+    shader = pp.Shader(q)
+    w, h = scenes.parse_size(args.size)
+    lights = scenes.lights(args.lights)
+    devs, runs = {}, []
+    for spec in [c for c in args.cases.split(",") if c]:
+        name, model, prec = spec.split(":")
+        if name not in devs:
+            sc = scenes.make_scene(name, w, h)
+            devs[name] = (sc, shader.upload(sc.gbuffer))
+        sc, dev = devs[name]
+        kw = dict(ambient_light=scenes.AMBIENT_LIGHT, model=model, precision=prec,
+                  background=scenes.BACKGROUND, culling=False)
+
+        def brute(sc=sc, dev=dev, kw=kw):
+            evts, cpus = [], []
+            for _ in range(args.per):
+                c0 = time.process_time()
+                e, _img = shader.enqueue_shade(dev, sc.materials, lights, **kw)
+                e.wait()
+                cpus.append(time.process_time() - c0)
+                evts.append(seconds(e))
+            return {"kernel": statistics.median(evts), "cpu": statistics.median(cpus)}
+        runs.append((spec, brute, w * h * args.lights))
+    if args.culled:
+        from . import culling as bc
+        cdev = shader.upload(bc.room_gbuffer(1280, 720))
+        clights = bc.room_lights(args.culled)
+        mats = [pp.Material(shininess=32.0)]
+        ckw = dict(model="blinn-phong", precision=args.culled_precision,
+                   ambient_light=(0.05, 0.05, 0.05), culling=True, tile=16)
+
+        def culled():
+            ks, bs, fs = [], [], []
+            for _ in range(args.per):
+                e, img = shader.enqueue_shade(cdev, mats, clights, **ckw)
+                e.wait()
+                ks.append(seconds(e))
+                bs.append(sum(seconds(x) for x in shader.last_tile_lists.events if x is not e))
+            return {"kernel": statistics.median(ks), "build": statistics.median(bs)}
+        runs.append((f"culled{args.culled}:blinn:{args.culled_precision}", culled, 0))
+    for tree in ("A", "B"):   # build + warm up
+        use_tree(trees[tree], lanes[tree])
+        for _, fn, _ in runs:
+            fn()
+            fn()
+    load0 = os.getloadavg()
+    res = {(spec, t): [] for spec, _, _ in runs for t in "AB"}
+    for r in range(args.rounds):
+        order = "AB" if r % 2 == 0 else "BA"
+        for spec, fn, _ in runs:
+            for t in order:
+                use_tree(trees[t], lanes[t])
+                res[(spec, t)].append(fn())
+    load1 = os.getloadavg()
+    print(f"A = {args.a} ({trees['A']}), B = {args.b}; {args.rounds} rounds x {args.per} runs; "
+          f"load average before {load0[0]:.2f} after {load1[0]:.2f}")
+    for spec, _, lp in runs:
+        a, b = res[(spec, "A")], res[(spec, "B")]
+        for key in a[0]:
+            ta = [x[key] for x in a]
+            tb = [x[key] for x in b]
+            ratios = [x / y if y else float("nan") for x, y in zip(ta, tb)]
+            if lp and key in ("kernel", "cpu"):
+                fa = f"A {lp / max(ta) / 1e9:.2f}-{lp / min(ta) / 1e9:.2f} G/s"
+                fb = f"B {lp / max(tb) / 1e9:.2f}-{lp / min(tb) / 1e9:.2f} G/s"
+            else:
+                fa = f"A {1e3 * min(ta):.2f}-{1e3 * max(ta):.2f} ms"
+                fb = f"B {1e3 * min(tb):.2f}-{1e3 * max(tb):.2f} ms"
+            print(f"{spec:28s} {key:6s} {fa:22s} {fb:22s} A/B median "
+                  f"{statistics.median(ratios):.3f} ({min(ratios):.3f}-{max(ratios):.3f})")
+
+
+if __name__ == "__main__":
+    main()
