@@ -705,10 +705,28 @@ __kernel void shadow_setup(__global const float *tri, const int ntri, const int 
         e[3 * k + 2] = ek.z;
         own |= (ek.x > 0.0f || (ek.x == 0.0f && ek.y > 0.0f)) << k;
     }
-    const float inv = 1.0f / sh_abs(det);
-    const float za = (c[0].z * e[0] + c[1].z * e[3] + c[2].z * e[6]) * inv;
-    const float zb = (c[0].z * e[1] + c[1].z * e[4] + c[2].z * e[7]) * inv;
-    const float zc = (c[0].z * e[2] + c[1].z * e[5] + c[2].z * e[8]) * inv;
+    /* The depth plane. Every corner in front (w > 0, the usual case): through the corners'
+     * texel positions and NDC depths, from their differences to corner 0 (a perspective map's
+     * depths lie near 1, and sum_k z_k E_k / det would cancel ~|h|^2 terms down to them:
+     * errors of 1e-4 in depth at 2048 texels, seen as triangle-shaped self-shadowing).
+     * Else (a triangle through the eye's plane) the homogeneous form. */
+    float za, zb, zc;
+    if (c[0].w > 0.0f && c[1].w > 0.0f && c[2].w > 0.0f) {
+        const float2 p0 = shadow_texel(c[0], hw, hh), p1 = shadow_texel(c[1], hw, hh);
+        const float2 p2 = shadow_texel(c[2], hw, hh);
+        const float z0 = c[0].z / c[0].w, dz1 = c[1].z / c[1].w - z0;
+        const float dz2 = c[2].z / c[2].w - z0;
+        const float2 d1 = p1 - p0, d2 = p2 - p0;
+        const float den = d1.x * d2.y - d1.y * d2.x;
+        za = (dz1 * d2.y - dz2 * d1.y) / den;
+        zb = (dz2 * d1.x - dz1 * d2.x) / den;
+        zc = z0 - za * p0.x - zb * p0.y;
+    } else {
+        const float inv = 1.0f / sh_abs(det);
+        za = (c[0].z * e[0] + c[1].z * e[3] + c[2].z * e[6]) * inv;
+        zb = (c[0].z * e[1] + c[1].z * e[4] + c[2].z * e[7]) * inv;
+        zc = (c[0].z * e[2] + c[1].z * e[5] + c[2].z * e[8]) * inv;
+    }
     if (!sh_finite(za) || !sh_finite(zb) || !sh_finite(zc)) return;
     for (int k = 0; k < 9; ++k) rf[STF_EDGES + k] = e[k];
     rf[STF_Z] = za;

@@ -161,7 +161,7 @@ def _cmd_render(args):
 
     t0 = time.perf_counter()
     if args.list_materials:
-        cfg = frame.load_settings(args.config)
+        cfg = frame.load_settings(args.config, shadows=True)
         if args.scene is None:
             base, names = demo_materials(), frame.DEMO_MATERIAL_NAMES
         else:
@@ -171,10 +171,11 @@ def _cmd_render(args):
             base, names = mesh.materials, mesh.material_names
         return _list_materials(*frame.apply_materials(cfg, base, names))
     _check_output(args.output)
-    steps = _Steps(["load", "rasterize", "shade", "write"] if args.scene else
-                   ["load", "shade", "write"], args.quiet)
+    cfg = frame.load_settings(args.config, shadows=True)
+    shadowing = args.shadows or any(cfg.get("shadows") or ())
+    steps = _Steps(["load"] + (["rasterize"] if args.scene else [])
+                   + (["shadows"] if shadowing else []) + ["shade", "write"], args.quiet)
     steps.step("load")
-    cfg = frame.load_settings(args.config)
     options = _options(args, cfg)
     shader = _shader(args)
     scattered = args.lights is not None or cfg.get("lights") is None
@@ -197,6 +198,17 @@ def _cmd_render(args):
         steps.step("rasterize")
         gbuf = shader.rasterize(mesh, camera)
         what = f"{mesh.triangle_count} triangles"
+    if args.shadows and not (args.scene is None and scattered):
+        raise ValueError("--shadows: the demo's sun casts them, and this frame has none (a "
+                         "scene file, or the settings file's lights): give light groups "
+                         "\"shadows\": true in the settings file (--config) instead")
+    flags = frame.shadow_flags(cfg, lights, demo_sun=args.shadows)
+    if any(flags):   # shadow maps of the scene (the demo: its spheres as meshes)
+        from .scene import demo_mesh
+
+        steps.step("shadows")
+        occluders = mesh if args.scene is not None else demo_mesh(args.spheres, args.seed)
+        lights = frame.attach_shadows(shader, occluders, lights, flags, args.shadow_size)
     what += (f", {frame.describe_materials(names, replaced)}, "
              f"{frame.describe_lights(lights, demo_sun=args.scene is None and scattered)}")
     return _shade_and_write(args, shader, gbuf, materials, lights, options, steps, t0, what)
@@ -370,6 +382,13 @@ def build_parser():
                         "over the settings file's lights)")
     r.add_argument("--spheres", type=_int_at_least(1), default=9,
                    help="spheres of the demo scene (default 9)")
+    r.add_argument("--shadows", action="store_true",
+                   help="the demo's sun casts shadows (a shadow map of its spheres); for a "
+                        "scene file's or the settings file's lights, \"shadows\": true on "
+                        "their groups in --config")
+    r.add_argument("--shadow-size", type=_int_at_least(16), default=frame.DEFAULT_SHADOW_SIZE,
+                   metavar="N", help=f"texels per side of each shadow map (default "
+                                     f"{frame.DEFAULT_SHADOW_SIZE})")
     r.add_argument("--camera-position", type=_vec3, metavar="X,Y,Z",
                    help="camera position (with --look-at); default: the settings file's "
                         "camera, else the demo's or one that frames the whole scene")

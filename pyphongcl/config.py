@@ -13,7 +13,8 @@ silently). Example, every key shown:
          "range": 4.0, "falloff": "linear", "falloff_start": 1.0},
         {"type": "spot", "position": [0, 5, 0], "direction": [0, -1, 0], "intensity": 2.0,
          "inner_angle": 20, "outer_angle": 30, "range": 10, "falloff": "inverse-square"},
-        {"type": "directional", "direction": [0.3, -1, -0.2], "intensity": [0.2, 0.2, 0.25]},
+        {"type": "directional", "direction": [0.3, -1, -0.2], "intensity": [0.2, 0.2, 0.25],
+         "shadows": true},
         {"type": "random", "count": 64, "seed": 1, "spread": 6.0, "total_intensity": 2.2}
       ],
       "materials": [
@@ -31,7 +32,10 @@ silently). Example, every key shown:
   also direction, inner_angle and outer_angle (degrees, required); "intensity" is one number
   (grey), one RGB triple for all, or one triple per light.
   "random" scatters `count` coloured point lights as the built-in demo does
-  (pyphongcl.scene.demo_lights; its dim directional light is left out).
+  (pyphongcl.scene.demo_lights; its dim directional light is left out). "shadows": true on a
+  point, spot or directional group gives each of its lights a shadow map made from the scene
+  (`pyphongcl render` only: a G-buffer file has no geometry to cast shadows;
+  pyphongcl.frame.attach_shadows).
 - materials: a list of overrides of the scene's materials; each entry's keys are pp.Material's
   (missing ones take its defaults), plus an optional "name". An entry with a name replaces the
   scene's material of that name (case as written; an unknown name is an error listing the
@@ -58,10 +62,10 @@ CAMERA_KEYS = ("position", "look_at", "up", "fov_y", "width", "height")
 MATERIAL_KEYS = ("name", "ambient", "diffuse", "specular", "shininess")
 RANGE_KEYS = ("range", "falloff", "falloff_start", "min_distance")
 LIGHT_KEYS = {
-    "point": ("type", "position", "intensity") + RANGE_KEYS,
-    "spot": ("type", "position", "direction", "intensity", "inner_angle", "outer_angle")
-    + RANGE_KEYS,
-    "directional": ("type", "direction", "intensity"),
+    "point": ("type", "position", "intensity", "shadows") + RANGE_KEYS,
+    "spot": ("type", "position", "direction", "intensity", "inner_angle", "outer_angle",
+             "shadows") + RANGE_KEYS,
+    "directional": ("type", "direction", "intensity", "shadows"),
     "random": ("type", "count", "seed", "spread", "total_intensity"),
 }
 
@@ -144,8 +148,10 @@ def _range_options(where, group, count):
     return kw
 
 
-def parse_lights(value, where="lights"):
-    """The "lights" list -> a list of PointLights / DirectionalLights."""
+def parse_lights(value, where="lights", shadows=None):
+    """The "lights" list -> a list of PointLights / DirectionalLights. shadows: a list that
+    gets one bool per light set made (its group's "shadows"); None: "shadows": true is an error
+    (where no scene can cast them)."""
     from .scene import demo_lights
 
     if not isinstance(value, list):
@@ -161,6 +167,13 @@ def parse_lights(value, where="lights"):
                     "directional": ("direction",), "random": ("count",)}[kind]:
             if key not in group:
                 raise ConfigError(f"{w}.{key}: required for a {kind} light group")
+        wants = group.get("shadows", False)
+        if not isinstance(wants, bool):
+            raise ConfigError(f"{w}.shadows: expected true or false, got {json.dumps(wants)}")
+        if wants and shadows is None:
+            raise ConfigError(f"{w}.shadows: shadows need a scene to cast them (pyphongcl "
+                              "render); not available here")
+        made = len(out)
         try:
             if kind in ("point", "spot"):
                 pos = _vectors(f"{w}.position", group.get("position"))
@@ -202,6 +215,8 @@ def parse_lights(value, where="lights"):
             raise
         except (TypeError, ValueError) as exc:  # the light classes' own checks
             raise ConfigError(f"{w}: {exc}") from None
+        if shadows is not None:
+            shadows.extend([wants] * (len(out) - made))
     return out
 
 
@@ -270,8 +285,9 @@ def read_json(path, what="settings"):
 def load_config(path):
     """Read and check a settings file: a dict with the keys present, each parsed except
     camera (kept raw: it needs the image size, see parse_camera); "materials" comes with
-    "material_names" (None where an entry has no name), and "source" is the file's path (for
-    errors found later, such as a material name the scene lacks)."""
+    "material_names" (None where an entry has no name), "shadows" (only where some group asks
+    for them: one bool per set of "lights"), and "source" is the file's path (for errors found
+    later, such as a material name the scene lacks)."""
     path = Path(path)
     data = read_json(path)
     _check_keys(str(path), data, TOP_KEYS)
@@ -281,7 +297,10 @@ def load_config(path):
             _check_keys("camera", data["camera"], CAMERA_KEYS)
             out["camera"] = data["camera"]
         if "lights" in data:
-            out["lights"] = parse_lights(data["lights"])
+            flags = []
+            out["lights"] = parse_lights(data["lights"], shadows=flags)
+            if any(flags):   # one per set of "lights": which get shadow maps
+                out["shadows"] = flags
         if "materials" in data:
             out["materials"], out["material_names"] = parse_materials(data["materials"])
         for key in ("ambient_light", "background"):

@@ -47,6 +47,8 @@ from .materials import Material
 from .variants import MODELS, PRECISIONS
 
 DEFAULT_SIZE = (960, 600)
+#: texels per side of the shadow maps the commands make (--shadow-size)
+DEFAULT_SHADOW_SIZE = 2048
 DEFAULT_LIGHTS = 16
 DEFAULT_AMBIENT = 0.25
 DEFAULT_BACKGROUND = (0.05, 0.06, 0.09)
@@ -72,13 +74,19 @@ def rgb3(name, value):
     return tuple(float(v) for v in arr)
 
 
-def load_settings(config):
-    """The settings: {} for None, a dict as it is (load_config's), else the JSON file read."""
+def load_settings(config, shadows=False):
+    """The settings: {} for None, a dict as it is (load_config's), else the JSON file read.
+    shadows: whether the caller makes shadow maps (attach_shadows: `pyphongcl render`); where
+    not, light groups with "shadows": true are an error (G-buffer files and sequences)."""
     if config is None:
         return {}
-    if isinstance(config, dict):
-        return config
-    return load_config(config)
+    out = config if isinstance(config, dict) else load_config(config)
+    if not shadows and any(out.get("shadows") or ()):
+        where = f"{out['source']}: " if "source" in out else ""
+        raise ConfigError(f"{where}lights: \"shadows\": true needs a scene to cast them; only "
+                          "`pyphongcl render` makes shadow maps (not `shade`, `shade-many` or "
+                          "`render-sequence`)")
+    return out
 
 
 def check_format(fmt):
@@ -236,13 +244,44 @@ def mesh_materials_and_lights(settings, mesh, count=None, seed=0):
             choose_lights(settings.get("lights"), count, lambda n: mesh_lights(mesh, n, seed)))
 
 
+def shadow_flags(settings, lights, demo_sun=False):
+    """One bool per set of `lights`: does it get shadow maps? The settings file's "shadows"
+    where `lights` are its lights (not --lights N ones); demo_sun (--shadows, the caller
+    checks that the frame has the demo's sun): its last set, the demo's sun, too."""
+    lights = list(lights or [])
+    given = settings.get("lights")
+    ours = (given is not None and len(given) == len(lights)
+            and all(a is b for a, b in zip(given, lights)))
+    flags = [bool(f) for f in settings.get("shadows") or ()] if ours else []
+    flags += [False] * (len(lights) - len(flags))
+    if demo_sun and lights:
+        flags[-1] = True
+    return flags
+
+
+def attach_shadows(shader, mesh, lights, flags, size=DEFAULT_SHADOW_SIZE):
+    """`lights` with shadow maps of `mesh` (a MeshScene: shader.shadow_maps, one call) on the
+    sets whose flag is set; the others as they are."""
+    lights = list(lights)
+    chosen = [s for s, f in zip(lights, flags) if f]
+    if not chosen:
+        return lights
+    maps = iter(shader.shadow_maps(mesh, chosen, size=size))
+    return [s.with_shadow_maps(next(maps)) if f else s for s, f in zip(lights, flags)]
+
+
 def describe_lights(lights, demo_sun=False):
     """'16 lights', '2 point + 1 spot + 1 directional lights', or with `demo_sun` (the
     demo's own lights: the last set is its dim directional light) '16 lights + the demo's
     sun'."""
     lights = list(lights or [])
+    shadowed = sum(len(s) for s in lights if s.shadowed)
+    note = f" ({shadowed} with shadows)" if shadowed else ""
     if demo_sun and lights and isinstance(lights[-1], DirectionalLights):
-        return f"{sum(len(s) for s in lights[:-1])} lights + the demo's sun"
+        sun = "the demo's sun" + (" with shadows" if lights[-1].shadowed else "")
+        rest = sum(len(s) for s in lights[:-1] if s.shadowed)
+        return (f"{sum(len(s) for s in lights[:-1])} lights"
+                + (f" ({rest} with shadows)" if rest else "") + f" + {sun}")
     kinds = {}
     for s in lights:
         kind = ("point" if isinstance(s, PointLights) else "spot" if isinstance(s, SpotLights)
@@ -250,8 +289,8 @@ def describe_lights(lights, demo_sun=False):
         kinds[kind] = kinds.get(kind, 0) + len(s)
     total = sum(kinds.values())
     if set(kinds) <= {"point"}:
-        return f"{total} light{'' if total == 1 else 's'}"
-    return " + ".join(f"{n} {k}" for k, n in kinds.items()) + " lights"
+        return f"{total} light{'' if total == 1 else 's'}{note}"
+    return " + ".join(f"{n} {k}" for k, n in kinds.items()) + " lights" + note
 
 
 def describe_materials(names, replaced=(), limit=8):

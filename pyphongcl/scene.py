@@ -154,6 +154,51 @@ def demo_lights(count=8, seed=0, spread=6.0, total_intensity=2.2):
     return [PointLights(position=pos, intensity=intensity), sun]
 
 
+def _icosphere(subdivisions):
+    """(F, 3, 3) corners of a unit icosphere (NumPy only): the icosahedron, each face split in
+    four `subdivisions` times, new corners pushed out to the sphere."""
+    t = (1.0 + 5.0 ** 0.5) / 2.0
+    v = np.array([(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t),
+                  (0, -1, -t), (0, 1, -t), (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)],
+                 np.float64)
+    f = np.array([(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9),
+                  (5, 11, 4), (11, 10, 2), (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2),
+                  (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5), (2, 4, 11), (6, 2, 10),
+                  (8, 6, 7), (9, 8, 1)])
+    tri = v[f]
+    tri /= np.linalg.norm(tri, axis=-1, keepdims=True)
+    for _ in range(subdivisions):
+        a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+        ab, bc, ca = ((a + b) / 2, (b + c) / 2, (c + a) / 2)
+        tri = np.concatenate([np.stack(x, axis=1) for x in
+                              ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
+        tri /= np.linalg.norm(tri, axis=-1, keepdims=True)
+    return tri
+
+
+def demo_mesh(spheres=9, seed=0, subdivisions=3, margin=2.0):
+    """The demo's occluders as a MeshScene, for its shadow maps (the G-buffer stays ray-cast):
+    each sphere an icosphere through its surface (corners on the sphere, faces inside it, so
+    the ray-cast surface is never behind its own mesh from a light), the plane a square
+    `margin` beyond the spheres (a point outside every map is lit). Material ids as the
+    G-buffer's (0 plane, 1 + i % 5 sphere i)."""
+    from .meshes import MeshScene
+
+    centres, radii = _sphere_grid(spheres, seed)
+    unit = _icosphere(subdivisions)
+    tris = [unit * r + c for c, r in zip(centres, radii)]
+    ids = [np.full(len(unit), 1 + i % 5, np.int32) for i in range(len(centres))]
+    lo = (centres - radii[:, None]).min(axis=0) - margin
+    hi = (centres + radii[:, None]).max(axis=0) + margin
+    plane = np.array([[(lo[0], 0, hi[2]), (hi[0], 0, hi[2]), (hi[0], 0, lo[2])],
+                      [(lo[0], 0, hi[2]), (hi[0], 0, lo[2]), (lo[0], 0, lo[2])]])
+    tris.append(plane)
+    ids.append(np.zeros(2, np.int32))
+    tri = np.concatenate(tris)
+    nrm = np.concatenate([unit for _ in centres] + [np.tile((0.0, 1.0, 0.0), (2, 3, 1))])
+    return MeshScene(tri, nrm, np.concatenate(ids), demo_materials())
+
+
 def demo_scene(width=640, height=400, lights=8, spheres=9, seed=0):
     """(gbuffer, materials, lights, camera) of the built-in demo."""
     gbuf, camera = demo_gbuffer(width, height, spheres, seed)

@@ -158,6 +158,54 @@ def test_depth_pass_matches_ray_casting(target_shader, scene, kind):
         assert np.all((got >= 0) & (got <= 1))
 
 
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_depth_pass_at_full_size(scene, kind):
+    """2048^2 faces, sampled: perspective depths lie near 1, where a depth plane made from
+    large homogeneous terms lost 1e-4 (it showed as triangles of self-shadow)."""
+    size = 2048
+    m = pp.Shader().shadow_maps(scene, KINDS[kind], size=size)[0]
+    rng = np.random.default_rng(5)
+    for f in range(m.faces):
+        j, i = rng.integers(0, size, (2, 300))
+        jj = np.clip(j[:, None] + np.array([-1, -1, -1, 0, 0, 0, 1, 1, 1]), 0, size - 1)
+        ii = np.clip(i[:, None] + np.array([-1, 0, 1, -1, 0, 1, -1, 0, 1]), 0, size - 1)
+        x, y = (ii + 0.5) / size * 2 - 1, 1 - (jj + 0.5) / size * 2
+        inv = np.linalg.inv(m.matrix[f])
+
+        def unproject(z):
+            c = np.stack([x, y, np.full_like(x, z), np.ones_like(x)], -1).reshape(-1, 4) @ inv.T
+            return c[:, :3] / c[:, 3:]
+
+        a, b = unproject(0.0), unproject(1.0)
+        t, tid = _nearest_hits(a, b - a, scene.triangles)
+        hit = np.isfinite(t) & (t <= 1)
+        p = a + np.where(hit, t, 0)[:, None] * (b - a)
+        c = np.concatenate([p, np.ones((len(p), 1))], 1) @ m.matrix[f].T
+        want = np.where(hit, c[:, 2] / c[:, 3], 1.0).reshape(-1, 9)[:, 4]
+        tid = np.where(hit, tid, -1).reshape(-1, 9)
+        inner = tid.min(axis=1) == tid.max(axis=1)
+        got = m.depth[f][j, i]
+        np.testing.assert_allclose(got[inner], want[inner], atol=2e-6, rtol=0)
+
+
+def test_demo_spheres_do_not_shadow_themselves():
+    """The demo's ray-cast spheres over their inscribed meshes (pyphongcl.scene.demo_mesh),
+    lit by a spot light from 4 m: no pixel facing the light is shadowed by its own sphere."""
+    gbuf, _, _, _ = pp.scene.demo_scene(320, 200)
+    spot = pp.SpotLights([(0, 5, 1)], [(0, -1, -0.5)], [(1.5, 1.5, 1.5)], 25, 40)
+    m = pp.Shader().shadow_maps(pp.scene.demo_mesh(), spot, size=2048)[0]
+    ids = gbuf.material_id.reshape(-1)
+    p, n = gbuf.position.reshape(-1, 3)[ids > 0], gbuf.normal.reshape(-1, 3)[ids > 0]
+    to_light = spot.position[0] - p
+    to_light /= np.linalg.norm(to_light, axis=1, keepdims=True)
+    front = np.einsum("pc,pc->p", n, to_light) > 0.3
+    vis = pp.reference.shadow_visibility(m, p[front], n[front], to_light[front])
+    truth = shadows.ray_cast_visibility(pp.scene.demo_mesh().triangles, p[front], n[front],
+                                        spot, offset=1e-2)
+    assert front.sum() > 1000
+    assert np.all(vis[truth == 1] == 1.0)
+
+
 def test_depth_pass_targets_agree(scene):
     a = pp.Shader(target="cpu").shadow_maps(scene, [SUN, SPOT, POINT], size=40)
     b = pp.Shader(target="gpu").shadow_maps(scene, [SUN, SPOT, POINT], size=40)
@@ -391,3 +439,86 @@ def test_no_normal_offset_means_acne():
     """The figures come from the normal offset: without it the plane is covered in acne."""
     m = grazing(pp.Shader(), 10.0, size=512, n=60, normal_offset=0.0)
     assert m["acne"] > 0.2
+
+
+# -- settings and the command line ----------------------------------------------------------------
+def test_settings_shadows_key(tmp_path):
+    import json
+
+    from pyphongcl import config, frame
+
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps({"lights": [
+        {"type": "point", "position": [1, 4, 0], "intensity": 0.5},
+        {"type": "random", "count": 0},
+        {"type": "spot", "position": [[0, 5, 0], [1, 5, 0]], "direction": [0, -1, 0],
+         "intensity": 1, "inner_angle": 20, "outer_angle": 30, "shadows": True},
+        {"type": "directional", "direction": [0, -1, 0], "shadows": False}]}))
+    cfg = config.load_config(path)
+    assert cfg["shadows"] == [False, True, False]   # one per light set ("random" 0 makes none)
+    assert "shadows" not in config.load_config(_write(tmp_path, {"lights": [
+        {"type": "point", "position": [1, 4, 0]}]}))
+    with pytest.raises(config.ConfigError, match=r"lights\[0\].shadows: expected true or false"):
+        config.load_config(_write(tmp_path, {"lights": [
+            {"type": "directional", "direction": [0, -1, 0], "shadows": 1}]}))
+    with pytest.raises(config.ConfigError, match="unknown key"):
+        config.load_config(_write(tmp_path, {"lights": [
+            {"type": "random", "count": 3, "shadows": True}]}))
+    with pytest.raises(config.ConfigError, match="need a scene"):
+        config.parse_lights([{"type": "directional", "direction": [0, -1, 0], "shadows": True}])
+    with pytest.raises(config.ConfigError, match="only `pyphongcl render`"):
+        frame.load_settings(str(path))
+    assert frame.load_settings(str(path), shadows=True)["shadows"] == [False, True, False]
+
+
+def _write(tmp_path, data):
+    import json
+
+    path = tmp_path / "t.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_cli_render_shadows(tmp_path, capsys):
+    from pyphongcl import cli
+    from pyphongcl.io import read_image
+
+    size = ["--width", "96", "--height", "64", "--lights", "3", "--shadow-size", "256"]
+    assert cli.main(["render", "-o", str(tmp_path / "a.png")] + size) == 0
+    assert cli.main(["render", "-o", str(tmp_path / "b.png"), "--shadows"] + size) == 0
+    out = capsys.readouterr().out
+    assert "the demo's sun with shadows" in out
+    a, b = read_image(tmp_path / "a.png"), read_image(tmp_path / "b.png")
+    darker = (a.astype(float) - b.astype(float)).max(axis=-1)
+    assert np.all(darker >= -1 / 255 - 1e-6) and np.mean(darker > 2 / 255) > 0.005
+    spot = {"lights": [{"type": "spot", "position": [0, 5, 1], "direction": [0, -1, -0.5],
+                        "intensity": 1.5, "inner_angle": 25, "outer_angle": 40,
+                        "shadows": True}]}
+    cfg = _write(tmp_path, spot)
+    assert cli.main(["render", "-o", str(tmp_path / "c.png"), "--config", str(cfg), "--width",
+                     "96", "--height", "64", "--shadow-size", "256"]) == 0
+    assert "1 with shadows" in capsys.readouterr().out
+    # --shadows without the demo's sun, shadows for a G-buffer file: errors naming the cause
+    assert cli.main(["render", "-o", str(tmp_path / "d.png"), "--config", str(cfg),
+                     "--shadows"] + size[:4]) == 1
+    assert "--shadows" in capsys.readouterr().err
+    assert cli.main(["shade", str(tmp_path / "none.exr"), "--config", str(cfg), "-o",
+                     str(tmp_path / "e.png")]) == 1
+    assert "only `pyphongcl render`" in capsys.readouterr().err
+
+
+def test_cli_render_mesh_with_shadowed_settings_lights(tmp_path, capsys):
+    from pyphongcl import cli
+
+    import trimesh
+
+    mesh = tmp_path / "room.obj"
+    trimesh.util.concatenate([trimesh.creation.box((8, 0.2, 8)),
+                              trimesh.creation.icosphere(radius=1).apply_translation((0, 1, 0))]
+                             ).export(mesh)
+    cfg = _write(tmp_path, {"lights": [
+        {"type": "directional", "direction": [0.4, -1, 0.2], "intensity": 0.8, "shadows": True},
+        {"type": "point", "position": [0, 4, 3], "intensity": 0.3}]})
+    assert cli.main(["render", str(mesh), "-o", str(tmp_path / "m.png"), "--config", str(cfg),
+                     "--width", "64", "--height", "48", "--shadow-size", "256"]) == 0
+    assert "1 with shadows" in capsys.readouterr().out
