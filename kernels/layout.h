@@ -140,6 +140,11 @@
 #define SRI_TEXEL0 5
 #define SRI_ROWS 6
 
+/* SHADOW_UNITS: 2 rows */
+#define SU_CHUNK 0
+#define SU_FACE 1
+#define SU_ROWS 2
+
 /* SHADOW_TRI_F: 12 rows */
 #define STF_EDGES 0
 #define STF_Z 9
@@ -190,5 +195,6 @@
 #define BOUNDS_STRIDE 16
 #define TEXEL_CHANNELS 3
 #define SHADOW_TILE 16
+#define SHADOW_CHUNK 64
 
 #endif

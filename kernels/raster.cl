@@ -573,8 +573,10 @@ __kernel void raster_corners(__global const double *world, const int n, const do
  * NDC depth is affine in (px, py): z(q) = sum_k z_k E_k(q) / det (Olano & Greer 1997), written
  * za px + (zb py + zc) with the association of the edge functions. A texel keeps the least depth
  * in [0, 1] of the fragments at its centre; 1 where none.
- *   shadow_setup  per (triangle t, face f), g = f ntri + t: record g (SHADOW_TRI_F/_I; x0 > x1:
- *                 culled) and a count per SHADOW_TILE tile its edges can reach (tile_count)
+ *   shadow_setup  per (triangle t, face f) of the work units (SHADOW_UNITS: SHADOW_CHUNK
+ *                 triangles from chunk * SHADOW_CHUNK on, one face; g = unit * SHADOW_CHUNK + i):
+ *                 record g (SHADOW_TRI_F/_I; x0 > x1: culled) and a count per SHADOW_TILE tile
+ *                 its edges can reach (tile_count)
  *   shadow_scan   one work-item: tile_start (exclusive prefix sums, n_tiles + 1) and tile_cursor
  *   shadow_bin    per (t, f): an entry (SHADOW_ENTRY: the record's fields a tile reads) in each
  *                 such tile's list, so that the raster reads its lists in order
@@ -633,17 +635,21 @@ static inline int shadow_tile_hit(const float *e, const int bx, const int by, co
 }
 
 __kernel void shadow_setup(__global const float *tri, const int ntri, const int n_faces,
+                           const int n_items, __global const int *units,
                            __global const float *faces_f, __global const int *faces_i,
                            __global float *rec_f, __global int *rec_i, __global int *tile_count)
 {
     const int g = get_global_id(0);
-    if (g >= ntri * n_faces) return;
-    const int f = g / ntri, t = g - f * ntri;
+    if (g >= n_items) return;
+    const int u = g / SHADOW_CHUNK;
+    const int f = units[SU_ROWS * u + SU_FACE];
+    const int t = units[SU_ROWS * u + SU_CHUNK] * SHADOW_CHUNK + (g - u * SHADOW_CHUNK);
     __global float *rf = rec_f + STF_ROWS * g;
     __global int *ri = rec_i + STI_ROWS * g;
     ri[STI_X0] = 1;
     ri[STI_X1] = 0;
     ri[STI_FACE] = f;
+    if (t >= ntri) return;   /* the last chunk's slack */
     const int W = faces_i[SRI_WIDTH * n_faces + f], H = faces_i[SRI_HEIGHT * n_faces + f];
     float m[16];
     for (int k = 0; k < 16; ++k) m[k] = faces_f[(SRF_M + k) * n_faces + f];
@@ -761,12 +767,13 @@ __kernel void shadow_scan(__global const int *tile_count, const int n_tiles,
 }
 
 __kernel void shadow_bin(__global const float *tri, const int ntri, const int n_faces,
+                         const int n_items, __global const int *units,
                          __global const float *faces_f, __global const int *faces_i,
                          __global float *rec_f, __global int *rec_i, __global int *tile_cursor,
                          __global float *tile_list)
 {
     const int g = get_global_id(0);
-    if (g >= ntri * n_faces) return;
+    if (g >= n_items) return;
     __global const float *rf = rec_f + STF_ROWS * g;
     __global const int *ri = rec_i + STI_ROWS * g;
     const int x0 = ri[STI_X0], x1 = ri[STI_X1], y0 = ri[STI_Y0], y1 = ri[STI_Y1];

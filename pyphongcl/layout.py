@@ -24,6 +24,7 @@ Each packed array is a table of named rows (planes): the host packs it by name w
 | SHADOW_FACES(_I)  | SF_, SFI_     | one column per map face: clip matrix (device frame), texel   |
 |                   |               | size at w = 1; first texel in the depth buffer               |
 | SHADOW_RASTER_F/_I| SRF_, SRI_    | the depth-only rasteriser's faces (kernels/raster.cl)        |
+| SHADOW_UNITS      | SU_           | its work units: (chunk of triangles, face)                   |
 | SHADOW_TRI_F/_I   | STF_, STI_    | its per (triangle, face) records                             |
 | SHADOW_ENTRY      | SE_           | its tile lists' entries (copies of the records' fields)      |
 | SHADOW_COUNTERS   | SC_           | its list length                                              |
@@ -177,6 +178,9 @@ SHADOW_RASTER_I = Rows("SHADOW_RASTER_I", "SRI_", [
     ("tile0", 1),              # the face's first tile in the per-tile arrays
     ("texel0", 1),             # the face's first texel in the depth buffer
 ])
+#: its work units, row-major: a chunk of SHADOW_CHUNK consecutive triangles and a face whose
+#: frustum the chunk's bounding sphere meets (the others are culled on the host)
+SHADOW_UNITS = Rows("SHADOW_UNITS", "SU_", [("chunk", 1), ("face", 1)])
 #: its record per (triangle, face), row-major: floats, then ints
 SHADOW_TRI_F = Rows("SHADOW_TRI_F", "STF_", [
     ("edges", 9),              # a, b, c per edge (interior positive)
@@ -203,7 +207,8 @@ SHADOW_COUNTERS = Rows("SHADOW_COUNTERS", "SC_", [
 LAYOUTS = (MATERIAL, POINT_LIGHTS, DIR_LIGHTS, RANGED_LIGHTS, UNIFORMS, RASTER_CAMERA,
            UPLOAD_COUNTERS, RASTER_COUNTERS, BIG_TRIANGLE_F, BIG_TRIANGLE_I, TEXTURE_F,
            TEXTURE_I, SHADOW_LIGHTS, SHADOW_FACES, SHADOW_FACES_I, SHADOW_RASTER_F,
-           SHADOW_RASTER_I, SHADOW_TRI_F, SHADOW_TRI_I, SHADOW_ENTRY, SHADOW_COUNTERS)
+           SHADOW_RASTER_I, SHADOW_UNITS, SHADOW_TRI_F, SHADOW_TRI_I, SHADOW_ENTRY,
+           SHADOW_COUNTERS)
 
 #: per-pixel material channels, in packing order, with their plane counts and PIXEL_PLANES bits
 PIXEL_CHANNELS = (("ambient", 3), ("diffuse", 3), ("specular", 3), ("shininess", 1))
@@ -222,6 +227,8 @@ BOUNDS_STRIDE = 16
 TEXEL_CHANNELS = 3
 #: texels per side of the depth-only rasteriser's tiles (kernels/raster.cl SHADOW_DEPTH)
 SHADOW_TILE = 16
+#: triangles per work unit of the depth-only rasteriser (culled together by a sphere)
+SHADOW_CHUNK = 64
 
 
 def pixel_plane_offsets(bits):
@@ -257,7 +264,8 @@ def header_text():
               f"#define TILE_LIST_LOCAL {TILE_LIST_LOCAL}",
               f"#define BOUNDS_STRIDE {BOUNDS_STRIDE}",
               f"#define TEXEL_CHANNELS {TEXEL_CHANNELS}",
-              f"#define SHADOW_TILE {SHADOW_TILE}", "", "#endif", ""]
+              f"#define SHADOW_TILE {SHADOW_TILE}", f"#define SHADOW_CHUNK {SHADOW_CHUNK}",
+              "", "#endif", ""]
     return "\n".join(lines)
 
 

@@ -36,8 +36,8 @@ import pyopencl as cl
 
 from .. import _cl
 from ..layout import (RANGED_LIGHTS, SHADOW_COUNTERS, SHADOW_ENTRY, SHADOW_FACES, SHADOW_FACES_I,
-                      SHADOW_LIGHTS, SHADOW_RASTER_F, SHADOW_RASTER_I, SHADOW_TILE,
-                      SHADOW_TRI_F, SHADOW_TRI_I)
+                      SHADOW_LIGHTS, SHADOW_RASTER_F, SHADOW_RASTER_I, SHADOW_CHUNK,
+                      SHADOW_TILE, SHADOW_TRI_F, SHADOW_TRI_I, SHADOW_UNITS)
 from ..lights import DirectionalLights, PointLights, SpotLights, _ranged_rows, light_sets
 from ..meshes import MeshScene
 from .. import shadows as shadows_mod
@@ -72,7 +72,7 @@ def render_depth(shader, scene, matrices, width, height, queue=None, wait_for=No
     pool = _cl.buffers(ctx)
     waits = list(wait_for or [])
     ntri, nf = scene.triangle_count, len(matrices)
-    if ntri * nf >= 2 ** 31 // max(SHADOW_TRI_F.size, SHADOW_TRI_I.size):
+    if (ntri + SHADOW_CHUNK) * nf >= 2 ** 31 // max(SHADOW_TRI_F.size, SHADOW_TRI_I.size):
         raise ValueError(f"scene: {ntri} triangles x {nf} faces is too many for one call")
     sd = raster_pass._scene_data(ctx, scene, fp64)
     centre = 0.5 * (sd.lo + sd.hi)
@@ -102,18 +102,21 @@ def render_depth(shader, scene, matrices, width, height, queue=None, wait_for=No
         tile0=np.arange(nf) * per_face, texel0=np.arange(nf) * width * height).astype(np.int32)
     ff, e1 = pool.upload(q, faces_f)
     fi, e2 = pool.upload(q, faces_i)
-    rec_f = pool.empty(ntri * nf * SHADOW_TRI_F.size * 4)
-    rec_i = pool.empty(ntri * nf * SHADOW_TRI_I.size * 4)
+    units = work_units(scene, matrices)
+    n_items = max(len(units), 1) * SHADOW_CHUNK
+    ub, e3 = pool.upload(q, units if len(units) else np.zeros((1, SHADOW_UNITS.size), np.int32))
+    rec_f = pool.empty(n_items * SHADOW_TRI_F.size * 4)
+    rec_i = pool.empty(n_items * SHADOW_TRI_I.size * 4)
     counts = pool.empty(n_tiles * 4)
     starts = pool.empty((n_tiles + 1) * 4)
     cursor = pool.empty(n_tiles * 4)
     counters = pool.empty(SHADOW_COUNTERS.size * 4)
     depth = pool.empty(nf * width * height * 4)
     e_zero = cl.enqueue_fill_buffer(q, counts, np.int32(0), 0, n_tiles * 4, wait_for=waits)
-    common = dict(tri=tri_buf, ntri=ntri, n_faces=nf, faces_f=ff, faces_i=fi, rec_f=rec_f,
-                  rec_i=rec_i)
+    common = dict(tri=tri_buf, ntri=ntri, n_faces=nf, n_items=n_items if len(units) else 0,
+                  units=ub, faces_f=ff, faces_i=fi, rec_f=rec_f, rec_i=rec_i)
     e_setup = _cl.kernel(ctx, "raster.cl", opts, "shadow_setup")(
-        q, ntri * nf, wait_for=events + [e_zero], tile_count=counts, **common)
+        q, n_items, wait_for=events + [e_zero], tile_count=counts, **common)
     e_scan = _cl.kernel(ctx, "raster.cl", opts, "shadow_scan")(
         q, 1, wait_for=[e_setup], tile_count=counts, n_tiles=n_tiles, tile_start=starts,
         tile_cursor=cursor, counters=counters)
@@ -122,7 +125,7 @@ def render_depth(shader, scene, matrices, width, height, queue=None, wait_for=No
     n_list = int(total[SHADOW_COUNTERS.offset["total"]])
     lists = pool.empty(max(n_list, 1) * SHADOW_ENTRY.size * 4)
     e_bin = _cl.kernel(ctx, "raster.cl", opts, "shadow_bin")(
-        q, ntri * nf, wait_for=[e_scan], tile_cursor=cursor, tile_list=lists, **common)
+        q, n_items, wait_for=[e_scan], tile_cursor=cursor, tile_list=lists, **common)
     k_raster = _cl.kernel(ctx, "raster.cl", opts, "shadow_raster")
     rargs = dict(n_faces=nf, faces_i=fi, tile_start=starts,
                  tile_list=lists, n_tiles=n_tiles, depth=depth)
@@ -131,13 +134,58 @@ def render_depth(shader, scene, matrices, width, height, queue=None, wait_for=No
                          **rargs)
     else:
         e_ras = k_raster(q, n_tiles, wait_for=[e_bin], **rargs)
-    keep = [tri_buf, ff, fi, rec_f, rec_i, counts, starts, cursor, counters, lists]
+    keep = [tri_buf, ff, fi, ub, rec_f, rec_i, counts, starts, cursor, counters, lists]
     global last_phases   # the events of the last call (bench/shadows.py profiles them)
     last_phases = dict(setup=e_setup, scan=e_scan, bin=e_bin, raster=e_ras, list=n_list)
     return depth, [e_ras], keep
 
 
 last_phases = None
+
+_CHUNKS = {}
+_CHUNKS_LOCK = threading.Lock()
+
+
+def chunk_spheres(scene):
+    """(C, 4) bounding spheres (centre, radius; world) of the scene's chunks of SHADOW_CHUNK
+    consecutive triangles, computed once per MeshScene (while its triangles array is the same
+    object)."""
+    key = id(scene)
+    with _CHUNKS_LOCK:
+        entry = _CHUNKS.get(key)
+    if entry is not None and entry[0]() is scene and entry[1] is scene.triangles:
+        return entry[2]
+    tri = np.asarray(scene.triangles, np.float64)
+    n = len(tri)
+    pad = -n % SHADOW_CHUNK
+    corners = np.concatenate([tri, np.repeat(tri[-1:], pad, axis=0)]).reshape(
+        -1, SHADOW_CHUNK * 3, 3)
+    centre = 0.5 * (corners.min(axis=1) + corners.max(axis=1))
+    radius = np.linalg.norm(corners - centre[:, None], axis=2).max(axis=1) * (1 + 1e-6)
+    spheres = np.concatenate([centre, radius[:, None]], axis=1)
+    with _CHUNKS_LOCK:
+        if key not in _CHUNKS:
+            weakref.finalize(scene, _CHUNKS.pop, key, None)
+        _CHUNKS[key] = (weakref.ref(scene), scene.triangles, spheres)
+    return spheres
+
+
+def work_units(scene, matrices):
+    """(U, SHADOW_UNITS.size) int32: the (chunk, face) pairs whose chunk's bounding sphere
+    meets the face's clip volume (-w <= x, y <= w, 0 <= z <= w; world-to-clip `matrices`),
+    face by face."""
+    sph = chunk_spheres(scene)
+    ch = np.concatenate([sph[:, :3], np.ones((len(sph), 1))], axis=1)
+    out = []
+    for f, m in enumerate(matrices):
+        m = np.asarray(m, np.float64)
+        planes = np.stack([m[3] + m[0], m[3] - m[0], m[3] + m[1], m[3] - m[1], m[2],
+                           m[3] - m[2]])
+        dist = ch @ planes.T                              # (C, 6), scaled by |plane.xyz|
+        keep = np.all(dist >= -sph[:, 3:] * np.linalg.norm(planes[:, :3], axis=1), axis=1)
+        idx = np.nonzero(keep)[0]
+        out.append(SHADOW_UNITS.pack(len(idx), chunk=idx, face=f).T)
+    return np.ascontiguousarray(np.concatenate(out), np.int32)
 
 
 def gpu_tiles_fit(shader):
