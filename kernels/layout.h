@@ -196,5 +196,6 @@
 #define TEXEL_CHANNELS 3
 #define SHADOW_TILE 16
 #define SHADOW_CHUNK 64
+#define SHADOW_BLOCK 4
 
 #endif

@@ -572,7 +572,8 @@ __kernel void raster_corners(__global const double *world, const int n, const do
  * of edge_coef apply as above (shadow_edge_coef: plain products, see there).
  * NDC depth is affine in (px, py): z(q) = sum_k z_k E_k(q) / det (Olano & Greer 1997), written
  * za px + (zb py + zc) with the association of the edge functions. A texel keeps the least depth
- * in [0, 1] of the fragments at its centre; 1 where none.
+ * in [0, 1] of the fragments at its centre; 1 where none. Faces are stored in SHADOW_BLOCK
+ * blocks (shadow_index below).
  *   shadow_setup  per (triangle t, face f) of the work units (SHADOW_UNITS: SHADOW_CHUNK
  *                 triangles from chunk * SHADOW_CHUNK on, one face; g = unit * SHADOW_CHUNK + i):
  *                 record g (SHADOW_TRI_F/_I; x0 > x1: culled) and a count per SHADOW_TILE tile
@@ -632,6 +633,14 @@ static inline int shadow_tile_hit(const float *e, const int bx, const int by, co
         if (v < -1e-5f * (sh_abs(a * x) + sh_abs(b * y) + sh_abs(c))) return 0;
     }
     return 1;
+}
+
+/* the blocked texel layout of the faces (layout.py shadow_texel_index, kernels/shadow.h) */
+static inline int shadow_index(const int i, const int j, const int W)
+{
+    const int bw = (W + SHADOW_BLOCK - 1) / SHADOW_BLOCK;
+    return ((j / SHADOW_BLOCK) * bw + i / SHADOW_BLOCK) * (SHADOW_BLOCK * SHADOW_BLOCK)
+           + (j % SHADOW_BLOCK) * SHADOW_BLOCK + i % SHADOW_BLOCK;
 }
 
 __kernel void shadow_setup(__global const float *tri, const int ntri, const int n_faces,
@@ -835,7 +844,7 @@ __kernel void shadow_raster(const int n_faces, __global const int *faces_i,
         const float z = rf[SE_Z] * px + (rf[SE_Z + 1] * py + rf[SE_Z + 2]);
         if (in && z >= 0.0f && z <= 1.0f && z < best) best = z;
     }
-    if (x < W && y < H) out[y * W + x] = best;
+    if (x < W && y < H) out[shadow_index(x, y, W)] = best;
 #else
     float16 acc[SHADOW_TILE];
     for (int r = 0; r < SHADOW_TILE; ++r) acc[r] = (float16)(1.0f);
@@ -892,14 +901,22 @@ __kernel void shadow_raster(const int n_faces, __global const int *faces_i,
             acc[y - by] = m > 0 ? z : cur;
         }
     }
-    const int full = (W % SHADOW_TILE) == 0 && bx + SHADOW_TILE <= W;
+    /* blocked stores (SHADOW_BLOCK 4: a row of 16 texels is 4 aligned float4 in 4 blocks) */
+    const int full = bx + SHADOW_TILE <= W && SHADOW_BLOCK == 4;
     for (int r = 0; r < SHADOW_TILE && by + r < H; ++r) {
+        const int y = by + r;
+        __global float *row = out + shadow_index(bx, y, W);
         if (full) {
-            *((__global float16 *)(out + (by + r) * W + bx)) = acc[r];
+            const int step = SHADOW_BLOCK * SHADOW_BLOCK;
+            *((__global float4 *)(row)) = acc[r].s0123;
+            *((__global float4 *)(row + step)) = acc[r].s4567;
+            *((__global float4 *)(row + 2 * step)) = acc[r].s89ab;
+            *((__global float4 *)(row + 3 * step)) = acc[r].scdef;
         } else {
             float16 v = acc[r];
             const float *pv = (const float *)&v;
-            for (int c = 0; c < SHADOW_TILE && bx + c < W; ++c) out[(by + r) * W + bx + c] = pv[c];
+            for (int c = 0; c < SHADOW_TILE && bx + c < W; ++c)
+                out[shadow_index(bx + c, y, W)] = pv[c];
         }
     }
 #endif

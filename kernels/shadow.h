@@ -12,7 +12,9 @@
  *                   in the device frame (row-major 4x4), and the device-frame size of one
  *                   texel at clip w = 1
  *   shadow_faces_i  SHADOW_FACES_I (SFI_*): each face's first texel in shadow_depth
- *   shadow_depth    float texels, each face row-major from its top row (NDC y = +1)
+ *   shadow_depth    float texels, each face in SHADOW_BLOCK x SHADOW_BLOCK blocks (one cache
+ *                   line each), blocks row by row from the top (NDC y = +1): texel (i, j) at
+ *                   ((j / B) * ceil(W / B) + i / B) B^2 + (j % B) B + i % B
  *
  * Visibility of a point p with unit normal N for a light with N.L = c (cos theta):
  *   face: among the light's faces whose frustum holds p (w > 0, |x|, |y| <= w, 0 <= z <= w),
@@ -46,6 +48,16 @@ static inline intv shadow_floor(realv x) {
     const intv r = AS_INTV(big) - AS_INTV((realv)(SHADOW_MAGIC));
     return WHERE(big - SHADOW_MAGIC > x, r - 1, r);
 }
+#endif
+
+#if defined(__AVX2__) && LANES == 16 && !defined(PRECISION_FLOAT64)
+static inline realv shadow_gather(__global const float *t, intv at) {
+    const float8 all = as_float8((int8)(-1));
+    return (float16)(__builtin_ia32_gatherd_ps256((float8)(0.0f), t, at.lo, all, 4),
+                     __builtin_ia32_gatherd_ps256((float8)(0.0f), t, at.hi, all, 4));
+}
+#else
+#define shadow_gather(t, at) GATHER(t, at)
 #endif
 
 static inline intv shadow_clampi(intv i, int hi) {
@@ -122,11 +134,17 @@ static inline realv shadow_visibility(const pixels *q, realv ndl, __global const
     const real lo = RC(0.5) - RC(0.5) * (real)n;
     const intv i0 = shadow_floor(s + lo), j0 = shadow_floor(r + lo);
     realv lit = R(0);
+    /* blocked texel index: a row part and a column part, (B = SHADOW_BLOCK a power of two) */
+    const int wblocks = (wi + SHADOW_BLOCK - 1) / SHADOW_BLOCK;
     for (int dj = 0; dj < n; ++dj) {
-        const intv row = off + shadow_clampi(j0 + dj, hi - 1) * wi;
+        const intv j = shadow_clampi(j0 + dj, hi - 1);
+        const intv row = off + (j / SHADOW_BLOCK) * (wblocks * SHADOW_BLOCK * SHADOW_BLOCK)
+                         + (j & (SHADOW_BLOCK - 1)) * SHADOW_BLOCK;
         for (int di = 0; di < n; ++di) {
-            const intv at = row + shadow_clampi(i0 + di, wi - 1);
-            const realv d = GATHER(depth, at);
+            const intv i = shadow_clampi(i0 + di, wi - 1);
+            const intv at = row + (i / SHADOW_BLOCK) * (SHADOW_BLOCK * SHADOW_BLOCK)
+                            + (i & (SHADOW_BLOCK - 1));
+            const realv d = shadow_gather(depth, at);
             lit += WHERE(zr <= d, (realv)(R(1)), (realv)(R(0)));
         }
     }

@@ -229,6 +229,24 @@ TEXEL_CHANNELS = 3
 SHADOW_TILE = 16
 #: triangles per work unit of the depth-only rasteriser (culled together by a sphere)
 SHADOW_CHUNK = 64
+#: shadow-map texels on the device are stored in SHADOW_BLOCK x SHADOW_BLOCK blocks, each
+#: contiguous (one 64-byte cache line), the blocks row by row: a filter's footprint touches
+#: one to four lines, and neighbouring pixels share them (kernels/shadow.h, raster.cl)
+SHADOW_BLOCK = 4
+
+
+def shadow_texel_index(i, j, width):
+    """Offset of texel (column i, row j) in a face of `width` texels on the device (blocked:
+    SHADOW_BLOCK x SHADOW_BLOCK blocks, row by row)."""
+    b = SHADOW_BLOCK
+    bw = -(-width // b)
+    return ((j // b) * bw + i // b) * (b * b) + (j % b) * b + i % b
+
+
+def shadow_face_texels(width, height):
+    """Texels a face of width x height occupies on the device (padded to whole blocks)."""
+    b = SHADOW_BLOCK
+    return (-(-width // b)) * (-(-height // b)) * b * b
 
 
 def pixel_plane_offsets(bits):
@@ -265,6 +283,7 @@ def header_text():
               f"#define BOUNDS_STRIDE {BOUNDS_STRIDE}",
               f"#define TEXEL_CHANNELS {TEXEL_CHANNELS}",
               f"#define SHADOW_TILE {SHADOW_TILE}", f"#define SHADOW_CHUNK {SHADOW_CHUNK}",
+              f"#define SHADOW_BLOCK {SHADOW_BLOCK}",
               "", "#endif", ""]
     return "\n".join(lines)
 

@@ -45,6 +45,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._validate import as_float_array
+from .layout import SHADOW_BLOCK, shadow_face_texels
 
 #: defaults of ShadowMap (measured on a sphere over a plane at grazing light: tests/test_shadows.py)
 DEFAULT_BIAS = 2.0 ** -16
@@ -150,10 +151,32 @@ class ShadowMap:
                 f"bias={self.bias:g}, normal_offset={self.normal_offset:g}, {where})")
 
 
+def to_blocked(depth):
+    """(F, H, W) depths as the device stores them: per face SHADOW_BLOCK x SHADOW_BLOCK
+    blocks (each contiguous), blocks row by row; partial blocks padded with 1 (no occluder).
+    Flat float32, F * shadow_face_texels(W, H) texels."""
+    d = np.asarray(depth, np.float32)
+    f, h, w = d.shape
+    b = SHADOW_BLOCK
+    hb, wb = -(-h // b), -(-w // b)
+    pad = np.ones((f, hb * b, wb * b), np.float32)
+    pad[:, :h, :w] = d
+    return np.ascontiguousarray(pad.reshape(f, hb, b, wb, b).transpose(0, 1, 3, 2, 4)).ravel()
+
+
+def from_blocked(flat, faces, height, width):
+    """The inverse of to_blocked: (faces, height, width) float32, row-major."""
+    b = SHADOW_BLOCK
+    hb, wb = -(-height // b), -(-width // b)
+    d = np.asarray(flat, np.float32).reshape(faces, hb, wb, b, b).transpose(0, 1, 3, 2, 4)
+    return np.ascontiguousarray(d.reshape(faces, hb * b, wb * b)[:, :height, :width])
+
+
 class DeviceDepth:
     """Depth faces in a device buffer (made by pyphongcl/passes/shadows.py): `buffer` holds
-    faces * height * width float32 texels from texel `texel0` on, face after face; `events`
-    complete when they are written. Several maps of one call share one buffer."""
+    faces * shadow_face_texels(width, height) float32 texels from texel `texel0` on, face
+    after face, each blocked (to_blocked); `events` complete when they are written. Several
+    maps of one call share one buffer."""
 
     def __init__(self, context, queue, buffer, texel0, faces, height, width, events):
         self.context, self.queue, self.buffer = context, queue, buffer
@@ -163,9 +186,10 @@ class DeviceDepth:
     def read(self):
         import pyopencl as cl
 
-        out = np.empty((self.faces, self.height, self.width), np.float32)
-        cl.enqueue_copy(self.queue, out, self.buffer, src_offset=4 * self.texel0,
+        flat = np.empty(self.faces * shadow_face_texels(self.width, self.height), np.float32)
+        cl.enqueue_copy(self.queue, flat, self.buffer, src_offset=4 * self.texel0,
                         wait_for=self.events, is_blocking=True)
+        out = from_blocked(flat, self.faces, self.height, self.width)
         out.setflags(write=False)
         return out
 

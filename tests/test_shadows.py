@@ -131,7 +131,7 @@ def test_matrix_conventions():
 # -- the depth pass ------------------------------------------------------------------------------
 @pytest.mark.parametrize("kind", list(KINDS))
 def test_depth_pass_matches_ray_casting(target_shader, scene, kind):
-    size = 48
+    size = 45   # neither whole tiles (16) nor whole blocks (4)
     maps = target_shader.shadow_maps(scene, KINDS[kind], size=size)
     assert len(maps) == 1 and maps[0].faces == (6 if kind == "point" else 1)
     m = maps[0]
@@ -204,6 +204,26 @@ def test_demo_spheres_do_not_shadow_themselves():
                                         spot, offset=1e-2)
     assert front.sum() > 1000
     assert np.all(vis[truth == 1] == 1.0)
+
+
+def test_blocked_device_layout(frames, scene):
+    """Texels live on the device in 4x4 blocks: the round trip, and maps whose sides are not
+    multiples of the block or of the raster's tiles, made here and given by the host."""
+    d = np.random.default_rng(1).random((2, 7, 10)).astype(np.float32)
+    flat = shadows.to_blocked(d)
+    assert flat.size == 2 * pp.layout.shadow_face_texels(10, 7) == 2 * 8 * 12
+    np.testing.assert_array_equal(shadows.from_blocked(flat, 2, 7, 10), d)
+    i, j = 9, 6
+    assert flat[pp.layout.shadow_texel_index(i, j, 10)] == d[0, j, i]
+    shader, dev, host = frames["cpu"]
+    made = shader.shadow_maps(scene, SPOT, size=37)[0]
+    assert made.depth.shape == (1, 37, 37)
+    copy = pp.ShadowMap(np.array(made.depth[:, :, :30]), made.matrix, pcf=3)  # 30 wide, 37 high
+    for m in (made, copy):
+        lit = SPOT.with_shadow_maps([m])
+        img = shader.shade(dev, MATS, lit)
+        ref = pp.reference.shade(host, MATS, lit)
+        assert np.mean(np.abs(img - ref).max(axis=-1) > 5e-4) < 0.002
 
 
 def test_depth_pass_targets_agree(scene):

@@ -37,7 +37,8 @@ import pyopencl as cl
 from .. import _cl
 from ..layout import (RANGED_LIGHTS, SHADOW_COUNTERS, SHADOW_ENTRY, SHADOW_FACES, SHADOW_FACES_I,
                       SHADOW_LIGHTS, SHADOW_RASTER_F, SHADOW_RASTER_I, SHADOW_CHUNK,
-                      SHADOW_TILE, SHADOW_TRI_F, SHADOW_TRI_I, SHADOW_UNITS)
+                      SHADOW_TILE, SHADOW_TRI_F, SHADOW_TRI_I, SHADOW_UNITS,
+                      shadow_face_texels)
 from ..lights import DirectionalLights, PointLights, SpotLights, _ranged_rows, light_sets
 from ..meshes import MeshScene
 from .. import shadows as shadows_mod
@@ -99,7 +100,8 @@ def render_depth(shader, scene, matrices, width, height, queue=None, wait_for=No
     faces_f = SHADOW_RASTER_F.pack(nf, m=mats.reshape(nf, 16)).astype(np.float32)
     faces_i = SHADOW_RASTER_I.pack(
         nf, width=width, height=height, tiles_x=tiles_x, tiles_y=tiles_y,
-        tile0=np.arange(nf) * per_face, texel0=np.arange(nf) * width * height).astype(np.int32)
+        tile0=np.arange(nf) * per_face,
+        texel0=np.arange(nf) * shadow_face_texels(width, height)).astype(np.int32)
     ff, e1 = pool.upload(q, faces_f)
     fi, e2 = pool.upload(q, faces_i)
     units = work_units(scene, matrices)
@@ -111,7 +113,7 @@ def render_depth(shader, scene, matrices, width, height, queue=None, wait_for=No
     starts = pool.empty((n_tiles + 1) * 4)
     cursor = pool.empty(n_tiles * 4)
     counters = pool.empty(SHADOW_COUNTERS.size * 4)
-    depth = pool.empty(nf * width * height * 4)
+    depth = pool.empty(nf * shadow_face_texels(width, height) * 4)
     e_zero = cl.enqueue_fill_buffer(q, counts, np.int32(0), 0, n_tiles * 4, wait_for=waits)
     common = dict(tri=tri_buf, ntri=ntri, n_faces=nf, n_items=n_items if len(units) else 0,
                   units=ub, faces_f=ff, faces_i=fi, rec_f=rec_f, rec_i=rec_i)
@@ -242,8 +244,9 @@ def make_maps(shader, scene, lights, size=2048, pcf=shadows_mod.DEFAULT_PCF, bia
     for ms in per_light:
         maps = []
         for m in ms:
-            dd = shadows_mod.DeviceDepth(shader.context, q, depth, face * size * size, len(m),
-                                         size, size, events)
+            dd = shadows_mod.DeviceDepth(shader.context, q, depth,
+                                         face * shadow_face_texels(size, size), len(m), size,
+                                         size, events)
             dd.keep = keep   # the pass's buffers live as long as its maps
             maps.append(shadows_mod.ShadowMap(dd, m, pcf=pcf, **kw))
             face += len(m)
@@ -270,7 +273,7 @@ def _atlas(context, queue, maps):
         entry = _ATLAS.get(context.int_ptr)
     if entry is not None and entry[1] == key and all(r() is m for r, m in zip(entry[2], maps)):
         return entry[3], entry[4], [], [entry[3]]
-    sizes = [m.faces * m.height * m.width for m in maps]
+    sizes = [m.faces * shadow_face_texels(m.width, m.height) for m in maps]
     offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
     buf = cl.Buffer(context, cl.mem_flags.READ_ONLY, max(int(sum(sizes)), 1) * 4)
     for m, off, n in zip(maps, offsets, sizes):
@@ -279,7 +282,7 @@ def _atlas(context, queue, maps):
             cl.enqueue_copy(queue, buf, d.buffer, byte_count=4 * n, src_offset=4 * d.texel0,
                             dst_offset=4 * int(off), wait_for=d.events)
         else:
-            cl.enqueue_copy(queue, buf, np.ascontiguousarray(m.depth, np.float32),
+            cl.enqueue_copy(queue, buf, shadows_mod.to_blocked(m.depth),
                             dst_offset=4 * int(off), is_blocking=True)
     queue.finish()
     with _ATLAS_LOCK:
@@ -330,7 +333,7 @@ def pack_shadowed(context, queue, dev, sets, pack_ranged):
         md = m.matrix @ inv
         face_m.extend(md.reshape(m.faces, 16))
         face_t.extend(shadows_mod.texel_sizes(md, m.width, m.height))
-        face_off.extend(off + np.arange(m.faces) * m.width * m.height)
+        face_off.extend(off + np.arange(m.faces) * shadow_face_texels(m.width, m.height))
     with np.errstate(over="ignore", invalid="ignore"):
         rows = SHADOW_LIGHTS.pack(
             len(maps), face0=face0, faces=nfaces, width=[m.width for m in maps],
