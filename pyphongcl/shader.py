@@ -296,8 +296,8 @@ class Shader:
         planes = dev.planes(_real("float32" if auto else precision), q, wait_for)
         inputs = shading.scene_inputs(dev, planes, materials, lights, model)
         try:
-            maxima = precision_mod.scene_maxima(dev, planes, inputs, model, ia, bg,
-                                                bool(energy_conserving))
+            maxima = precision_mod.scene_maxima(dev, planes, shading.bound_inputs(inputs), model,
+                                                ia, bg, bool(energy_conserving))
         except ValueError:
             if auto:
                 raise

@@ -542,3 +542,18 @@ def test_cli_render_mesh_with_shadowed_settings_lights(tmp_path, capsys):
     assert cli.main(["render", str(mesh), "-o", str(tmp_path / "m.png"), "--config", str(cfg),
                      "--width", "64", "--height", "48", "--shadow-size", "256"]) == 0
     assert "1 with shadows" in capsys.readouterr().out
+
+
+def test_error_bound_counts_the_shadowed_lights(frames, scene):
+    """precision='auto' and last_error_bound: a shadowed light is bounded as if unshadowed
+    (visibility <= 1), never left out."""
+    shader, dev, _ = frames["cpu"]
+    lights = [SUN, SPOT, POINT]
+    lit = [s.with_shadow_maps(m) for s, m in zip(lights, shader.shadow_maps(scene, lights,
+                                                                             size=32))]
+    shader.shade(dev, MATS, lights, precision="float32")
+    plain = shader.last_error_bound
+    shader.shade(dev, MATS, lit, precision="float32")
+    assert shader.last_error_bound == pytest.approx(plain, rel=1e-12) and plain > 0
+    shader.shade(dev, MATS, lit, precision="auto")
+    assert shader.last_precision in pp.PRECISIONS

@@ -296,6 +296,22 @@ def enqueue_encode(context, queue, dev, variant, image, out, wait_for=None):
     return kernel(queue, n_groups, wait_for=wait_for, n_groups=n_groups, image=image, out=out)
 
 
+def bound_inputs(inputs):
+    """`inputs` with its shadowed lights counted as unshadowed ones (visibility <= 1): the
+    lights the a-priori error bound (pyphongcl/precision.py scene_maxima) must cover."""
+    if not inputs.shadowed:
+        return inputs
+    (pp, pi), (dl, di), rl = collect_lights([s.with_shadow_maps(None) for s in inputs.shadowed],
+                                            ranged=True)
+    merged = RangedLights(*(np.concatenate([getattr(inputs.ranged, f.name), getattr(rl, f.name)])
+                            for f in dataclasses.fields(RangedLights)))
+    return dataclasses.replace(
+        inputs, point_position=np.concatenate([inputs.point_position, pp]),
+        point_intensity=np.concatenate([inputs.point_intensity, pi]),
+        dir_to_light=np.concatenate([inputs.dir_to_light, dl]),
+        dir_intensity=np.concatenate([inputs.dir_intensity, di]), ranged=merged, shadowed=())
+
+
 def shadow_args(context, queue, dev, inputs, variant, upload, keep, waits):
     """The shadowed loop's kernel arguments (kernels/shadow.h): dummies where the frame (or
     this launch of it) has no shadowed lights."""
