@@ -11,6 +11,11 @@ DirectionalLights direction (J, 3): the direction the light *travels* (from the 
 Intensities must be finite and >= 0; uint8 intensity arrays mean value / 255. A single light may
 be given as a (3,) position/direction. An empty set (K = 0) is legal and adds nothing.
 
+Shadows: every set takes shadow_maps=None (no shadows) or one pyphongcl.shadows.ShadowMap per
+light (shader.shadow_maps makes them; set.with_shadow_maps(maps) attaches them to a copy). The
+shading kernel gives such sets a loop of their own (kernels/shadow.h); split_shadowed separates
+them, and collect_lights, which merges sets for the other loops, is given only the others.
+
 Range and distance falloff (point and spot lights). d = |light - P|, r = range. Beyond the
 range (d > r) a light contributes exactly 0; the attenuation att(d) multiplies both the diffuse
 and the specular term of the model (I_k -> att(d) * I_k):

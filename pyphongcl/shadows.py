@@ -137,6 +137,8 @@ class ShadowMap:
                                  f"1..{MAX_PCF}, got {pcf!r}")
             out.pcf = int(pcf)
         if bias is not None:
+            if isinstance(bias, bool) or not np.isfinite(float(bias)):
+                raise ValueError(f"ShadowMap.bias: expected a finite number, got {bias!r}")
             out.bias = float(bias)
         if normal_offset is not None:
             if not normal_offset >= 0:
@@ -178,10 +180,21 @@ class DeviceDepth:
     after face, each blocked (to_blocked); `events` complete when they are written. Several
     maps of one call share one buffer."""
 
-    def __init__(self, context, queue, buffer, texel0, faces, height, width, events):
+    def __init__(self, context, queue, buffer, texel0, faces, height, width, events, keep=None):
         self.context, self.queue, self.buffer = context, queue, buffer
         self.texel0, self.faces, self.height, self.width = int(texel0), faces, height, width
         self.events = list(events)
+        #: the pass's other buffers (records, lists), held until the events complete
+        self.keep = keep
+
+    def settle(self):
+        """Drop the pass's buffers once the depth is written (back to the pool)."""
+        if self.keep is not None:
+            import pyopencl as cl
+
+            done = cl.command_execution_status.COMPLETE
+            if all(e.command_execution_status == done for e in self.events):
+                self.keep = None
 
     def read(self):
         import pyopencl as cl
@@ -189,6 +202,7 @@ class DeviceDepth:
         flat = np.empty(self.faces * shadow_face_texels(self.width, self.height), np.float32)
         cl.enqueue_copy(self.queue, flat, self.buffer, src_offset=4 * self.texel0,
                         wait_for=self.events, is_blocking=True)
+        self.keep = None
         out = from_blocked(flat, self.faces, self.height, self.width)
         out.setflags(write=False)
         return out

@@ -246,8 +246,7 @@ def make_maps(shader, scene, lights, size=2048, pcf=shadows_mod.DEFAULT_PCF, bia
         for m in ms:
             dd = shadows_mod.DeviceDepth(shader.context, q, depth,
                                          face * shadow_face_texels(size, size), len(m), size,
-                                         size, events)
-            dd.keep = keep   # the pass's buffers live as long as its maps
+                                         size, events, keep)
             maps.append(shadows_mod.ShadowMap(dd, m, pcf=pcf, **kw))
             face += len(m)
         out.append(maps)
@@ -264,6 +263,9 @@ def _atlas(context, queue, maps):
     one make_maps call already share one; others are copied into a new buffer once, kept
     (per context, the last set) while the same maps are shaded."""
     devs = [m._device for m in maps]
+    for d in devs:
+        if d is not None:
+            d.settle()
     if devs and all(d is not None and d.context == context and d.buffer is devs[0].buffer
                     for d in devs):
         events = [e for d in devs for e in d.events]
