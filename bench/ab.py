@@ -7,9 +7,12 @@
 temporary folder) or a folder holding the .cl and .h files; `WORKTREE` (the default for --b)
 is the checkout's kernels/. Both trees are built once; then every round times each case on A
 and on B, alternating which goes first, each a median of --per kernel runs (OpenCL profiling).
-Printed per case: the ranges of A and B in G light-pixel/s (brute force) or kernel ms, the
-median of the per-round ratios A_time / B_time (> 1: B is faster) and their range, and the
-load average before and after. Cases are SCENE:MODEL:PRECISION with SCENE a bench/scenes.py
+Printed per case: the ranges of A and B in G light-pixel/s (brute force) or ms, the median
+of the per-round ratios A_time / B_time (> 1: B is faster) and their range, and the load
+average before and after. Rows: `kernel` (the shading kernel's profiled time), `cpu` (process
+CPU time per enqueue + wait: all passes, host set-up included; steadier than wall times on a
+loaded machine, where time-sharing stretches the wall clock but not the work), `build` (the
+culling passes), `frame` (a full shade() to an 8-bit image in host memory). Cases are SCENE:MODEL:PRECISION with SCENE a bench/scenes.py
 variant; `--culled K` adds the culled scene of bench/culling.py (1280x720 room, K ranged lights,
 Blinn-Phong, 16x16 tiles): its shading kernel and its list build times.
 
@@ -81,12 +84,21 @@ def main(argv=None):
     ap.add_argument("--size", default="1024x1024")
     ap.add_argument("--lights", type=int, default=256)
     ap.add_argument("--rounds", type=int, default=7)
-    ap.add_argument("--per", type=int, default=3, help="kernel runs per case per round")
+    ap.add_argument("--per", type=int, default=3,
+                    help="runs per case per round (their median is the round's figure)")
+    ap.add_argument("--min", action="store_true",
+                    help="the round's figure is the minimum of its runs, not the median")
     ap.add_argument("--culled", type=int, default=0, metavar="K")
     ap.add_argument("--culled-precision", default="fast")
+    ap.add_argument("--ispc-npz", metavar="NPZ",
+                    help="add ISPC's deferred scene (the peer generator's .npz, as bench.culling "
+                         "--ispc loads it): Blinn-Phong, culled, 16x16 tiles, precision "
+                         "--culled-precision; shading kernel, list build and full frame "
+                         "(output='srgb8')")
     ap.add_argument("--a-lanes", type=int, help="host lanes for A's float kernels (experiments)")
     ap.add_argument("--b-lanes", type=int, help="host lanes for B's float kernels (experiments)")
     args = ap.parse_args(argv)
+    agg = min if args.min else statistics.median
     trees = {"A": kernel_tree(args.a), "B": kernel_tree(args.b)}
     lanes = {"A": args.a_lanes, "B": args.b_lanes}
     ctx = pp.Shader().context
@@ -112,7 +124,7 @@ def main(argv=None):
                 e.wait()
                 cpus.append(time.process_time() - c0)
                 evts.append(seconds(e))
-            return {"kernel": statistics.median(evts), "cpu": statistics.median(cpus)}
+            return {"kernel": agg(evts), "cpu": agg(cpus)}
         runs.append((spec, brute, w * h * args.lights))
     if args.culled:
         from . import culling as bc
@@ -124,13 +136,39 @@ def main(argv=None):
 
         def culled():
             ks, bs, fs = [], [], []
+            cs = []
             for _ in range(args.per):
+                c0 = time.process_time()
                 e, img = shader.enqueue_shade(cdev, mats, clights, **ckw)
                 e.wait()
+                cs.append(time.process_time() - c0)
                 ks.append(seconds(e))
                 bs.append(sum(seconds(x) for x in shader.last_tile_lists.events if x is not e))
-            return {"kernel": statistics.median(ks), "build": statistics.median(bs)}
+            return {"kernel": agg(ks), "build": agg(bs),
+                    "cpu": agg(cs)}
         runs.append((f"culled{args.culled}:blinn:{args.culled_precision}", culled, 0))
+    if args.ispc_npz:
+        from . import culling as bc
+        igbuf, ilights, _ = bc.ispc_scene(args.ispc_npz)
+        idev = shader.upload(igbuf, precision=args.culled_precision)
+        ikw = dict(model="blinn-phong", precision=args.culled_precision, culling=True, tile=16)
+
+        def ispc():
+            ks, bs, fs = [], [], []
+            cs = []
+            for _ in range(args.per):
+                c0 = time.process_time()
+                e, img = shader.enqueue_shade(idev, None, ilights, **ikw)
+                e.wait()
+                cs.append(time.process_time() - c0)
+                ks.append(seconds(e))
+                bs.append(sum(seconds(x) for x in shader.last_tile_lists.events if x is not e))
+                t0 = time.perf_counter()
+                shader.shade(idev, None, ilights, output="srgb8", **ikw)
+                fs.append(time.perf_counter() - t0)
+            return {"kernel": agg(ks), "build": agg(bs),
+                    "frame": agg(fs), "cpu": agg(cs)}
+        runs.append((f"ispc:blinn:{args.culled_precision}", ispc, 0))
     for tree in ("A", "B"):   # build + warm up
         use_tree(trees[tree], lanes[tree])
         for _, fn, _ in runs:
@@ -160,7 +198,8 @@ def main(argv=None):
                 fa = f"A {1e3 * min(ta):.2f}-{1e3 * max(ta):.2f} ms"
                 fb = f"B {1e3 * min(tb):.2f}-{1e3 * max(tb):.2f} ms"
             print(f"{spec:28s} {key:6s} {fa:22s} {fb:22s} A/B median "
-                  f"{statistics.median(ratios):.3f} ({min(ratios):.3f}-{max(ratios):.3f})")
+                  f"{statistics.median(ratios):.3f} ({min(ratios):.3f}-{max(ratios):.3f}), "
+                  f"of minima {min(ta) / min(tb):.3f}")
 
 
 if __name__ == "__main__":

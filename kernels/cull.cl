@@ -29,6 +29,13 @@
  */
 #include "layout.h"
 
+/* Vector loads at any element: vloadN is an out-of-line call in PoCL 3.0 (tile_bounds spent as
+ * long in _cl_vload16 as in its own code), and so are fmin / fmax (MIN_ / MAX_ below). On x86
+ * (PoCL's CPU device) the loads go through a vector type of element alignment instead: plain
+ * unaligned moves, no call. */
+#if defined(__x86_64__) || defined(__i386__)
+#define VLOAD_UNALIGNED 1
+#endif
 #if defined(CULL_DOUBLE)
 #pragma OPENCL EXTENSION cl_khr_fp64 : enable
 typedef double real;
@@ -36,7 +43,15 @@ typedef double8 realv;
 typedef long8 maskv;
 typedef long masks;
 #define V 8
+#if defined(VLOAD_UNALIGNED)
+typedef double8 realv_u __attribute__((aligned(8)));
+typedef int8 idv_u __attribute__((aligned(4)));
+#define VLOADN(off, p) (*(__global const realv_u *)((p) + V * (off)))
+#define VLOADI(p) (*(__global const idv_u *)(p))
+#else
 #define VLOADN(off, p) vload8((off), (p))
+#define VLOADI(p) vload8(0, (p))
+#endif
 #define BIG ((real)INFINITY)
 #else
 typedef float real;
@@ -44,7 +59,15 @@ typedef float16 realv;
 typedef int16 maskv;
 typedef int masks;
 #define V 16
+#if defined(VLOAD_UNALIGNED)
+typedef float16 realv_u __attribute__((aligned(4)));
+typedef int16 idv_u __attribute__((aligned(4)));
+#define VLOADN(off, p) (*(__global const realv_u *)((p) + V * (off)))
+#define VLOADI(p) (*(__global const idv_u *)(p))
+#else
 #define VLOADN(off, p) vload16((off), (p))
+#define VLOADI(p) vload16(0, (p))
+#endif
 #define BIG ((real)INFINITY)
 #endif
 #define WHERE(c, a, b) ((c) ? (a) : (b))
@@ -60,6 +83,10 @@ typedef int masks;
 #endif
 #define OR_(a, b) ((a) | (b))
 #define ADD_(a, b) ((a) + (b))
+/* min / max as selects (fmin / fmax are calls in PoCL 3.0); no NaN reaches them (valid
+ * positions are finite; empty boxes are +-inf) */
+#define MIN_(a, b) WHERE((b) < (a), (b), (a))
+#define MAX_(a, b) WHERE((b) > (a), (b), (a))
 
 /* One work-item per tile. position: 3 planes of `plane` reals; ids: 1 plane. The buffers
  * carry V elements of slack after the last plane (pyphongcl/shader.py), so a vector load
@@ -91,11 +118,11 @@ __kernel void tile_bounds(const int n_tiles, const int tiles_x, const int tile_w
         for (int x = x0; x < x1; x += V) {
             const int p = y * width + x;
 #if V == 16
-            const int16 id = vload16(0, ids + p);
+            const int16 id = VLOADI(ids + p);
             const int16 ok = (id >= 0) & (lane < x1 - x);
             const maskv m = ok;
 #else
-            const int8 id = vload8(0, ids + p);
+            const int8 id = VLOADI(ids + p);
             const int8 ok = (id >= 0) & (lane < x1 - x);
             const maskv m = convert_long8(ok);
 #endif
@@ -109,7 +136,7 @@ __kernel void tile_bounds(const int n_tiles, const int tiles_x, const int tile_w
     int n;
     HRED(ADD_, nv, n)
     real smin, smax;
-    HRED(fmin, dmin, smin) HRED(fmax, dmax, smax)
+    HRED(MIN_, dmin, smin) HRED(MAX_, dmax, smax)
     /* split at the middle distance; any split is correct (each pixel is in one box) */
     const real split = n ? (real)0.25f * (sqrt(smin) + sqrt(smax)) * (sqrt(smin) + sqrt(smax))
                          : (real)0;
@@ -120,11 +147,11 @@ __kernel void tile_bounds(const int n_tiles, const int tiles_x, const int tile_w
         for (int x = x0; x < x1; x += V) {
             const int p = y * width + x;
 #if V == 16
-            const int16 id = vload16(0, ids + p);
+            const int16 id = VLOADI(ids + p);
             const int16 ok = (id >= 0) & (lane < x1 - x);
             maskv m = ok;
 #else
-            const int8 id = vload8(0, ids + p);
+            const int8 id = VLOADI(ids + p);
             const int8 ok = (id >= 0) & (lane < x1 - x);
             maskv m = convert_long8(ok);
 #endif
@@ -142,10 +169,10 @@ __kernel void tile_bounds(const int n_tiles, const int tiles_x, const int tile_w
         }
     }
     __global real *b = bounds + BOUNDS_STRIDE * t;
-    HRED(fmin, lox, b[0]) HRED(fmin, loy, b[1]) HRED(fmin, loz, b[2])
-    HRED(fmax, hix, b[4]) HRED(fmax, hiy, b[5]) HRED(fmax, hiz, b[6])
-    HRED(fmin, fox, b[8]) HRED(fmin, foy, b[9]) HRED(fmin, foz, b[10])
-    HRED(fmax, gix, b[12]) HRED(fmax, giy, b[13]) HRED(fmax, giz, b[14])
+    HRED(MIN_, lox, b[0]) HRED(MIN_, loy, b[1]) HRED(MIN_, loz, b[2])
+    HRED(MAX_, hix, b[4]) HRED(MAX_, hiy, b[5]) HRED(MAX_, hiz, b[6])
+    HRED(MIN_, fox, b[8]) HRED(MIN_, foy, b[9]) HRED(MIN_, foz, b[10])
+    HRED(MAX_, gix, b[12]) HRED(MAX_, giy, b[13]) HRED(MAX_, giz, b[14])
     b[3] = 0; b[7] = 0; b[11] = 0; b[15] = 0;
     valid[t] = n;
 }
@@ -167,8 +194,8 @@ __kernel void merge_bounds(const int n_coarse, const int coarse_x, const int rat
             if (valid[t] == 0) continue;
             __global const real *b = bounds + BOUNDS_STRIDE * t;
             for (int h = 0; h < BOUNDS_STRIDE; h += BOUNDS_STRIDE / 2) {
-                lo0 = fmin(lo0, b[h]); lo1 = fmin(lo1, b[h + 1]); lo2 = fmin(lo2, b[h + 2]);
-                hi0 = fmax(hi0, b[h + 4]); hi1 = fmax(hi1, b[h + 5]); hi2 = fmax(hi2, b[h + 6]);
+                lo0 = MIN_(lo0, b[h]); lo1 = MIN_(lo1, b[h + 1]); lo2 = MIN_(lo2, b[h + 2]);
+                hi0 = MAX_(hi0, b[h + 4]); hi1 = MAX_(hi1, b[h + 5]); hi2 = MAX_(hi2, b[h + 6]);
             }
             n += valid[t];
         }

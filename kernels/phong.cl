@@ -289,14 +289,17 @@ static inline void add_light(sums *b, const pixels *q, real ir, real ig, real ib
 static inline void add_light_att_dot(sums *b, const pixels *q, __global const real *in,
                                      int stride, realv ndl, realv sdot, realv lx, realv ly,
                                      realv lz, intv inr, realv att) {
-    const intv lit = (ndl > R(0)) & inr;
+    /* the range mask as a select on att, not an AND of two masks: for a mask AND of float16
+     * compares AVX2 packs both to bytes and back (11 instructions a light in the tiled loop) */
+    const realv atr = WHERE(inr, att, R(0));
+    const intv lit = ndl > R(0);
     const realv cl = WHERE(ndl < R(1), ndl, R(1));
 #if defined(HAS_DIFFUSE)
-    const realv difa = WHERE(lit, cl * att, R(0));
+    const realv difa = WHERE(lit, cl * atr, R(0));
     b->dr += in[0] * difa; b->dg += in[stride] * difa; b->db += in[2 * stride] * difa;
 #endif
 #if defined(HAS_SPECULAR)
-    const realv s = WHERE(lit, SPEC_WEIGHT(spec_s(q, ndl, sdot, lx, ly, lz), cl) * att, R(0));
+    const realv s = WHERE(lit, SPEC_WEIGHT(spec_s(q, ndl, sdot, lx, ly, lz), cl) * atr, R(0));
     b->sr += in[0] * s; b->sg += in[stride] * s; b->sb += in[2 * stride] * s;
 #endif
 }
@@ -639,8 +642,10 @@ __kernel void shade(const int n_groups, const int plane,
             for (int k0 = 0; k0 < count; k0 += BLOCK_LEN) {
                 const int k1 = block_end(k0, count);
                 sums b = sums_zero();
+                /* light lst[k] passed as its pointer: its rows are then at fixed offsets
+                 * (232 instead of 244 instructions a light, PoCL 3.0 AVX2) */
                 for (int k = k0; k < k1; ++k)
-                    ranged_light(&b, &q, ranged_lights, n_ranged, lst[k], 0, lane_off);
+                    ranged_light(&b, &q, ranged_lights + lst[k], n_ranged, 0, 0, lane_off);
                 sums_add(&total, &b);
             }
         } else {
