@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 from . import scenes
-from .harness import PRECISIONS
+from pyphongcl.precision import BY_COST as PRECISIONS   # fast, float32, float64
 
 
 def plot(result, path):

@@ -5,7 +5,8 @@
  * double).
  *
  * counters (int[4], zeroed by the host):
- *   [0] non-finite values on valid pixels   [1] negative values on valid pixels
+ *   [0] non-finite values on valid pixels   [1] negative values on valid pixels; with
+ *       count_zero (position, view): zero vectors on valid pixels instead
  *   [2] planarize: 1 if any value on a valid pixel is > 0;
  *       resolve_ids: 1 if any real (unpadded) pixel is background
  *   [3] resolve_ids: max material id; planarize: the bits of the largest |value| on a valid
@@ -39,7 +40,7 @@ __kernel void resolve_ids(__global const int *src, const int has_src, const int 
  * or 1e20 are still normalised correctly). `bad` marks pixels with a non-finite value. */
 __kernel void planarize(__global const IN_T *src, const int channels, const int npix,
                         const int plane, const IN_T ox, const IN_T oy, const IN_T oz,
-                        const int scale_pow2, __global const int *ids,
+                        const int scale_pow2, const int count_zero, __global const int *ids,
                         __global OUT_T *dst, const int dst_offset, __global uchar *bad, __global int *counters)
 {
     GROUP_COUNTERS_SCRATCH(scratch);
@@ -79,6 +80,11 @@ __kernel void planarize(__global const IN_T *src, const int channels, const int 
         if (valid) {
             n_nonfinite = !finite;
             n_negative = negative;
+            if (count_zero) {   /* a zero vector (the camera at the point, a zero view) */
+                int zero = 1;
+                for (int c = 0; c < channels; ++c) zero &= v[c] == 0;
+                n_negative = finite && zero;
+            }
             any_positive = positive;
             if (finite)
                 for (int c = 0; c < channels; ++c)

@@ -465,21 +465,24 @@ __kernel void shade(const int n_groups, const int plane,
     /* camera position relative to the host's origin (0 with the default origin = camera) */
     realv vx = uniforms[U_CAMERA] - px, vy = uniforms[U_CAMERA + 1] - py, vz = uniforms[U_CAMERA + 2] - pz;
 #endif
-    /* V = 0 (the camera at the point, or a zero view vector): no view direction, no specular.
-     * The classic base then reads N.V = -2 (R.V = -4 N.L and N.L + N.V < 0 for every lit
-     * light, so POS gives base 0) and HIGH_N reads V = NaN (spec_pow_1m maps NaN to 0): S = 0
-     * (1 for n = 0, as 0^0); nothing is added to the light loops (diffuse and the
-     * attenuations never read V). */
-    const intv has_view = (vx != R(0)) | (vy != R(0)) | (vz != R(0));
     {
         realv v2 = vx * vx + vy * vy + vz * vz;
         realv inv = WHERE(v2 > R(0), RSQRT_PIXEL(v2), R(0));
         vx *= inv; vy *= inv; vz *= inv;
     }
+#if defined(VIEW_ZERO)
+    /* V = 0 (the camera at the point, or a zero view vector; the upload's check sets
+     * VIEW_ZERO where a valid pixel has one): no view direction, no specular. The classic
+     * base then reads N.V = -2 (R.V = -4 N.L and N.L + N.V < 0 for every lit light, so POS
+     * gives base 0) and HIGH_N reads V = NaN (spec_pow_1m maps NaN to 0): S = 0 (1 for n = 0,
+     * as 0^0); nothing is added to the light loops (diffuse and the attenuations never read
+     * V). */
+    const intv has_view = (vx != R(0)) | (vy != R(0)) | (vz != R(0));
 #if defined(HIGH_N)
     vx = WHERE(has_view, vx, (realv)(R(NAN)));
     vy = WHERE(has_view, vy, (realv)(R(NAN)));
     vz = WHERE(has_view, vz, (realv)(R(NAN)));
+#endif
 #endif
 
 #if defined(NEEDS_ID)
@@ -496,7 +499,11 @@ __kernel void shade(const int n_groups, const int plane,
     q.px = px; q.py = py; q.pz = pz;
     q.nx = nx; q.ny = ny; q.nz = nz;
     q.vx = vx; q.vy = vy; q.vz = vz;
+#if defined(VIEW_ZERO)
     q.ndv = WHERE(has_view, nx * vx + ny * vy + nz * vz, (realv)(R(-2)));
+#else
+    q.ndv = nx * vx + ny * vy + nz * vz;
+#endif
 #if defined(MODEL_PHONG)
     q.rx = R(2) * q.ndv * nx - vx; q.ry = R(2) * q.ndv * ny - vy; q.rz = R(2) * q.ndv * nz - vz;
 #endif

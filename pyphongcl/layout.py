@@ -116,7 +116,7 @@ RASTER_CAMERA = Rows("RASTER_CAMERA", "CAM_", [
 ])
 UPLOAD_COUNTERS = Rows("UPLOAD_COUNTERS", "CNT_", [
     ("nonfinite", 1),          # non-finite values on valid pixels
-    ("negative", 1),           # negative values on valid pixels
+    ("negative", 1),           # negative values on valid pixels (position, view: zero vectors)
     ("any", 1),                # planarize: a value > 0 on a valid pixel; resolve_ids: background
     ("max_id", 1),             # resolve_ids: the largest material id
 ])

@@ -82,6 +82,8 @@ class Variant:
     pixel_planes: int = 0
     #: the specular complement without cancellation (exponents above HIGH_N_MIN)
     high_n: bool = False
+    #: some valid pixel may have a zero view vector (no specular there; upload's check)
+    view_zero: bool = False
     #: shadowed lights (pyphongcl/shadows.py): their own loop with shadow-map visibility
     #: (kernels/shadow.h); without them the kernel is the one it was before shadows
     has_shadows: bool = False
@@ -113,7 +115,7 @@ class Variant:
             v = dataclasses.replace(v, kd_src=SRC_CONST)
         if not v.has_specular:
             v = dataclasses.replace(v, ks_src=SRC_CONST, n_src=SRC_CONST, shininess_int=None,
-                                    model="phong", high_n=False)
+                                    model="phong", high_n=False, view_zero=False)
         if v.high_n:   # repeated squaring of the rounded base is what HIGH_N avoids
             v = dataclasses.replace(v, shininess_int=None)
         if not (v.has_diffuse or v.has_specular):
@@ -153,7 +155,8 @@ class Variant:
                          ("HAS_RANGED", v.has_ranged), ("RANGE_LINEAR", v.range_linear),
                          ("RANGE_INVSQ", v.range_invsq), ("HAS_SPOT", v.has_spot),
                          ("TILED", v.tiled), ("TILE_LOCAL", v.tile_local),
-                         ("HIGH_N", v.high_n), ("HAS_SHADOWS", v.has_shadows)):
+                         ("HIGH_N", v.high_n), ("HAS_SHADOWS", v.has_shadows),
+                         ("VIEW_ZERO", v.view_zero)):
             if on:
                 opts.append("-D" + flag)
         for name, src in (("KA_SRC", v.ka_src), ("KD_SRC", v.kd_src), ("KS_SRC", v.ks_src),

@@ -374,3 +374,33 @@ def test_tiny_well_posed_scene(shader, precision):
     assert ref.min() > 0.4   # N.L = 0.8: diffuse 0.4 and a little specular
     assert_close(shader.shade(g, m, lights, precision=precision), ref, precision, 8)
     assert shader.upload(g).scale == 2.0 ** 63   # 2^-round(log2 1e-19)
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
+@pytest.mark.parametrize("model", ["phong", "blinn-phong"])
+@pytest.mark.parametrize("n", [0.0, 8.0, 1e4])
+def test_zero_view_vector_gets_no_specular(shader, precision, model, n):
+    """The camera exactly at a shaded point, or a per-pixel view of length 0: no view
+    direction, so no specular (S = 0; 1 for n = 0, as 0^0), in the kernel as in the reference;
+    only such G-buffers compile the VIEW_ZERO test (the upload's check finds them)."""
+    m = pp.Material(ambient=(0.1,) * 3, diffuse=(0.5,) * 3, specular=(0.7,) * 3, shininess=n)
+    sun = pp.DirectionalLights([(0.2, -0.3, -1.0)], [(1, 1, 1)])
+    N = np.tile([0.0, 0.0, 1.0], (4, 1))
+    at_camera = pp.GBuffer(position=np.array([[0, 0, -1.0], [0, 0, 0], [0.5, 0, -2], [0, 0, 0]]
+                                             ).reshape(1, 4, 3), normal=N.reshape(1, 4, 3),
+                           camera_position=(0, 0, 0))
+    views = pp.GBuffer(position=np.zeros((1, 4, 3)), normal=N.reshape(1, 4, 3),
+                       view=np.array([[0, 0, 1.0], [0, 0, 0], [0.3, 0, 1], [0, 0, 0]]
+                                     ).reshape(1, 4, 3))
+    for g in (at_camera, views):
+        assert shader.variant(g, m, sun, model=model, precision=precision).view_zero
+        ref = pp.reference.shade(g, m, sun, model=model)
+        img = shader.shade(g, m, sun, model=model, precision=precision)
+        assert_close(img, ref, precision, n, peak=0.7)
+        diffuse_only = 0.1 * 0 + 0.5 * np.dot([0, 0, 1.0], -np.array([0.2, -0.3, -1.0])
+                                              / np.linalg.norm([0.2, -0.3, -1.0]))
+        if n > 0:
+            np.testing.assert_allclose(ref[0, 1], diffuse_only, rtol=1e-12)
+    ordinary = pp.GBuffer(position=at_camera.position + [0, 0, -1.0], normal=at_camera.normal,
+                          camera_position=(0, 0, 0))
+    assert not shader.variant(ordinary, m, sun, model=model, precision=precision).view_zero

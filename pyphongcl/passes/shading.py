@@ -130,7 +130,7 @@ def choose_variant(dev, planes, inputs, model, precision, energy_conserving, lig
         range_linear=bool(np.any(ranged.kind == FALLOFFS.index("linear"))),
         range_invsq=bool(np.any(ranged.kind == FALLOFFS.index("inverse-square"))),
         has_spot=bool(np.any(ranged.is_spot)), tiled=bool(tiled),
-        high_n=bool(n_max > HIGH_N_MIN[precision]),
+        high_n=bool(n_max > HIGH_N_MIN[precision]), view_zero=planes.zero_view,
         pixel_planes=sum(PIXEL_BITS[c] for c in dev.pixel_channels),
         has_shadows=bool(inputs.shadowed)).canonical()
 

@@ -39,15 +39,18 @@ class DevicePlanes(Mapping):
     """The device buffers of one real type (a read-only mapping: name -> cl.Buffer) and what
     the upload's checks found: max_id, has_background, positive {channel: bool},
     nonfinite_count (pixels turned background by nonfinite="background"), maximum {channel:
-    an upper bound of its largest value on valid pixels} (None: not known, e.g. rasterised)."""
+    an upper bound of its largest value on valid pixels} (None: not known, e.g. rasterised),
+    zero_view (a valid pixel may have a zero view vector: per-pixel view of length 0, or the
+    camera exactly at the point)."""
 
     def __init__(self, dtype, buffers, max_id, has_background, positive, nonfinite_count,
-                 maximum=None):
+                 maximum=None, zero_view=False):
         self.dtype = np.dtype(dtype)
         self._buffers = types.MappingProxyType(dict(buffers))
         self.max_id, self.has_background = int(max_id), bool(has_background)
         self.positive = types.MappingProxyType(dict(positive))
         self.maximum = None if maximum is None else types.MappingProxyType(dict(maximum))
+        self.zero_view = bool(zero_view)
         self.nonfinite_count = int(nonfinite_count)
 
     def __getitem__(self, name):
@@ -237,7 +240,7 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
     bad = cl.Buffer(ctx, mf.READ_WRITE, plane)
     events.append(cl.enqueue_fill_buffer(q, bad, np.uint8(0), 0, plane, wait_for=waits))
 
-    def planarize(name, arr, channels, dst, dst_offset=0, scale_pow2=False):
+    def planarize(name, arr, channels, dst, dst_offset=0, scale_pow2=False, count_zero=False):
         origin = (0.0, 0.0, 0.0)
         if is_device_array(arr):
             buf, in_dtype = src_buffer(arr, None)
@@ -255,18 +258,19 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
         o = [np.dtype(in_dtype).type(x) for x in origin]
         events.append(_cl.kernel(ctx, "gbuffer.cl", opts, "planarize")(
             q, plane, wait_for=events, src=buf, channels=channels, npix=npix, plane=plane,
-            ox=o[0], oy=o[1], oz=o[2], scale_pow2=int(scale_pow2), ids=ids, dst=dst,
+            ox=o[0], oy=o[1], oz=o[2], scale_pow2=int(scale_pow2),
+            count_zero=int(count_zero), ids=ids, dst=dst,
             dst_offset=dst_offset, bad=bad, counters=new_counters(name)))
 
     item = dtype.itemsize
     planes = {"ids": ids}
     planes["position"] = cl.Buffer(ctx, mf.READ_WRITE, (3 * plane + PLANE_PAD) * item)
-    planarize("position", gbuf.position, 3, planes["position"])
+    planarize("position", gbuf.position, 3, planes["position"], count_zero=True)
     planes["normal"] = cl.Buffer(ctx, mf.READ_WRITE, 3 * plane * item)
     planarize("normal", gbuf.normal, 3, planes["normal"], scale_pow2=True)
     if gbuf.view is not None:
         planes["view"] = cl.Buffer(ctx, mf.READ_WRITE, 3 * plane * item)
-        planarize("view", gbuf.view, 3, planes["view"], scale_pow2=True)
+        planarize("view", gbuf.view, 3, planes["view"], scale_pow2=True, count_zero=True)
     widths = dict(PIXEL_CHANNELS)
     offsets = pixel_plane_offsets(sum(PIXEL_BITS[c] for c in dev.pixel_channels))
     n_mat_planes = sum(widths[c] for c in dev.pixel_channels)
@@ -316,6 +320,15 @@ def _checked_planes(ctx, q, gbuf, dev, dtype, planes, counters, bad):
         has_background = True
         nonfinite_count += total_bad
     positive, maximum = {}, {}
+    # a zero view vector somewhere (kernels/phong.cl VIEW_ZERO): a zero per-pixel view, or the
+    # camera exactly at a valid pixel (a zero position in the camera-relative frame; with
+    # another origin that cannot be seen here, so assumed possible)
+    if gbuf.view is not None:
+        zero_view = bool(channels["view"][_COUNTERS["negative"]])
+    elif np.array_equal(dev.origin, np.asarray(gbuf.camera_position, np.float64)):
+        zero_view = bool(channels["position"][_COUNTERS["negative"]])
+    else:
+        zero_view = True
     for name, c in channels.items():
         if name in ("position", "normal", "view"):
             continue
@@ -327,7 +340,7 @@ def _checked_planes(ctx, q, gbuf, dev, dtype, planes, counters, bad):
         top = np.array([max(int(c[_COUNTERS["max_id"]]), 0)], np.int32).view(np.float32)[0]
         maximum[name] = float(top) * (1 + 2.0 ** -23)
     return DevicePlanes(dtype, planes, max_id, has_background, positive, nonfinite_count,
-                        maximum)
+                        maximum, zero_view)
 
 
 def _host_source(ctx, host, kept):
