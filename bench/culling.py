@@ -27,7 +27,8 @@ Writes DIR/culling.json and DIR/culling.txt (default bench/results; --quick: cul
 Side by side with ISPC (`--ispc PEER`, the folder of ISPC's examples/cpu/deferred built for
 the machine, with its gen_deferred_input.py; --ispc-binary names a rebuilt deferred_shading):
 the peer's own scene (its generator writes the ISPC input and the same G-buffer as an .npz),
-shaded by both in one run, in alternating rounds. ISPC prints the mean over its frames per
+shaded by both in one run, in alternating rounds (ISPC, then pyphongcl's two formats in
+alternating order, each block after one untimed frame). ISPC prints the mean over its frames per
 sample in rdtsc "million cycles" (2^20 ticks), converted with the TSC frequency (--tsc-mhz,
 else the kernel's "tsc: Detected" line or /proc/cpuinfo where the TSC frequency is known).
 pyphongcl: the peer README's equivalent call (per-pixel diffuse = albedo, specular = albedo *
@@ -35,8 +36,9 @@ amount * (p + 2) / 8, shininess = p, ranged point lights with linear falloff, Bl
 culling on, 16x16 tiles), a full `shade()` from the uploaded G-buffer to an image in host
 memory, timed the same way (mean over the sample's frames): output="srgb8" (an 8-bit image,
 as ISPC's frame ends) and output="float". Prints medians and ranges over the samples and
-the ratio pyphongcl srgb8 / ISPC (median over median, and the range of the per-round ratios);
-writes DIR/culling-ispc.json and .txt.
+the ratio pyphongcl srgb8 / ISPC (median over median, the range of the per-round ratios, and
+fastest sample over fastest sample, the figure least moved by other load on a shared
+machine); writes DIR/culling-ispc.json and .txt.
 """
 
 from __future__ import annotations
@@ -275,6 +277,7 @@ def ispc_run(binary, bin_path, samples, frames, mhz, image=False):
 def pyphongcl_run(shader, dev, lights, output, precision, samples, frames):
     """Frame times in ms, one per sample (each the mean over `frames` full shade() calls)."""
     kw = dict(model="blinn-phong", precision=precision, culling=True, tile=16, output=output)
+    img = shader.shade(dev, None, lights, **kw)   # untimed: the first frame after the switch
     out = []
     for _ in range(samples):
         t0 = time.perf_counter()
@@ -328,7 +331,7 @@ def ispc_main(args, shader):
     ratios = []
     for r in range(args.rounds):
         rnd = {"ispc": ispc_run(binary, bin_path, args.samples, args.frames, mhz)}
-        for output in ("srgb8", "float"):
+        for output in (("srgb8", "float") if r % 2 == 0 else ("float", "srgb8")):
             rnd[output] = pyphongcl_run(shader, dev, lights, output, args.precision,
                                         args.samples, args.frames)
         for k, v in rnd.items():
@@ -339,13 +342,17 @@ def ispc_main(args, shader):
         print(line, flush=True)
         lines.append(line)
     ratio = statistics.median(runs["srgb8"]) / statistics.median(runs["ispc"])
+    # on a shared machine the fastest sample of each is the nearest to an unloaded one
+    best = min(runs["srgb8"]) / min(runs["ispc"])
     summary = [f"ISPC frame            {spread(runs['ispc'])} ms",
                f"pyphongcl srgb8 frame {spread(runs['srgb8'])} ms (8-bit image in host memory)",
                f"pyphongcl float frame {spread(runs['float'])} ms (float32 image)",
                f"ratio pyphongcl srgb8 / ISPC: {ratio:.2f} (rounds {min(ratios):.2f}-"
                f"{max(ratios):.2f}); float / ISPC: "
                f"{statistics.median(runs['float']) / statistics.median(runs['ispc']):.2f}; "
-               f"load after: {os.getloadavg()[0]:.2f}"]
+               f"fastest sample over fastest sample: srgb8 / ISPC {best:.2f}, float / ISPC "
+               f"{min(runs['float']) / min(runs['ispc']):.2f}; load after: "
+               f"{os.getloadavg()[0]:.2f}"]
     for line in summary:
         print(line)
     lines += summary
@@ -354,7 +361,7 @@ def ispc_main(args, shader):
     (out / "culling-ispc.json").write_text(json.dumps(dict(
         device=device, ispc_binary=str(binary), tsc_mhz=mhz, precision=args.precision,
         rounds=args.rounds, samples=args.samples, frames=args.frames, ms=runs,
-        round_ratios=ratios, ratio=ratio), indent=1))
+        round_ratios=ratios, ratio=ratio, best_ratio=best), indent=1))
     (out / "culling-ispc.txt").write_text("\n".join(lines) + "\n")
     print(f"wrote {out / 'culling-ispc.json'} and {out / 'culling-ispc.txt'}")
 
