@@ -13,7 +13,8 @@ reproduces the build. What is written:
 - phong.cl (`shade_*`): every canonical variant of model x precision x materials x lights, with
   materials in {constant (one material, integer exponent: repeated squaring), table (material
   table by id, background, energy conserving), pixel (per-pixel ka/kd/ks/n planes, per-pixel
-  ambient light and view, energy conserving: polynomial pow)} and lights in {point,
+  ambient light and view, energy conserving: polynomial pow), highn (per-pixel exponents
+  above variants.HIGH_N_MIN: the specular complement; and the zero-view test)} and lights in {point,
   directional, ranged (linear + inverse-square falloff, brute force), tiled (the same over
   per-tile lists), spot (spot lights with both falloffs, tiled)}. Options from
   pyphongcl/variants.py (`Variant(...).canonical().build_options()`), nothing added.
@@ -39,6 +40,8 @@ MATERIALS = {
     "pixel": dict(ka_src=SRC_PIXEL, kd_src=SRC_PIXEL, ks_src=SRC_PIXEL, n_src=SRC_PIXEL,
                   pixel_planes=15, ambient_per_pixel=True, view_per_pixel=True,
                   energy_conserving=True),
+    # per-pixel exponents above HIGH_N_MIN (the specular complement) and zero view vectors
+    "highn": dict(n_src=SRC_PIXEL, pixel_planes=8, high_n=True, view_zero=True),
 }
 #: light set-ups: Variant fields
 LIGHTS = {

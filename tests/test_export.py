@@ -28,7 +28,7 @@ def test_names_unique_and_complete(target):
     names = [r[0] for r in rows]
     assert len(set(names)) == len(names)
     shade = [n for n in names if n.startswith("shade_")]
-    assert len(shade) == 2 * 3 * 3 * 5
+    assert len(shade) == 2 * 3 * len(export.MATERIALS) * len(export.LIGHTS) == 2 * 3 * 4 * 5
     assert "shade_phong_float32_table_point" in names
     # canonical variants: no two shade names share options
     opts = [r[2] for r in rows if r[1] == "phong.cl"]
