@@ -12,6 +12,8 @@ uint64) is taken as the number it holds.
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 
 #: full scale of the unsigned-normalised integer types (value / scale in [0, 1])
@@ -142,3 +144,19 @@ def rgb(name, value, unorm=True):
     require_finite(name, arr)
     require_nonnegative(name, arr)
     return arr
+
+
+def plain(value):
+    """A value for an error message: numbers as plain Python numbers (40.0, not
+    np.float64(40.0)), arrays as lists, strings quoted, anything else by repr."""
+    if isinstance(value, (bool, np.bool_)):
+        return repr(bool(value))
+    if isinstance(value, numbers.Integral):
+        return repr(int(value))
+    if isinstance(value, numbers.Real):
+        return repr(float(value))
+    if isinstance(value, np.ndarray):
+        return repr(value.tolist())
+    if isinstance(value, str):
+        return repr(str(value))
+    return repr(value)

@@ -39,6 +39,8 @@ import dataclasses
 import numpy as np
 import pyopencl as cl
 
+from ._validate import plain
+
 #: fine-tile list capacity (lights per tile) when Shader(tile_capacity=None)
 DEFAULT_CAPACITY = 1024
 #: coarse-tile list capacity
@@ -66,7 +68,7 @@ def tile_shape(tile):
           and all(integer(v) for v in tile)):
         tw, th = (int(v) for v in tile)
     else:
-        raise TypeError(f"tile: expected an int or (width, height) ints, got {tile!r}")
+        raise TypeError(f"tile: expected an int or (width, height) ints, got {plain(tile)}")
     if not (1 <= tw <= 1024 and 1 <= th <= 1024):
         raise ValueError(f"tile: sizes must be in 1..1024, got {(tw, th)}")
     return tw, th

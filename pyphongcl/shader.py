@@ -35,18 +35,13 @@ from .passes.raster import rasterize
 from .passes.shading import DeviceImage
 from .passes.upload import DeviceGBuffer, upload
 from .variants import PRECISIONS
-from ._validate import rgb
+from ._validate import plain as _plain, rgb
 
 __all__ = ["DeviceGBuffer", "DeviceImage", "Shader"]
 
 
 def _real(precision):
     return np.float64 if precision == "float64" else np.float32
-
-
-def _plain(value):
-    """A value as a message shows it: 40.0, not np.float64(40.0)."""
-    return repr(value.item()) if isinstance(value, np.generic) else repr(value)
 
 
 class Shader:
@@ -90,13 +85,13 @@ class Shader:
         self.correct_div_sqrt = bool(self.device.single_fp_config
                                      & fp.CORRECTLY_ROUNDED_DIVIDE_SQRT)
         if int(light_block) != light_block or light_block < 0:
-            raise ValueError(f"light_block: expected an integer >= 0, got {light_block!r}")
+            raise ValueError(f"light_block: expected an integer >= 0, got {_plain(light_block)}")
         #: lights summed per block before adding to the total (kernels/phong.cl); 0 = one sum
         self.light_block = int(light_block)
         self.upload_count = 0  # G-buffer plane uploads (tests assert frames do not re-upload)
         if tile_capacity is not None and (int(tile_capacity) != tile_capacity
                                           or tile_capacity < 1):
-            raise ValueError(f"tile_capacity: expected an integer >= 1, got {tile_capacity!r}")
+            raise ValueError(f"tile_capacity: expected an integer >= 1, got {_plain(tile_capacity)}")
         #: ranged lights a tile's list holds (pyphongcl.culling); past it, brute force
         self.tile_capacity = (culling_mod.DEFAULT_CAPACITY if tile_capacity is None
                               else int(tile_capacity))
@@ -236,7 +231,7 @@ class Shader:
     @staticmethod
     def _use_culling(culling, rl):
         if culling not in (True, False, "auto"):
-            raise ValueError(f"culling: expected 'auto', True or False, got {culling!r}")
+            raise ValueError(f"culling: expected 'auto', True or False, got {_plain(culling)}")
         if len(rl) == 0 or culling is False:
             return False
         return culling is True or len(rl) >= culling_mod.AUTO_MIN_LIGHTS

@@ -26,23 +26,11 @@ import numbers
 
 import numpy as np
 
+from ._validate import plain as _plain
+
 TONEMAPS = ("clamp", "reinhard", "aces")
 MAX_EXPOSURE = 32.0  # stops either way: 2**32 is a factor of 4e9, beyond any sensible use
 ACES_COEFFICIENTS = (2.51, 0.03, 2.43, 0.59, 0.14)  # a, b, c, d, e of Narkowicz's fit
-
-
-def _plain(value):
-    """A value for an error message: numbers as plain Python numbers (40.0, not
-    np.float64(40.0)), strings quoted, anything else by repr."""
-    if isinstance(value, (bool, np.bool_)):
-        return repr(bool(value))
-    if isinstance(value, numbers.Integral):
-        return repr(int(value))
-    if isinstance(value, numbers.Real):
-        return repr(float(value))
-    if isinstance(value, str):
-        return repr(str(value))
-    return repr(value)
 
 
 def check_exposure(exposure):

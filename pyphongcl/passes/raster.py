@@ -60,6 +60,7 @@ import numpy as np
 import pyopencl as cl
 
 from .. import _cl
+from .._validate import plain
 from ..gbuffer import GBuffer
 from ..layout import (BIG_TRIANGLE_F, BIG_TRIANGLE_I, PIXEL_BITS, PLANE_PAD, RASTER_CAMERA,
                       RASTER_COUNTERS, TEXEL_CHANNELS, TEXTURE_F, TEXTURE_I, UPLOAD_COUNTERS,
@@ -157,7 +158,7 @@ def _check_args(shader, scene, camera, near, atomics, queue, wait_for):
         if isinstance(near, bool) or not isinstance(near, numbers.Real):
             raise TypeError(f"near: expected a number or None, got {type(near).__name__}")
         if not (np.isfinite(near) and near > 0):
-            raise ValueError(f"near: expected a finite distance > 0, got {near!r}")
+            raise ValueError(f"near: expected a finite distance > 0, got {plain(near)}")
     if atomics not in ATOMICS:
         raise ValueError(f"atomics: expected one of {ATOMICS}, got {atomics!r}")
     if queue is not None:

@@ -26,6 +26,7 @@ import pyopencl as cl
 
 from .. import _cl
 from ..gbuffer import GBuffer, is_device_array
+from .._validate import plain
 from ..layout import (PIXEL_BITS, PIXEL_CHANNELS, PLANE_PAD, UPLOAD_COUNTERS,
                       pixel_plane_offsets)
 
@@ -142,7 +143,7 @@ def default_origin(gbuf, origin):
     if origin is not None:
         o = np.asarray(origin, dtype=np.float64)
         if o.shape != (3,) or not np.all(np.isfinite(o)):
-            raise ValueError(f"origin: expected 3 finite coordinates, got {origin!r}")
+            raise ValueError(f"origin: expected 3 finite coordinates, got {plain(origin)}")
         return o
     if gbuf.camera_position is not None:
         return np.array(gbuf.camera_position, dtype=np.float64)
