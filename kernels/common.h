@@ -140,20 +140,26 @@ static inline realv rsqrt_hw2(realv x) {
 #endif
 #elif defined(__AVX__) && LANES == 16 && !defined(PRECISION_FLOAT64) && !defined(PYPHONGCL_PORTABLE)
 #define RSQRT_SEED(x) ((realv)(__builtin_ia32_rsqrtps256((x).lo), __builtin_ia32_rsqrtps256((x).hi)))
-static inline realv rsqrt_avx(realv x) {
-    const realv hx = RC(0.5) * x;
-    realv y = RSQRT_SEED(x);
-#if defined(PRECISION_FLOAT32)
-    y = y * (RC(1.5) - hx * y * y);
-#endif
+static inline realv rsqrt_avx1(realv x) {
+    const realv hx = RC(0.5) * x, y = RSQRT_SEED(x);
     return y + y * (RC(0.5) - hx * y * y);
 }
-#define RSQRT(x) rsqrt_avx(x)
+static inline realv rsqrt_avx2(realv x) {
+    const realv hx = RC(0.5) * x;
+    realv y = RSQRT_SEED(x);
+    y = y * (RC(1.5) - hx * y * y);
+    return y + y * (RC(0.5) - hx * y * y);
+}
 #if defined(PRECISION_FAST)
+#define RSQRT(x) rsqrt_avx1(x)
 #define RSQRT_KIND 5
 #else
+#define RSQRT(x) rsqrt_avx2(x)
 #define RSQRT_KIND 6
 #endif
+/* per pixel, every float mode: the 1.00-ulp form (PoCL 3.0 calls sqrt out of line, and the
+ * division is slow on Zen 3) */
+#define RSQRT_PIXEL(x) rsqrt_avx2(x)
 #elif defined(PRECISION_FAST) && defined(TARGET_GPU)
 /* gpu target: the built-in rsqrt (one hardware instruction and a fix-up on GPUs; OpenCL's
  * full profile bounds it at 2 ulp, so the fast tolerance holds on any conforming device) */
@@ -179,9 +185,12 @@ static inline realv rsqrt_fast(realv x) {
 #define RSQRT(x) (R(1) / sqrt(x))
 #define RSQRT_KIND 0
 #endif
-/* Once per pixel (outside light loops) every mode normalises with IEEE sqrt and division:
- * the cost is negligible there and N, V then carry no approximation error into each light. */
+/* Once per pixel (outside light loops) every mode normalises with IEEE sqrt and division
+ * (on AVX without AVX-512: the 1.00-ulp rsqrt_avx2 above, more accurate still): N and V then
+ * carry no more than float rounding into each light. */
+#if !defined(RSQRT_PIXEL)
 #define RSQRT_PIXEL(x) (R(1) / sqrt(x))
+#endif
 
 /* ---- polynomials for log2/exp2: coefficients by bench/fit_pow.py, Horner form ----------- */
 #if defined(PRECISION_FAST)
