@@ -8,8 +8,8 @@ SpotLights        position (K, 3), direction (K, 3) the cone's axis (where the l
 DirectionalLights direction (J, 3): the direction the light *travels* (from the light toward the
                   scene); normalised here, so any non-zero length is accepted. intensity (J, 3).
 
-Intensities must be finite and >= 0; uint8 intensity arrays mean value / 255. A single light may
-be given as a (3,) position/direction. An empty set (K = 0) is legal and adds nothing.
+Intensities must be finite and >= 0; uint8 and uint16 intensity arrays mean value / 255 and
+value / 65535. A single light may be given as a (3,) position/direction. An empty set (K = 0) is legal and adds nothing.
 
 Shadows: every set takes shadow_maps=None (no shadows) or one pyphongcl.shadows.ShadowMap per
 light (shader.shadow_maps makes them; set.with_shadow_maps(maps) attaches them to a copy). The

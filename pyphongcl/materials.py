@@ -31,7 +31,8 @@ def specular_normalisation(n, model):
 
 
 class Material:
-    """One Phong material. Colours are (r, g, b) linear floats (uint8 arrays mean value/255)."""
+    """One Phong material. Colours are (r, g, b) linear floats (uint8 and uint16 arrays mean
+    value/255 and value/65535)."""
 
     def __init__(self, ambient=(0.0, 0.0, 0.0), diffuse=(0.8, 0.8, 0.8),
                  specular=(0.0, 0.0, 0.0), shininess=32.0):
