@@ -26,6 +26,7 @@ Exit codes: 0 success, 1 failure (message on stderr), 2 bad command line.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import time
@@ -195,6 +196,9 @@ def _cmd_render(args):
         _, lights = frame.mesh_materials_and_lights(cfg, mesh, args.lights, args.seed)
         materials, names, replaced = frame.apply_materials(cfg, mesh.materials,
                                                            mesh.material_names)
+        # the rasteriser multiplies textures by the materials' diffuse colours: give it the
+        # settings file's materials too, not only the shading pass
+        mesh = dataclasses.replace(mesh, materials=list(materials))
         steps.step("rasterize")
         gbuf = shader.rasterize(mesh, camera)
         what = f"{mesh.triangle_count} triangles"

@@ -332,3 +332,28 @@ def test_exposure_tonemap_and_alpha(tmp_path):
     assert valid.any() and not valid.all()                  # sky at the top
     np.testing.assert_array_equal(rgba[..., 3], valid.astype(np.float32))
     np.testing.assert_array_equal(rgba[..., :3], render("cut3.png"))
+
+
+def test_settings_materials_reach_the_rasteriser_of_a_textured_mesh(tmp_path):
+    """A settings entry for a textured material changes its diffuse colour, which the
+    rasteriser multiplies into the texture: rendered with Kd halved, the image is darker."""
+    import json
+
+    from test_texture import write_image as write_texture, write_quad_obj
+
+    write_texture(tmp_path / "tex.png", np.full((4, 4, 3), 200, np.uint8))
+    obj = write_quad_obj(tmp_path, kd="Kd 1 1 1")
+    outs = []
+    for kd in (1.0, 0.5):
+        cfg = tmp_path / f"s{kd}.json"
+        cfg.write_text(json.dumps({"materials": [{"name": "tex", "diffuse": [kd] * 3,
+                                                  "specular": [0, 0, 0]}]}))
+        out = tmp_path / f"r{kd}.exr"
+        assert cli.main(["render", str(obj), "-o", str(out), "--width", "24", "--height", "16",
+                         "--config", str(cfg), "-q"]) == 0
+        outs.append(np.asarray(__import__("pyphongcl").read_image(str(out)), np.float64))
+    bg = outs[0][0, 0, :3]                       # the corner: background
+    lit = np.broadcast_to(np.any(np.abs(outs[0][..., :3] - bg) > 1e-6, axis=-1)[..., None],
+                          outs[0][..., :3].shape)
+    assert lit.any()
+    np.testing.assert_allclose(outs[1][..., :3][lit], 0.5 * outs[0][..., :3][lit], rtol=1e-5)

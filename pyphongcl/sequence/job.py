@@ -132,6 +132,8 @@ def sequence_job(scene=None, *, out, frames=None, path=None, config=None, width=
         if isinstance(scene, (str, os.PathLike)):
             mesh = load_scene(scene)
         materials, scene_lights = fr.mesh_materials_and_lights(settings, mesh, lights, seed)
+        # the rasteriser multiplies textures by the diffuse colours: the settings' materials
+        mesh = dataclasses.replace(mesh, materials=list(materials))
         data = SceneData(kind="mesh", materials=materials, lights=scene_lights, mesh=mesh,
                          device=device, **shading)
         view = fr.mesh_view(mesh, width, height)
