@@ -269,8 +269,14 @@ static inline realv spec_s(const pixels *q, realv ndl, realv sdot, realv lx, rea
  * and S must never exceed 1. */
 static inline void add_light(sums *b, const pixels *q, real ir, real ig, real ib, realv ndl,
                              realv sdot, realv lx, realv ly, realv lz) {
-    const realv pos = POS(ndl);                        /* NaN -> 0: a max */
-    const realv dif = WHERE(pos < R(1), pos, R(1));    /* a min (not a compare and a blend) */
+#if defined(__AVX512F__)
+    /* AVX-512: N.L > 0 is a mask register, the zero select a masked min */
+    const realv dif = WHERE(ndl > R(0), WHERE(ndl < R(1), ndl, R(1)), R(0));
+#else
+    /* elsewhere a max then a min (AVX2: not compare, blend, compare, and) */
+    const realv pos = POS(ndl);                        /* NaN -> 0 */
+    const realv dif = WHERE(pos < R(1), pos, R(1));
+#endif
 #if defined(HAS_DIFFUSE)
     b->dr += ir * dif; b->dg += ig * dif; b->db += ib * dif;
 #endif
