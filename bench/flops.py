@@ -17,13 +17,15 @@ Point-light loop body (the `for k < n_point` loop, ADD_LIGHT/ADD_DIFFUSE/ADD_SPE
                                         2 (sqrt, divide); 1 AVX-512 fast: 5 (0.5*x, one Newton
                                         step of 4: y*y, hx*(y*y), 1.5-(.), y*(.)); 2 AVX-512
                                         float32: 9 (two steps); 3 bit-trick fast: 10 (two
-                                        steps, the centring *1.0000023)
+                                        steps, the centring *1.0000023); 5 AVX fast: 6 (0.5*x,
+                                        y*y, hx*(.), 0.5-(.), y*(.), y+(.)); 6 AVX float32: 10
+                                        (a plain step, then that correction step)
     ndl = (N.u) * inv                   6   (dot 5 + scale 1)
-    ldv = (u.V) * inv                   6
+    sdot = spec_dot(u) * inv            6   (Phong u.Rv, Blinn u.V: dot 5 + scale 1)
     lit, dif = N.L clamped to [0, 1]    0   (compares and selects only)
     diffuse: d += I * dif  (rgb)        6   (3 multiply-adds)
-    specular base  Phong                3   (2*ndl, *ndv, -ldv)
-                   Blinn                4 + RSQRT  ((ndl+ndv), 2+2*ldv as 2, final multiply)
+    specular base  Phong                0   (R.V = sdot: Rv = 2 (N.V) N - V once per pixel)
+                   Blinn                4 + RSQRT  ((ndl+ndv), 2+2*sdot as 2, final multiply)
     pow(base, n)   SHININESS_INT=n      floor(log2 n) squarings + popcount(n)-1 products
                                         (n=32: 5 squarings, 0 products = 5)
                    polynomial pow       log2_poly 2*dq+4 (m-1, exponent-1 as float, Horner 2*dq,
@@ -36,27 +38,33 @@ Point-light loop body (the `for k < n_point` loop, ADD_LIGHT/ADD_DIFFUSE/ADD_SPE
                                         cost tens of flops each): flagged "lower bound".
     specular: s += I * S  (rgb)         6   (3 multiply-adds)
 
-Totals per light-pixel (from `per_light` below):
+Totals per light-pixel (from `per_light` below), RSQRT_KIND 3 / 0 (no AVX) and 5 / 6 (AVX
+without AVX-512, e.g. AMD Zen 3) for fast / float32:
 
                       n=32 (squaring)    polynomial pow (n=37.5, table, pixel-n)
-    phong   fast           50                 72
-    phong   float32        42                 72
-    phong   float64        42                 40 (lower bound: built-ins)
-    blinn   fast           61                 83
-    blinn   float32        45                 75
-    blinn   float64        45                 43 (lower bound: built-ins)
+                      no AVX   AVX         no AVX   AVX
+    phong   fast       47      43          69      65
+    phong   float32    39      47          69      77
+    phong   float64    39                    37 (lower bound: built-ins)
+    blinn   fast       61      53          83      75
+    blinn   float32    45      61          75      91
+    blinn   float64    45                    43 (lower bound: built-ins)
 
 Blocked summation (LIGHT_BLOCK, Shader(light_block=256)): each block of lights ends with 6
 adds of the block sums into the totals, 6 * ceil(lights / block) per pixel (one block if 0).
 
 Per pixel, outside the light loop: normalise N (|N|^2 5, sqrt, divide, 3 scales = 10), V
 (likewise 10), N.V 5, combine (Ia*ka 3, kd*d + 3 and ks*s + 3 as 2 each = 12): PER_PIXEL = 40
-(the material gathers of the table variant and the background select add no flops).
+(the material gathers of the table variant and the background select add no flops); Phong
+adds Rv = 2 (N.V) N - V, 7 (PHONG_PIXEL). (On AVX the normalisations use RSQRT_KIND 6's 10
+flops instead of sqrt and divide: 16 more, not counted: the per-pixel terms are below 0.5%
+of a frame at 256 lights.)
 A frame costs pixels * (PER_PIXEL + lights * per_light + 6 * blocks) flops.
 
 Counted on kernels/phong.cl and common.h as of commit d6e910b ("Extremes: blocked light
-summation, ..., centred fast rsqrt"); the benchmark's JSON records a hash of the kernel source
-it ran, so a later kernel change shows.
+summation, ..., centred fast rsqrt"), updated for spec_dot and RSQRT_KIND 5 / 6 (issue 14);
+the benchmark's JSON records a hash of the kernel source it ran, so a later kernel change
+shows.
 """
 
 from __future__ import annotations
@@ -64,9 +72,12 @@ from __future__ import annotations
 from .fit_pow import MODES
 
 PER_PIXEL = 40
+#: Phong's reflected view vector per pixel (kernels/phong.cl spec_dot)
+PHONG_PIXEL = 7
 
 _COMMON = 3 + 5 + 6 + 6 + 6 + 6   # u, |u|^2, N.L, L.V, diffuse, specular accumulation
-RSQRT_FLOPS = {0: 2, 1: 5, 2: 9, 3: 10, 4: 1}   # by RSQRT_KIND (4: the built-in rsqrt, gpu target)
+#: by RSQRT_KIND (4: the built-in rsqrt, gpu target; 5 / 6: AVX without AVX-512)
+RSQRT_FLOPS = {0: 2, 1: 5, 2: 9, 3: 10, 4: 1, 5: 6, 6: 10}
 _DEFAULT_KIND = {"fast": 3, "float32": 0, "float64": 0}  # a device without AVX-512
 #: adds that fold one block's six sums (diffuse rgb, specular rgb) into the totals
 BLOCK_FLOPS = 6
@@ -100,7 +111,7 @@ def per_light(model, precision, shininess_int=None, rsqrt=None):
     """(flops per point-light evaluation of one pixel, is_lower_bound). rsqrt: the device's
     RSQRT_KIND (rsqrt_kind()); None assumes a device without AVX-512."""
     rsqrt = RSQRT_FLOPS[_DEFAULT_KIND[precision] if rsqrt is None else rsqrt]
-    base = 3 if model == "phong" else 4 + rsqrt
+    base = 0 if model == "phong" else 4 + rsqrt
     if shininess_int is not None:
         pow_f, lower = int_pow_flops(shininess_int), False
     else:
@@ -114,7 +125,8 @@ def frame_flops(pixels, lights, model, precision, shininess_int=None, light_bloc
     block), as in the variant's -DLIGHT_BLOCK; rsqrt: as in per_light."""
     f, lower = per_light(model, precision, shininess_int, rsqrt)
     blocks = -(-lights // light_block) if light_block > 0 else (1 if lights else 0)
-    return pixels * (PER_PIXEL + lights * f + BLOCK_FLOPS * blocks), lower
+    per_pixel = PER_PIXEL + (PHONG_PIXEL if model == "phong" else 0)
+    return pixels * (per_pixel + lights * f + BLOCK_FLOPS * blocks), lower
 
 
 def table(kinds=None):
