@@ -8,10 +8,10 @@ Parameter table (per mode; every figure relative to the float64 reference of the
 | float64 | 1e-14 | 1e-12 | 1e-15  | 5e-12       | eps = 1.1e-16; built-in exp2/log2/log1p <= 3 ulp |
 | float32 | 1e-6  | 1e-5  | 1e-6   | 1e-6        | 1/sqrt <= 1.53 ulp, pow polynomial 1.4e-7/1.9e-7 |
 | fast    | 1e-5  | 1e-4  | 2e-5   | 1e-5        | rsqrt <= 2.5e-6 rel., polynomial 7.5e-6/2.9e-6   |
-| fast, accurate rsqrt | 1e-5 | 1e-4 | 2e-6 | 1e-5 | AVX-512 estimate + 1 step (1.3e-7) or the gpu target's built-in rsqrt (2 ulp) |
+| fast, accurate rsqrt | 1e-5 | 1e-4 | 2e-6 | 1e-5 | AVX-512 or AVX estimate + 1 step (1.3e-7, 2.9e-7) or the gpu target's built-in rsqrt (2 ulp) |
 
 The fast row is sized for the portable bit-trick rsqrt (kernels/common.h RSQRT_KIND 3); where
-the device's fast kernels use an accurate one (RSQRT_KIND 1 or 4, `rsqrt_kind`) the scene bound
+the device's fast kernels use an accurate one (RSQRT_KIND 1, 4 or 5, `rsqrt_kind`) the scene bound
 uses the last row. Measured on the random-geometry sweep behind HIGH_N_MIN (n = 100 .. 1e6,
 both models, AVX-512): classic-base error per unit of n 1.8e-7 .. 5.2e-7 (Phong), up to 2.6e-6
 (Blinn-Phong, kappa <= 5); complement error at n = 1e6: float32 1.7e-4 / 3.6e-4 (Phong /
@@ -78,8 +78,10 @@ MODE_ERRORS = {
 }
 #: fast with an accurate rsqrt in the light loop (RSQRT_KIND 1 or 4)
 FAST_ACCURATE_RSQRT = ModeError(atol=1e-5, rtol=1e-4, n_rtol=2e-6, sqrt_n_rtol=1e-5)
-#: kernels/common.h RSQRT_KIND values whose fast rsqrt is accurate to ~2 ulp
-ACCURATE_RSQRT_KINDS = (1, 4)
+#: kernels/common.h RSQRT_KIND values whose fast rsqrt is accurate to ~2 ulp: AVX-512's
+#: estimate + 1 step (1.3e-7), the gpu target's built-in (2 ulp), AVX's estimate + 1 step in
+#: correction form (2.9e-7 for any seed within Intel's documented bound)
+ACCURATE_RSQRT_KINDS = (1, 4, 5)
 
 
 def mode_error(precision, rsqrt_kind=None):
