@@ -8,9 +8,8 @@ from . import scenes
 from pyphongcl.precision import BY_COST as PRECISIONS   # fast, float32, float64
 
 
-def plot(result, path):
-    """Error against throughput, one point per mode (model x precision) per scene variant.
-    Returns False (after a note) if matplotlib is missing."""
+def _pyplot():
+    """matplotlib.pyplot on the Agg backend, or None (after a note) if it is not installed."""
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -18,7 +17,17 @@ def plot(result, path):
     except ImportError:
         print("note: matplotlib is not installed; no plot (pip install matplotlib)",
               file=sys.stderr)
+        return None
+    return plt
+
+
+def plot(result, path):
+    """Error against throughput, one point per mode (model x precision) per scene variant.
+    Returns False (after a note) if matplotlib is missing."""
+    plt = _pyplot()
+    if plt is None:
         return False
+    import matplotlib
     from matplotlib.lines import Line2D
 
     rows = [r for r in result["cases"] if "variants" in r["groups"]] or result["cases"]
@@ -57,14 +66,10 @@ def plot(result, path):
 def plot_accuracy(acc, path):
     """Measured error (solid) and the a-priori bound (dashed) over the exponent n, per mode,
     one panel per model (bench.accuracy's shininess sweep). False if matplotlib is missing."""
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        print("note: matplotlib is not installed; no plot (pip install matplotlib)",
-              file=sys.stderr)
+    plt = _pyplot()
+    if plt is None:
         return False
+    import matplotlib
     colours = {"fast": "tab:red", "float32": "tab:blue", "float64": "tab:green"}
     models = sorted({r["model"] for r in acc["shininess"]})
     fig, axes = plt.subplots(1, len(models), figsize=(5.5 * len(models), 4.5), squeeze=False)

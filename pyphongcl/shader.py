@@ -301,9 +301,8 @@ class Shader:
             available = [p for p in PRECISIONS if p != "float64" or self.has_fp64]
             precision, bound = precision_mod.choose(maxima, model, float(tolerance), available,
                                                     self.fast_rsqrt_kind)
-            if precision == "float64":
+            if precision == "float64":   # the inputs hold (they read only max_id)
                 planes = dev.planes(np.float64, q, wait_for)
-                inputs = shading.scene_inputs(dev, planes, materials, lights, model)
         else:
             bound = (None if maxima is None else
                      maxima.bound(precision, model, self.fast_rsqrt_kind))

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import pyphongcl as pp
+from bench.accuracy import highlight_scene
 from conftest import PRECISIONS, assert_close, random_gbuffer, random_lights, random_materials
 
 WHITE_SPEC = pp.Material(ambient=(0, 0, 0), diffuse=(0, 0, 0), specular=(1, 1, 1))
@@ -54,33 +55,6 @@ def test_exponents(shader, precision, n, model):
     assert np.all(img[ref > 1e-3] > 0)  # no spurious zeros
 
 
-def highlight_scene(n, model, mirror_exact, count=4096, seed=0):
-    """Random unit normals and per-pixel views, one directional light: the view either exactly
-    in the mirror direction (Phong: V = R, Blinn-Phong: H = N) or at random angles up to
-    3/sqrt(n) from it, where S = base^n is still visible. Returns (GBuffer, lights)."""
-    rng = np.random.default_rng(seed)
-    L = np.array([0.3, -0.2, 0.93])
-    L /= np.linalg.norm(L)
-    N = rng.normal(size=(count, 3))
-    N[:, 2] = np.abs(N[:, 2]) + 0.5
-    N /= np.linalg.norm(N, axis=1)[:, None]
-    theta = np.zeros(count) if mirror_exact else rng.uniform(0, 3, count) / np.sqrt(n)
-    if model == "phong":
-        mirror = 2 * (N @ L)[:, None] * N - L
-        axis = np.cross(mirror, rng.normal(size=(count, 3)))
-        axis /= np.linalg.norm(axis, axis=1)[:, None]
-        V = mirror * np.cos(theta)[:, None] + axis * np.sin(theta)[:, None]
-    else:
-        axis = np.cross(N, rng.normal(size=(count, 3)))
-        axis /= np.linalg.norm(axis, axis=1)[:, None]
-        H = N * np.cos(theta / 2)[:, None] + axis * np.sin(theta / 2)[:, None]
-        V = 2 * (H @ L)[:, None] * H - L
-    keep = (N @ L > 0.1) & (np.einsum("ij,ij->i", N, V) > 0.05)
-    g = pp.GBuffer(position=np.zeros((1, int(keep.sum()), 3)), normal=N[keep][None],
-                   view=V[keep][None])
-    return g, pp.DirectionalLights([-L], [(1, 1, 1)])
-
-
 #: the targets at n = 1e6 (largest error in units of the specular peak Ik * ks = 1)
 TARGET_1E6 = {"float64": 1e-9, "float32": 1e-3, "fast": 1e-2}
 
@@ -92,8 +66,7 @@ def test_mirror_highlights_at_n_1e6(shader, precision, model, mirror_exact):
     """n = 1e6 on mirror-exact and near-mirror random geometry: float32 <= 1e-3, fast <= 1e-2,
     float64 <= 1e-9 (the classic base gave 0.16 / 0.9 in float32 / fast, 4.7e-9 in float64)."""
     n = 1e6
-    g, sun = highlight_scene(n, model, mirror_exact)
-    m = spec_material(n)
+    g, sun, m = highlight_scene(n, model, mirror_exact)   # bench.accuracy's exponent sweep
     assert shader.variant(g, m, sun, model=model, precision=precision).high_n
     ref = pp.reference.shade(g, m, sun, model=model)
     if mirror_exact:
