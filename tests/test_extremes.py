@@ -8,7 +8,11 @@ import numpy as np
 import pytest
 
 import pyphongcl as pp
-from bench.accuracy import highlight_scene
+
+try:
+    from bench.accuracy import highlight_scene              # a source checkout
+except ImportError:
+    from pyphongcl.bench.accuracy import highlight_scene    # the wheel ships bench/ inside
 from conftest import PRECISIONS, assert_close, random_gbuffer, random_lights, random_materials
 
 WHITE_SPEC = pp.Material(ambient=(0, 0, 0), diffuse=(0, 0, 0), specular=(1, 1, 1))
