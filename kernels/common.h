@@ -84,7 +84,28 @@ typedef uint16 uintv;
 #error "exactly one PRECISION_* macro must be defined by the host"
 #endif
 #if !defined(TARGET_GPU)
-#define ANY(m) any(m)
+/* ANY(m): 1 if any lane of the realv comparison mask m (an intv: -1 or 0 per lane; an idv
+ * mask goes through INT_MASK first) is set. Not the
+ * any() built-in, which PoCL 3.0 calls out of line (a call per light in a loop that tests
+ * it): AVX's movmsk of the OR of the two halves, elsewhere an OR tree over the halves. */
+#if defined(__AVX__) && LANES == 16
+#define ANY(m) (__builtin_ia32_movmskps256(as_float8((m).lo | (m).hi)) != 0)
+#elif LANES == 16
+static inline int any_lane(int16 m) {
+    const int8 a = m.lo | m.hi;
+    const int4 b = a.lo | a.hi;
+    const int2 c = b.lo | b.hi;
+    return (c.x | c.y) < 0;
+}
+#define ANY(m) any_lane(m)
+#else
+static inline int any_lane(long8 m) {
+    const long4 a = m.lo | m.hi;
+    const long2 b = a.lo | a.hi;
+    return (b.x | b.y) < 0;
+}
+#define ANY(m) any_lane(m)
+#endif
 #define LIGHT_MEM __global
 #endif
 /* Everything below is written over realv / intv / uintv and the AS_* reinterpretations: a

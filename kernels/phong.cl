@@ -397,10 +397,13 @@ static inline void ranged_light(sums *b, const pixels *q, __global const real *r
     const realv uy = LROW(rl, count, RL_POS + 1, k) - q->py;
     const realv uz = LROW(rl, count, RL_POS + 2, k) - q->pz;
     const realv d2 = ux * ux + uy * uy + uz * uz;
-    const realv inv = RSQRT(d2);
-    const realv ndl = (q->nx * ux + q->ny * uy + q->nz * uz) * inv;
-    const realv sdot = spec_dot(q, ux, uy, uz) * inv;
+    const realv nu = q->nx * ux + q->ny * uy + q->nz * uz;   /* N.L |L| */
     const intv inr = (masked ? d2 + lane_off : d2) <= LROW(rl, count, RL_R2, k);
+    if (!ANY(WHERE(inr, nu, R(-1)) > R(0)))
+        return;
+    const realv inv = RSQRT(d2);
+    const realv ndl = nu * inv;
+    const realv sdot = spec_dot(q, ux, uy, uz) * inv;
     const realv att = ranged_att(rl, count, k, ux, uy, uz, d2, inv);
     add_light_att_dot(b, q, rl + RL_INTENSITY * count + k, count, ndl, sdot, ux * inv,
                       uy * inv, uz * inv, inr, att);
@@ -525,7 +528,7 @@ __kernel void shade(const int n_groups, const int plane,
     /* A group of LANES pixels that are all background skips the light loops (its colour is
      * the background either way): a sky costs a load and a store per pixel, no lights. */
 #if defined(HAS_BACKGROUND)
-    const int any_shaded = ANY(id >= 0);
+    const int any_shaded = ANY(INT_MASK(id >= 0));
     const int n_point_used = any_shaded ? n_point : 0, n_dir_used = any_shaded ? n_dir : 0;
 #else
     const int n_point_used = n_point, n_dir_used = n_dir;
