@@ -31,6 +31,7 @@ from . import precision as precision_mod
 from .gbuffer import GBuffer
 from .passes import shading
 from .passes.culling import build_tile_lists, local_tile_lists
+from .passes.memo import FrameMemo
 from .passes.raster import rasterize
 from .passes.shading import DeviceImage
 from .passes.upload import DeviceGBuffer, upload
@@ -104,6 +105,9 @@ class Shader:
         #: largest absolute error in any channel (pyphongcl/precision.py); None before
         self.last_precision = self.last_error_bound = None
         self._fast_rsqrt_kind = None
+        #: the last frame's packed lights and materials, reused while they are unchanged
+        #: (pyphongcl/passes/memo.py)
+        self._memo = FrameMemo()
 
     def __repr__(self):
         return (f"Shader({self.device.name.strip()!r} on {self.device.platform.name.strip()!r}, "
@@ -289,10 +293,14 @@ class Shader:
                           wait_for=wait_for)
         self.last_precision = self.last_error_bound = None
         planes = dev.planes(_real("float32" if auto else precision), q, wait_for)
-        inputs = shading.scene_inputs(dev, planes, materials, lights, model)
+        inputs = self._memo.scene_inputs(dev, planes, materials, lights, model)
+        memo = self._memo
         try:
-            maxima = precision_mod.scene_maxima(dev, planes, shading.bound_inputs(inputs), model,
-                                                ia, bg, bool(energy_conserving))
+            maxima = memo.derived(
+                ("maxima", inputs, planes.dtype.str, model, tuple(map(float, ia)),
+                 tuple(map(float, bg)), bool(energy_conserving)),
+                lambda: precision_mod.scene_maxima(dev, planes, shading.bound_inputs(inputs),
+                                                   model, ia, bg, bool(energy_conserving)))
         except ValueError:
             if auto:
                 raise
@@ -311,8 +319,11 @@ class Shader:
         real = _real(precision)
         tile = culling_mod.tile_shape(tile)
         tiled = self._use_culling(culling, inputs.ranged)
-        variant = self._variant(dev, planes, inputs, model, precision, energy_conserving, tiled,
-                                tile)
+        variant = memo.derived(
+            ("variant", inputs, planes.dtype.str, model, precision, bool(energy_conserving),
+             tiled, tile),
+            lambda: self._variant(dev, planes, inputs, model, precision, energy_conserving,
+                                  tiled, tile))
         dtype = shading.output_dtype(output, real)
         nbytes = shading.image_bytes(dev, dtype)
         if out is None:
@@ -351,13 +362,14 @@ class Shader:
                                          self.tile_capacity, waits, part.n_unranged)
             elif tiled and len(part.ranged):
                 lists = build_tile_lists(self.context, q, dev, planes, part.ranged, tile,
-                                         self.tile_capacity, waits, part.n_unranged)
+                                         self.tile_capacity, waits, part.n_unranged,
+                                         memo=self._memo)
             if lists is not None:
                 self._frame_tile_lists.append(lists)
                 keep.append(lists)
             event, part_keep = shading.enqueue(self.context, q, dev, planes, part,
                                                shade_variant, ia, bg, shade_buf, lists, tile,
-                                               waits, accumulate=i > 0)
+                                               waits, accumulate=i > 0, memo=self._memo)
             keep += part_keep
             waits = [event]
         if encoded is not None:

@@ -9,6 +9,7 @@ options from PRECISION_OPTIONS. Nothing else in pyphongcl adds build options.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 from .layout import SRC_CONST, SRC_PIXEL, SRC_TABLE  # where a material channel comes from
 
@@ -91,7 +92,11 @@ class Variant:
     output: str = "float"
 
     def canonical(self):
-        """The equivalent variant with every flag that cannot change the result normalised."""
+        """The equivalent variant with every flag that cannot change the result normalised
+        (memoised: a frame asks for its variant's canonical form and build options)."""
+        return _canonical(self)
+
+    def _canonical(self):
         if self.precision not in PRECISION_OPTIONS:
             raise ValueError(f"precision: expected one of {PRECISIONS}, got {self.precision!r}")
         if self.model not in MODELS:
@@ -136,6 +141,9 @@ class Variant:
 
     def build_options(self):
         """OpenCL build options: the precision mode's pinned options, then the -D flags."""
+        return _build_options(self)
+
+    def _build_options(self):
         v = self.canonical()
         opts = list(PRECISION_OPTIONS[v.precision])
         if v.correct_div_sqrt:
@@ -175,3 +183,13 @@ class Variant:
         if self.target == "gpu":
             return 1
         return 8 if self.precision == "float64" else 16
+
+
+@functools.lru_cache(maxsize=1024)
+def _canonical(v):
+    return v._canonical()
+
+
+@functools.lru_cache(maxsize=1024)
+def _build_options(v):
+    return v._build_options()

@@ -140,6 +140,42 @@ def test_light_at_exactly_its_range(shader, precision):
 
 
 @pytest.mark.parametrize("precision", PRECISIONS)
+@pytest.mark.parametrize("model", ["phong", "blinn-phong"])
+def test_a_light_that_lights_one_lane_of_a_group(shader, precision, model):
+    """The ranged loops skip a light for a group of pixels (one work-item: 16 consecutive
+    pixels on the cpu target, one on the gpu target) where no pixel is both in its range and
+    in front of it (kernels/phong.cl ranged_light). Here each light lights exactly one lane of
+    a group: in row 2 i lane i, by range (the light 0.1 above it reaches no neighbour); in rows
+    40..47 every lane is in range but only those whose normal faces the light are lit (even
+    lanes: +z; odd lanes: -z); a light behind the plane lights only the odd lanes. Every lit
+    lane must get its light, every other lane nothing from it."""
+    g = flat_gbuffer(48, 48)
+    nrm = g.normal.copy()
+    nrm[40:, 1::2] = (0.0, 0.0, -1.0)
+    g = pp.GBuffer(position=g.position, normal=nrm, camera_position=(0, 0, 0),
+                   material_id=g.material_id)
+    mat = [pp.Material(ambient=(0, 0, 0), diffuse=(0.8, 0.7, 0.6), specular=(0.5, 0.5, 0.5),
+                       shininess=8.0)]
+    one = np.array([((16 + i) / 4.0, -(2 * i) / 4.0, -3.9) for i in range(16)])
+    lights = [pp.PointLights(one, np.full((16, 3), 0.7), range=0.15, falloff="linear",
+                             falloff_start=0.05),
+              pp.PointLights([(6.0, -10.5, -3.0), (6.0, -11.0, -5.0)], [(0.3, 0.3, 0.3)] * 2,
+                             range=3.0),
+              pp.PointLights([(9.0, -5.0, 1.0)] * 40, [(0.01, 0.01, 0.01)] * 40, range=0.5)]
+    ref, _ = check_all(shader, g, mat, lights, precision, model=model, tiles=(8, 16))
+    lit = ref.max(axis=-1) > 0
+    for i in range(16):
+        row = np.flatnonzero(lit[2 * i, 16:32])
+        assert row.tolist() == [i], (i, row)
+    assert lit[40:48, 16:32].all()          # even lanes from the front light, odd from behind
+    for tile in (None, 16):
+        img = shader.shade(g, mat, lights, model=model, precision=precision,
+                           culling=tile is not None, tile=tile or 16)
+        got = img.max(axis=-1) > 0
+        assert np.array_equal(got, lit), np.argwhere(got != lit)[:8]
+
+
+@pytest.mark.parametrize("precision", PRECISIONS)
 @pytest.mark.parametrize("tile", [8, 16, 32])
 def test_lights_straddling_tile_edges(shader, precision, tile):
     """Lights right above tile corners and edges, ranges reaching a few pixels into every

@@ -17,9 +17,10 @@ from ..layout import BOUNDS_STRIDE, LIST_PAD, TILE_LIST_LOCAL
 
 
 def build_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_for=None,
-                     n_unranged=0):
+                     n_unranged=0, memo=None):
     """Enqueue the culling passes for `ranged` (a RangedLights) over the DeviceGBuffer `dev`
-    whose planes are `planes` (DevicePlanes); returns a TileLists (nothing waits)."""
+    whose planes are `planes` (DevicePlanes); returns a TileLists (nothing waits). memo: a
+    FrameMemo (passes/memo.py) that keeps the bounding spheres of `ranged` across frames."""
     pool, dummy, device = _cl.buffers(context), _cl.dummy(context), context.devices[0]
     dtype = planes.dtype
     tw, th = tile
@@ -27,7 +28,15 @@ def build_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_f
     n_tiles = tiles_x * tiles_y
     opts = ("-DCULL_DOUBLE",) if dtype == np.float64 else ()
     item = dtype.itemsize
-    sph, idx, kpad = culling.sphere_planes(ranged, dev.origin, dtype, dev.scale)
+    def spheres():
+        sph, idx, kpad = culling.sphere_planes(ranged, dev.origin, dtype, dev.scale)
+        (sph_buf, e_sph), (idx_buf, e_idx) = pool.upload(queue, sph), pool.upload(queue, idx)
+        return sph_buf, e_sph, idx_buf, e_idx, kpad
+
+    sph_buf, e_sph, idx_buf, e_idx, kpad = (
+        spheres() if memo is None else
+        memo.derived(("spheres", ranged, np.dtype(dtype).str, tuple(dev.origin), dev.scale),
+                     spheres))
     capacity = int(min(capacity, kpad))
     # the kernels index the lists with 32-bit ints, and one buffer holds them all: a smaller
     # capacity where many tiles would pass 2^31 entries or the device's largest allocation
@@ -41,9 +50,7 @@ def build_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_f
     def kernel(name):
         return _cl.kernel(context, "cull.cl", opts, name)
 
-    sph_buf, e_sph = pool.upload(queue, sph)
-    idx_buf, e_idx = pool.upload(queue, idx)
-    waits = list(wait_for or []) + [e_sph, e_idx]
+    waits = list(wait_for or []) + [e for e in (e_sph, e_idx) if e is not None]
     bounds = pool.empty(BOUNDS_STRIDE * n_tiles * item)
     valid = pool.empty(4 * n_tiles)
     events = [kernel("tile_bounds")(

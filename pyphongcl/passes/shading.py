@@ -167,6 +167,13 @@ def pack_ranged(rl, dev):
             axis=rl.direction, cos_outer=rl.cos_outer, spot_scale=rl.spot_scale)
 
 
+def _host(arr, real):
+    """`arr` as a contiguous array of the device type `real`."""
+    with np.errstate(over="ignore"):
+        # inf is meant where it occurs: r^2 of an unbounded spot, 1/r^4 of a tiny range
+        return np.ascontiguousarray(arr, dtype=real)
+
+
 def check_output(output):
     """`output` if it is one of OUTPUTS, else a ValueError naming it."""
     if not isinstance(output, str) or output not in OUTPUTS:
@@ -215,11 +222,12 @@ def split(inputs, max_lights, const_bytes=None, itemsize=4):
 
 
 def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, out,
-            tile_lists=None, tile=(16, 16), wait_for=None, accumulate=False):
+            tile_lists=None, tile=(16, 16), wait_for=None, accumulate=False, memo=None):
     """Enqueue kernels/phong.cl into the buffer `out`; returns (event, per-frame buffers that
     must stay alive until the event completes). accumulate: add these lights' light to `out`
     (a later part of a frame split by `split`) instead of writing the whole colour; only for
-    variant.output "float" (an encoded store cannot be added to)."""
+    variant.output "float" (an encoded store cannot be added to). memo: a FrameMemo
+    (passes/memo.py) that keeps the packed lights and table of these inputs across frames."""
     if accumulate and variant.output != "float":
         raise ValueError(f"accumulate: a {variant.output!r} image cannot be added to; shade "
                          "split frames in float and encode them (enqueue_encode)")
@@ -231,31 +239,49 @@ def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, o
     def upload(arr):
         if arr.size == 0:
             return dummy
-        with np.errstate(over="ignore"):
-            # inf is meant where it occurs: r^2 of an unbounded spot, 1/r^4 of a tiny range
-            host = np.ascontiguousarray(arr, dtype=real)
+        host = _host(arr, real)
         buf, evt = pool.upload(queue, host)   # a fresh (pooled) buffer: nothing to wait for
         keep.append(buf)
         waits.append(evt)
         return buf
 
-    point = POINT_LIGHTS.pack(len(inputs.point_position), pos=dev.to_frame(inputs.point_position),
-                              intensity=inputs.point_intensity)
-    direc = DIR_LIGHTS.pack(len(inputs.dir_to_light), dir=inputs.dir_to_light,
-                            intensity=inputs.dir_intensity)
-    ranged = pack_ranged(inputs.ranged, dev)
+    def kept(name, count, make, values=()):
+        """upload(make()) of a (rows, count) array of these inputs (and of `values`, floats
+        it is made from besides them); with a memo, the buffer of an earlier frame with the
+        same inputs and values (make() is then not called)."""
+        if count == 0:
+            return dummy
+        if memo is None:
+            return upload(make())
+        buf, evt = memo.upload(context, queue, (name, inputs, np.dtype(real).str, values),
+                               lambda: _host(make(), real))
+        keep.append(buf)
+        waits.append(evt)
+        return buf
+
+    n_point, n_dir, n_ranged = (len(inputs.point_position), len(inputs.dir_to_light),
+                                len(inputs.ranged))
     uniforms = UNIFORMS.pack(1, ambient=ambient, background=background,
                              camera=dev.camera_relative)
+    # the uniforms are kept too, by value: with the memo, a frame like the last one uploads
+    # nothing (a blocking upload would also wait here for the culling passes enqueued before)
+    uniform_values = tuple(float(v) for v in uniforms.ravel())
     args = dict(
         position=planes["position"], normal=planes["normal"],
         view=planes.get("view", dummy), material_id=planes["ids"],
         pixel_material=planes.get("pixel_material", dummy),
-        material_table=upload(inputs.table), n_materials=inputs.table.shape[1],
+        material_table=kept("table", inputs.table.shape[1], lambda: inputs.table),
+        n_materials=inputs.table.shape[1],
         ambient_light=planes.get("ambient_light", dummy),
-        point_lights=upload(point), n_point=point.shape[1],
-        dir_lights=upload(direc), n_dir=direc.shape[1],
-        uniforms=upload(uniforms), out=out,
-        ranged_lights=upload(ranged), n_ranged=ranged.shape[1],
+        point_lights=kept("point", n_point, lambda: POINT_LIGHTS.pack(
+            n_point, pos=dev.to_frame(inputs.point_position), intensity=inputs.point_intensity)),
+        n_point=n_point,
+        dir_lights=kept("dir", n_dir, lambda: DIR_LIGHTS.pack(
+            n_dir, dir=inputs.dir_to_light, intensity=inputs.dir_intensity)),
+        n_dir=n_dir,
+        uniforms=kept("uniforms", 1, lambda: uniforms, uniform_values), out=out,
+        ranged_lights=kept("ranged", n_ranged, lambda: pack_ranged(inputs.ranged, dev)),
+        n_ranged=n_ranged,
         width=dev.width, height=dev.height, npix=dev.npix, plane=dev.plane,
         tile_w=tile[0], tile_h=tile[1], accumulate=int(bool(accumulate)),
         spheres=dummy, n_spheres=0, tile_valid=dummy)
