@@ -14,7 +14,8 @@ CPU time per enqueue + wait: all passes, host set-up included; steadier than wal
 loaded machine, where time-sharing stretches the wall clock but not the work), `build` (the
 culling passes), `frame` (a full shade() to an 8-bit image in host memory). Cases are SCENE:MODEL:PRECISION with SCENE a bench/scenes.py
 variant; `--culled K` adds the culled scene of bench/culling.py (1280x720 room, K ranged lights,
-Blinn-Phong, 16x16 tiles): its shading kernel and its list build times.
+Blinn-Phong, 16x16 tiles): its shading kernel and its list build times; `--ispc-npz NPZ` ISPC's
+scene (bench.culling --ispc) culled, and with `--ispc-brute` also brute force.
 
 The switch between trees is pyphongcl._cl's kernel folder (and its by-name memo, cleared); the
 programs stay memoised by source text, so nothing is rebuilt between rounds.
@@ -95,6 +96,9 @@ def main(argv=None):
                          "--ispc loads it): Blinn-Phong, culled, 16x16 tiles, precision "
                          "--culled-precision; shading kernel, list build and full frame "
                          "(output='srgb8')")
+    ap.add_argument("--ispc-brute", action="store_true",
+                    help="with --ispc-npz: also its brute-force frame (culling=False over the "
+                         "1024 ranged lights, one kernel run per round and tree)")
     ap.add_argument("--a-lanes", type=int, help="host lanes for A's float kernels (experiments)")
     ap.add_argument("--b-lanes", type=int, help="host lanes for B's float kernels (experiments)")
     args = ap.parse_args(argv)
@@ -169,6 +173,14 @@ def main(argv=None):
             return {"kernel": agg(ks), "build": agg(bs),
                     "frame": agg(fs), "cpu": agg(cs)}
         runs.append((f"ispc:blinn:{args.culled_precision}", ispc, 0))
+        if args.ispc_brute:
+            bkw = dict(ikw, culling=False)
+
+            def ispc_brute():
+                e, _ = shader.enqueue_shade(idev, None, ilights, **bkw)
+                e.wait()
+                return {"kernel": seconds(e)}
+            runs.append((f"ispc-brute:blinn:{args.culled_precision}", ispc_brute, 0))
     for tree in ("A", "B"):   # build + warm up
         use_tree(trees[tree], lanes[tree])
         for _, fn, _ in runs:

@@ -12,7 +12,8 @@ Output formats (Variant.output, kernels/output.h): "float" (the precision's real
 split across launches sums in a float image and is encoded at the end by kernels/encode.cl.
 
 Per frame this uploads only what is small and may change: the material table, the three light
-arrays and the uniforms, into pooled buffers (pyphongcl/_cl.py).
+arrays and the uniforms, into pooled buffers (pyphongcl/_cl.py); with a FrameMemo (passes/
+memo.py, the Shader's) nothing when they are those of the frame before.
 """
 
 from __future__ import annotations
