@@ -5,7 +5,10 @@
 gflops  float32 GFLOP/s of a kernel that does nothing but fused multiply-adds, an FMA counted
         as 2 flops (the shading benchmark counts flops the same way). Each work-item runs
         CHAINS independent float16 accumulators (x = x * a + b, contracted to one FMA by
-        -cl-mad-enable) through an unrolled loop, so the FMA units never wait on a latency.
+        -cl-mad-enable) through an unrolled loop, so the FMA units never wait on a latency;
+        the best of CHAINS_TRIED is reported. One count does not fit every CPU: 8 chains are
+        16 of AVX-512's 32 registers, but on AVX2 (16 registers, two per float16) they spill
+        and measured 101-108 GFLOP/s on a 2-core Zen 3, where 4-6 chains give 188-196.
         The work-group size is fixed at 64, as the shader's is.
 gbps    GB/s (1e9 bytes) of a kernel that reads a large float32 buffer (256 MB by default) as
         float16 vectors and sums it; each work-item reads one contiguous chunk (on a CPU device
@@ -25,15 +28,21 @@ import numpy as np
 import pyopencl as cl
 
 LOCAL_SIZE = 64
-CHAINS = 8      # independent float16 accumulators per work-item
+CHAINS_TRIED = (4, 6, 8)   # independent float16 accumulators per work-item, each timed
 UNROLL = 8      # FMA rounds per loop iteration (CHAINS * UNROLL FMAs of 16 lanes per trip)
 
 SOURCE = r"""
 #define STEP(x) x = x * a + b;
+/* CHAINS (4, 6 or 8, a build option) independent FMA chains of float16; every trip does
+ * UNROLL = 8 rounds. a < 1, b > 0: each chain converges to b / (1 - a), never to a
+ * subnormal or inf. The unused chains of a smaller count are never touched (folded away). */
+#if CHAINS == 4
+#define ROUND STEP(x0) STEP(x1) STEP(x2) STEP(x3)
+#elif CHAINS == 6
+#define ROUND STEP(x0) STEP(x1) STEP(x2) STEP(x3) STEP(x4) STEP(x5)
+#else
 #define ROUND STEP(x0) STEP(x1) STEP(x2) STEP(x3) STEP(x4) STEP(x5) STEP(x6) STEP(x7)
-
-/* CHAINS = 8 independent FMA chains of float16; every trip does UNROLL = 8 rounds.
- * a < 1, b > 0: each chain converges to b / (1 - a), never to a subnormal or inf. */
+#endif
 __kernel void fma_peak(__global float *out, const float a, const float b, const int trips)
 {
     const float s = (float)get_global_id(0) * 1e-6f;
@@ -42,7 +51,13 @@ __kernel void fma_peak(__global float *out, const float a, const float b, const 
     for (int i = 0; i < trips; ++i) {
         ROUND ROUND ROUND ROUND ROUND ROUND ROUND ROUND
     }
+#if CHAINS == 4
+    float16 t = (x0 + x1) + (x2 + x3);
+#elif CHAINS == 6
+    float16 t = ((x0 + x1) + (x2 + x3)) + (x4 + x5);
+#else
     float16 t = ((x0 + x1) + (x2 + x3)) + ((x4 + x5) + (x6 + x7));
+#endif
     float8 h = t.lo + t.hi;
     float4 q = h.lo + h.hi;
     float2 d = q.lo + q.hi;
@@ -81,23 +96,30 @@ def _median_time(run, runs):
 
 
 def measure_fma(context, queue, groups=None, trips=16384, runs=5):
-    """float32 FMA GFLOP/s (FMA = 2 flops). groups: work-groups of 64 (default 4 per compute
-    unit); trips: loop trips per work-item (64 float16 FMAs each)."""
-    prg = cl.Program(context, SOURCE).build(options=BUILD_OPTIONS)
-    kernel = cl.Kernel(prg, "fma_peak")
+    """float32 FMA GFLOP/s (FMA = 2 flops): the best over CHAINS_TRIED. groups: work-groups of
+    64 (default 4 per compute unit); trips: loop trips per work-item (8 chains: 64 float16
+    FMAs each; fewer chains run proportionally more trips, the same FMAs in all)."""
     if groups is None:
         groups = 4 * max(queue.device.max_compute_units, 1)
     items = groups * LOCAL_SIZE
     out = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, items * 4)
-    kernel.set_args(out, np.float32(0.999), np.float32(0.001), np.int32(trips))
+    best = None
+    for chains in CHAINS_TRIED:
+        prg = cl.Program(context, SOURCE).build(options=BUILD_OPTIONS + [f"-DCHAINS={chains}"])
+        kernel = cl.Kernel(prg, "fma_peak")
+        n = trips * max(CHAINS_TRIED) // chains
+        kernel.set_args(out, np.float32(0.999), np.float32(0.001), np.int32(n))
 
-    def run():
-        cl.enqueue_nd_range_kernel(queue, kernel, (items,), (LOCAL_SIZE,)).wait()
+        def run():
+            cl.enqueue_nd_range_kernel(queue, kernel, (items,), (LOCAL_SIZE,)).wait()
 
-    seconds = _median_time(run, runs)
-    flops = items * trips * UNROLL * CHAINS * 16 * 2
-    return {"gflops": flops / seconds / 1e9, "fma_seconds": seconds, "fma_flops": flops,
-            "fma_work_items": items, "fma_trips": trips, "fma_chains": CHAINS}
+        seconds = _median_time(run, runs)
+        flops = items * n * UNROLL * chains * 16 * 2
+        if best is None or flops / seconds > best["fma_flops"] / best["fma_seconds"]:
+            best = {"gflops": flops / seconds / 1e9, "fma_seconds": seconds,
+                    "fma_flops": flops, "fma_work_items": items, "fma_trips": n,
+                    "fma_chains": chains}
+    return best
 
 
 def measure_bandwidth(context, queue, megabytes=256, per_item=1024, runs=5):
