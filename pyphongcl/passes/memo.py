@@ -1,14 +1,16 @@
 """The host work of a frame, kept for the next frame that shades with the same inputs.
 
     memo = FrameMemo()                                   # one per Shader
-    inputs = memo.scene_inputs(dev, planes, materials, lights, model)
-    buf, evt = memo.upload(queue, ("ranged", inputs, dev.scale), lambda: rows)   # or cached
+    inputs = memo.scene_inputs(dev, planes, materials, lights, model)   # or the last frame's
+    value = memo.derived(("name", inputs, ...), make)    # make() once per inputs and key
+    buf, evt = memo.upload(context, queue, ("ranged", inputs, dtype), make_rows)   # likewise
 
 A frame packs its lights and materials on the host (pyphongcl/passes/shading.py scene_inputs,
 the light rows, the culling spheres) and uploads them. When the next frame passes the same
 light sets and materials, unchanged, and the same DeviceGBuffer, all of that is the same
-again; on a 2-core CPU device it was ~10% of a 1280x720 frame with 1024 lights (bench.culling
---ispc). So the memo keeps the last frame's ShadingInputs and the device buffers made from
+again; on a 2-core CPU device, redoing it cost 5.5% of a 1280x720 frame with 1024 lights
+(ISPC's scene, bench.culling --ispc), also because a blocking upload enqueued after the culling
+passes waited for them. So the memo keeps the last frame's ShadingInputs and the device buffers made from
 them, and returns them while
 
   - the light sets are the same objects, of the same type and falloff, with arrays equal to
