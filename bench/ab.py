@@ -130,6 +130,27 @@ def main(argv=None):
                 evts.append(seconds(e))
             return {"kernel": agg(evts), "cpu": agg(cpus)}
         runs.append((spec, brute, w * h * args.lights))
+    def tiled_runs(dev, mats, lights, kw, frame=False):
+        """args.per culled frames: shading kernel, list build and process CPU time; with
+        `frame`, also a full shade() to an 8-bit image after each."""
+        ks, bs, fs, cs = [], [], [], []
+        for _ in range(args.per):
+            c0 = time.process_time()
+            e, _img = shader.enqueue_shade(dev, mats, lights, **kw)
+            e.wait()
+            cs.append(time.process_time() - c0)
+            ks.append(seconds(e))
+            bs.append(sum(seconds(x) for x in shader.last_tile_lists.events if x is not e))
+            if frame:
+                t0 = time.perf_counter()
+                shader.shade(dev, mats, lights, output="srgb8", **kw)
+                fs.append(time.perf_counter() - t0)
+        out = {"kernel": agg(ks), "build": agg(bs)}
+        if frame:
+            out["frame"] = agg(fs)
+        out["cpu"] = agg(cs)
+        return out
+
     if args.culled:
         from . import culling as bc
         cdev = shader.upload(bc.room_gbuffer(1280, 720))
@@ -139,17 +160,7 @@ def main(argv=None):
                    ambient_light=(0.05, 0.05, 0.05), culling=True, tile=16)
 
         def culled():
-            ks, bs, fs = [], [], []
-            cs = []
-            for _ in range(args.per):
-                c0 = time.process_time()
-                e, img = shader.enqueue_shade(cdev, mats, clights, **ckw)
-                e.wait()
-                cs.append(time.process_time() - c0)
-                ks.append(seconds(e))
-                bs.append(sum(seconds(x) for x in shader.last_tile_lists.events if x is not e))
-            return {"kernel": agg(ks), "build": agg(bs),
-                    "cpu": agg(cs)}
+            return tiled_runs(cdev, mats, clights, ckw)
         runs.append((f"culled{args.culled}:blinn:{args.culled_precision}", culled, 0))
     if args.ispc_npz:
         from . import culling as bc
@@ -158,20 +169,7 @@ def main(argv=None):
         ikw = dict(model="blinn-phong", precision=args.culled_precision, culling=True, tile=16)
 
         def ispc():
-            ks, bs, fs = [], [], []
-            cs = []
-            for _ in range(args.per):
-                c0 = time.process_time()
-                e, img = shader.enqueue_shade(idev, None, ilights, **ikw)
-                e.wait()
-                cs.append(time.process_time() - c0)
-                ks.append(seconds(e))
-                bs.append(sum(seconds(x) for x in shader.last_tile_lists.events if x is not e))
-                t0 = time.perf_counter()
-                shader.shade(idev, None, ilights, output="srgb8", **ikw)
-                fs.append(time.perf_counter() - t0)
-            return {"kernel": agg(ks), "build": agg(bs),
-                    "frame": agg(fs), "cpu": agg(cs)}
+            return tiled_runs(idev, None, ilights, ikw, frame=True)
         runs.append((f"ispc:blinn:{args.culled_precision}", ispc, 0))
         if args.ispc_brute:
             bkw = dict(ikw, culling=False)

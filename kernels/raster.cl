@@ -589,7 +589,6 @@ __kernel void raster_corners(__global const double *world, const int n, const do
 static inline float sh_min(const float a, const float b) { return a < b ? a : b; }
 static inline float sh_max(const float a, const float b) { return a > b ? a : b; }
 static inline float sh_abs(const float a) { return a < 0.0f ? -a : a; }
-static inline int sh_finite(const float x) { return (as_uint(x) & 0x7fffffffu) < 0x7f800000u; }
 static inline int sh_mini(const int a, const int b) { return a < b ? a : b; }
 static inline int sh_maxi(const int a, const int b) { return a > b ? a : b; }
 /* floor and ceil of x in [-8, 2^23] (clamped by the caller): the conversion toward zero, fixed */
@@ -709,7 +708,7 @@ __kernel void shadow_setup(__global const float *tri, const int ntri, const int 
     for (int k = 0; k < 3; ++k)   /* centred: texel coordinates minus (W/2, H/2) */
         h[k] = (float3)(c[k].x * hw, -c[k].y * hh, c[k].w);
     const float det = dot3(h[0], shadow_edge_coef(h[1], h[2]));
-    if (!(sh_abs(det) > 0.0f) || !sh_finite(det)) return;   /* edge-on to the light */
+    if (!(sh_abs(det) > 0.0f) || !is_finite_bits(det)) return;   /* edge-on to the light */
     const float sg = det > 0.0f ? 1.0f : -1.0f;
     float e[9];
     int own = 0;
@@ -742,7 +741,7 @@ __kernel void shadow_setup(__global const float *tri, const int ntri, const int 
         zb = (c[0].z * e[1] + c[1].z * e[4] + c[2].z * e[7]) * inv;
         zc = (c[0].z * e[2] + c[1].z * e[5] + c[2].z * e[8]) * inv;
     }
-    if (!sh_finite(za) || !sh_finite(zb) || !sh_finite(zc)) return;
+    if (!is_finite_bits(za) || !is_finite_bits(zb) || !is_finite_bits(zc)) return;
     for (int k = 0; k < 9; ++k) rf[STF_EDGES + k] = e[k];
     rf[STF_Z] = za;
     rf[STF_Z + 1] = zb;

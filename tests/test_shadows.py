@@ -129,6 +129,23 @@ def test_matrix_conventions():
 
 
 # -- the depth pass ------------------------------------------------------------------------------
+def _ray_cast_depth(matrix, x, y, scene):
+    """(depth, triangle id) flat per texel at NDC (x, y) of the face `matrix`, by casting the
+    texel's ray from depth 0 to 1 against the scene in NumPy: 1 and -1 where nothing is hit."""
+    inv = np.linalg.inv(matrix)
+
+    def unproject(z):
+        c = np.stack([x, y, np.full_like(x, z), np.ones_like(x)], -1).reshape(-1, 4) @ inv.T
+        return c[:, :3] / c[:, 3:]
+
+    a, b = unproject(0.0), unproject(1.0)
+    t, tid = _nearest_hits(a, b - a, scene.triangles)
+    hit = np.isfinite(t) & (t <= 1)
+    p = a + np.where(hit, t, 0)[:, None] * (b - a)
+    c = np.concatenate([p, np.ones((len(p), 1))], 1) @ matrix.T
+    return np.where(hit, c[:, 2] / c[:, 3], 1.0), np.where(hit, tid, -1)
+
+
 @pytest.mark.parametrize("kind", list(KINDS))
 def test_depth_pass_matches_ray_casting(target_shader, scene, kind):
     size = 45   # neither whole tiles (16) nor whole blocks (4)
@@ -138,19 +155,8 @@ def test_depth_pass_matches_ray_casting(target_shader, scene, kind):
     j, i = np.mgrid[0:size, 0:size]
     x, y = (i + 0.5) / size * 2 - 1, 1 - (j + 0.5) / size * 2
     for f in range(m.faces):
-        inv = np.linalg.inv(m.matrix[f])
-
-        def unproject(z):
-            c = np.stack([x, y, np.full_like(x, z), np.ones_like(x)], -1).reshape(-1, 4) @ inv.T
-            return c[:, :3] / c[:, 3:]
-
-        a, b = unproject(0.0), unproject(1.0)
-        t, tid = _nearest_hits(a, b - a, scene.triangles)
-        hit = np.isfinite(t) & (t <= 1)
-        p = a + np.where(hit, t, 0)[:, None] * (b - a)
-        c = np.concatenate([p, np.ones((len(p), 1))], 1) @ m.matrix[f].T
-        want = np.where(hit, c[:, 2] / c[:, 3], 1.0).reshape(size, size)
-        tid = np.where(hit, tid, -1).reshape(size, size)
+        want, tid = _ray_cast_depth(m.matrix[f], x, y, scene)
+        want, tid = want.reshape(size, size), tid.reshape(size, size)
         inner = _window_const(tid, 1)   # away from triangle edges
         got = m.depth[f]
         assert inner.mean() > 0.5
@@ -170,19 +176,8 @@ def test_depth_pass_at_full_size(scene, kind):
         jj = np.clip(j[:, None] + np.array([-1, -1, -1, 0, 0, 0, 1, 1, 1]), 0, size - 1)
         ii = np.clip(i[:, None] + np.array([-1, 0, 1, -1, 0, 1, -1, 0, 1]), 0, size - 1)
         x, y = (ii + 0.5) / size * 2 - 1, 1 - (jj + 0.5) / size * 2
-        inv = np.linalg.inv(m.matrix[f])
-
-        def unproject(z):
-            c = np.stack([x, y, np.full_like(x, z), np.ones_like(x)], -1).reshape(-1, 4) @ inv.T
-            return c[:, :3] / c[:, 3:]
-
-        a, b = unproject(0.0), unproject(1.0)
-        t, tid = _nearest_hits(a, b - a, scene.triangles)
-        hit = np.isfinite(t) & (t <= 1)
-        p = a + np.where(hit, t, 0)[:, None] * (b - a)
-        c = np.concatenate([p, np.ones((len(p), 1))], 1) @ m.matrix[f].T
-        want = np.where(hit, c[:, 2] / c[:, 3], 1.0).reshape(-1, 9)[:, 4]
-        tid = np.where(hit, tid, -1).reshape(-1, 9)
+        want, tid = _ray_cast_depth(m.matrix[f], x, y, scene)
+        want, tid = want.reshape(-1, 9)[:, 4], tid.reshape(-1, 9)
         inner = tid.min(axis=1) == tid.max(axis=1)
         got = m.depth[f][j, i]
         np.testing.assert_allclose(got[inner], want[inner], atol=2e-6, rtol=0)

@@ -39,6 +39,8 @@ from ..lights import light_sets
 from ..materials import collect_materials
 from . import shading
 
+#: key items kept as they are (anything else in a key is an object, kept by its id)
+_PLAIN = (str, int, float, bool, type(None), tuple)
 #: light-set attributes that packing reads (pyphongcl/lights.py): arrays, compared by value
 _LIGHT_ARRAYS = ("position", "intensity", "direction", "range", "falloff_start",
                  "min_distance", "inner_angle", "outer_angle")
@@ -120,8 +122,7 @@ class FrameMemo:
         it; include every value make() reads beyond the inputs). Uncached (make() each call)
         when `key` holds neither the current inputs object nor one of its fields (a part of a
         frame split across launches is a new object)."""
-        if not any(not isinstance(k, (str, int, float, bool, type(None), tuple))
-                   and self._owned(k) for k in key):
+        if not any(not isinstance(k, _PLAIN) and self._owned(k) for k in key):
             return make()
         hit = self._derived.get(_hashable(key))
         if hit is None:
@@ -139,5 +140,4 @@ class FrameMemo:
 def _hashable(key):
     """`key` with objects (the inputs, a part of them) replaced by their ids: they are held by
     the memo while the entry exists, so an id cannot be reused meanwhile."""
-    return tuple(k if isinstance(k, (str, int, float, bool, type(None), tuple)) else id(k)
-                 for k in key)
+    return tuple(k if isinstance(k, _PLAIN) else id(k) for k in key)
