@@ -63,8 +63,7 @@ _LANES = variants.Variant.lanes
 def use_tree(path, float_lanes=None):
     """Shade with the kernels of `path`; float_lanes: the host's pixels per work-item for the
     cpu target's float32/fast builds (an experiment's kernel tree with another LANES)."""
-    _cl._KERNEL_DIRS = (Path(path),)
-    _cl._BY_NAME.clear()
+    _cl.set_kernel_dir(path)
     if float_lanes:
         variants.Variant.lanes = property(
             lambda v: float_lanes if (v.target == "cpu" and v.precision != "float64")

@@ -27,6 +27,8 @@ import time
 import numpy as np
 import pyopencl as cl
 
+from pyphongcl import spec
+
 LOCAL_SIZE = 64
 CHAINS_TRIED = (4, 6, 8)   # independent float16 accumulators per work-item, each timed
 UNROLL = 8      # FMA rounds per loop iteration (CHAINS * UNROLL FMAs of 16 lanes per trip)
@@ -81,8 +83,11 @@ __kernel void read_bw(__global const float16 *in, __global float *out, const int
 }
 """
 
-# the shader's float32 options: -cl-mad-enable so x * a + b becomes one FMA
-BUILD_OPTIONS = ["-cl-mad-enable", "-cl-denorms-are-zero"]
+
+def build_options(chains=None):
+    """The shader's fast-mode options (mad so that x * a + b becomes one FMA) and CHAINS."""
+    return list(spec.options("fast") if chains is None else
+                spec.options("fast", CHAINS=int(chains)))
 
 
 def _median_time(run, runs):
@@ -105,7 +110,7 @@ def measure_fma(context, queue, groups=None, trips=16384, runs=5):
     out = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, items * 4)
     best = None
     for chains in CHAINS_TRIED:
-        prg = cl.Program(context, SOURCE).build(options=BUILD_OPTIONS + [f"-DCHAINS={chains}"])
+        prg = cl.Program(context, SOURCE).build(options=build_options(chains))
         kernel = cl.Kernel(prg, "fma_peak")
         n = trips * max(CHAINS_TRIED) // chains
         kernel.set_args(out, np.float32(0.999), np.float32(0.001), np.int32(n))
@@ -124,7 +129,7 @@ def measure_fma(context, queue, groups=None, trips=16384, runs=5):
 
 def measure_bandwidth(context, queue, megabytes=256, per_item=1024, runs=5):
     """Read bandwidth in GB/s (1e9 bytes/s) over a `megabytes` MB float32 buffer."""
-    prg = cl.Program(context, SOURCE).build(options=BUILD_OPTIONS)
+    prg = cl.Program(context, SOURCE).build(options=build_options())
     kernel = cl.Kernel(prg, "read_bw")
     vec_bytes = 64
     items = max(LOCAL_SIZE, (megabytes * 10**6 // vec_bytes // per_item)

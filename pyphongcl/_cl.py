@@ -1,16 +1,17 @@
 """The OpenCL program layer every pass sits on.
 
-    prg = program(context, "phong.cl", options)          # built once per (context, source, options)
-    k = kernel(context, "phong.cl", options, "shade")     # a Kernel: arguments bound by name
+    k = kernel(context, spec, "shade")        # a Kernel of the ProgramSpec (pyphongcl/spec.py)
     event = k(queue, n_items, wait_for=[...], plane=..., position=buf, ...)
-    buf = buffers(queue).upload(array)                   # pooled per-frame buffers
-    dummy(context)                                        # one small buffer for unused arguments
+    buf, event = buffers(context).upload(queue, array)   # pooled per-frame buffers
+    dummy(context)                              # one small buffer for unused arguments
+    context_cache(context).memo(key, make)     # what a pass keeps per context
 
 - Sources: kernels/NAME with their local `#include "..."` files inlined (once each), so the
   source string alone identifies a build (no include path; PoCL's binary cache can never serve a
   binary built from an older header).
-- Programs and kernels are memoised per (context, source text, options) for the life of the
-  process (pyopencl's own cache keys binaries the same way on disk).
+- One ContextCache per context holds its programs, kernels, buffer pool, dummy buffer and the
+  passes' memos (`memo`). It is keyed weakly by the context and holds nothing that keeps the
+  context alive, so it is released with the context (the last Shader using it).
 - Kernel arguments are bound by name: the parameter list is read from the kernel's source
   signature, checked against the driver's argument count, and a call must give every parameter
   exactly once (a TypeError names what is missing or unknown). Python ints and floats given for
@@ -21,16 +22,16 @@
 - Per-frame buffers come from a pyopencl MemoryPool per context: a frame after the first reuses
   the previous frame's allocations (they return to the pool when the objects holding them, e.g.
   a DeviceImage, are dropped). Uploads are blocking writes (small: lights, tables, uniforms):
-  on PoCL a non-blocking write queued just before a kernel made that kernel's time bimodal
-  (median 5.0 -> 6-9 ms, 512x512 x 64 lights, fast; measured A/B), and a blocking write also
-  leaves no host array or pooled buffer whose lifetime depends on a pending command. On an
-  in-order queue it waits for the commands enqueued before it.
+  on PoCL a non-blocking write queued just before a kernel made that kernel's time bimodal, and
+  a blocking write also leaves no host array or pooled buffer whose lifetime depends on a
+  pending command. On an in-order queue it waits for the commands enqueued before it.
 """
 
 from __future__ import annotations
 
 import re
 import threading
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -53,21 +54,33 @@ def kernel_dir():
     raise RuntimeError(f"pyphongcl kernels not found in {[str(d) for d in _KERNEL_DIRS]}")
 
 
+def set_kernel_dir(path):
+    """Read kernel sources from `path` from now on (bench.ab's A/B of two kernel trees).
+    Programs stay memoised by source text, so switching back rebuilds nothing."""
+    global _KERNEL_DIRS
+    _KERNEL_DIRS = (Path(path),)
+    _SOURCES.clear()
+
+
 _INCLUDE = re.compile(r'^\s*#\s*include\s+"([^"]+)"\s*$', re.M)
+#: kernels/ file name -> its expanded text (a read and expansion costs ~0.3 ms)
+_SOURCES = {}
 
 
 def load_source(name):
     """Kernel source with its local #include "..." files inlined (once each)."""
-    root, seen = kernel_dir(), set()
+    text = _SOURCES.get(name)
+    if text is None:
+        root, seen = kernel_dir(), set()
 
-    def expand(fname):
-        if fname in seen:
-            return ""
-        seen.add(fname)
-        text = (root / fname).read_text()
-        return _INCLUDE.sub(lambda m: expand(m.group(1)), text)
+        def expand(fname):
+            if fname in seen:
+                return ""
+            seen.add(fname)
+            return _INCLUDE.sub(lambda m: expand(m.group(1)), (root / fname).read_text())
 
-    return expand(name)
+        text = _SOURCES[name] = expand(name)
+    return text
 
 
 # -- kernel signatures ------------------------------------------------------------------------
@@ -171,74 +184,90 @@ def local_size(cl_kernel, device, preferred=PREFERRED_LOCAL_SIZE, power_of_two=T
     return size
 
 
-# -- memoised programs and kernels -------------------------------------------------------------
-_PROGRAMS = {}
-#: (context, kernels/ file name, options) -> the entry of _PROGRAMS: a look-up by name reads and
-#: expands the file only the first time (~0.3 ms a read)
-_BY_NAME = {}
+# -- the per-context cache ------------------------------------------------------------------------
+class ContextCache:
+    """What pyphongcl keeps for one context: built programs and their kernels (by ProgramSpec),
+    the buffer pool, the dummy buffer and the passes' memos. It holds no reference to the
+    pyopencl Context object (programs are kept as the driver-level objects), so it never keeps
+    its context alive."""
+
+    def __init__(self, context):
+        self.device = context.devices[0]
+        self.programs = {}   # (ProgramSpec, source text) -> {"program", "source", "kernels"}
+        self.memos = {}
+        self.lock = threading.RLock()
+        self._buffers = None
+        self._dummy = None
+
+    def memo(self, key, make):
+        """The value kept under `key` for this context, made by `make()` the first time. The
+        value must not hold the pyopencl Context object itself (it would never be freed)."""
+        with self.lock:
+            if key not in self.memos:
+                self.memos[key] = make()
+            return self.memos[key]
+
+    def entry(self, context, spec):
+        text = load_source(spec.source) if spec.text is None else spec.text
+        with self.lock:
+            entry = self.programs.get((spec, text))
+            if entry is None:
+                options = spec.build_options()
+                try:
+                    prg = cl.Program(context, text).build(options=list(options))
+                except cl.RuntimeError as exc:
+                    raise RuntimeError(f"building kernels/{spec.source} with "
+                                       f"{' '.join(options)} failed:\n{exc}") from exc
+                # the driver-level program: pyopencl's Program wrapper refers to its context
+                entry = {"program": prg._get_prg(), "source": text, "kernels": {}}
+                self.programs[(spec, text)] = entry
+            return entry
+
+
+_CACHES = weakref.WeakKeyDictionary()
 _LOCK = threading.Lock()
 
 
-def _entry(context, source_name, options, source=None):
-    options = tuple(options)
-    if source is None:
-        entry = _BY_NAME.get((context.int_ptr, source_name, options))
-        if entry is not None:
-            return entry
-    text = load_source(source_name) if source is None else source
-    key = (context.int_ptr, text, options)
+def context_cache(context):
+    """The ContextCache of `context` (made on first use, released with the context)."""
     with _LOCK:
-        entry = _PROGRAMS.get(key)
-        if entry is None:
-            try:
-                prg = cl.Program(context, text).build(options=list(options))
-            except cl.RuntimeError as exc:
-                raise RuntimeError(f"building kernels/{source_name} with {' '.join(options)} "
-                                   f"failed:\n{exc}") from exc
-            entry = {"context": context, "program": prg, "source": text, "kernels": {}}
-            _PROGRAMS[key] = entry   # the entry keeps the context alive with its programs
-        if source is None:
-            _BY_NAME[(context.int_ptr, source_name, options)] = entry
-        return entry
+        cache = _CACHES.get(context)
+        if cache is None:
+            cache = _CACHES[context] = ContextCache(context)
+        return cache
 
 
-def program(context, source_name, options=(), source=None):
-    """The built Program of kernels/`source_name` (or of `source`, named `source_name` in
-    errors) with `options`, memoised per (context, source text, options)."""
-    return _entry(context, source_name, options, source)["program"]
+def program(context, spec):
+    """The built (driver-level) program of ProgramSpec `spec`, once per context."""
+    return context_cache(context).entry(context, spec)["program"]
 
 
-def kernel(context, source_name, options, kernel_name, source=None):
-    """The Kernel `kernel_name` of program(context, source_name, options), memoised."""
-    entry = _entry(context, source_name, options, source)
-    with _LOCK:
+def kernel(context, spec, kernel_name):
+    """The Kernel `kernel_name` of ProgramSpec `spec` built for `context`, memoised."""
+    cache = context_cache(context)
+    entry = cache.entry(context, spec)
+    with cache.lock:
         k = entry["kernels"].get(kernel_name)
         if k is None:
             k = entry["kernels"][kernel_name] = Kernel(entry["program"], entry["source"],
-                                                       kernel_name, context.devices[0])
+                                                       kernel_name, cache.device)
         return k
 
 
 # -- buffers -------------------------------------------------------------------------------------
-_DUMMIES = {}
-_POOLS = {}
-
-
 def dummy(context):
     """A 64-byte buffer for the arguments a variant does not read (one per context)."""
-    with _LOCK:
-        entry = _DUMMIES.get(context.int_ptr)
-        if entry is None:
-            buf = cl.Buffer(context, cl.mem_flags.READ_WRITE, 64)
-            entry = _DUMMIES[context.int_ptr] = (context, buf)
-        return entry[1]
+    cache = context_cache(context)
+    with cache.lock:
+        if cache._dummy is None:
+            cache._dummy = cl.Buffer(context, cl.mem_flags.READ_WRITE, 64)
+        return cache._dummy
 
 
 class Buffers:
     """Per-frame device buffers from one MemoryPool per context."""
 
     def __init__(self, context):
-        self.context = context
         self.pool = cl_tools.MemoryPool(cl_tools.ImmediateAllocator(
             cl.CommandQueue(context), cl.mem_flags.READ_WRITE))
 
@@ -265,8 +294,8 @@ class Buffers:
 
 def buffers(context):
     """The Buffers (MemoryPool) of `context`."""
-    with _LOCK:
-        entry = _POOLS.get(context.int_ptr)
-        if entry is None:
-            entry = _POOLS[context.int_ptr] = (context, Buffers(context))
-        return entry[1]
+    cache = context_cache(context)
+    with cache.lock:
+        if cache._buffers is None:
+            cache._buffers = Buffers(context)
+        return cache._buffers

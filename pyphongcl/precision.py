@@ -92,7 +92,6 @@ def mode_error(precision, rsqrt_kind=None):
     return MODE_ERRORS[precision]
 
 
-_KINDS = {}
 
 
 def rsqrt_kind(context, precision, target="cpu"):
@@ -101,24 +100,18 @@ def rsqrt_kind(context, precision, target="cpu"):
     the light loop uses there."""
     import pyopencl as cl
 
-    from . import _cl
-    from .variants import PRECISION_OPTIONS, TARGET_DEFINES
+    from . import _cl, spec
 
-    key = (context.int_ptr, precision, target)
-    if key not in _KINDS:
-        src = _cl.load_source("common.h") + (
-            "\n__kernel void kind(__global int *out) { out[0] = RSQRT_KIND; }\n")
-        opts = list(PRECISION_OPTIONS[precision]) + ["-DPRECISION_" + precision.upper()]
-        if TARGET_DEFINES[target]:
-            opts.append(TARGET_DEFINES[target])
-        k = _cl.kernel(context, "common.h", tuple(opts), "kind", source=src)
+    def probe():
+        k = _cl.kernel(context, spec.rsqrt_probe(precision, target), "kind")
         queue = cl.CommandQueue(context)
         buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, 4)
         k(queue, 1, out=buf)
         out = np.zeros(1, np.int32)
         cl.enqueue_copy(queue, out, buf)
-        _KINDS[key] = int(out[0])
-    return _KINDS[key]
+        return int(out[0])
+
+    return _cl.context_cache(context).memo(("rsqrt_kind", precision, target), probe)
 
 
 def uses_high_n(precision, n_max):

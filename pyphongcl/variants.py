@@ -1,9 +1,12 @@
-"""Scene features -> a canonical kernel variant -> OpenCL build options. The one place for both.
+"""Scene features -> a canonical shading variant -> its ProgramSpec (pyphongcl/spec.py).
 
-A `Variant` is a small frozen set of feature flags. `Variant.canonical()` drops what cannot
-matter (e.g. the exponent source when nothing is specular), so that equivalent scenes share one
-compiled program; `build_options()` turns it into `-D` defines plus the precision mode's pinned
-options from PRECISION_OPTIONS. Nothing else in pyphongcl adds build options.
+A `Variant` is a small frozen set of feature flags of kernels/phong.cl. `Variant.canonical()`
+drops what cannot matter (e.g. the exponent source when nothing is specular), so that
+equivalent scenes share one compiled program; `spec()` turns it into a ProgramSpec (its
+defines and the precision mode's pinned flags), whose `build_options()` are the only option
+strings of the shading kernel. `all_specs(target)` is the enumerable list of every program
+(shading variants and the other passes' programs) that export, the register check and tests
+iterate.
 """
 
 from __future__ import annotations
@@ -12,41 +15,30 @@ import dataclasses
 import functools
 
 from .layout import SRC_CONST, SRC_PIXEL, SRC_TABLE  # where a material channel comes from
+from . import spec as spec_mod
+from .spec import PRECISION_OPTIONS, PRECISIONS, ProgramSpec
 
-#: Build options per precision mode, pinned here and only here.
-#: -cl-denorms-are-zero: PoCL sets flush-to-zero only with it; without it, (R.V)^n underflowing
-#:   into subnormals makes the light loop ~4x slower. float32 therefore flushes single-precision
-#:   subnormals (results below 1.2e-38) to zero; documented in the README.
-#: -cl-mad-enable (fast): lets a*b+c contract to one FMA (one rounding instead of two).
-#: Never -cl-fast-relaxed-math / -cl-unsafe-math-optimizations: the kernels' int<->float
-#:   magic-number tricks rely on (y + C) - C not being reassociated, and NaN masking on
-#:   comparisons needs IEEE NaN semantics (-cl-finite-math-only would break it).
-PRECISION_OPTIONS = {
-    "float64": (),
-    "float32": ("-cl-denorms-are-zero",),
-    "fast": ("-cl-denorms-are-zero", "-cl-mad-enable"),
-}
-PRECISIONS = tuple(PRECISION_OPTIONS)
+__all__ = ["HIGH_N_MIN", "MAX_INT_SHININESS", "MODELS", "OUTPUTS", "PRECISIONS",
+           "PRECISION_OPTIONS", "TARGETS", "Variant", "all_specs", "encode_spec",
+           "representative_variants"]
+
 MODELS = ("phong", "blinn-phong")
-#: image formats the shading kernel stores (kernels/output.h): -D define of each ("float": none)
-OUTPUT_DEFINES = {"float": None, "half": "-DOUTPUT_HALF", "srgb8": "-DOUTPUT_SRGB8",
-                  "linear8": "-DOUTPUT_LINEAR8"}
+#: image formats the shading kernel stores (kernels/output.h) and the define of each
+OUTPUT_DEFINES = {"float": None, "half": "OUTPUT_HALF", "srgb8": "OUTPUT_SRGB8",
+                  "linear8": "OUTPUT_LINEAR8"}
 OUTPUTS = tuple(OUTPUT_DEFINES)
-#: -cl-fp32-correctly-rounded-divide-sqrt: added to float32 builds where the device offers it
-#:   (CL_DEVICE_SINGLE_FP_CONFIG): OpenCL otherwise allows 2.5 ulp division and 3 ulp sqrt,
-#:   and float32's error bound assumes correctly rounded ones (README "Precision modes").
-CORRECT_DIV_SQRT_OPTION = "-cl-fp32-correctly-rounded-divide-sqrt"
-#: kernel shapes (pyphongcl/device.py target_for): -D define and pixels per work-item
-TARGET_DEFINES = {"cpu": None, "gpu": "-DTARGET_GPU"}
+#: kernel shapes (pyphongcl/device.py target_for) and the define of each
+TARGET_DEFINES = {"cpu": None, "gpu": "TARGET_GPU"}
+TARGETS = tuple(TARGET_DEFINES)
 
 #: largest exponent compiled as repeated squaring (13 bits, kernels/phong.cl spec_pow)
 MAX_INT_SHININESS = 4096
 #: exponents above which a variant computes the specular complement 1 - R.V (1 - N.H) without
 #: cancellation (HIGH_N, kernels/phong.cl spec_complement). The classic base's error grows as
-#: n * eps: measured (python -m bench.accuracy, exponent sweep, near-mirror random geometry)
-#: 2.6e-6 * n in float32 Blinn-Phong and 4.9e-6 * n in fast (the portable rsqrt), i.e. a
-#: quarter of an 8-bit level near n = 200 .. 380; 5e-15 * n in float64. Below the threshold
-#: the classic base keeps integer exponents on repeated squaring (cheaper than any pow).
+#: n * eps: 2.6e-6 * n in float32 Blinn-Phong and 4.9e-6 * n in fast (the portable rsqrt), a
+#: quarter of an 8-bit level near n = 200 .. 380; 5e-15 * n in float64 (python -m
+#: bench.accuracy, exponent sweep). Below the threshold the classic base keeps integer
+#: exponents on repeated squaring (cheaper than any pow).
 HIGH_N_MIN = {"float64": 1000.0, "float32": 256.0, "fast": 256.0}
 
 
@@ -97,7 +89,7 @@ class Variant:
         return _canonical(self)
 
     def _canonical(self):
-        if self.precision not in PRECISION_OPTIONS:
+        if self.precision not in PRECISIONS:
             raise ValueError(f"precision: expected one of {PRECISIONS}, got {self.precision!r}")
         if self.model not in MODELS:
             raise ValueError(f"model: expected one of {MODELS}, got {self.model!r}")
@@ -139,21 +131,22 @@ class Variant:
         return self.has_background or SRC_TABLE in (self.ka_src, self.kd_src, self.ks_src,
                                                     self.n_src)
 
-    def build_options(self):
-        """OpenCL build options: the precision mode's pinned options, then the -D flags."""
-        return _build_options(self)
+    def spec(self):
+        """The ProgramSpec of kernels/phong.cl for this variant (canonicalised; memoised)."""
+        return _spec(self)
 
-    def _build_options(self):
+    def build_options(self):
+        """OpenCL build options: the precision mode's pinned options, then the defines."""
+        return self.spec().build_options()
+
+    def _spec(self):
         v = self.canonical()
-        opts = list(PRECISION_OPTIONS[v.precision])
-        if v.correct_div_sqrt:
-            opts.append(CORRECT_DIV_SQRT_OPTION)
-        if TARGET_DEFINES[v.target]:
-            opts.append(TARGET_DEFINES[v.target])
-        if OUTPUT_DEFINES[v.output]:
-            opts.append(OUTPUT_DEFINES[v.output])
-        opts.append("-DPRECISION_" + v.precision.upper())
-        opts.append("-DMODEL_PHONG" if v.model == "phong" else "-DMODEL_BLINN")
+        defines = []
+        for name in (TARGET_DEFINES[v.target], OUTPUT_DEFINES[v.output]):
+            if name:
+                defines.append(name)
+        defines.append("PRECISION_" + v.precision.upper())
+        defines.append("MODEL_PHONG" if v.model == "phong" else "MODEL_BLINN")
         for flag, on in (("HAS_POINT", v.has_point), ("HAS_DIRECTIONAL", v.has_directional),
                          ("HAS_DIFFUSE", v.has_diffuse), ("HAS_SPECULAR", v.has_specular),
                          ("AMBIENT_PER_PIXEL", v.ambient_per_pixel),
@@ -166,16 +159,17 @@ class Variant:
                          ("HIGH_N", v.high_n), ("HAS_SHADOWS", v.has_shadows),
                          ("VIEW_ZERO", v.view_zero)):
             if on:
-                opts.append("-D" + flag)
-        for name, src in (("KA_SRC", v.ka_src), ("KD_SRC", v.kd_src), ("KS_SRC", v.ks_src),
-                          ("N_SRC", v.n_src)):
-            opts.append(f"-D{name}={int(src)}")
+                defines.append(flag)
+        pairs = [(d, None) for d in defines]
+        pairs += [("KA_SRC", int(v.ka_src)), ("KD_SRC", int(v.kd_src)),
+                  ("KS_SRC", int(v.ks_src)), ("N_SRC", int(v.n_src))]
         if v.shininess_int is not None:
-            opts.append(f"-DSHININESS_INT={int(v.shininess_int)}")
-        opts.append(f"-DLIGHT_BLOCK={int(v.light_block)}")
+            pairs.append(("SHININESS_INT", int(v.shininess_int)))
+        pairs.append(("LIGHT_BLOCK", int(v.light_block)))
         if v.pixel_planes:
-            opts.append(f"-DPIXEL_PLANES={int(v.pixel_planes)}")
-        return tuple(opts)
+            pairs.append(("PIXEL_PLANES", int(v.pixel_planes)))
+        flags = ("correct_div_sqrt",) if v.correct_div_sqrt else ()
+        return ProgramSpec("phong.cl", tuple(pairs), v.precision, flags)
 
     @property
     def lanes(self):
@@ -191,5 +185,82 @@ def _canonical(v):
 
 
 @functools.lru_cache(maxsize=1024)
-def _build_options(v):
-    return v._build_options()
+def _spec(v):
+    return v._spec()
+
+
+#: representative material set-ups (Variant fields) of the enumerable list
+MATERIALS = {
+    "constant": dict(shininess_int=32),
+    "table": dict(ka_src=SRC_TABLE, kd_src=SRC_TABLE, ks_src=SRC_TABLE, n_src=SRC_TABLE,
+                  has_background=True, energy_conserving=True),
+    "pixel": dict(ka_src=SRC_PIXEL, kd_src=SRC_PIXEL, ks_src=SRC_PIXEL, n_src=SRC_PIXEL,
+                  pixel_planes=15, ambient_per_pixel=True, view_per_pixel=True,
+                  energy_conserving=True),
+    # per-pixel exponents above HIGH_N_MIN (the specular complement) and zero view vectors
+    "highn": dict(n_src=SRC_PIXEL, pixel_planes=8, high_n=True, view_zero=True),
+}
+#: representative light set-ups (Variant fields)
+LIGHTS = {
+    "point": dict(has_point=True),
+    "directional": dict(has_directional=True),
+    "ranged": dict(has_ranged=True, range_linear=True, range_invsq=True),
+    "tiled": dict(has_ranged=True, range_linear=True, range_invsq=True, tiled=True),
+    "spot": dict(has_ranged=True, range_linear=True, range_invsq=True, has_spot=True,
+                 tiled=True),
+}
+
+
+def representative_variants(target="cpu"):
+    """{name: canonical Variant} of kernels/phong.cl for `target`: every model x precision x
+    MATERIALS x LIGHTS, named `shade_<model>_<precision>_<materials>_<lights>` (model
+    blinn-phong written blinn_phong)."""
+    out = {}
+    for model in MODELS:
+        for precision in PRECISIONS:
+            for mat, mat_fields in MATERIALS.items():
+                for lights, light_fields in LIGHTS.items():
+                    name = f"shade_{model.replace('-', '_')}_{precision}_{mat}_{lights}"
+                    # the gpu target's tiled frames build their lists in local memory
+                    local = target == "gpu" and light_fields.get("tiled", False)
+                    out[name] = Variant(precision=precision, model=model, target=target,
+                                        tile_local=local, **mat_fields,
+                                        **light_fields).canonical()
+    return out
+
+
+def encode_spec(precision, target, output):
+    """The ProgramSpec of kernels/encode.cl: a float image of `precision`'s real type into
+    `output` (it shares phong.cl's precision, target and output defines)."""
+    return dataclasses.replace(
+        Variant(precision=precision, target=target, output=output).spec(), source="encode.cl")
+
+
+def all_specs(target="cpu"):
+    """[(name, ProgramSpec)] of the representative programs of kernel shape `target`: every
+    representative shading variant, the output encoder per mode and format, culling (cpu: the
+    gpu target culls inside its tiled shading kernel), the G-buffer upload per input/output
+    type, the visibility rasteriser's paths and the shadow-depth pass. Names are unique."""
+    if target not in TARGETS:
+        raise ValueError(f"target: expected one of {TARGETS}, got {target!r}")
+    rows = [(name, v.spec()) for name, v in representative_variants(target).items()]
+    for precision in PRECISIONS:
+        for output in OUTPUTS:
+            if output != "float":
+                rows.append((f"encode_{precision}_{output}",
+                             encode_spec(precision, target, output)))
+    if target == "cpu":
+        rows += [(f"cull_{p}", spec_mod.culling(p)) for p in ("float32", "float64")]
+    for i in ("float32", "float64"):
+        for o in ("float32", "float64"):
+            rows.append((f"gbuffer_{i}_{o}", spec_mod.gbuffer(i, o)))
+    # the 64-bit key path as on devices with doubles; the 32-bit fallback as on devices with
+    # neither 64-bit atomics nor doubles (Mesa rusticl)
+    rows += [("raster_key64", spec_mod.raster(key64=True)),
+             ("raster_key32_pass1", spec_mod.raster(key64=False, fp64=False, pass_=1)),
+             ("raster_key32_pass2", spec_mod.raster(key64=False, fp64=False, pass_=2)),
+             ("shadow_depth", spec_mod.shadow_depth(fp64=True, gpu=target == "gpu")),
+             ("shadow_depth_float32", spec_mod.shadow_depth(fp64=False, gpu=target == "gpu"))]
+    names = [r[0] for r in rows]
+    assert len(set(names)) == len(names), "program names must be unique"
+    return rows

@@ -9,6 +9,7 @@ import pyopencl as cl
 import pytest
 
 from pyphongcl import _cl
+from pyphongcl.spec import ProgramSpec
 
 from conftest import random_gbuffer, random_lights, random_materials
 
@@ -31,7 +32,7 @@ def test_signatures_are_read_from_the_source():
 
 def test_arguments_are_bound_by_name_and_checked(shader):
     ctx, q = shader.context, shader.queue
-    k = _cl.kernel(ctx, "test_scale", (), "scale", source=SOURCE)
+    k = _cl.kernel(ctx, ProgramSpec("test_scale", text=SOURCE), "scale")
     host = np.arange(100, dtype=np.float32)
     buf = cl.Buffer(ctx, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR, hostbuf=host)
     # python scalars become the declared types; the global size is rounded to the local size
@@ -49,18 +50,20 @@ def test_arguments_are_bound_by_name_and_checked(shader):
 
 def test_programs_and_kernels_are_memoised(shader):
     ctx = shader.context
-    assert _cl.program(ctx, "t", (), source=SOURCE) is _cl.program(ctx, "t", (), source=SOURCE)
-    assert _cl.kernel(ctx, "t", (), "scale", SOURCE) is _cl.kernel(ctx, "t", (), "scale", SOURCE)
-    assert _cl.program(ctx, "t", ("-DX=1",), SOURCE) is not _cl.program(ctx, "t", (), SOURCE)
+    t, t1 = ProgramSpec("t", text=SOURCE), ProgramSpec("t", (("X", 1),), text=SOURCE)
+    assert _cl.program(ctx, t) is _cl.program(ctx, ProgramSpec("t", text=SOURCE))
+    assert _cl.kernel(ctx, t, "scale") is _cl.kernel(ctx, t, "scale")
+    assert _cl.program(ctx, t1) is not _cl.program(ctx, t)
 
 
 def test_build_errors_name_the_source_and_options(shader):
     with pytest.raises(RuntimeError, match="building kernels/broken.cl with -DOOPS"):
-        _cl.program(shader.context, "broken.cl", ("-DOOPS",), source="__kernel void f( {")
+        _cl.program(shader.context, ProgramSpec("broken.cl", (("OOPS", None),),
+                                                text="__kernel void f( {"))
 
 
 def test_local_size_respects_device_and_kernel_limits(shader):
-    k = _cl.kernel(shader.context, "t", (), "scale", SOURCE)._kernel
+    k = _cl.kernel(shader.context, ProgramSpec("t", text=SOURCE), "scale")._kernel
     dev = shader.device
     assert _cl.local_size(k, dev) == min(_cl.PREFERRED_LOCAL_SIZE, dev.max_work_item_sizes[0])
     small = types.SimpleNamespace(max_work_group_size=1024, max_work_item_sizes=[32, 1, 1])

@@ -963,9 +963,9 @@ def test_untextured_scene_variant_and_planes_unchanged(shader, sphere, tmp_path,
     names = []
     real = raster_pass._cl.kernel
 
-    def recording(ctx, source, options, name, **kw):
+    def recording(ctx, program, name):
         names.append(name)
-        return real(ctx, source, options, name, **kw)
+        return real(ctx, program, name)
 
     monkeypatch.setattr(raster_pass._cl, "kernel", recording)
     vt_only = pp.load_scene(write_quad_obj(tmp_path, map_kd=""))

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import _cl
+from .. import _cl, spec
 from .. import culling   # its tunables (culling.COARSE_CAPACITY, ...) are read at call time
 from ..layout import BOUNDS_STRIDE, LIST_PAD, TILE_LIST_LOCAL
 
@@ -26,7 +26,7 @@ def build_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_f
     tw, th = tile
     tiles_x, tiles_y = -(-dev.width // tw), -(-dev.height // th)
     n_tiles = tiles_x * tiles_y
-    opts = ("-DCULL_DOUBLE",) if dtype == np.float64 else ()
+    program = spec.culling("float64" if dtype == np.float64 else "float32")
     item = dtype.itemsize
     def spheres():
         sph, idx, kpad = culling.sphere_planes(ranged, dev.origin, dtype, dev.scale)
@@ -48,7 +48,7 @@ def build_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_f
     capacity = min(capacity, room)
 
     def kernel(name):
-        return _cl.kernel(context, "cull.cl", opts, name)
+        return _cl.kernel(context, program, name)
 
     waits = list(wait_for or []) + [e for e in (e_sph, e_idx) if e is not None]
     bounds = pool.empty(BOUNDS_STRIDE * n_tiles * item)

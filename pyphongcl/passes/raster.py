@@ -59,7 +59,7 @@ import weakref
 import numpy as np
 import pyopencl as cl
 
-from .. import _cl
+from .. import _cl, spec
 from .._validate import plain
 from ..gbuffer import GBuffer
 from ..layout import (BIG_TRIANGLE_F, BIG_TRIANGLE_I, PIXEL_BITS, PLANE_PAD, RASTER_CAMERA,
@@ -76,9 +76,9 @@ __all__ = ["ATOMICS", "MAX_PIXELS", "MAX_SIDE", "MAX_TRIANGLES", "NEAR_RELATIVE"
            "has_int64_atomics", "rasterize", "rasterize_arrays"]
 
 #: triangles whose pixel box holds more pixels than this go to the tiled big-triangle kernel
-SMALL_AREA = 256
+SMALL_AREA = spec.RASTER_SMALL_AREA
 #: big-triangle tile edge, in pixels
-TILE = 8
+TILE = spec.RASTER_TILE
 #: most work-items per big triangle (each takes every slots-th tile), by device type
 MAX_SLOTS_CPU = 256
 MAX_SLOTS_GPU = 4096
@@ -401,15 +401,14 @@ def _visibility(shader, scene, camera, near, atomics, coverage, queue, wait_for,
         raise ValueError(f"near: {near!r} is too small for float32 at this scene's extent "
                          f"({extent:.3g} from the camera): at least {least:.3g}")
     cam = camera_constants(camera, near_scaled, 2.0 ** scale_exp)
-    base = (f"-DKEY64={int(key64)}", f"-DCOUNT_COVERAGE={int(bool(coverage))}",
-            f"-DSMALL_AREA={SMALL_AREA}", f"-DTILE={TILE}", f"-DHAS_FP64={int(fp64)}")
-    passes = [base] if key64 else [base + ("-DPASS=1",), base + ("-DPASS=2",)]
+    passes = ([spec.raster(True, coverage, fp64)] if key64 else
+              [spec.raster(False, coverage, fp64, pass_=p) for p in (1, 2)])
 
     tri_buf = pool.empty(ntri * 36)
     upload_events = []
     if fp64:
         pos = camera.position
-        upload_events.append(_cl.kernel(ctx, "raster.cl", passes[0], "raster_corners")(
+        upload_events.append(_cl.kernel(ctx, passes[0], "raster_corners")(
             q, 9 * ntri, wait_for=waits, world=sd.world_buffer(ctx), n=9 * ntri, cx=pos[0],
             cy=pos[1], cz=pos[2], inv_scale=2.0 ** -scale_exp, tri=tri_buf))
     else:
@@ -440,8 +439,8 @@ def _visibility(shader, scene, camera, near, atomics, coverage, queue, wait_for,
     prev = upload_events + fills
     big_total = 0
     for opts in passes:
-        k_setup = _cl.kernel(ctx, "raster.cl", opts, "raster_setup")
-        k_big = _cl.kernel(ctx, "raster.cl", opts, "raster_big")
+        k_setup = _cl.kernel(ctx, opts, "raster_setup")
+        k_big = _cl.kernel(ctx, opts, "raster_big")
         e_zero = cl.enqueue_fill_buffer(q, counters, np.int32(0), 0, RASTER_COUNTERS.size * 4,
                                         wait_for=prev)
         e_setup = k_setup(q, ntri, wait_for=[e_zero] + prev, tri=tri_buf, ntri=ntri,
@@ -502,7 +501,7 @@ def _resolve_arrays(f, coverage=False):
     ctx, q, npix, pool = f.context, f.queue, f.npix, _cl.buffers(f.context)
     out_pos, out_nrm = pool.empty(npix * 12), pool.empty(npix * 12)
     out_depth, out_tri, out_mat = pool.empty(npix * 4), pool.empty(npix * 4), pool.empty(npix * 4)
-    e_res = _cl.kernel(ctx, "raster.cl", f.options, "raster_resolve")(
+    e_res = _cl.kernel(ctx, f.options, "raster_resolve")(
         q, npix, wait_for=f.events, keys=f.keys, tri=f.tri, nrm=f.scene_data.nrm,
         material=f.scene_data.mat, cam=f.cam, width=f.width, npix=npix, position=out_pos,
         normal=out_nrm, depth=out_depth, tri_id=out_tri, material_id=out_mat)
@@ -708,7 +707,7 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
         # largest value (bilinear weights are convex), 1 where untextured
         tex_top = [1.0 if t is None else float(np.max(t.image)) for t in scene.textures]
         kd_max = float(np.max(kd * np.array(tex_top)[:, None], initial=0.0)) * (1 + 2.0 ** -20)
-    e_res = _cl.kernel(ctx, "raster.cl", f.options, "raster_resolve_textured" if sd.textured
+    e_res = _cl.kernel(ctx, f.options, "raster_resolve_textured" if sd.textured
                        else "raster_resolve_planar")(q, plane + PLANE_PAD, wait_for=waits,
                                                      **args)
     c = np.empty(UPLOAD_COUNTERS.size, np.int32)
@@ -732,7 +731,7 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
         if not _has_fp64(ctx.devices[0]):
             raise ValueError("float64 planes need cl_khr_fp64")
         qq = q2 or q
-        k = _cl.kernel(ctx, "raster.cl", f.options, "raster_widen")
+        k = _cl.kernel(ctx, f.options, "raster_widen")
         out, events = {"ids": ids}, []
         items = [("position", position, 3 * plane + PLANE_PAD), ("normal", normal, 3 * plane)]
         items += [(name, buf, 3 * plane) for name, buf in extra.items()]   # diffuse planes

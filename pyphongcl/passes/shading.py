@@ -28,7 +28,7 @@ from ..layout import (DIR_LIGHTS, MATERIAL, PIXEL_BITS, POINT_LIGHTS, RANGED_LIG
                       SRC_CONST, SRC_PIXEL, SRC_TABLE, UNIFORMS)
 from ..lights import FALLOFFS, RangedLights, collect_lights, split_shadowed
 from ..materials import collect_materials, material_table
-from ..variants import HIGH_N_MIN, OUTPUTS, Variant
+from ..variants import HIGH_N_MIN, OUTPUTS, Variant, encode_spec
 
 #: most lights one launch of the shading kernel loops over (Shader(max_lights_per_launch=)):
 #: more are split across launches that add into the image. Some implementations stop long
@@ -287,7 +287,7 @@ def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, o
         tile_w=tile[0], tile_h=tile[1], accumulate=int(bool(accumulate)),
         spheres=dummy, n_spheres=0, tile_valid=dummy)
     args.update(shadow_args(context, queue, dev, inputs, variant, upload, keep, waits))
-    kernel = _cl.kernel(context, "phong.cl", variant.build_options(), "shade")
+    kernel = _cl.kernel(context, variant.spec(), "shade")
     n_groups = dev.plane // variant.lanes
     work_items, local = n_groups, None
     if tile_lists is None:
@@ -316,9 +316,8 @@ def enqueue_encode(context, queue, dev, variant, image, out, wait_for=None):
     precision's real type, interleaved rgb) into `out` in variant.output; returns the event."""
     if variant.output == "float":
         raise ValueError("output: 'float' needs no encoding")
-    opts = Variant(precision=variant.precision, target=variant.target,
-                   output=variant.output).build_options()
-    kernel = _cl.kernel(context, "encode.cl", opts, "encode")
+    kernel = _cl.kernel(context, encode_spec(variant.precision, variant.target,
+                                             variant.output), "encode")
     n_groups = dev.plane // variant.lanes
     return kernel(queue, n_groups, wait_for=wait_for, n_groups=n_groups, image=image, out=out)
 
@@ -363,7 +362,7 @@ def shadow_args(context, queue, dev, inputs, variant, upload, keep, waits):
 
 def local_tiles_fit(context, variant, tile):
     """Whether the tile_local build of `variant` can run one work-group per `tile`."""
-    kernel = _cl.kernel(context, "phong.cl", variant.build_options(), "shade")
+    kernel = _cl.kernel(context, variant.spec(), "shade")
     return tile[0] * tile[1] <= kernel.max_local_size
 
 

@@ -34,7 +34,7 @@ import weakref
 import numpy as np
 import pyopencl as cl
 
-from .. import _cl
+from .. import _cl, spec
 from ..layout import (RANGED_LIGHTS, SHADOW_COUNTERS, SHADOW_ENTRY, SHADOW_FACES, SHADOW_FACES_I,
                       SHADOW_LIGHTS, SHADOW_RASTER_F, SHADOW_RASTER_I, SHADOW_CHUNK,
                       SHADOW_TILE, SHADOW_TRI_F, SHADOW_TRI_I, SHADOW_UNITS,
@@ -48,8 +48,7 @@ GPU_TILE_ITEMS = SHADOW_TILE * SHADOW_TILE
 
 
 def _options(fp64, gpu):
-    return ("-DSHADOW_DEPTH=1", "-DKEY64=0", "-DCOUNT_COVERAGE=0", "-DSMALL_AREA=256",
-            "-DTILE=8", f"-DHAS_FP64={int(fp64)}", f"-DSHADOW_GPU={int(gpu)}")
+    return spec.shadow_depth(fp64, gpu)
 
 
 def render_depth(shader, scene, matrices, width, height, queue=None, wait_for=None):
@@ -84,7 +83,7 @@ def render_depth(shader, scene, matrices, width, height, queue=None, wait_for=No
     tri_buf = pool.empty(ntri * 36)
     events = []
     if fp64:
-        events.append(_cl.kernel(ctx, "raster.cl", opts, "raster_corners")(
+        events.append(_cl.kernel(ctx, opts, "raster_corners")(
             q, 9 * ntri, wait_for=waits, world=sd.world_buffer(ctx), n=9 * ntri,
             cx=centre[0], cy=centre[1], cz=centre[2], inv_scale=1.0 / s, tri=tri_buf))
     else:
@@ -117,18 +116,18 @@ def render_depth(shader, scene, matrices, width, height, queue=None, wait_for=No
     e_zero = cl.enqueue_fill_buffer(q, counts, np.int32(0), 0, n_tiles * 4, wait_for=waits)
     common = dict(tri=tri_buf, ntri=ntri, n_faces=nf, n_items=n_items if len(units) else 0,
                   units=ub, faces_f=ff, faces_i=fi, rec_f=rec_f, rec_i=rec_i)
-    e_setup = _cl.kernel(ctx, "raster.cl", opts, "shadow_setup")(
+    e_setup = _cl.kernel(ctx, opts, "shadow_setup")(
         q, n_items, wait_for=events + [e_zero], tile_count=counts, **common)
-    e_scan = _cl.kernel(ctx, "raster.cl", opts, "shadow_scan")(
+    e_scan = _cl.kernel(ctx, opts, "shadow_scan")(
         q, 1, wait_for=[e_setup], tile_count=counts, n_tiles=n_tiles, tile_start=starts,
         tile_cursor=cursor, counters=counters)
     total = np.zeros(SHADOW_COUNTERS.size, np.int32)
     cl.enqueue_copy(q, total, counters, wait_for=[e_scan], is_blocking=True)
     n_list = int(total[SHADOW_COUNTERS.offset["total"]])
     lists = pool.empty(max(n_list, 1) * SHADOW_ENTRY.size * 4)
-    e_bin = _cl.kernel(ctx, "raster.cl", opts, "shadow_bin")(
+    e_bin = _cl.kernel(ctx, opts, "shadow_bin")(
         q, n_items, wait_for=[e_scan], tile_cursor=cursor, tile_list=lists, **common)
-    k_raster = _cl.kernel(ctx, "raster.cl", opts, "shadow_raster")
+    k_raster = _cl.kernel(ctx, opts, "shadow_raster")
     rargs = dict(n_faces=nf, faces_i=fi, tile_start=starts,
                  tile_list=lists, n_tiles=n_tiles, depth=depth)
     if gpu:
@@ -192,7 +191,7 @@ def work_units(scene, matrices):
 
 def gpu_tiles_fit(shader):
     """Whether the gpu raster kernel runs one work-group per tile on this device."""
-    k = _cl.kernel(shader.context, "raster.cl", _options(False, True), "shadow_raster")
+    k = _cl.kernel(shader.context, _options(False, True), "shadow_raster")
     return GPU_TILE_ITEMS <= k.max_local_size
 
 

@@ -24,7 +24,7 @@ from collections.abc import Mapping
 import numpy as np
 import pyopencl as cl
 
-from .. import _cl
+from .. import _cl, spec
 from ..gbuffer import GBuffer, is_device_array
 from .._validate import plain
 from ..layout import (PIXEL_BITS, PIXEL_CHANNELS, PLANE_PAD, UPLOAD_COUNTERS,
@@ -34,6 +34,10 @@ from ..layout import (PIXEL_BITS, PIXEL_CHANNELS, PLANE_PAD, UPLOAD_COUNTERS,
 MAX_PIXELS = 2**27 - 64
 
 _COUNTERS = UPLOAD_COUNTERS.offset
+
+
+#: the OpenCL C type name of a plane type -> its precision name (pyphongcl/spec.py gbuffer)
+_MODE = {"float": "float32", "double": "float64"}
 
 
 class DevicePlanes(Mapping):
@@ -231,11 +235,11 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
         counters[name] = (c, cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=c))
         return counters[name][1]
 
-    plain = ("-DIN_T=float", "-DOUT_T=float")
+    plain = spec.gbuffer("float32", "float32")
     ids = cl.Buffer(ctx, mf.READ_WRITE, (plane + PLANE_PAD) * 4)
     id_src = (src_buffer(gbuf.material_id, np.int32)[0] if gbuf.material_id is not None
               else _cl.dummy(ctx))
-    events = [_cl.kernel(ctx, "gbuffer.cl", plain, "resolve_ids")(
+    events = [_cl.kernel(ctx, plain, "resolve_ids")(
         q, plane, wait_for=waits, src=id_src, has_src=int(gbuf.material_id is not None),
         npix=npix, plane=plane, ids=ids, counters=new_counters("ids"))]
     bad = cl.Buffer(ctx, mf.READ_WRITE, plane)
@@ -253,11 +257,9 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
                 host = np.asarray(arr, np.float64) - dev.origin
             buf, in_dtype = src_buffer(host, dtype)
         in_t = "double" if in_dtype == np.float64 else "float"
-        opts = (f"-DIN_T={in_t}", f"-DOUT_T={out_t}")
-        if "double" in (in_t, out_t):
-            opts += ("-DUSE_FP64",)
+        program = spec.gbuffer(_MODE[in_t], _MODE[out_t])
         o = [np.dtype(in_dtype).type(x) for x in origin]
-        events.append(_cl.kernel(ctx, "gbuffer.cl", opts, "planarize")(
+        events.append(_cl.kernel(ctx, program, "planarize")(
             q, plane, wait_for=events, src=buf, channels=channels, npix=npix, plane=plane,
             ox=o[0], oy=o[1], oz=o[2], scale_pow2=int(scale_pow2),
             count_zero=int(count_zero), ids=ids, dst=dst,
@@ -295,8 +297,7 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
         dev.scale = frame_scale(extent)
     if dev.scale != 1.0:
         n = 3 * plane + PLANE_PAD
-        _cl.kernel(ctx, "gbuffer.cl", (f"-DIN_T={out_t}", f"-DOUT_T={out_t}")
-                   + (("-DUSE_FP64",) if out_t == "double" else ()), "scale_planes")(
+        _cl.kernel(ctx, spec.gbuffer(_MODE[out_t], _MODE[out_t]), "scale_planes")(
             q, n, dst=planes["position"], n=n, s=dtype.type(dev.scale)).wait()
     return _checked_planes(ctx, q, gbuf, dev, dtype, planes, counters, bad)
 
@@ -316,7 +317,7 @@ def _checked_planes(ctx, q, gbuf, dev, dtype, planes, counters, bad):
         if gbuf.nonfinite_policy != "background":
             raise ValueError(f"{first}: {nonfinite[first]} non-finite pixel(s) (NaN or "
                              f"Inf) on non-background pixels")
-        _cl.kernel(ctx, "gbuffer.cl", ("-DIN_T=float", "-DOUT_T=float"), "apply_bad")(
+        _cl.kernel(ctx, spec.gbuffer(), "apply_bad")(
             q, dev.npix, bad=bad, npix=dev.npix, ids=planes["ids"]).wait()
         has_background = True
         nonfinite_count += total_bad
