@@ -34,7 +34,10 @@ and the specular term of the model (I_k -> att(d) * I_k):
 
 range=None (the default) is the classic unranged light: no falloff, never culled, shaded by the
 same kernel as before ranges existed. A range needs falloff "none", "linear" or
-"inverse-square"; falloff other than "none" needs a range.
+"inverse-square". "linear" needs a range; "inverse-square" without one is the physical
+1/d^2 law (a point light as a path tracer has it): the window is 1 everywhere (r = inf, the
+light is in every tile's list) and min_distance defaults to PHYSICAL_MIN_DISTANCE (1e-4 scene
+units: a light that close to a surface gains at most 1e8).
 
 Spot cone (Lagarde & de Rousiers 2014, sec. 3.1.3, with a smoothstep instead of their square):
 with cos_t = dot(-L, axis), t = saturate((cos_t - cos(outer)) / (cos(inner) - cos(outer))),
@@ -55,6 +58,9 @@ from ._validate import as_float_array, require_finite, require_nonnegative
 FALLOFFS = ("none", "linear", "inverse-square")
 #: default inverse-square guard distance, as a fraction of the range
 MIN_DISTANCE_FRACTION = 0.01
+#: default guard distance of an inverse-square light without a range (physical 1/d^2), in
+#: scene units
+PHYSICAL_MIN_DISTANCE = 1e-4
 
 
 def _light_arrays(kind, vec_name, vec, intensity):
@@ -93,10 +99,23 @@ def _range_falloff(kind, count, range, falloff, falloff_start, min_distance,
     """Validated (range or None, falloff, falloff_start or None, min_distance or None)."""
     if not isinstance(falloff, str) or falloff not in FALLOFFS:
         raise ValueError(f"{kind}.falloff: expected one of {FALLOFFS}, got {falloff!r}")
+    if range is None and falloff == "inverse-square":   # physical 1/d^2 (module docstring)
+        if falloff_start is not None:
+            raise ValueError(f"{kind}.falloff_start: only used with falloff='linear', got "
+                             f"falloff={falloff!r}")
+        dmin = np.full(count, PHYSICAL_MIN_DISTANCE) if min_distance is None else \
+            _per_light(kind, "min_distance", min_distance, count)
+        bad = ~((dmin > 0) & np.isfinite(dmin))
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            raise ValueError(f"{kind}.min_distance: must be finite and > 0; light {i} has "
+                             f"{float(dmin[i])!r}")
+        return np.full(count, np.inf), falloff, None, dmin
     if range is None:
         if falloff != "none":
             raise ValueError(f"{kind}.falloff: {falloff!r} needs a range (range=None is the "
-                             "unranged classic light)")
+                             "unranged classic light; only 'inverse-square' may go without "
+                             "one: physical 1/d^2)")
         if falloff_start is not None:
             raise ValueError(f"{kind}.falloff_start: needs falloff='linear' and a range")
         if min_distance is not None:
@@ -177,7 +196,8 @@ class PointLights(_PositionedLights):
     range: None (unranged, the classic model) or a scalar / (K,) array of finite ranges > 0;
     falloff: "none" | "linear" | "inverse-square" (module docstring); falloff_start: for
     "linear", a scalar / (K,) in [0, range) (default 0); min_distance: for "inverse-square",
-    the d_min guard (default range / 100); shadow_maps: None, or one ShadowMap per light
+    the d_min guard (default range / 100; without a range, the physical 1/d^2 law with
+    d_min = PHYSICAL_MIN_DISTANCE); shadow_maps: None, or one ShadowMap per light
     (pyphongcl.shadows: six faces each, as shader.shadow_maps makes them)."""
 
     def __init__(self, position, intensity, range=None, falloff="none", falloff_start=None,

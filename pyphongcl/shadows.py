@@ -367,7 +367,9 @@ def light_matrices(lights, points, size, pcf=DEFAULT_PCF):
         if not hasattr(lights, "position"):   # directional
             out.append(fit_directional(lights.direction[k], points, size, pcf)[None])
         else:
-            rng = None if lights.range is None else lights.range[k]
+            # an inverse-square light without a range (r = inf) fits like an unranged one
+            rng = (None if lights.range is None or not np.isfinite(lights.range[k])
+                   else lights.range[k])
             if hasattr(lights, "outer_angle"):   # spot
                 out.append(fit_spot(lights.position[k], lights.direction[k],
                                     lights.outer_angle[k], points, size, pcf, rng)[None])
