@@ -78,10 +78,10 @@ def _check_output(path):
     """Fail before the work, not after it: a writable folder and a known image extension."""
     from pathlib import Path
 
-    from .io import _EIGHT_BIT
+    from .io import EIGHT_BIT_SUFFIXES
 
     path = Path(path)
-    if path.suffix.lower() not in (".exr",) + _EIGHT_BIT:
+    if path.suffix.lower() not in (".exr",) + EIGHT_BIT_SUFFIXES:
         raise ValueError(f"{path}: unsupported image extension {path.suffix!r} (use .exr or "
                          ".png)")
     if not path.parent.resolve().is_dir():
