@@ -1,0 +1,126 @@
+"""Loading a mesh file (or a trimesh object) as a MeshScene: `load_scene`, `scene_from_trimesh`,
+and the scene's material table (one entry per distinct material some face uses).
+
+Loading (`load_scene(path)`, `scene_from_trimesh(obj)`)
+-------------------------------------------------------
+Any file trimesh reads (OBJ + MTL, PLY, STL, glTF/GLB, ...) is loaded with
+`trimesh.load_scene(path, process=False)`: vertices are neither merged nor reordered and
+degenerate faces are kept (the rasteriser skips zero-area triangles). Node transforms and
+normals follow pyphongcl.meshes.instancing, materials trimesh_materials (glTF: pbr), textures
+textures and texture_finder.
+
+Errors: a missing file raises FileNotFoundError naming the path; a file trimesh cannot read
+(unknown format, corrupt data, bad face indices, NaN/Inf vertices, invalid material values)
+raises ValueError naming the file and the problem; a scene without any triangle raises
+ValueError.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import warnings
+
+import numpy as np
+
+from .instancing import _instances, _local_geometry, _to_world
+from .mesh_scene import MeshScene
+from .texture_finder import _TextureFinder
+from .trimesh_import import _trimesh
+from .trimesh_materials import DEFAULT_MATERIAL, DEFAULT_MATERIAL_NAME, _copy_material
+
+
+def load_scene(path):
+    """Load a mesh file (OBJ + MTL, PLY, STL, glTF/GLB, anything trimesh reads) as a MeshScene.
+
+    `path` may also be an already loaded trimesh.Trimesh or trimesh.Scene (see
+    scene_from_trimesh). Node transforms, normals and materials follow the rules of
+    pyphongcl.meshes.instancing and trimesh_materials. FileNotFoundError: no such file; ValueError: unreadable, unsupported or empty.
+    """
+    trimesh = _trimesh()
+    if isinstance(path, (trimesh.Trimesh, trimesh.Scene)):
+        return scene_from_trimesh(path)
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"load_scene: expected a file path or a trimesh Trimesh/Scene, got "
+                        f"{type(path).__name__}")
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(errno.ENOENT, "mesh file not found", path)
+    if not os.path.isfile(path):
+        raise ValueError(f"{path}: not a regular file")
+    try:
+        loaded = trimesh.load_scene(path, process=False)
+    except Exception as exc:  # trimesh raises anything from KeyError to NotImplementedError
+        raise ValueError(f"{path}: cannot read mesh file ({type(exc).__name__}: {exc})") from exc
+    finder = _TextureFinder(path)
+    if finder.gltf is not None:
+        finder.gltf.bind(loaded)
+    return _convert(loaded, path, finder)
+
+
+def scene_from_trimesh(obj):
+    """A MeshScene from an already loaded trimesh.Trimesh (identity transform) or trimesh.Scene
+    (every geometry node at its world transform); same rules as load_scene."""
+    trimesh = _trimesh()
+    if not isinstance(obj, (trimesh.Trimesh, trimesh.Scene)):
+        raise TypeError(f"scene_from_trimesh: expected a trimesh.Trimesh or trimesh.Scene, got "
+                        f"{type(obj).__name__}")
+    return _convert(obj, f"<{type(obj).__name__}>")
+
+
+def _convert(obj, label, finder=None):
+    finder = finder if finder is not None else _TextureFinder(None)
+    locals_ = {}
+    tris, nrms, uvs, ids = [], [], [], []
+    materials, names, textures, index = [], [], [], {}
+    name_counts = {}
+    untextured = set()   # textured materials used by faces without texture coordinates
+
+    def global_id(name, mat, texture):
+        if mat is None:
+            name, mat = DEFAULT_MATERIAL_NAME, DEFAULT_MATERIAL
+        key = (name, *mat.ambient, *mat.diffuse, *mat.specular, mat.shininess,
+               None if texture is None else id(texture))
+        if key not in index:
+            count = name_counts.get(name, 0)
+            name_counts[name] = count + 1
+            index[key] = len(materials)
+            materials.append(_copy_material(mat))
+            names.append(name if count == 0 else f"{name}_{count}")
+            textures.append(texture)
+        return index[key]
+
+    for key, mesh, matrix in _instances(obj):
+        geom_label = f"{label} (geometry {key!r})"
+        if key not in locals_:
+            try:
+                locals_[key] = _local_geometry(mesh, geom_label, finder)
+            except IndexError as exc:
+                raise ValueError(f"{geom_label}: {exc}") from exc
+        local = locals_[key]
+        if local is None:
+            continue
+        corners, normals, uv, local_ids, entries = local
+        tri, nrm, uv = _to_world(corners, normals, matrix, geom_label, uv)
+        lookup = np.zeros(len(entries), np.int32)
+        for j in np.unique(local_ids):  # register only the materials some face uses
+            lookup[j] = global_id(*entries[j])
+            if entries[j][2] is not None and (uv is None or np.any(np.isnan(
+                    uv[local_ids == j]))):
+                untextured.add((geom_label, names[lookup[j]]))
+        tris.append(tri)
+        nrms.append(nrm)
+        uvs.append(np.full((len(tri), 3, 2), np.nan) if uv is None else uv)
+        ids.append(lookup[local_ids])
+    if not tris:
+        raise ValueError(f"{label}: no triangles to render (empty scene, or a file trimesh "
+                         f"could not parse)")
+    for geom_label, name in sorted(untextured):
+        warnings.warn(f"{geom_label}: material {name!r} has a texture but (some of) its faces "
+                      "have no texture coordinates: those get its constant diffuse colour",
+                      RuntimeWarning, stacklevel=3)
+    textured = any(t is not None for t in textures)
+    return MeshScene(triangles=np.concatenate(tris), normals=np.concatenate(nrms),
+                     material_ids=np.concatenate(ids), materials=materials,
+                     material_names=names, uvs=np.concatenate(uvs) if textured else None,
+                     textures=textures)

@@ -1,0 +1,7 @@
+"""trimesh, imported on first use: `import pyphongcl` stays light."""
+
+
+def _trimesh():
+    import trimesh  # imported on first use: `import pyphongcl` stays light
+
+    return trimesh
