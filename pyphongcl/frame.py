@@ -5,7 +5,7 @@ defaults of all four commands are here, once.
     settings = load_settings("settings.json")           # {} for None; a dict passes through
     options = shading(settings, ambient=0.3, model="phong")
     materials, lights = demo_materials_and_lights(settings, count=None, seed=0)
-    img = shade(shader, gbuf, materials, lights, options)
+    img = shade_with_options(shader, gbuf, materials, lights, options)
     write("out.png", img, options)
 
 Settings and options
@@ -334,8 +334,9 @@ def gbuffer_eye(settings, camera_position=None, where="camera"):
     return tuple(parse_camera(raw, 1, 1, where=where).position)
 
 
-def read_gbuffer(path, layer=None, material="auto", camera_position=None):
-    """pyphongcl.io.read_gbuffer, its missing-camera error saying how to give one."""
+def read_gbuffer_for_command(path, layer=None, material="auto", camera_position=None):
+    """A G-buffer file as the commands read it (shade, shade-many): pyphongcl.io.read_gbuffer,
+    its missing-camera error extended with the command line's ways to give one."""
     try:
         return io.read_gbuffer(path, layer, material=material, camera_position=camera_position)
     except ValueError as exc:
@@ -348,13 +349,18 @@ def read_gbuffer(path, layer=None, material="auto", camera_position=None):
 # ---------------------------------------------------------------------------------------------
 # shade and write
 # ---------------------------------------------------------------------------------------------
-def shade(shader, gbuf, materials, lights, options):
-    """The (H, W, 3) image; `options`: a Shading (or an object with its attributes, such as a
-    sequence's SceneData). materials None: the default material for every pixel."""
+def shade_with_options(shader, gbuf, materials, lights, options):
+    """shader.shade with a frame's options: the (H, W, 3) image; `options`: a Shading (or an
+    object with its attributes, such as a sequence's SceneData). materials None: the default
+    material for every pixel. (The NumPy float64 shading is pyphongcl.reference.shade.)"""
     return shader.shade(gbuf, materials, lights, ambient_light=options.ambient_light,
                         model=options.model, precision=options.precision,
                         background=options.background,
                         energy_conserving=options.energy_conserving)
+
+
+#: shade_with_options' earlier name (tests/test_frame.py calls it so)
+shade = shade_with_options
 
 
 #: write_image's defaults of the tone options (pyphongcl.io): not passed when unchanged

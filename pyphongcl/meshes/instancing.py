@@ -2,9 +2,10 @@
 corners, corner normals, texture coordinates and per-face materials, then the world-space
 corners and unit normals of each node that instances it.
 
-Every geometry node of the scene graph is instanced with its world transform M (`scene.graph[node]`, parents
-included); a geometry used by several nodes appears once per node; nodes holding no triangles
-(points, paths) are skipped. Only the affine part of M is used (x' = A x + t).
+Every geometry node of the scene graph is instanced with its world transform M
+(`scene.graph[node]`, parents included); a geometry used by several nodes appears once per
+node; nodes holding no triangles (points, paths) are skipped. Only the affine part of M is
+used (x' = A x + t).
 
 Normals
 ~~~~~~~

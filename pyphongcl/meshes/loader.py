@@ -35,7 +35,8 @@ def load_scene(path):
 
     `path` may also be an already loaded trimesh.Trimesh or trimesh.Scene (see
     scene_from_trimesh). Node transforms, normals and materials follow the rules of
-    pyphongcl.meshes.instancing and trimesh_materials. FileNotFoundError: no such file; ValueError: unreadable, unsupported or empty.
+    pyphongcl.meshes.instancing and trimesh_materials. FileNotFoundError: no such file;
+    ValueError: unreadable, unsupported or empty.
     """
     trimesh = _trimesh()
     if isinstance(path, (trimesh.Trimesh, trimesh.Scene)):

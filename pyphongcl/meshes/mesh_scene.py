@@ -19,7 +19,8 @@ class MeshScene:
     material_ids: (F,) int32, each in [0, len(materials)).
     materials: list of pp.Material; material_names: one name per material (for reports).
     uvs: (F, 3, 2) float64 texture coordinates per corner (t upwards: see
-    pyphongcl.meshes.textures), NaN for a triangle without coordinates; None where no material has a texture.
+    pyphongcl.meshes.textures), NaN for a triangle without coordinates; None where no
+    material has a texture.
     textures: one Texture or None per material (the material's base-colour texture, which
     multiplies its diffuse colour); empty: none. The arrays and textures are not to be
     changed in place once rasterised (assign new ones: the rasteriser notices)."""

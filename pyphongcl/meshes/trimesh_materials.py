@@ -9,7 +9,8 @@ and per face of a mesh (the loader dedupes them into the scene's table).
   A SimpleMaterial with no MTL values at all (built in code) uses its 8-bit colours / 255 and
   its `glossiness`; trimesh's placeholder material (all colours 102/255, no glossiness, as
   made for meshes with UVs but no material) counts as no material. A `map_Kd` texture
-  multiplies Kd (the MTL convention; Kd absent: 1, the texture alone), see pyphongcl.meshes.textures.
+  multiplies Kd (the MTL convention; Kd absent: 1, the texture alone), see
+  pyphongcl.meshes.textures.
 - glTF (trimesh PBRMaterial): pbr_to_phong (pyphongcl.meshes.pbr) of b = baseColorFactor
   (RGB, linear; white when absent; trimesh stores it as 8 bits, so it is b8 / 255),
   metallicFactor and roughnessFactor (both 1.0 when absent, as glTF specifies).

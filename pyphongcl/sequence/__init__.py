@@ -17,7 +17,7 @@ Modules: job (SceneData, Frame, Job, frame names; sequence_job, gbuffer_job buil
 sources (orbits and camera path files), worker (the task: render_frame, worker_shader),
 runner (start_cluster, run_job, SequenceResult, render_sequence, shade_many). A frame is
 made, shaded and written by pyphongcl.frame, as `pyphongcl render` and `shade` make theirs;
-the command line (render-sequence, shade-many) is in pyphongcl.cli.
+the command line (render-sequence, shade-many) is in pyphongcl.cli.sequences.
 
 How frames become tasks
 -----------------------

@@ -48,8 +48,8 @@ def frame_gbuffer(shader, scene, frame):
     if scene.kind == "mesh":
         return shader.rasterize(scene.mesh, frame.camera)
     if scene.kind == "gbuffer":
-        return fr.read_gbuffer(frame.source, scene.layer, material=scene.material,
-                               camera_position=scene.camera_position)
+        return fr.read_gbuffer_for_command(frame.source, scene.layer, material=scene.material,
+                                           camera_position=scene.camera_position)
     raise ValueError(f"scene.kind: unknown {scene.kind!r}")
 
 
@@ -68,7 +68,8 @@ def render_frame(scene, frame):
     t0 = time.perf_counter()
     shader = worker_shader(scene.device)
     gbuf = frame_gbuffer(shader, scene, frame)
-    img = fr.shade(shader, gbuf, scene.materials, frame_lights(scene, frame, gbuf), scene)
+    img = fr.shade_with_options(shader, gbuf, scene.materials, frame_lights(scene, frame, gbuf),
+                                scene)
     os.makedirs(os.path.dirname(frame.path) or ".", exist_ok=True)
     fr.write(frame.path, img, scene)
     return {"index": frame.index, "path": frame.path, "worker": _worker_address(),

@@ -1,0 +1,81 @@
+"""What render and shade share around their one frame: the progress bar over its steps, the
+output check before the work, the Shader and Shading from the options, and shading, writing
+and the summary line at the end."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from .. import frame
+
+
+class _Steps:
+    """A progress bar over the named steps of a command (tqdm), silent with --quiet."""
+
+    def __init__(self, names, quiet):
+        self.bar, self.started = None, False
+        if not quiet:
+            from tqdm import tqdm
+
+            # disable=None: no bar when stderr is not a terminal (logs, pipes)
+            self.bar = tqdm(total=len(names), unit="step", leave=False, file=sys.stderr,
+                            disable=None,
+                            bar_format="{desc:<12} {bar} {n_fmt}/{total_fmt}")
+
+    def step(self, name):
+        if self.bar is not None:
+            if self.started:
+                self.bar.update(1)
+            self.started = True
+            self.bar.set_description_str(name)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.update(self.bar.total - self.bar.n)
+            self.bar.close()
+
+
+def _check_output(path):
+    """Fail before the work, not after it: a writable folder and a known image extension."""
+    from pathlib import Path
+
+    from ..io import EIGHT_BIT_SUFFIXES
+
+    path = Path(path)
+    if path.suffix.lower() not in (".exr",) + EIGHT_BIT_SUFFIXES:
+        raise ValueError(f"{path}: unsupported image extension {path.suffix!r} (use .exr or "
+                         ".png)")
+    if not path.parent.resolve().is_dir():
+        raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
+
+
+def _shader(args):
+    """The Shader on --device (PYPHONGCL_DEVICE syntax), else pyphongcl's default device."""
+    from .. import Shader
+
+    return Shader(args.device)
+
+
+def _options(args, cfg):
+    """The frame's Shading from the settings file and the options (pyphongcl.frame)."""
+    return frame.shading(cfg, ambient=args.ambient, model=args.model, precision=args.precision,
+                         energy_conserving=args.energy_conserving, linear=args.linear,
+                         half=args.half)
+
+
+def _shade_and_write(args, shader, gbuf, materials, lights, options, steps, t0, what):
+    """`what`: the scene, its materials and lights as the summary line says them."""
+    steps.step("shade")
+    img = frame.shade_with_options(shader, gbuf, materials, lights, options)
+    steps.step("write")
+    frame.write(args.output, img, options, exposure=args.exposure, tonemap=args.tonemap,
+                alpha=frame.coverage(gbuf) if args.alpha else None)
+    steps.close()
+    if not args.quiet:
+        tone = "" if args.exposure == 0 and args.tonemap == "clamp" else (
+            f", exposure {args.exposure:+g}, {args.tonemap}")
+        print(f"wrote {args.output}: {gbuf.width}x{gbuf.height}, {what}, {args.model}, "
+              f"{args.precision}{tone}{', alpha' if args.alpha else ''}, on "
+              f"{shader.device.name.strip()} ({time.perf_counter() - t0:.2f} s)")
+    return 0
