@@ -68,6 +68,9 @@ class _TextureFinder:
                 elif notes:
                     warnings.warn(f"{label}: base-colour texture ignored: {notes[0]}",
                                   RuntimeWarning, stacklevel=4)
+                    # ignored means untextured: not the image trimesh decoded for it (with
+                    # Pillow installed), which would be sampled at the wrong coordinates
+                    return None
             return self._cached(("pil", id(pil)), lambda: _pil_texture(pil, label), label) \
                 if pil is not None else None
         entry = self.obj.get(getattr(mat, "name", None))
