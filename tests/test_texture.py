@@ -1,8 +1,8 @@
-"""Base-colour textures on the host: reading them (pyphongcl/meshes.py read_texture, load_scene
-with MTL map_Kd and glTF baseColorTexture), the sRGB decoding, the per-material tables and the
-MeshScene checks. The device side (sampling in the raster resolve) is in tests/test_raster.py
-(`-k texture`). The files are written here, with OpenImageIO (PNG, EXR) and by hand (OBJ, MTL,
-glTF/GLB): trimesh's exporters need Pillow, which is not a dependency."""
+"""Base-colour textures on the host: reading them (read_texture in pyphongcl/meshes/textures.py,
+load_scene with MTL map_Kd and glTF baseColorTexture), the sRGB decoding, the per-material
+tables and the MeshScene checks. The device side (sampling in the raster resolve) is in
+tests/test_raster.py (`-k texture`). The files are written here, with OpenImageIO (PNG, EXR)
+and by hand (OBJ, MTL, glTF/GLB): trimesh's exporters need Pillow, which is not a dependency."""
 
 from __future__ import annotations
 
