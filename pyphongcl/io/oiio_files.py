@@ -1,6 +1,6 @@
-"""OpenImageIO plumbing shared by every file pyphongcl.io writes: the module itself (imported on
-first use, with a clear error when missing), EXR channel specs, and the write-to-a-temporary-
-name-then-rename that keeps a file from ever being left truncated."""
+"""OpenImageIO plumbing of pyphongcl.io: the module itself (imported on first use, with a clear
+error when missing) and, for the files it writes, EXR channel specs and the write to a
+temporary name then rename that keeps a file from ever being left truncated."""
 
 from __future__ import annotations
 

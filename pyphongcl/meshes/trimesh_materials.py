@@ -15,7 +15,7 @@ and per face of a mesh (the loader dedupes them into the scene's table).
   (RGB, linear; white when absent; trimesh stores it as 8 bits, so it is b8 / 255),
   metallicFactor and roughnessFactor (both 1.0 when absent, as glTF specifies).
   The base-colour texture multiplies the diffuse colour (glTF: base = baseColorFactor *
-  texture, then the mapping above, which is linear in b), see pyphongcl.meshes.textures; the other
+  texture, then pbr_to_phong, which is linear in b), see pyphongcl.meshes.textures; the other
   textures (metallic-roughness, occlusion, emission, normal) and alpha are ignored.
 - Per-face materials: a trimesh MultiMaterial with `visual.face_materials` (glTF loaded with
   merge_primitives) maps face by face; a multi-material OBJ arrives as one geometry per
