@@ -1,5 +1,6 @@
-"""`pyphongcl render`: the demo scene or a mesh file, rasterised, shaded and written
-(`--list-materials`: the scene's materials instead)."""
+"""`pyphongcl render`: the demo scene (ray-cast) or a mesh file (rasterised) as a G-buffer,
+with optional shadow maps, shaded and written (`--list-materials`: the scene's materials
+instead)."""
 
 from __future__ import annotations
 
