@@ -1,0 +1,282 @@
+"""Frame plan: one frame's decisions and its pass sequence (what `Shader.enqueue_shade` runs).
+
+    plan = FramePlan(shader, gbuffer, materials, lights, precision="auto", ...)  # decisions
+    event, image = plan.run()       # cull, shade, encode: enqueued, nothing waited for
+    plan.precision, plan.error_bound, plan.tile_lists    # what the Shader reports afterwards
+
+A plan is built per call and made in this order, each decision from the ones before:
+
+    dev, planes       the DeviceGBuffer (a host GBuffer is uploaded: passes/upload.py) and its
+                      planes of the frame's real type (float32 serves "float32" and "fast")
+    inputs            the packed materials and lights (passes/shading.py scene_inputs; the
+                      Shader's FrameMemo returns the last frame's while nothing has changed)
+    precision, error_bound   "auto" resolved: the cheapest mode whose a-priori bound
+                      (pyphongcl/precision.py) is at most the tolerance; explicit modes run
+                      as asked, with their bound (None where it cannot be formed)
+    tile, tiled, variant     the tile shape, whether the ranged lights are culled per tile,
+                      the canonical shading Variant (one work-group per tile where it fits)
+    parts             the launches: more lights than one launch may loop over are split
+                      (shading.split) into launches that add up in the image
+    shade_variant, encoded   where the output format is stored: by the shading kernel when
+                      the frame is one launch, else a float sum that kernels/encode.cl encodes
+    out_buf, shade_buf       the image buffer (pooled, or `out`'s) and the float sum's
+
+`run` then enqueues the passes on the plan's queue, each waiting for the one before: per part
+its tile lists (passes/culling.py; the cull) and its shading (the shading kernel reads the
+shadow maps of shadowed light sets, made beforehand by Shader.shadow_maps), then the encoding.
+
+Parameters (Shader.enqueue_shade, Shader.shade):
+
+precision: "float64", "float32", "fast" (pyphongcl.variants.PRECISIONS) or "auto": the
+cheapest mode whose a-priori error bound for this scene (pyphongcl/precision.py: its exponents,
+lights, intensities and materials) is at most `tolerance`, the largest absolute error allowed
+in any channel, in linear units (default precision.DEFAULT_TOLERANCE, half an 8-bit level); a
+ValueError naming `tolerance` when no mode reaches it. "auto" that picks float64 for a
+G-buffer uploaded in float32 makes its float64 planes once (from the host GBuffer, which holds
+the float64 data; a rasterised G-buffer widens its float32 planes on the device).
+
+output: the image format stored on the device: "float" (float64 for precision="float64", else
+float32), "half" (float16, linear), "srgb8" ((H, W, 3) uint8, sRGB-encoded and clamped: the
+bytes write_image puts in a PNG) or "linear8" (uint8, round(clamp(x, 0, 1) * 255), as
+to_rgb8). A frame split across launches (max_lights_per_launch) sums in float and is encoded
+after its last launch.
+
+out: a DeviceImage from an earlier call of the same size, precision and output, whose buffer
+is reused (no allocation per frame); the caller orders its reads by the events.
+
+culling: "auto" (tiled culling from culling.AUTO_MIN_LIGHTS ranged lights on), True (always,
+when there are ranged lights), False (brute force over every light); tile: the tile size, an
+int or (width, height) in pixels (pyphongcl.culling).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .. import _cl
+from .. import culling as culling_mod
+from .. import precision as precision_mod
+from .._validate import plain, rgb
+from ..variants import PRECISIONS
+from . import shading
+from .culling import build_tile_lists, local_tile_lists
+from .shading import DeviceImage
+
+MODELS = ("phong", "blinn-phong")
+
+
+def real_type(precision):
+    """The device's real type of an explicit mode: float64 for "float64", else float32."""
+    return np.float64 if precision == "float64" else np.float32
+
+
+def check_precision(shader, precision):
+    """A ValueError naming `precision` unless it is an explicit mode `shader` can run."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision: expected one of {PRECISIONS}, got {precision!r}")
+    if precision == "float64" and not shader.has_fp64:
+        raise ValueError(f"precision='float64': device {shader.device.name.strip()!r} has no "
+                         "double-precision support (cl_khr_fp64); use 'float32'")
+
+
+def use_culling(culling, ranged):
+    """Whether the frame culls its ranged lights `ranged` per tile (`culling` checked)."""
+    if culling not in (True, False, "auto"):
+        raise ValueError(f"culling: expected 'auto', True or False, got {plain(culling)}")
+    if len(ranged) == 0 or culling is False:
+        return False
+    return culling is True or len(ranged) >= culling_mod.AUTO_MIN_LIGHTS
+
+
+def check_host_dtype(output, out_dtype):
+    """Shader.shade's `output` and `out_dtype` (the host type, only for output="float")."""
+    shading.check_output(output)
+    if out_dtype is not None:
+        if output != "float":
+            raise ValueError(f"out_dtype: only for output='float' (output={output!r} "
+                             f"returns {shading.output_dtype(output, np.float32).name})")
+        shading.check_out_dtype(out_dtype)
+
+
+def frame_variant(shader, dev, planes, inputs, model, precision, energy_conserving, tiled,
+                  tile=(16, 16)):
+    """The canonical shading Variant of a frame on `shader`'s device: a tiled gpu build takes
+    one work-group per tile where the device runs tile_w x tile_h work-items in one."""
+    v = shading.choose_variant(dev, planes, inputs, model, precision, energy_conserving,
+                               shader.light_block, tiled, shader.target,
+                               shader.correct_div_sqrt)
+    if v.tiled and v.target == "gpu":
+        local = dataclasses.replace(v, tile_local=True).canonical()
+        if shading.local_tiles_fit(shader.context, local, tile):
+            return local
+    return v
+
+
+def _check_tolerance(precision, tolerance):
+    """The tolerance "auto" works to (checked); None for an explicit mode."""
+    if precision != "auto":
+        if tolerance is not None:
+            raise ValueError("tolerance: only with precision='auto' (an explicit mode "
+                             "runs as asked; its bound is in last_error_bound)")
+        return None
+    tolerance = precision_mod.DEFAULT_TOLERANCE if tolerance is None else tolerance
+    if (isinstance(tolerance, bool) or not isinstance(tolerance, (int, float, np.number))
+            or not tolerance > 0):
+        raise ValueError(f"tolerance: expected a number > 0 (the largest absolute "
+                         f"error in any channel), got {plain(tolerance)}")
+    return float(tolerance)
+
+
+class FramePlan:
+    """One frame's decisions (module docstring), made when built, and `run`, its passes.
+
+    shader: the pyphongcl.Shader whose device, settings (target, light_block, tile_capacity,
+    max_lights_per_launch) and FrameMemo the frame uses; the plan changes nothing on it (the
+    Shader records precision, error_bound and tile_lists)."""
+
+    def __init__(self, shader, gbuffer, materials=None, lights=None,
+                 ambient_light=(0.0, 0.0, 0.0), model="phong", precision="float32",
+                 background=(0.0, 0.0, 0.0), energy_conserving=False, queue=None,
+                 wait_for=None, out=None, culling="auto", tile=16, tolerance=None,
+                 output="float"):
+        if model not in MODELS:
+            raise ValueError(f"model: expected 'phong' or 'blinn-phong', got {model!r}")
+        self.output = shading.check_output(output)
+        auto = precision == "auto"
+        if not auto:
+            check_precision(shader, precision)
+        tolerance = _check_tolerance(precision, tolerance)
+        if not isinstance(energy_conserving, (bool, np.bool_)):
+            raise TypeError("energy_conserving: expected True or False")
+        self.shader, self.model, self.energy_conserving = shader, model, bool(energy_conserving)
+        self.memo = shader._memo   # the Shader's FrameMemo (passes/memo.py)
+        self.ambient = rgb("ambient_light", ambient_light)
+        self.background = rgb("background", background)
+        self.queue = queue or shader.queue
+        self.wait_for = list(wait_for or [])
+        first = "float32" if auto else precision   # "auto": float32 planes decide
+        self.dev = shader.upload(gbuffer, precision=first, queue=self.queue, wait_for=wait_for)
+        self.planes = self.dev.planes(real_type(first), self.queue, wait_for)
+        self.inputs = self.memo.scene_inputs(self.dev, self.planes, materials, lights, model)
+        self.precision, self.error_bound = self._resolve_precision(precision, tolerance)
+        self.tile = culling_mod.tile_shape(tile)
+        self.tiled = use_culling(culling, self.inputs.ranged)
+        self.variant = self.memo.derived(
+            ("variant", self.inputs, self.planes.dtype.str, model, self.precision,
+             self.energy_conserving, self.tiled, self.tile), self._variant)
+        self.real = real_type(self.precision)
+        self.dtype = shading.output_dtype(self.output, self.real)
+        self.out_buf = self._image_buffer(out)
+        # more lights than one launch may loop over: several launches adding into the image
+        const_bytes = shader.device.max_constant_buffer_size if shader.target == "gpu" else None
+        self.parts = shading.split(self.inputs, shader.max_lights_per_launch, const_bytes,
+                                   np.dtype(self.real).itemsize)
+        self._plan_encoding()
+        #: the tile lists `run` builds (pyphongcl.culling.TileLists), one per culled launch
+        self.tile_lists = []
+        self._ran = False
+
+    @property
+    def n_unranged(self):
+        """Unranged lights of the frame (never culled: in every tile's count)."""
+        return self.inputs.n_unranged
+
+    def _variant(self):
+        return frame_variant(self.shader, self.dev, self.planes, self.inputs, self.model,
+                             self.precision, self.energy_conserving, self.tiled, self.tile)
+
+    def _resolve_precision(self, precision, tolerance):
+        """(mode, its a-priori bound): "auto" resolved against `tolerance`; an explicit mode
+        with its bound, None where the scene's maxima cannot be formed."""
+        shader, dev, planes, model = self.shader, self.dev, self.planes, self.model
+        auto = precision == "auto"
+        try:
+            maxima = self.memo.derived(
+                ("maxima", self.inputs, planes.dtype.str, model, tuple(map(float, self.ambient)),
+                 tuple(map(float, self.background)), self.energy_conserving),
+                lambda: precision_mod.scene_maxima(
+                    dev, planes, shading.bound_inputs(self.inputs), model, self.ambient,
+                    self.background, self.energy_conserving))
+        except ValueError:
+            if auto:
+                raise
+            return precision, None
+        if not auto:
+            return precision, maxima.bound(precision, model, shader.fast_rsqrt_kind)
+        available = [p for p in PRECISIONS if p != "float64" or shader.has_fp64]
+        precision, bound = precision_mod.choose(maxima, model, tolerance, available,
+                                                shader.fast_rsqrt_kind)
+        if precision == "float64":   # the inputs hold (they read only max_id)
+            self.planes = dev.planes(np.float64, self.queue, self.wait_for)
+        return precision, bound
+
+    def _image_buffer(self, out):
+        """The image's buffer: a pooled one (back to the pool with the image) or `out`'s."""
+        dev, dtype, output = self.dev, self.dtype, self.output
+        context = self.shader.context
+        if out is None:
+            return _cl.buffers(context).empty(shading.image_bytes(dev, dtype))
+        if not isinstance(out, DeviceImage):
+            raise TypeError(f"out: expected a DeviceImage, got {type(out).__name__}")
+        if (out.dtype != dtype or out.output != output or out.queue.context != context
+                or (out.height, out.width) != (dev.height, dev.width)):
+            raise ValueError(f"out: a {out.height}x{out.width} {out.output!r} "
+                             f"{np.dtype(out.dtype).name} image cannot hold this "
+                             f"{dev.height}x{dev.width} {output!r} {dtype.name} result")
+        return out.buffer
+
+    def _plan_encoding(self):
+        """Where the output format is stored: by the shading kernel when the frame is one
+        launch (and its build still takes a tile per work-group), else a float sum in
+        shade_buf that `encoded` (a Variant of kernels/encode.cl) turns into out_buf."""
+        self.shade_variant, self.shade_buf, self.encoded = self.variant, self.out_buf, None
+        if self.output == "float":
+            return
+        encoded = dataclasses.replace(self.variant, output=self.output).canonical()
+        if len(self.parts) == 1 and (not encoded.tile_local or shading.local_tiles_fit(
+                self.shader.context, encoded, self.tile)):
+            self.shade_variant = encoded
+        else:
+            self.encoded = encoded
+            self.shade_buf = _cl.buffers(self.shader.context).empty(
+                shading.image_bytes(self.dev, self.real))
+
+    def _cull(self, part, waits):
+        """The tile lists of launch `part` (None: not culled)."""
+        s = self.shader
+        if self.variant.tile_local:   # every launch is one work-group per tile
+            return local_tile_lists(s.context, self.queue, self.dev, self.planes, part.ranged,
+                                    self.tile, s.tile_capacity, waits, part.n_unranged)
+        if self.tiled and len(part.ranged):
+            return build_tile_lists(s.context, self.queue, self.dev, self.planes, part.ranged,
+                                    self.tile, s.tile_capacity, waits, part.n_unranged,
+                                    memo=self.memo)
+        return None
+
+    def run(self):
+        """Enqueue the passes (module docstring); (event, DeviceImage). Once per plan: a
+        second frame is a new plan (its inputs and buffers may have changed)."""
+        if self._ran:
+            raise RuntimeError("FramePlan.run: this frame was run already; build a new plan")
+        self._ran = True
+        context, q, dev = self.shader.context, self.queue, self.dev
+        waits, keep = self.wait_for, []
+        for i, part in enumerate(self.parts):
+            lists = self._cull(part, waits)
+            if lists is not None:
+                self.tile_lists.append(lists)
+                keep.append(lists)
+            event, part_keep = shading.enqueue(
+                context, q, dev, self.planes, part, self.shade_variant, self.ambient,
+                self.background, self.shade_buf, lists, self.tile, waits, accumulate=i > 0,
+                memo=self.memo)
+            keep += part_keep
+            waits = [event]
+        if self.encoded is not None:
+            event = shading.enqueue_encode(context, q, dev, self.encoded, self.shade_buf,
+                                           self.out_buf, waits)
+            keep.append(self.shade_buf)
+        return event, DeviceImage(q, self.out_buf, dev.height, dev.width, self.dtype, event,
+                                  keep, output=self.output)
