@@ -3,6 +3,9 @@ its passes, run by `run`; Shader.enqueue_shade is one plan per call."""
 
 from __future__ import annotations
 
+import ast
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -27,6 +30,8 @@ def test_one_launch_stores_the_output_format_itself(shader):
     _, image = plan.run()
     assert np.array_equal(image.get(), shader.shade(dev, mats, lights, precision="fast",
                                                     output="srgb8"))
+    with pytest.raises(RuntimeError, match="run already"):   # a plan is one frame
+        plan.run()
 
 
 def test_a_split_frame_sums_in_float_and_encodes_at_the_end(shader):
@@ -97,3 +102,14 @@ def test_auto_escalating_to_float64_makes_its_planes_once(shader):
         assert s.last_precision == "float64" and img.dtype == np.float64
         assert np.abs(img - ref).max() <= s.last_error_bound <= 1e-8
     assert counts[0] > 0 and counts[1:] == [0, 0], counts
+
+
+def test_the_shader_stays_a_thin_facade():
+    """issue 24: the frame's orchestration lives in passes/plan.py; shader.py stays at most
+    250 lines with no function over 40 (docstrings count)."""
+    path = Path(pp.shader.__file__)
+    src = path.read_text()
+    assert len(src.splitlines()) <= 250
+    long = [(n.name, n.end_lineno - n.lineno + 1) for n in ast.walk(ast.parse(src))
+            if isinstance(n, ast.FunctionDef) and n.end_lineno - n.lineno + 1 > 40]
+    assert not long, f"{path.name}: functions over 40 lines: {long}"
