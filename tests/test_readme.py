@@ -1,6 +1,7 @@
-"""README.md's examples run as written: every ```python block, in order, in one interpreter
-namespace (as a reader pastes them), in a temporary working directory. A traceback points at
-the README's own line numbers."""
+"""The README's and the docs' examples run as written: every ```python block of a page, in
+order, in one interpreter namespace per page (as a reader pastes them), in a temporary working
+directory. The README and each docs/*.md page are self-contained. A traceback points at the
+page's own line numbers. (The gallery's scripts run in the docs build, .ci/docs.)"""
 
 from __future__ import annotations
 
@@ -8,8 +9,12 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+DOCS = ROOT / "docs"
+DOC_PAGES = sorted(p for p in DOCS.glob("*.md"))
 
 
 def python_blocks(text):
@@ -20,23 +25,43 @@ def python_blocks(text):
     return blocks
 
 
+def run_page(path, tmp_path, monkeypatch):
+    """Run a page's python blocks in order in one namespace; returns how many ran."""
+    blocks = python_blocks(path.read_text())
+    monkeypatch.chdir(tmp_path)
+    namespace = {"__name__": "__readme__"}
+    for line, source in blocks:
+        # padded so that line numbers in a traceback are the page's
+        exec(compile("\n" * (line - 1) + source, str(path), "exec"), namespace)
+    return len(blocks)
+
+
 def test_blocks_are_found():
     blocks = python_blocks("a\n```python\nx = 1\n```\ntext\n```python\ny = x\n```\n")
     assert blocks == [(3, "x = 1\n"), (7, "y = x\n")]
 
 
-def test_readme_python_blocks_run_in_order(tmp_path, monkeypatch, capsys):
-    blocks = python_blocks(README.read_text())
-    assert len(blocks) >= 3, "the README's examples went missing"
-    monkeypatch.chdir(tmp_path)
-    namespace = {"__name__": "__readme__"}
-    for line, source in blocks:
-        # padded so that line numbers in a traceback are the README's
-        exec(compile("\n" * (line - 1) + source, str(README), "exec"), namespace)
+def test_readme_python_blocks_run_in_order(tmp_path, monkeypatch):
+    assert run_page(README, tmp_path, monkeypatch) >= 1, "the README's example went missing"
+
+
+def test_docs_pages_have_examples():
+    # the README's examples of before the docs site moved to these pages: each still has its
+    # example (a page losing all of its blocks would silently drop them from this test)
+    with_blocks = {p.name for p in DOC_PAGES if python_blocks(p.read_text())}
+    assert {"getting-started.md", "gbuffers.md", "lights.md", "precision.md", "shadows.md",
+            "scenes.md", "output.md"} <= with_blocks, with_blocks
+
+
+@pytest.mark.parametrize("page", [p for p in DOC_PAGES if python_blocks(p.read_text())],
+                         ids=lambda p: p.name)
+def test_docs_python_blocks_run_in_order(page, tmp_path, monkeypatch, capsys):
+    run_page(page, tmp_path, monkeypatch)
     out = capsys.readouterr().out
-    # `print(shader.last_culling_stats)` prints one summary line, not the per-tile arrays
-    stats = [s for s in out.splitlines() if s.startswith("CullingStats(")]
-    assert len(stats) == 1 and "[" not in stats[0], out
+    if page.name == "lights.md":
+        # `print(shader.last_culling_stats)` prints one summary line, not the per-tile arrays
+        stats = [s for s in out.splitlines() if s.startswith("CullingStats(")]
+        assert len(stats) == 1 and "[" not in stats[0], out
 
 
 def test_culling_stats_repr_is_one_line():

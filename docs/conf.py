@@ -1,0 +1,59 @@
+"""Sphinx configuration of the pyphongcl documentation (built by .ci/docs with -W: warnings
+are errors, broken cross-references fail the build)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+# the checkout's pyphongcl (and its kernels/) wins over an installed wheel: the docs describe
+# the tree they are built from
+sys.path.insert(0, str(ROOT))
+
+import pyphongcl  # noqa: E402
+
+project = "pyphongcl"
+author = "the pyphongcl developers"
+copyright = "pyphongcl developers"
+release = version = pyphongcl.__version__
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.mathjax",
+    "myst_parser",
+    "sphinx_gallery.gen_gallery",
+    "pyphongcl_api",
+]
+sys.path.insert(0, str(Path(__file__).parent / "_ext"))
+
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+exclude_patterns = ["_build", "gallery/*", "Thumbs.db", ".DS_Store"]
+default_role = "literal"  # `name` in docstrings is code, as in Markdown
+nitpicky = False  # prose docstrings name types in words; cross-references we write must resolve
+
+myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
+myst_heading_anchors = 3
+
+autodoc_member_order = "bysource"
+autodoc_default_options = {"members": True, "show-inheritance": False}
+autodoc_typehints = "description"
+
+
+html_theme = "furo"
+html_title = f"pyphongcl {release}"
+html_static_path = []
+
+sphinx_gallery_conf = {
+    "examples_dirs": "gallery",
+    "gallery_dirs": "auto_gallery",
+    "filename_pattern": r"/plot_",
+    "within_subsection_order": "FileNameSortKey",
+    "download_all_examples": False,
+    "remove_config_comments": True,
+    # a failing example fails the build: the gallery is a test too
+    "abort_on_example_error": True,
+    "only_warn_on_example_error": False,
+    "show_memory": False,
+    "matplotlib_animations": False,
+}
