@@ -30,13 +30,20 @@ sys.path.insert(0, str(Path(__file__).parent / "_ext"))
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 exclude_patterns = ["_build", "gallery/*", "Thumbs.db", ".DS_Store"]
 default_role = "literal"  # `name` in docstrings is code, as in Markdown
-nitpicky = False  # prose docstrings name types in words; cross-references we write must resolve
+# every cross-reference must resolve (-W makes a broken one fail the build), except types of
+# other libraries (no intersphinx: the build needs no network) and private base classes
+nitpicky = True
+nitpick_ignore_regex = [
+    ("py:class", r"(numpy|np|pyopencl|cl|trimesh|OpenImageIO|dask|distributed)(\..*)?"),
+    ("py:class", r"(numpy\.)?typing\..*|ArrayLike|NDArray|npt\..*"),
+    ("py:class", r"pyphongcl(\.\w+)*\._\w+"),
+]
 
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
 myst_heading_anchors = 3
 
 autodoc_member_order = "bysource"
-autodoc_default_options = {"members": True, "show-inheritance": False}
+autodoc_default_options = {"members": True}
 autodoc_typehints = "description"
 
 

@@ -41,6 +41,9 @@ plt.show()
 
 # %%
 # ``precision="auto"`` runs the cheapest mode whose bound is within the tolerance (half an
-# 8-bit level by default):
+# 8-bit level, 2.0e-3, by default). The bounds are a-priori, for the worst pixel the inputs
+# allow; in Blinn-Phong the exponent term is multiplied by 16 for the half vector's
+# condition, so here fast's and float32's bounds (above) exceed the tolerance, although
+# their measured errors are far below it:
 shader.shade(gbuf, materials, lights, precision="auto", **kw)
 print(shader.last_precision, shader.last_error_bound)
