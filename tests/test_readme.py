@@ -25,6 +25,12 @@ def python_blocks(text):
     return blocks
 
 
+def json_blocks(text):
+    """[(first line number, source)] of every ```json fenced block."""
+    return [(text.count("\n", 0, m.start(1)) + 1, m.group(1))
+            for m in re.finditer(r"^```json[ \t]*\n(.*?)^```[ \t]*$", text, re.S | re.M)]
+
+
 def run_page(path, tmp_path, monkeypatch):
     """Run a page's python blocks in order in one namespace; returns how many ran."""
     blocks = python_blocks(path.read_text())
@@ -62,6 +68,19 @@ def test_docs_python_blocks_run_in_order(page, tmp_path, monkeypatch, capsys):
         # `print(shader.last_culling_stats)` prints one summary line, not the per-tile arrays
         stats = [s for s in out.splitlines() if s.startswith("CullingStats(")]
         assert len(stats) == 1 and "[" not in stats[0], out
+
+
+@pytest.mark.parametrize("page", [p for p in [README, *DOC_PAGES] if json_blocks(p.read_text())],
+                         ids=lambda p: p.name)
+def test_docs_settings_files_load(page, tmp_path):
+    # a settings file shown in the docs is one `--config` accepts, every key of it
+    from pyphongcl.config import load_config
+
+    for line, source in json_blocks(page.read_text()):
+        path = tmp_path / f"settings_{line}.json"
+        path.write_text(source)
+        cfg = load_config(path)
+        assert cfg["lights"] and cfg["materials"], f"{page.name}:{line}"
 
 
 def test_culling_stats_repr_is_one_line():
