@@ -28,7 +28,8 @@ shader = pp.Shader()
 exponents = [8, 32, 128]
 fig, axes = plt.subplots(2, 3, figsize=(7, 4.8))
 for col, n in enumerate(exponents):
-    mat = [pp.Material(ambient=0.0, diffuse=(0.15, 0.2, 0.6), specular=0.8, shininess=n)]
+    mat = [pp.Material(ambient=(0.15, 0.2, 0.6), diffuse=(0.15, 0.2, 0.6), specular=0.8,
+                       shininess=n)]
     for row, model in enumerate(["phong", "blinn-phong"]):
         img = shader.shade(gbuf, mat, light, ambient_light=0.1, model=model)
         axes[row, col].imshow(pp.linear_to_srgb(np.clip(img, 0, 1)))
