@@ -39,9 +39,11 @@ out.close()
 g = pp.read_gbuffer(path, layer="ViewLayer", material="index",
                     camera_position=gbuf.camera_position)
 shader = pp.Shader()
-warm = [pp.PointLights([(3, 4, 0), (-3, 2, -4)], [(1.0, 0.7, 0.4), (0.4, 0.3, 0.2)])]
+# both sets have the same kinds of light, so both frames run one compiled kernel
+warm = [pp.DirectionalLights([(0.5, -1, 0.2)], [(0.15, 0.1, 0.05)]),
+        pp.PointLights([(3, 4, 0), (-3, 2, -4)], [(1.0, 0.7, 0.4), (0.4, 0.3, 0.2)])]
 cold = [pp.DirectionalLights([(-0.3, -1, -0.5)], [(0.5, 0.6, 0.9)]),
-        pp.PointLights([(0, 1.5, -3)], [(0.2, 0.6, 1.0)])]
+        pp.PointLights([(0, 1.5, -3), (2, 1, 1)], [(0.2, 0.6, 1.0), (0.1, 0.1, 0.2)])]
 
 fig, axes = plt.subplots(1, 2, figsize=(9, 3))
 for ax, (title, lights) in zip(axes, [("warm point lights", warm), ("cold sun and fill", cold)]):
