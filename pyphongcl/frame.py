@@ -352,7 +352,12 @@ def read_gbuffer_for_command(path, layer=None, material="auto", camera_position=
 def shade_with_options(shader, gbuf, materials, lights, options):
     """shader.shade with a frame's options: the (H, W, 3) image; `options`: a Shading (or an
     object with its attributes, such as a sequence's SceneData). materials None: the default
-    material for every pixel. (The NumPy float64 shading is pyphongcl.reference.shade.)"""
+    material for every pixel. (The NumPy float64 shading is pyphongcl.reference.shade.)
+    Several materials for a G-buffer file without a material index pass are a ValueError
+    (GBuffer.check_materials)."""
+    check = getattr(gbuf, "check_materials", None)
+    if check is not None:
+        check(materials)
     return shader.shade(gbuf, materials, lights, ambient_light=options.ambient_light,
                         model=options.model, precision=options.precision,
                         background=options.background,

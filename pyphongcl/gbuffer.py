@@ -67,6 +67,11 @@ def is_device_array(value):
 class GBuffer:
     """Per-pixel shading inputs (see the module docstring for the arrays and their meaning)."""
 
+    #: why every pixel is material 0 where the source could not tell materials apart (set by
+    #: read_gbuffer for a file without a material index pass), else None: check_materials
+    #: then refuses a list of several materials
+    single_material: str | None = None
+
     def __init__(self, position, normal, camera_position=None, view=None, material_id=None,
                  ambient=None, diffuse=None, specular=None, shininess=None,
                  ambient_light=None, nonfinite="raise", colour_encoding="linear"):
@@ -253,6 +258,20 @@ class GBuffer:
             return np.ones(self.shape, dtype=bool)
         ids = self.material_id.get() if is_device_array(self.material_id) else self.material_id
         return ids >= 0
+
+    def check_materials(self, materials):
+        """ValueError naming `material` when `materials` holds several materials but this
+        G-buffer cannot tell them apart (`single_material` is set): every pixel would get
+        material 0, silently. None, one Material or a one-element list pass."""
+        if self.single_material is None or materials is None:
+            return
+        count = 1 if not isinstance(materials, (list, tuple)) else len(materials)
+        if count > 1:
+            raise ValueError(f"material: {self.single_material}, but {count} materials were "
+                             "passed: give the file a material index pass (Blender: the "
+                             "Material Index pass, IndexMA), map one with read_gbuffer("
+                             "channels={'material_index': ...}), set gbuf.material_id, or "
+                             "pass one material")
 
     def to_host(self):
         """A host copy of a device-resident GBuffer (used by the reference and tests)."""

@@ -179,7 +179,9 @@ def test_blender_multilayer(tmp_path, diffuse, index, comp):
     cam = np.array([1.0, -2.0, 7.5])
     g = read_gbuffer(path, camera_position=cam)                 # material="auto"
     fg = ~bg
-    np.testing.assert_array_equal(g.material_id, np.where(bg, -1, 0))
+    # auto reads the index pass too (issue 21: it used to put every pixel on material 0)
+    np.testing.assert_array_equal(g.material_id, np.where(bg, -1, ids.astype(np.int32)))
+    assert g.single_material is None
     np.testing.assert_array_equal(g.position[fg], pos[fg])
     np.testing.assert_array_equal(g.normal[fg], nrm[fg])
     np.testing.assert_array_equal(g.diffuse[fg], _halfround(kd)[fg])
@@ -189,6 +191,90 @@ def test_blender_multilayer(tmp_path, diffuse, index, comp):
     np.testing.assert_array_equal(gi.material_id, np.where(bg, -1, ids.astype(np.int32)))
     assert gi.diffuse is None and gi.shininess is None  # materials come from the Material list
     np.testing.assert_array_equal(gi.position[fg], pos[fg])
+
+
+def test_auto_uses_the_index_pass_and_matches_index_mode(tmp_path):
+    """A Blender file with IndexMA and 3 materials: material="auto" shades exactly as
+    "index" does where the diffuse pass holds each material's kd (before: every pixel on
+    material 0, off by up to 0.76)."""
+    pos, nrm, _, depth, bg = _scene(8)
+    nrm[~bg] /= np.linalg.norm(nrm[~bg], axis=-1, keepdims=True)
+    ids = np.random.default_rng(1).integers(0, 3, (H, W)).astype(np.float32)
+    ids[bg] = 0
+    mats = [pp.Material(diffuse=(0.5, 0.5, 0.5), specular=(0.2, 0.2, 0.2), shininess=8),
+            pp.Material(diffuse=(0.25, 0.5, 0.75), specular=(1, 1, 1), shininess=64),
+            pp.Material(diffuse=(0.75, 0.25, 0.5), specular=(0, 0, 0), shininess=2)]
+    kd = np.array([m.diffuse for m in mats])[ids.astype(int)]
+    path = _blender(tmp_path / "three.exr", pos, nrm, kd, depth, ids=ids)
+    lights = [pp.PointLights([[0, 0, 10], [3, -2, 4]], [[1, 1, 1], [0.5, 0.4, 0.3]])]
+    auto = read_gbuffer(path, camera_position=(0, 0, 10))
+    index = read_gbuffer(path, material="index", camera_position=(0, 0, 10))
+    want = pp.reference.shade(index, mats, lights)
+    got = pp.reference.shade(auto, mats, lights)
+    # kd comes from the half-float pass in auto mode: equal to half precision
+    np.testing.assert_allclose(got, want, atol=2e-3)
+    assert np.abs(want[~bg]).max() > 0.1
+
+
+def test_auto_without_an_index_pass_refuses_several_materials(tmp_path):
+    pos, nrm, kd, depth, bg = _scene(9)
+    path = _blender(tmp_path / "noindex.exr", pos, nrm, kd, depth, index=None)
+    g = read_gbuffer(path, camera_position=(0, 0, 10))
+    assert "no material index pass" in g.single_material
+    np.testing.assert_array_equal(g.material_id, np.where(bg, -1, 0))
+    g.check_materials(None)
+    g.check_materials(pp.Material())
+    g.check_materials([pp.Material()])
+    with pytest.raises(ValueError, match=r"^material: .*noindex\.exr.*no material index "
+                                         r"pass.*3 materials"):
+        g.check_materials([pp.Material()] * 3)
+    # the commands' path checks it before shading
+    from pyphongcl import frame
+    opts = frame.shading({})
+    with pytest.raises(ValueError, match="^material: "):
+        frame.shade_with_options(None, g, [pp.Material()] * 2, [], opts)
+
+
+def test_channels_map_any_naming(tmp_path):
+    """A Mitsuba-like aov file: user-chosen names pp, nn, alb, dd, mi; R, G, B beauty."""
+    pos, nrm, kd, depth, bg = _scene(10)
+    ids = np.random.default_rng(2).integers(0, 3, (H, W)).astype(np.float32)
+    ch = {"R": np.zeros((H, W)), "G": np.zeros((H, W)), "B": np.zeros((H, W))}
+    ch.update(_vec("pp", pos))
+    ch.update(_vec("nn", nrm))
+    ch.update(_vec("alb", kd, "RGB"))
+    ch["dd.Y"] = depth
+    ch["mi"] = ids
+    ch.update(_vec("eye", np.ones_like(pos)))
+    path = _exr(tmp_path / "mitsuba.exr", ch)
+    with pytest.raises(ValueError, match="no layer has both"):
+        read_gbuffer(path, camera_position=(0, 0, 5))
+    g = read_gbuffer(path, camera_position=(0, 0, 5),
+                     channels={"position": "pp", "normal": "NN", "diffuse": "alb",
+                               "depth": "dd", "material_index": "mi"})
+    fg = ~bg
+    np.testing.assert_array_equal(g.position[fg], pos[fg])
+    np.testing.assert_array_equal(g.normal[fg], nrm[fg])
+    np.testing.assert_array_equal(g.diffuse[fg], kd[fg])
+    np.testing.assert_array_equal(g.material_id, np.where(bg, -1, ids.astype(np.int32)))
+    # full names, in order; a view pass by name
+    g = read_gbuffer(path, channels={"position": ("pp.X", "pp.Y", "pp.Z"),
+                                     "normal": ["nn.X", "nn.Y", "nn.Z"], "view": "eye"})
+    assert g.camera_position is None and g.single_material is not None
+    np.testing.assert_array_equal(g.view[fg], 1.0)
+    # a mapped channel the file lacks is named
+    with pytest.raises(ValueError, match=r"channels\['diffuse'\]: no channel 'albedo'"):
+        read_gbuffer(path, camera_position=(0, 0, 5),
+                     channels={"position": "pp", "normal": "nn", "diffuse": "albedo"})
+    with pytest.raises(ValueError, match=r"channels\['normal'\]: no channel 'nn.W'"):
+        read_gbuffer(path, camera_position=(0, 0, 5),
+                     channels={"position": "pp", "normal": ("nn.X", "nn.Y", "nn.W")})
+    with pytest.raises(ValueError, match="channels: unknown field 'albedo'"):
+        read_gbuffer(path, channels={"albedo": "alb"})
+    with pytest.raises(TypeError, match=r"channels\['position'\]: expected"):
+        read_gbuffer(path, channels={"position": ("pp.X", "pp.Y")})
+    with pytest.raises(TypeError, match="channels: expected a dict"):
+        read_gbuffer(path, channels=["pp"])
 
 
 def test_blender_background_by_depth_or_zero_passes(tmp_path):

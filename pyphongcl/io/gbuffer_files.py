@@ -4,6 +4,7 @@ table in its docstring and in exr_layers)."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,10 @@ from .oiio_files import _exr_spec, _oiio, _write_atomic
 BACKGROUND_DEPTH = 1e9
 MAX_SHININESS_FROM_ROUGHNESS = 1e4
 MATERIAL_MODES = ("auto", "index")
+#: the fields read_gbuffer(channels=) maps to channel names
+CHANNEL_FIELDS = ("position", "normal", "view", "diffuse", "ambient", "specular",
+                  "ambient_light", "shininess", "roughness", "material_id", "material_index",
+                  "depth")
 
 
 def write_gbuffer(path, gbuf):
@@ -73,7 +78,7 @@ def _roughness_to_shininess(r):
     return np.clip(n, 0.0, MAX_SHININESS_FROM_ROUGHNESS)
 
 
-def read_gbuffer(path, layer=None, *, material="auto", camera_position=None):
+def read_gbuffer(path, layer=None, *, material="auto", camera_position=None, channels=None):
     """Read a GBuffer from an EXR file: plain channel names, or multilayer files as Blender
     writes them (channels 'ViewLayer.Position.X', ... in one part, or one part per layer or
     per pass).
@@ -119,12 +124,32 @@ def read_gbuffer(path, layer=None, *, material="auto", camera_position=None):
     negative material_id / material index value.
 
     material: "auto" (default): every per-pixel pass present (diffuse, ambient, specular,
-    shininess or roughness, ambient_light) is loaded, and material_id comes from a material_id
-    channel if the file has one (as write_gbuffer writes), else is 0 on every foreground pixel.
-    So a Blender diffuse colour pass becomes per-pixel `diffuse` over material 0. Blender's
-    IndexMA is not used in this mode (it needs a Material per index). "index": material_id from
-    the index pass (material_id, else IndexMA / Material Index, rounded to integers; required),
-    and no per-pixel material passes, so the Material list gives each id its ka, kd, ks, n.
+    shininess or roughness, ambient_light) is loaded, and material_id comes from the file's
+    index pass when it has one: a material_id channel (as write_gbuffer writes), else
+    Blender's IndexMA / Material Index (rounded to integers), so the Material list gives each
+    id the fields the file has no per-pixel pass for (a Blender diffuse colour pass becomes
+    per-pixel `diffuse`, the specular colour and exponent come from Material[IndexMA]).
+    A file without an index pass puts every foreground pixel on material 0; the GBuffer
+    then records why in `single_material`, and shading it with several materials is a
+    ValueError naming `material` (GBuffer.check_materials), not a silent material 0.
+    "index": material_id from the index pass (material_id, else IndexMA / Material Index,
+    rounded to integers; required), and no per-pixel material passes, so the Material list
+    gives each id its ka, kd, ks, n.
+
+    channels: optional dict G-buffer field -> channel name(s), for files whose passes have
+    other names (e.g. a Mitsuba `aov` integrator's user-chosen names, `aovs="pp:position,
+    nn:sh_normal,alb:albedo"` -> channels pp.X/Y/Z, nn.X/Y/Z, alb.R/G/B). Fields:
+    CHANNEL_FIELDS (position, normal, view, diffuse, ambient, specular, ambient_light,
+    shininess, roughness, material_id, material_index, depth). A value is either a prefix,
+    'pp' matching the channels 'pp.X', 'pp.Y', 'pp.Z' (or R/G/B, any case) of a vector field,
+    and 'pp.<any one component>' or the bare channel 'pp' of a one-channel field; or the full
+    channel names themselves, a sequence of 3 (x, y, z / r, g, b order) or of 1. Names are
+    matched case-insensitively against the full channel names of the file (a Blender
+    multilayer name includes its layer: 'ViewLayer.Position'). A mapped field wins over the
+    pass table; unmapped fields come from the table (in `layer`; with position and normal
+    mapped and layer None, the one layer that has both passes, else the channels without a
+    prefix). A mapped channel the file lacks is a ValueError naming the field, the name and
+    the channels present.
 
     camera_position: the viewer position for the G-buffer. When None, the first of these is
     used: a view pass (V / View); the header attribute "pyphongcl:camera_position" (written by
@@ -135,7 +160,8 @@ def read_gbuffer(path, layer=None, *, material="auto", camera_position=None):
 
     Errors: FileNotFoundError for a missing file; ValueError naming the file for a file that is
     not a readable EXR (text, PNG, truncated or corrupt), a missing or incomplete pass (with the
-    channels present), an unknown or ambiguous layer, or values GBuffer rejects.
+    channels present), an unknown or ambiguous layer, a mapped channel the file lacks, or
+    values GBuffer rejects.
     """
     from ..gbuffer import GBuffer
 
@@ -144,19 +170,27 @@ def read_gbuffer(path, layer=None, *, material="auto", camera_position=None):
     if layer is not None and not isinstance(layer, str):
         raise TypeError(f"layer: expected a layer name (str) or None, got "
                         f"{type(layer).__name__}")
+    if channels is not None and not isinstance(channels, Mapping):
+        raise TypeError(f"channels: expected a dict field -> channel name(s), got "
+                        f"{type(channels).__name__}")
     exr = _ExrFile(path)
     try:
-        return _read_gbuffer(exr, layer, material, camera_position, GBuffer)
+        return _read_gbuffer(exr, layer, material, camera_position, dict(channels or {}),
+                             GBuffer)
     finally:
         exr.close()
 
 
-def _read_gbuffer(exr, layer, material, camera_position, GBuffer):
+def _read_gbuffer(exr, layer, material, camera_position, channels, GBuffer):
     path = exr.path
+    mapped = _mapped_channels(exr, channels)
     layers = _layers(exr)
     complete = [name for name, passes in layers.items()
                 if "position" in passes and "normal" in passes]
-    if layer is None:
+    if layer is None and "position" in mapped and "normal" in mapped:
+        layer = complete[0] if len(complete) == 1 else ""
+        layers.setdefault(layer, {})
+    elif layer is None:
         if len(complete) > 1:
             raise ValueError(f"{path}: several layers have Position and Normal passes: "
                              f"{', '.join(_layer_label(n) for n in sorted(complete))}; pick "
@@ -171,6 +205,8 @@ def _read_gbuffer(exr, layer, material, camera_position, GBuffer):
                              f"({_expected_names('normal')}), with or without a 'Layer.' "
                              f"prefix; channels present: {_summarise(exr.channels)}")
         layer = complete[0]
+    elif layer not in layers and "position" in mapped and "normal" in mapped:
+        layers[layer] = {}
     elif layer not in layers:
         # pass names match case-insensitively: so do layer names, where that is unambiguous
         folded = [n for n in layers if n.lower() == str(layer).lower()]
@@ -180,7 +216,7 @@ def _read_gbuffer(exr, layer, material, camera_position, GBuffer):
         layer = folded[0]
     passes = layers[layer]
 
-    names = {kind: _resolve(exr, layer, passes, kind)
+    names = {kind: mapped[kind] if kind in mapped else _resolve(exr, layer, passes, kind)
              for kind in list(_VECTOR_PASSES) + list(_SCALAR_PASSES)}
     for kind in ("position", "normal"):
         if names[kind] is None:
@@ -213,14 +249,18 @@ def _read_gbuffer(exr, layer, material, camera_position, GBuffer):
             background |= ~np.isfinite(ids) | (ids < 0)
 
     source = own_ids if own_ids is not None else index
-    if material == "index" or (material == "auto" and own_ids is not None):
+    single = None
+    if source is not None:
         vals = np.where(background, -1.0, np.nan_to_num(source, nan=-1.0))
         if vals.max(initial=0) > np.iinfo(np.int32).max:
             raise ValueError(f"{path}: layer {_layer_label(layer)}: material index "
                              f"{vals.max()} does not fit in int32")
         material_id = np.rint(vals).astype(np.int32)
-    else:
+    else:   # material="auto" without an index pass
         material_id = np.where(background, -1, 0).astype(np.int32)
+        single = (f"{path}: layer {_layer_label(layer)} has no material index pass "
+                  f"({_expected_names('material_id')}, {_expected_names('index')}), so every "
+                  "pixel is material 0")
 
     extras = {}
     if material == "auto":
@@ -237,7 +277,67 @@ def _read_gbuffer(exr, layer, material, camera_position, GBuffer):
         if view is None:
             camera_position = _camera_from_metadata(exr, parts)
     try:
-        return GBuffer(position=position, normal=normal, camera_position=camera_position,
+        gbuf = GBuffer(position=position, normal=normal, camera_position=camera_position,
                        view=view, material_id=material_id, **extras)
     except (TypeError, ValueError) as exc:
         raise type(exc)(f"{path}: layer {_layer_label(layer)}: {exc}") from exc
+    gbuf.single_material = single
+    return gbuf
+
+
+def _mapped_channels(exr, channels):
+    """read_gbuffer's channels= as {kind: [full channel names]} (3 for vectors, 1 for
+    scalars), each checked against the file."""
+    out = {}
+    by_lower = {}
+    for full in exr.channels:
+        by_lower.setdefault(full.lower(), full)
+    for field, value in channels.items():
+        if field not in CHANNEL_FIELDS:
+            raise ValueError(f"channels: unknown field {field!r}; expected some of "
+                             f"{', '.join(CHANNEL_FIELDS)}")
+        kind = "index" if field == "material_index" else field
+        size = 3 if kind in _VECTOR_PASSES else 1
+        where = f"{exr.path}: channels[{field!r}]"
+        if isinstance(value, str):
+            found = _channels_of_prefix(by_lower, value, size)
+            if found is None:
+                raise ValueError(f"{where}: no channel {value!r} "
+                                 + (f"({value}.X/Y/Z or .R/G/B)" if size == 3 else
+                                    f"(nor {value}.<one component>)")
+                                 + f" in the file; channels present: "
+                                 f"{_summarise(exr.channels)}")
+        elif (isinstance(value, (list, tuple)) and len(value) == size
+              and all(isinstance(v, str) for v in value)):
+            missing = [v for v in value if v.lower() not in by_lower]
+            if missing:
+                raise ValueError(f"{where}: no channel {', '.join(map(repr, missing))} in "
+                                 f"the file; channels present: {_summarise(exr.channels)}")
+            found = [by_lower[v.lower()] for v in value]
+        else:
+            raise TypeError(f"{where}: expected a channel name prefix (str) or {size} full "
+                            f"channel name{'s' if size > 1 else ''}, got {value!r}")
+        out[kind] = found
+    return out
+
+
+def _channels_of_prefix(by_lower, prefix, size):
+    """The full channel names of `prefix`: 'p.X', 'p.Y', 'p.Z' (or R/G/B) for size 3; the bare
+    'p' or its one 'p.C' for size 1; None if the file has no such channels."""
+    low = prefix.lower()
+    if size == 3:
+        for comps in ("xyz", "rgb"):
+            names = [by_lower.get(f"{low}.{c}") for c in comps]
+            if all(names):
+                return names
+        return None
+    if low in by_lower:
+        return [by_lower[low]]
+    sub = [full for key, full in by_lower.items()
+           if key.startswith(low + ".") and "." not in key[len(low) + 1:]]
+    if len(sub) == 1:
+        return sub
+    if len(sub) > 1:
+        raise ValueError(f"channels: {prefix!r} has several channels ({', '.join(sub)}); "
+                         "name the one to read")
+    return None
