@@ -388,3 +388,58 @@ def test_bad_material_and_empty_objects(tmp_path):
         scene_from_trimesh("not a mesh")
     with pytest.raises(TypeError):
         load_scene(42)
+
+
+# --------------------------------------------------------------------------------- smoothing
+
+
+def test_icosphere_shades_smooth_without_scipy(capfd):
+    """A mesh without vertex normals (trimesh.creation, made in code) gets crease-angle
+    normals: the icosphere's corners carry the true sphere normal to within its tessellation
+    (faceted, the face normals were up to 7.5 degrees off), and nothing prints (trimesh's
+    vertex_normals would import scipy)."""
+    sphere = trimesh.creation.icosphere(4)
+    assert "vertex_normals" not in sphere._cache
+    scene = load_scene(sphere)
+    check_invariants(scene)
+    true = unit(scene.triangles)
+    angle = np.degrees(np.arccos(np.clip(np.sum(scene.normals * true, -1), -1, 1)))
+    assert angle.max() < 0.5
+    flat = load_scene(sphere, smooth_angle=None)
+    flat_angle = np.degrees(np.arccos(np.clip(np.sum(flat.normals * true, -1), -1, 1)))
+    assert flat_angle.max() > 1.0     # the flat normals are far from the sphere's
+    assert "vertex_normals" not in sphere._cache
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+
+
+def test_cube_keeps_hard_edges_and_angle_is_configurable(tmp_path):
+    box = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
+    box.export(tmp_path / "box.stl")        # STL: one vertex per corner per face, no normals
+    for scene in (load_scene(box), load_scene(tmp_path / "box.stl"),
+                  load_scene(tmp_path / "box.stl", smooth_angle=89.0)):
+        check_invariants(scene)
+        g = geometric_normals(scene.triangles)
+        np.testing.assert_allclose(scene.normals, np.repeat(g[:, None], 3, 1), atol=1e-12)
+    # past 90 degrees the cube's edges smooth: each corner is the mean of its three sides
+    round_box = load_scene(tmp_path / "box.stl", smooth_angle=91.0)
+    np.testing.assert_allclose(round_box.normals, unit(round_box.triangles), atol=1e-12)
+    for bad, exc in ((-1, ValueError), (181, ValueError), ("30", TypeError)):
+        with pytest.raises(exc, match="smooth_angle"):
+            load_scene(box, smooth_angle=bad)
+
+
+def test_obj_without_vn_shades_smooth(tmp_path):
+    """An OBJ without `vn` (as the README's example writes): a finely divided cylinder wall
+    gets smooth normals, its caps (90 degrees away) stay flat."""
+    cyl = trimesh.creation.cylinder(radius=1.0, height=2.0, sections=64)
+    lines = [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in cyl.vertices]
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in cyl.faces]
+    scene = load_scene(write(tmp_path, "cyl.obj", "\n".join(lines) + "\n"))
+    check_invariants(scene)
+    p, n = scene.triangles.reshape(-1, 3), scene.normals.reshape(-1, 3)
+    g = np.repeat(geometric_normals(scene.triangles), 3, 0)
+    wall = np.abs(g[:, 2]) < 0.5
+    radial = unit(p[wall] * [1, 1, 0])
+    np.testing.assert_allclose(n[wall], radial, atol=1e-12)
+    np.testing.assert_allclose(n[~wall], g[~wall], atol=1e-12)

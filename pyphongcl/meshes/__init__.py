@@ -9,6 +9,7 @@ One concern a module:
     mesh_scene         MeshScene, the triangle soup, and its checks
     loader             load_scene / scene_from_trimesh: a file or trimesh object -> MeshScene
     instancing         every geometry node at its world transform: corners, normals, uvs
+    smoothing          crease-angle normals (auto smooth) for meshes that store none
     trimesh_materials  trimesh's materials as pp.Material (MTL values, per-face colours)
     pbr                the glTF metallic-roughness -> Blinn-Phong mapping (pbr_to_phong)
     textures           Texture, read_texture: base-colour images as linear RGB
@@ -25,9 +26,10 @@ from ..materials import Material  # noqa: F401 (importable here before the split
 from .loader import load_scene, scene_from_trimesh
 from .mesh_scene import MeshScene
 from .pbr import PBR_AMBIENT_FRACTION, PBR_DIELECTRIC_F0, PBR_SHININESS_RANGE, pbr_to_phong
+from .smoothing import DEFAULT_SMOOTH_ANGLE
 from .textures import Texture, read_texture
 from .trimesh_materials import DEFAULT_MATERIAL, DEFAULT_MATERIAL_NAME
 
-__all__ = ["DEFAULT_MATERIAL", "DEFAULT_MATERIAL_NAME", "MeshScene", "PBR_AMBIENT_FRACTION",
+__all__ = ["DEFAULT_MATERIAL", "DEFAULT_MATERIAL_NAME", "DEFAULT_SMOOTH_ANGLE", "MeshScene", "PBR_AMBIENT_FRACTION",
            "PBR_DIELECTRIC_F0", "PBR_SHININESS_RANGE", "Texture", "load_scene", "pbr_to_phong",
            "read_texture", "scene_from_trimesh"]

@@ -22,7 +22,10 @@ Normals
   `mesh.vertex_normals`, which this module never does. trimesh's own exporters (PLY, glTF)
   use the same test to decide whether a mesh has normals. Such meshes get their transformed
   vertex normals on the corners.
-- Otherwise (STL, OBJ without `vn`, glTF without NORMAL) every corner gets the face normal,
+- Otherwise (STL, OBJ without `vn`, glTF without NORMAL, a trimesh object made in code) the
+  corners get crease-angle normals (pyphongcl.meshes.smoothing: Blender's auto smooth rule,
+  `smooth_angle` degrees, default 30), computed in model space with NumPy alone and then
+  transformed as vertex normals are; smooth_angle=None: every corner gets the face normal,
   computed from the world-space corners: unit((p1 - p0) x (p2 - p0)) (the normals stored in an
   STL are not used: they must agree with the winding anyway).
 - Degenerate corners: a vertex normal that is zero or non-finite (before or after the
@@ -34,6 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .smoothing import crease_normals
 from .trimesh_import import _trimesh
 from .trimesh_materials import _face_materials
 
@@ -79,10 +83,11 @@ def _corner_uvs(mesh, faces, n_vertices):
     return corners
 
 
-def _local_geometry(mesh, label, finder):
+def _local_geometry(mesh, label, finder, smooth_angle=None):
     """Model-space data of one trimesh.Trimesh: corners (F,3,3), corner normals (F,3,3) or
     None, corner texture coordinates (F,3,2) or None, local material ids (F,) and entries;
-    None when it has no triangles."""
+    None when it has no triangles. smooth_angle: the crease angle (degrees) of the normals
+    of a mesh without vertex normals; None: none (face normals)."""
     faces = np.asarray(mesh.faces)
     if faces.size == 0:
         return None
@@ -101,6 +106,8 @@ def _local_geometry(mesh, label, finder):
         vn = np.asarray(mesh.vertex_normals, np.float64)
         if vn.shape == vertices.shape:
             normals = vn[faces]
+    if normals is None and smooth_angle is not None:
+        normals = crease_normals(corners, smooth_angle)
     ids, entries = _face_materials(mesh, len(faces), label, finder)
     return corners, normals, _corner_uvs(mesh, faces, len(vertices)), ids, entries
 

@@ -20,27 +20,40 @@ from __future__ import annotations
 import errno
 import os
 import warnings
+from typing import Any
 
 import numpy as np
 
 from .instancing import _instances, _local_geometry, _to_world
 from .mesh_scene import MeshScene
+from .smoothing import DEFAULT_SMOOTH_ANGLE, check_smooth_angle
 from .texture_finder import _TextureFinder
 from .trimesh_import import _trimesh
 from .trimesh_materials import DEFAULT_MATERIAL, DEFAULT_MATERIAL_NAME, _copy_material
 
 
-def load_scene(path):
+def load_scene(path: str | os.PathLike | Any,
+               smooth_angle: float | None = DEFAULT_SMOOTH_ANGLE) -> MeshScene:
     """Load a mesh file (OBJ + MTL, PLY, STL, glTF/GLB, anything trimesh reads) as a MeshScene.
 
     `path` may also be an already loaded trimesh.Trimesh or trimesh.Scene (see
     scene_from_trimesh). Node transforms, normals and materials follow the rules of
-    pyphongcl.meshes.instancing and trimesh_materials. FileNotFoundError: no such file;
-    ValueError: unreadable, unsupported or empty.
+    pyphongcl.meshes.instancing and trimesh_materials.
+
+    smooth_angle: normals of meshes that store none (STL, OBJ without `vn`, glTF without
+    NORMAL, trimesh objects made in code). Faces meeting at less than this many degrees
+    shade smooth across their shared corners, sharper edges stay hard: Blender's auto
+    smooth rule, default 30 (DEFAULT_SMOOTH_ANGLE); 180 smooths everything, None keeps
+    every face flat (its face normal). Vertex normals stored in the file are always used
+    as they are. See pyphongcl.meshes.smoothing.
+
+    FileNotFoundError: no such file; ValueError: unreadable, unsupported or empty, or a
+    smooth_angle outside [0, 180].
     """
     trimesh = _trimesh()
+    smooth_angle = check_smooth_angle(smooth_angle)
     if isinstance(path, (trimesh.Trimesh, trimesh.Scene)):
-        return scene_from_trimesh(path)
+        return scene_from_trimesh(path, smooth_angle)
     if not isinstance(path, (str, os.PathLike)):
         raise TypeError(f"load_scene: expected a file path or a trimesh Trimesh/Scene, got "
                         f"{type(path).__name__}")
@@ -56,20 +69,22 @@ def load_scene(path):
     finder = _TextureFinder(path)
     if finder.gltf is not None:
         finder.gltf.bind(loaded)
-    return _convert(loaded, path, finder)
+    return _convert(loaded, path, finder, smooth_angle)
 
 
-def scene_from_trimesh(obj):
+def scene_from_trimesh(obj: Any,
+                       smooth_angle: float | None = DEFAULT_SMOOTH_ANGLE) -> MeshScene:
     """A MeshScene from an already loaded trimesh.Trimesh (identity transform) or trimesh.Scene
-    (every geometry node at its world transform); same rules as load_scene."""
+    (every geometry node at its world transform); same rules as load_scene (smooth_angle
+    included)."""
     trimesh = _trimesh()
     if not isinstance(obj, (trimesh.Trimesh, trimesh.Scene)):
         raise TypeError(f"scene_from_trimesh: expected a trimesh.Trimesh or trimesh.Scene, got "
                         f"{type(obj).__name__}")
-    return _convert(obj, f"<{type(obj).__name__}>")
+    return _convert(obj, f"<{type(obj).__name__}>", None, check_smooth_angle(smooth_angle))
 
 
-def _convert(obj, label, finder=None):
+def _convert(obj, label, finder=None, smooth_angle=None):
     finder = finder if finder is not None else _TextureFinder(None)
     locals_ = {}
     tris, nrms, uvs, ids = [], [], [], []
@@ -95,7 +110,7 @@ def _convert(obj, label, finder=None):
         geom_label = f"{label} (geometry {key!r})"
         if key not in locals_:
             try:
-                locals_[key] = _local_geometry(mesh, geom_label, finder)
+                locals_[key] = _local_geometry(mesh, geom_label, finder, smooth_angle)
             except IndexError as exc:
                 raise ValueError(f"{geom_label}: {exc}") from exc
         local = locals_[key]

@@ -14,8 +14,9 @@ from .textures import Texture
 @dataclass
 class MeshScene:
     """triangles: (F, 3, 3) float64 corner positions (world space).
-    normals: (F, 3, 3) float64 corner normals (smooth vertex normals where the mesh has
-    them, else the face normal on all three corners); not necessarily unit length.
+    normals: (F, 3, 3) float64 corner normals (load_scene: the mesh's vertex normals where it
+    has them, else crease-angle smoothing, pyphongcl.meshes.smoothing); not necessarily unit
+    length.
     material_ids: (F,) int32, each in [0, len(materials)).
     materials: list of pp.Material; material_names: one name per material (for reports).
     uvs: (F, 3, 2) float64 texture coordinates per corner (t upwards: see
