@@ -50,6 +50,7 @@ silently). Example, every key shown:
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -83,6 +84,22 @@ def _check_keys(where, obj, allowed):
                           f"allowed: {', '.join(allowed)}")
 
 
+# "PointLights.range: must be ..." from a class's own check: the JSON key is the argument's
+_CLASS_KEY = re.compile(r"(?:PointLights|SpotLights|DirectionalLights|Material|Camera)"
+                        r"\.([a-z_]+(?:/[a-z_]+)?): (.*)", re.S)
+
+
+def _keyed(where, exc):
+    """A ConfigError for a class's own check (TypeError/ValueError) under `where`, naming
+    the key the class names: 'lights[0]' + 'PointLights.range: ...' -> 'lights[0].range:
+    ...'."""
+    text = str(exc)
+    m = _CLASS_KEY.match(text)
+    if m:
+        return ConfigError(f"{where}.{m.group(1)}: {m.group(2)}")
+    return ConfigError(f"{where}: {text}")
+
+
 def _number(where, value):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"{where}: expected a number, got {json.dumps(value)}")
@@ -111,7 +128,7 @@ def _rgb(where, value):
     """A number (grey) or [r, g, b] -> an RGB tuple."""
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         return (float(value),) * 3
-    if np.ndim(value) != 1:
+    if np.ndim(value) != 1 or np.shape(value) != (3,):
         raise ConfigError(f"{where}: expected a number or [r, g, b], got {json.dumps(value)}")
     return tuple(_vectors(where, value)[0])
 
@@ -214,7 +231,7 @@ def parse_lights(value, where="lights", shadows=None):
         except ConfigError:
             raise
         except (TypeError, ValueError) as exc:  # the light classes' own checks
-            raise ConfigError(f"{w}: {exc}") from None
+            raise _keyed(w, exc) from None
         if shadows is not None:
             shadows.extend([wants] * (len(out) - made))
     return out
@@ -238,7 +255,7 @@ def parse_materials(value, where="materials"):
         try:
             mats.append(Material(**kw))
         except (TypeError, ValueError) as exc:
-            raise ConfigError(f"{w}: {exc}") from None
+            raise _keyed(w, exc) from None
         name = entry.get("name")
         if name is not None and (not isinstance(name, str) or not name):
             raise ConfigError(f"{w}.name: expected a non-empty string, got {json.dumps(name)}")
@@ -247,6 +264,26 @@ def parse_materials(value, where="materials"):
                               "name")
         names.append(name)
     return mats, names
+
+
+def check_camera(value, where="camera"):
+    """The settings file's camera checked field by field, before any image size is known
+    (parse_camera makes the Camera later): a ConfigError naming the key, e.g.
+    'camera.fov_y: expected a number, got "wide"'. Returns `value`."""
+    _check_keys(where, value, CAMERA_KEYS)
+    for key in ("position", "look_at", "up"):
+        if key in value and len(_vectors(f"{where}.{key}", value[key])) != 1:
+            raise ConfigError(f"{where}.{key}: expected one [x, y, z], got "
+                              f"{json.dumps(value[key])}")
+    if "fov_y" in value:
+        fov = _number(f"{where}.fov_y", value["fov_y"])
+        if not 0.0 < fov < 180.0:
+            raise ConfigError(f"{where}.fov_y: expected degrees in (0, 180), got {fov:g}")
+    for key in ("width", "height"):
+        v = value.get(key, 1)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ConfigError(f"{where}.{key}: expected a positive integer, got {json.dumps(v)}")
+    return value
 
 
 def parse_camera(value, width, height, where="camera"):
@@ -268,7 +305,7 @@ def parse_camera(value, width, height, where="camera"):
     try:
         return Camera(**kw)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{where}: {exc}") from None
+        raise _keyed(where, exc) from None
 
 
 def read_json(path, what="settings"):
@@ -294,8 +331,7 @@ def load_config(path):
     out = {"source": str(path)}
     try:
         if "camera" in data:
-            _check_keys("camera", data["camera"], CAMERA_KEYS)
-            out["camera"] = data["camera"]
+            out["camera"] = check_camera(data["camera"])
         if "lights" in data:
             flags = []
             out["lights"] = parse_lights(data["lights"], shadows=flags)

@@ -47,9 +47,12 @@ class Material:
             raise ValueError(f"Material.shininess: must be >= 0, got {float(n)}")
         self.shininess = float(n)
 
-    def __repr__(self):
-        return (f"Material(ambient={tuple(self.ambient)}, diffuse={tuple(self.diffuse)}, "
-                f"specular={tuple(self.specular)}, shininess={self.shininess})")
+    def __repr__(self) -> str:
+        # plain floats: NumPy 2 prints its scalars as np.float64(0.8)
+        def rgb3(c):
+            return "(" + ", ".join(repr(float(v)) for v in c) + ")"
+        return (f"Material(ambient={rgb3(self.ambient)}, diffuse={rgb3(self.diffuse)}, "
+                f"specular={rgb3(self.specular)}, shininess={float(self.shininess)!r})")
 
 
 def collect_materials(materials):

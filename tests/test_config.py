@@ -75,12 +75,34 @@ def test_errors_name_the_key(tmp_path, obj, message):
         load_config(write(tmp_path, obj))
 
 
+@pytest.mark.parametrize("obj, message", [
+    # issue 21: each names its key in full, checked when the file is read
+    ({"camera": {"fov_y": "wide"}}, r'^\S+: camera\.fov_y: expected a number, got "wide"$'),
+    ({"camera": {"fov_y": 200}}, r": camera\.fov_y: expected degrees in \(0, 180\)"),
+    ({"camera": {"width": "big"}}, r": camera\.width: expected a positive integer"),
+    ({"camera": {"up": [0, 1]}}, r": camera\.up: expected \[x, y, z\]"),
+    ({"camera": {"position": [[0, 0, 1], [0, 0, 2]]}}, r": camera\.position: expected one"),
+    ({"lights": [{"type": "point", "position": [0, 0, 0], "range": -1}]},
+     r": lights\[0\]\.range: must be finite and > 0"),
+    ({"lights": [{"type": "point", "position": [0, 0, 0], "falloff": "cubic"}]},
+     r": lights\[0\]\.falloff: expected one of"),
+    ({"lights": [{"type": "point", "position": [0, 0, 0], "intensity": -1}]},
+     r": lights\[0\]\.intensity: "),
+    ({"materials": [{"shininess": -1}]}, r": materials\[0\]\.shininess: must be >= 0"),
+    ({"materials": [{"diffuse": [1, 2]}]},
+     r": materials\[0\]\.diffuse: expected a number or \[r, g, b\], got \[1, 2\]"),
+])
+def test_errors_name_the_full_key(tmp_path, obj, message):
+    with pytest.raises(ConfigError, match=message):
+        load_config(write(tmp_path, obj))
+
+
 def test_camera_errors():
     with pytest.raises(ConfigError, match=r"camera\.look_at: required"):
         parse_camera({"position": [0, 0, 1]}, 8, 8)
     with pytest.raises(ConfigError, match=r"camera\.width"):
         parse_camera({"position": [0, 0, 1], "look_at": [0, 0, 0], "width": 0}, 8, 8)
-    with pytest.raises(ConfigError, match="camera"):
+    with pytest.raises(ConfigError, match=r"^camera\.look_at: must differ"):
         parse_camera({"position": [0, 0, 1], "look_at": [0, 0, 1]}, 8, 8)
 
 

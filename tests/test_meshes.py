@@ -443,3 +443,24 @@ def test_obj_without_vn_shades_smooth(tmp_path):
     radial = unit(p[wall] * [1, 1, 0])
     np.testing.assert_allclose(n[wall], radial, atol=1e-12)
     np.testing.assert_allclose(n[~wall], g[~wall], atol=1e-12)
+
+
+def test_scene_without_materials_warns_naming_default():
+    s = trimesh.Scene()
+    s.add_geometry(trimesh.creation.box(), geom_name="a")
+    s.add_geometry(trimesh.creation.icosphere(1).apply_translation([3, 0, 0]), geom_name="b")
+    with pytest.warns(RuntimeWarning, match=r"no materials in the scene.*2 geometries.*"
+                                            r"'default'"):
+        scene = scene_from_trimesh(s)
+    assert scene.material_names == ["default"]
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        load_scene(trimesh.creation.box())      # one mesh: nothing to tell apart, no warning
+        s2 = trimesh.Scene()
+        gold = PBRMaterial(name="gold", baseColorFactor=[0.8, 0.4, 0.2, 1.0])
+        s2.add_geometry(trimesh.creation.box(), geom_name="a")
+        b = trimesh.creation.box().apply_translation([3, 0, 0])
+        b.visual = TextureVisuals(material=gold)
+        s2.add_geometry(b, geom_name="b")
+        assert sorted(scene_from_trimesh(s2).material_names) == ["default", "gold"]

@@ -9,6 +9,11 @@ degenerate faces are kept (the rasteriser skips zero-area triangles). Node trans
 normals follow pyphongcl.meshes.instancing, materials trimesh_materials (glTF: pbr), textures
 textures and texture_finder.
 
+A scene of several geometries none of which has a material (or face colours), e.g. a
+trimesh.Scene built in code without visuals, collapses to the one material "default": a
+RuntimeWarning says so. (A single mesh without material gets it silently: there is nothing
+to tell apart.)
+
 Errors: a missing file raises FileNotFoundError naming the path; a file trimesh cannot read
 (unknown format, corrupt data, bad face indices, NaN/Inf vertices, invalid material values)
 raises ValueError naming the file and the problem; a scene without any triangle raises
@@ -92,9 +97,13 @@ def _convert(obj, label, finder=None, smooth_angle=None):
     name_counts = {}
     untextured = set()   # textured materials used by faces without texture coordinates
 
+    own = []   # materials (or face colours) of the scene itself, before any fallback
+
     def global_id(name, mat, texture):
         if mat is None:
             name, mat = DEFAULT_MATERIAL_NAME, DEFAULT_MATERIAL
+        else:
+            own.append(name)
         key = (name, *mat.ambient, *mat.diffuse, *mat.specular, mat.shininess,
                None if texture is None else id(texture))
         if key not in index:
@@ -134,6 +143,13 @@ def _convert(obj, label, finder=None, smooth_angle=None):
     for geom_label, name in sorted(untextured):
         warnings.warn(f"{geom_label}: material {name!r} has a texture but (some of) its faces "
                       "have no texture coordinates: those get its constant diffuse colour",
+                      RuntimeWarning, stacklevel=3)
+    if len(locals_) > 1 and not own:
+        # several objects and not one material among them: they all look alike
+        warnings.warn(f"{label}: no materials in the scene (none of its {len(locals_)} "
+                      f"geometries has a material or face colours): every face gets the one "
+                      f"material {DEFAULT_MATERIAL_NAME!r} (pp.Material(): diffuse 0.8 grey); "
+                      "give materials in a settings file, or set scene.materials",
                       RuntimeWarning, stacklevel=3)
     textured = any(t is not None for t in textures)
     return MeshScene(triangles=np.concatenate(tris), normals=np.concatenate(nrms),

@@ -11,7 +11,7 @@ from ..materials import Material
 from .textures import Texture
 
 
-@dataclass
+@dataclass(repr=False)
 class MeshScene:
     """triangles: (F, 3, 3) float64 corner positions (world space).
     normals: (F, 3, 3) float64 corner normals (load_scene: the mesh's vertex normals where it
@@ -79,6 +79,14 @@ class MeshScene:
             raise ValueError("MeshScene.uvs: textured materials need texture coordinates")
         self.triangles, self.normals, self.uvs, self.textures = tri, nrm, uvs, textures
         self.material_ids = ids.astype(np.int32)
+
+    def __repr__(self) -> str:
+        names = ", ".join(repr(str(n)) for n in self.material_names[:8])
+        more = f", +{len(self.material_names) - 8} more" if len(self.material_names) > 8 else ""
+        textured = sum(t is not None for t in self.textures)
+        return (f"MeshScene({self.triangle_count} triangles, {len(self.materials)} "
+                f"material{'' if len(self.materials) == 1 else 's'} [{names}{more}]"
+                + (f", {textured} textured" if textured else "") + ")")
 
     @property
     def triangle_count(self):
