@@ -2,7 +2,7 @@
 
 Arrays are (H, W, ...) row-major, row 0 at the top:
 
-    position       (H, W, 3) float32 or float64, world coordinates
+    position       (H, W, 3) real (any integer or float type, see below), world coordinates
     normal         (H, W, 3) float, any length (normalised by the kernel); 0 = unlit
     camera_position (3,)  -- or --  view (H, W, 3): directions toward the viewer (any length)
     material_id    (H, W) int, -1 = background; omitted = material 0 everywhere
@@ -162,8 +162,9 @@ class GBuffer:
             # other real types (ints, float16) are converted; bool, complex, objects are not
             if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.integer)
                                          or np.issubdtype(arr.dtype, np.floating)):
-                raise TypeError(f"{name}: expected a float32 or float64 array, got dtype "
-                                f"{arr.dtype}")
+                raise TypeError(f"{name}: expected a real array (any integer or float type: "
+                                f"float32 and float64 are used as they are, others become "
+                                f"float64), got dtype {arr.dtype}")
             arr = arr.astype(np.float64)
         if arr.ndim != 3 or arr.shape[2] != 3:
             raise ValueError(f"{name}: expected shape (H, W, 3), got {arr.shape}")

@@ -248,3 +248,31 @@ def test_gbuffer_srgb_colour_encoding_rejects_what_it_cannot_decode():
         pp.GBuffer(**arrays(diffuse=np.ones((H, W, 3), np.float32)), colour_encoding="srgb")
     # nothing to decode at all is not an error (generic code may always pass the flag)
     assert pp.GBuffer(**arrays(), colour_encoding="srgb").diffuse is None
+
+
+@pytest.mark.parametrize("dtype", [np.float16, np.int32, np.int8, np.uint8, np.uint64])
+def test_positions_of_any_real_type_are_accepted(dtype):
+    """The error text and the behaviour agree: any integer or float type is a real array
+    (uint8 positions are numbers, not value/255); bool, complex and text are not."""
+    pos = (np.arange(H * W * 3).reshape(H, W, 3) % 7).astype(dtype)
+    g = pp.GBuffer(**arrays(position=pos))
+    assert g.position.dtype == np.float64
+    np.testing.assert_array_equal(g.position, pos.astype(np.float64))
+
+
+@pytest.mark.parametrize("dtype", [bool, complex, "U2", object])
+def test_non_real_positions_name_what_is_accepted(dtype):
+    pos = np.zeros((H, W, 3), dtype)
+    with pytest.raises(TypeError, match=r"^position: expected a real array \(any integer or "
+                                        r"float type"):
+        pp.GBuffer(**arrays(position=pos))
+
+
+def test_material_repr_prints_plain_numbers():
+    m = pp.Material(diffuse=np.array([0.25, 0.5, 1.0], np.float32), shininess=np.float64(8))
+    text = repr(m)
+    assert "np." not in text and "float" not in text
+    assert text == ("Material(ambient=(0.0, 0.0, 0.0), diffuse=(0.25, 0.5, 1.0), "
+                    "specular=(0.0, 0.0, 0.0), shininess=8.0)")
+    again = eval(text, {"Material": pp.Material})
+    assert repr(again) == text

@@ -822,3 +822,18 @@ def test_bad_values_and_arguments_name_the_file(tmp_path):
         read_gbuffer(path, camera_position=(0, 0, 0))
     with pytest.raises(ValueError, match="material"):
         read_gbuffer(path, material="nope", camera_position=(0, 0, 0))
+
+
+def test_unsupported_suffix_lists_every_suffix_that_works(tmp_path):
+    from pyphongcl.io import EIGHT_BIT_SUFFIXES
+    img = np.full((H, W, 3), 0.5)
+    with pytest.raises(ValueError, match=r"^path: x\.xyz: unsupported image extension "
+                                         r"'\.xyz'; write_image writes \.exr") as info:
+        write_image(tmp_path / "x.xyz", img)
+    for ext in (".exr",) + EIGHT_BIT_SUFFIXES:
+        assert ext in str(info.value)
+        # and each one the text lists is written and read back
+        path = write_image(tmp_path / f"y{ext.upper()}", img)
+        back = read_image(path)
+        assert back.shape[:2] == (H, W)
+        assert abs(float(back[..., :3].mean()) - (0.5 if ext == ".exr" else 188 / 255)) < 0.02

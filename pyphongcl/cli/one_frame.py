@@ -40,12 +40,12 @@ def _check_output(path):
     """Fail before the work, not after it: a writable folder and a known image extension."""
     from pathlib import Path
 
-    from ..io import EIGHT_BIT_SUFFIXES
+    from ..io.images import EIGHT_BIT_SUFFIXES, SUFFIXES_TEXT
 
     path = Path(path)
     if path.suffix.lower() not in (".exr",) + EIGHT_BIT_SUFFIXES:
-        raise ValueError(f"{path}: unsupported image extension {path.suffix!r} (use .exr or "
-                         ".png)")
+        raise ValueError(f"{path}: unsupported image extension {path.suffix!r}; use "
+                         f"{SUFFIXES_TEXT}")
     if not path.parent.resolve().is_dir():
         raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
 

@@ -16,6 +16,20 @@ from .oiio_files import _exr_spec, _oiio, _write_atomic
 
 #: the 8-bit formats write_image writes (every other suffix but .exr is refused)
 EIGHT_BIT_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".tga")
+#: every suffix write_image writes, in words (its error text and the CLI's)
+SUFFIXES_TEXT = (".exr (linear float or half) or " + ", ".join(EIGHT_BIT_SUFFIXES)
+                 + " (8 bits)")
+
+
+def check_suffix(path):
+    """ValueError naming `path` unless write_image writes its suffix (case-insensitive)."""
+    ext = Path(path).suffix.lower()
+    if ext != ".exr" and ext not in EIGHT_BIT_SUFFIXES:
+        raise ValueError(f"path: {Path(path).name}: unsupported image extension {ext!r}; "
+                         f"write_image writes {SUFFIXES_TEXT}")
+    return ext
+
+
 # component suffixes of the extra channels written by write_image(aovs=...), by channel count
 _AOV_SUFFIXES = {1: ("V",), 2: ("X", "Y"), 3: ("R", "G", "B"), 4: ("R", "G", "B", "A")}
 
@@ -70,9 +84,7 @@ def write_image(path, image, *, encoding="srgb", half=False, aovs=None, exposure
         raise ValueError(f"image: expected shape (H, W, 3), got {img.shape}")
     if encoding not in ("srgb", "linear"):
         raise ValueError(f"encoding: expected 'srgb' or 'linear', got {encoding!r}")
-    ext = path.suffix.lower()
-    if ext != ".exr" and ext not in EIGHT_BIT_SUFFIXES:
-        raise ValueError(f"path: unsupported image extension {ext!r} (use .exr or .png)")
+    ext = check_suffix(path)
     colour = tone_map(img[..., :3], tonemap, exposure)
     if alpha is not None:
         a = _coverage(alpha, img.shape)
