@@ -29,7 +29,11 @@ from .shader import DeviceGBuffer, DeviceImage, Shader
 from .shadows import ShadowMap
 from .variants import PRECISIONS, Variant
 
-__version__ = "0.1.0"
+from ._version import version as _version
+
+#: the version of this code: the source checkout's pyproject.toml, else the installed package
+#: metadata (pyphongcl/_version.py)
+__version__: str = _version()
 
 __all__ = [
     "Camera", "MeshScene", "load_scene", "read_gbuffer", "read_image", "write_gbuffer",

@@ -52,6 +52,7 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -173,7 +174,7 @@ def parse_lights(value, where="lights", shadows=None):
 
     if not isinstance(value, list):
         raise ConfigError(f"{where}: expected a list of light groups")
-    out = []
+    out: list[PointLights | SpotLights | DirectionalLights] = []
     for i, group in enumerate(value):
         w = f"{where}[{i}]"
         if not isinstance(group, dict) or group.get("type") not in LIGHT_KEYS:
@@ -242,7 +243,8 @@ def parse_materials(value, where="materials"):
     where it has none). Two entries of one name are an error."""
     if not isinstance(value, list):
         raise ConfigError(f"{where}: expected a list of materials")
-    mats, names = [], []
+    mats: list[Material] = []
+    names: list[str | None] = []
     for i, entry in enumerate(value):
         w = f"{where}[{i}]"
         _check_keys(w, entry, MATERIAL_KEYS)
@@ -293,7 +295,7 @@ def parse_camera(value, width, height, where="camera"):
     for key in ("position", "look_at"):
         if key not in value:
             raise ConfigError(f"{where}.{key}: required")
-    kw = {k: tuple(_vectors(f"{where}.{k}", value[k])[0]) for k in ("position", "look_at", "up")
+    kw: dict[str, Any] = {k: tuple(_vectors(f"{where}.{k}", value[k])[0]) for k in ("position", "look_at", "up")
           if k in value}
     if "fov_y" in value:
         kw["fov_y"] = _number(f"{where}.fov_y", value["fov_y"])
@@ -328,12 +330,12 @@ def load_config(path):
     path = Path(path)
     data = read_json(path)
     _check_keys(str(path), data, TOP_KEYS)
-    out = {"source": str(path)}
+    out: dict[str, Any] = {"source": str(path)}
     try:
         if "camera" in data:
             out["camera"] = check_camera(data["camera"])
         if "lights" in data:
-            flags = []
+            flags: list[bool] = []
             out["lights"] = parse_lights(data["lights"], shadows=flags)
             if any(flags):   # one per set of "lights": which get shadow maps
                 out["shadows"] = flags

@@ -44,6 +44,7 @@ from . import io, scene
 from .config import ConfigError, load_config, parse_camera
 from .lights import DirectionalLights, PointLights, SpotLights
 from .materials import Material
+from .precision import DEFAULT_TOLERANCE
 from .variants import MODELS, PRECISIONS
 
 DEFAULT_SIZE = (960, 600)
@@ -110,16 +111,40 @@ class Shading:
     half: bool = False
 
 
+#: the precision modes of the commands: Shader.shade's, and "auto" (the cheapest mode whose
+#: error bound is within the tolerance)
+COMMAND_PRECISIONS = tuple(PRECISIONS) + ("auto",)
+
+
+def check_tolerance(precision, tolerance):
+    """`tolerance` (None, or a finite number > 0 with precision "auto") as a float or None;
+    a ValueError naming tolerance otherwise."""
+    if tolerance is None:
+        return None
+    if precision != "auto":
+        raise ValueError(f"tolerance: only with precision 'auto' (got precision "
+                         f"{precision!r}, which runs as asked)")
+    if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float, np.number)):
+        raise ValueError(f"tolerance: expected a number > 0, got {tolerance!r}")
+    value = float(tolerance)
+    if not (np.isfinite(value) and value > 0):
+        raise ValueError(f"tolerance: expected a finite number > 0 (the largest absolute "
+                         f"error in any channel, linear units), got {value!r}")
+    return value
+
+
 def shading(settings, *, ambient=None, background=None, model=DEFAULT_MODEL,
             precision=DEFAULT_PRECISION, energy_conserving=False, linear=False, half=False):
     """The Shading of a frame: `ambient`, `background` (a number or RGB) win over the
-    settings file's ambient_light and background; model and precision are checked here (once,
-    not per frame on the workers)."""
+    settings file's ambient_light and background; model and precision (a mode of
+    COMMAND_PRECISIONS) are checked here (once, not per frame on the workers). precision
+    "auto"'s tolerance travels beside it (check_tolerance, shade_with_options)."""
     if model not in MODELS:
         raise ValueError(f"model: expected one of {', '.join(MODELS)}, got {model!r}")
-    if precision not in PRECISIONS:
-        raise ValueError(f"precision: expected one of {', '.join(PRECISIONS)}, got "
+    if precision not in COMMAND_PRECISIONS:
+        raise ValueError(f"precision: expected one of {', '.join(COMMAND_PRECISIONS)}, got "
                          f"{precision!r}")
+
     ambient_light = (rgb3("ambient", ambient) if ambient is not None
                      else tuple(settings.get("ambient_light", (DEFAULT_AMBIENT,) * 3)))
     bg = (rgb3("background", background) if background is not None
@@ -349,19 +374,35 @@ def read_gbuffer_for_command(path, layer=None, material="auto", camera_position=
 # ---------------------------------------------------------------------------------------------
 # shade and write
 # ---------------------------------------------------------------------------------------------
-def shade_with_options(shader, gbuf, materials, lights, options):
+def shade_with_options(shader, gbuf, materials, lights, options, tolerance=None):
     """shader.shade with a frame's options: the (H, W, 3) image; `options`: a Shading (or an
     object with its attributes, such as a sequence's SceneData). materials None: the default
     material for every pixel. (The NumPy float64 shading is pyphongcl.reference.shade.)
+    tolerance: precision "auto"'s largest error (None: Shader.shade's default).
     Several materials for a G-buffer file without a material index pass are a ValueError
     (GBuffer.check_materials)."""
     check = getattr(gbuf, "check_materials", None)
     if check is not None:
         check(materials)
+    extra = {} if tolerance is None else {"tolerance": tolerance}
     return shader.shade(gbuf, materials, lights, ambient_light=options.ambient_light,
                         model=options.model, precision=options.precision,
                         background=options.background,
-                        energy_conserving=options.energy_conserving)
+                        energy_conserving=options.energy_conserving, **extra)
+
+
+def describe_precision(shader, options, tolerance=None):
+    """The precision of the frame just shaded, for a summary line: 'float32', or for "auto"
+    the mode that ran and its bound ('auto: fast, error <= 0.0012 (tolerance 0.002)')."""
+    if options.precision != "auto":
+        return options.precision
+    ran = getattr(shader, "last_precision", None)
+    bound = getattr(shader, "last_error_bound", None)
+    tol = DEFAULT_TOLERANCE if tolerance is None else tolerance
+    text = f"auto: {ran}"
+    if bound is not None:
+        text += f", error <= {bound:.2g}"
+    return text + f" (tolerance {tol:.3g})"
 
 
 #: shade_with_options' earlier name (tests/test_frame.py calls it so)

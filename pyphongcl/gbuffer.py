@@ -52,7 +52,7 @@ from .color import srgb_to_linear
 try:  # pyopencl is a hard dependency, but keep this module importable for the reference alone
     import pyopencl.array as cl_array
 except ImportError:  # pragma: no cover
-    cl_array = None
+    cl_array = None  # type: ignore[assignment]
 
 _FLOAT_CHANNELS = ("position", "normal", "view", "ambient", "diffuse", "specular",
                    "ambient_light")
@@ -71,6 +71,9 @@ class GBuffer:
     #: read_gbuffer for a file without a material index pass), else None: check_materials
     #: then refuses a list of several materials
     single_material: str | None = None
+    #: pixels turned into background by nonfinite="background" (None for device inputs
+    #: until uploaded)
+    nonfinite_count: int | None
 
     def __init__(self, position, normal, camera_position=None, view=None, material_id=None,
                  ambient=None, diffuse=None, specular=None, shininess=None,

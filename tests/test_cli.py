@@ -357,3 +357,54 @@ def test_settings_materials_reach_the_rasteriser_of_a_textured_mesh(tmp_path):
                           outs[0][..., :3].shape)
     assert lit.any()
     np.testing.assert_allclose(outs[1][..., :3][lit], 0.5 * outs[0][..., :3][lit], rtol=1e-5)
+
+
+def test_version(capsys):
+    import pyphongcl as pp
+    from pyphongcl._version import _from_pyproject
+
+    assert isinstance(pp.__version__, str) and pp.__version__[0].isdigit()
+    # a source checkout: the version is its pyproject.toml's
+    from pathlib import Path
+    root = Path(pp.__file__).resolve().parent.parent
+    if (root / "pyproject.toml").exists():
+        assert pp.__version__ == _from_pyproject(root / "pyproject.toml")
+    with pytest.raises(SystemExit) as info:
+        cli.main(["--version"])
+    assert info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"pyphongcl {pp.__version__}"
+
+
+def test_precision_auto_and_tolerance(tmp_path, capsys):
+    out = tmp_path / "auto.png"
+    assert cli.main(["render", "-o", str(out), "--width", "32", "--height", "16",
+                     "--lights", "3", "--precision", "auto", "--tolerance", "0.01"]) == 0
+    line = capsys.readouterr().out
+    assert "auto: " in line and "(tolerance 0.01)" in line, line
+    ran = line.split("auto: ")[1].split(",")[0].split(" ")[0]
+    assert ran in ("float64", "float32", "fast"), line
+    assert read_image(out).shape == (16, 32, 3)
+    # the default tolerance, quiet: nothing printed
+    assert cli.main(["render", "-o", str(out), "--width", "32", "--height", "16", "-q",
+                     "--precision", "auto"]) == 0
+    assert capsys.readouterr().out == ""
+    # --tolerance needs auto; and a number > 0
+    assert cli.main(["render", "-o", str(out), "--width", "8", "--height", "8",
+                     "--precision", "fast", "--tolerance", "0.01"]) == 1
+    assert "tolerance: only with precision 'auto'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as info:
+        cli.main(["render", "--precision", "auto", "--tolerance", "0"])
+    assert info.value.code == 2
+    assert "--tolerance" in capsys.readouterr().err
+
+
+def test_shade_precision_auto(tmp_path, capsys):
+    import pyphongcl as pp
+    from pyphongcl.io import write_gbuffer
+
+    gbuf, _ = pp.scene.demo_gbuffer(24, 16)
+    write_gbuffer(tmp_path / "g.exr", gbuf)
+    assert cli.main(["shade", str(tmp_path / "g.exr"), "--lights", "4", "-o",
+                     str(tmp_path / "s.png"), "--precision", "auto", "--tolerance",
+                     "0.002"]) == 0
+    assert "auto: " in capsys.readouterr().out

@@ -15,6 +15,11 @@
     pyphongcl kernels --out DIR [--target cpu|gpu]
                                    write every representative kernel variant (.cl + .opts)
     pyphongcl bench [--quick] ...  run the benchmark (its options: pyphongcl bench --help)
+    pyphongcl --version            the version (pyphongcl.__version__)
+
+render and shade take --precision auto [--tolerance X]: the cheapest precision mode whose
+a-priori error bound is within X (Shader.shade's precision="auto"); the summary line says
+which mode ran.
 
 Settings files (camera, lights, materials, ambient light, background): see pyphongcl/config.py
 and the README. Options given on the command line win over the settings file. Every command
@@ -39,8 +44,11 @@ from .tools import _cmd_bench
 
 
 def build_parser():
+    from .. import __version__
+
     parser = argparse.ArgumentParser(prog="pyphongcl", description="Deferred Phong shading "
                                      "with many lights, in OpenCL.")
+    parser.add_argument("--version", action="version", version=f"pyphongcl {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     r = render.add_parser(sub)
     s = shade.add_parser(sub)

@@ -8,7 +8,7 @@ import argparse
 import math
 
 from .. import frame
-from ..variants import MODELS, PRECISIONS
+from ..variants import MODELS
 
 #: image size when neither the options nor the settings file give one
 DEFAULT_SIZE = frame.DEFAULT_SIZE
@@ -75,9 +75,11 @@ def _frame_options(p):
                         "(format in the README and pyphongcl/config.py)")
     p.add_argument("--model", choices=MODELS, default=frame.DEFAULT_MODEL,
                    help=f"specular model (default: {frame.DEFAULT_MODEL})")
-    p.add_argument("--precision", choices=PRECISIONS, default=frame.DEFAULT_PRECISION,
+    p.add_argument("--precision", choices=frame.COMMAND_PRECISIONS,
+                   default=frame.DEFAULT_PRECISION,
                    help=f"precision mode (default: {frame.DEFAULT_PRECISION}; see README: "
-                        "speed against accuracy)")
+                        "speed against accuracy); auto: the cheapest mode whose a-priori "
+                        "error bound for the frame is within the tolerance")
     p.add_argument("--ambient", type=_nonneg_float, default=None,
                    help="uniform ambient light intensity Ia (grey; default: the settings "
                         f"file's ambient_light, else {frame.DEFAULT_AMBIENT})")
@@ -113,6 +115,10 @@ def _shading_options(p, output):
     p.add_argument("--tonemap", choices=TONEMAPS, default="clamp",
                    help="tone curve when written (pyphongcl.io.write_image): clamp "
                         "(default), reinhard or aces")
+    p.add_argument("--tolerance", type=_float_in(0, None), default=None, metavar="X",
+                   help="with --precision auto: the largest absolute error allowed in any "
+                        "channel, linear units (default "
+                        f"{frame.DEFAULT_TOLERANCE:.4g}: half an 8-bit level)")
     p.add_argument("--alpha", action="store_true",
                    help="write coverage as alpha (RGBA: 1 on surfaces, 0 on background, from "
                         "the G-buffer's valid pixels)")

@@ -58,7 +58,9 @@ def _shader(args):
 
 
 def _options(args, cfg):
-    """The frame's Shading from the settings file and the options (pyphongcl.frame)."""
+    """The frame's Shading from the settings file and the options (pyphongcl.frame);
+    --tolerance checked here too, before the work."""
+    frame.check_tolerance(args.precision, args.tolerance)
     return frame.shading(cfg, ambient=args.ambient, model=args.model, precision=args.precision,
                          energy_conserving=args.energy_conserving, linear=args.linear,
                          half=args.half)
@@ -67,7 +69,8 @@ def _options(args, cfg):
 def _shade_and_write(args, shader, gbuf, materials, lights, options, steps, t0, what):
     """`what`: the scene, its materials and lights as the summary line says them."""
     steps.step("shade")
-    img = frame.shade_with_options(shader, gbuf, materials, lights, options)
+    tolerance = frame.check_tolerance(args.precision, args.tolerance)
+    img = frame.shade_with_options(shader, gbuf, materials, lights, options, tolerance)
     steps.step("write")
     frame.write(args.output, img, options, exposure=args.exposure, tonemap=args.tonemap,
                 alpha=frame.coverage(gbuf) if args.alpha else None)
@@ -76,6 +79,6 @@ def _shade_and_write(args, shader, gbuf, materials, lights, options, steps, t0, 
         tone = "" if args.exposure == 0 and args.tonemap == "clamp" else (
             f", exposure {args.exposure:+g}, {args.tonemap}")
         print(f"wrote {args.output}: {gbuf.width}x{gbuf.height}, {what}, {args.model}, "
-              f"{args.precision}{tone}{', alpha' if args.alpha else ''}, on "
+              f"{frame.describe_precision(shader, options, tolerance)}{tone}{', alpha' if args.alpha else ''}, on "
               f"{shader.device.name.strip()} ({time.perf_counter() - t0:.2f} s)")
     return 0

@@ -79,7 +79,7 @@ def _summarise(names, limit=40):
 
 def _layers(exr):
     """{layer: {kind: {alias: {component: full channel name}}}}."""
-    layers = {}
+    layers: dict[str, dict[str, dict[str, dict[str, str]]]] = {}
     for full in exr.channels:
         hit = _classify(full)
         if hit is None:

@@ -5,6 +5,7 @@ attributes by name, and each part's pixels read once, on demand, as float32."""
 from __future__ import annotations
 
 import errno
+from typing import Any
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +44,7 @@ class _ExrFile:
             if inp.format_name() != "openexr":
                 raise ValueError(f"{path}: not an EXR file (OpenImageIO reads it as "
                                  f"{inp.format_name()!r})")
-            self.specs = []
+            self.specs: list[Any] = []
             while inp.seek_subimage(len(self.specs), 0):
                 self.specs.append(inp.spec().copy())
             if not self.specs:
@@ -52,7 +53,7 @@ class _ExrFile:
             self.close()
             raise
         multipart = len(self.specs) > 1
-        self.channels = {}  # full name -> (part, channel index)
+        self.channels: dict[str, tuple[int, int]] = {}  # full name -> (part, channel index)
         for part, spec in enumerate(self.specs):
             part_name = spec.getattribute("name") if multipart else None
             for c, ch in enumerate(spec.channelnames):

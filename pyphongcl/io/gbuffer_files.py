@@ -288,8 +288,8 @@ def _read_gbuffer(exr, layer, material, camera_position, channels, GBuffer):
 def _mapped_channels(exr, channels):
     """read_gbuffer's channels= as {kind: [full channel names]} (3 for vectors, 1 for
     scalars), each checked against the file."""
-    out = {}
-    by_lower = {}
+    out: dict[str, list[str]] = {}
+    by_lower: dict[str, str] = {}
     for full in exr.channels:
         by_lower.setdefault(full.lower(), full)
     for field, value in channels.items():

@@ -10,6 +10,7 @@ import os
 import struct
 import tempfile
 import urllib.parse
+from typing import Any
 
 import numpy as np
 
@@ -32,6 +33,9 @@ def _pbr_signature(mat):
 
 class _GltfImages:
     """A glTF/GLB file's JSON, its materials' base-colour images and the bytes of those."""
+
+    #: the file's JSON (None until read; a file without one is not a glTF file)
+    header: Any
 
     def __init__(self, path):
         self.path, self.dir = path, os.path.dirname(os.path.abspath(path))
@@ -108,7 +112,7 @@ class _GltfImages:
         geoms = list(getattr(scene, "geometry", {}).values())
         if len(prims) != len(geoms):
             return
-        bound = {}
+        bound: dict = {}
         try:
             accessors = self.header["accessors"]
             for p, g in zip(prims, geoms):

@@ -30,7 +30,9 @@ from typing import Any
 import numpy as np
 
 from .instancing import _instances, _local_geometry, _to_world
+from ..materials import Material
 from .mesh_scene import MeshScene
+from .textures import Texture
 from .smoothing import DEFAULT_SMOOTH_ANGLE, check_smooth_angle
 from .texture_finder import _TextureFinder
 from .trimesh_import import _trimesh
@@ -93,8 +95,11 @@ def _convert(obj, label, finder=None, smooth_angle=None):
     finder = finder if finder is not None else _TextureFinder(None)
     locals_ = {}
     tris, nrms, uvs, ids = [], [], [], []
-    materials, names, textures, index = [], [], [], {}
-    name_counts = {}
+    materials: list[Material] = []
+    names: list[str] = []
+    textures: list[Texture | None] = []
+    index: dict[tuple, int] = {}
+    name_counts: dict[str, int] = {}
     untextured = set()   # textured materials used by faces without texture coordinates
 
     own = []   # materials (or face colours) of the scene itself, before any fallback
