@@ -41,7 +41,8 @@ def version() -> str:
     if source is not None:
         return source
     try:
-        from importlib.metadata import PackageNotFoundError, version as dist_version
+        from importlib.metadata import PackageNotFoundError
+        from importlib.metadata import version as dist_version
     except ImportError:  # pragma: no cover - Python < 3.8
         return UNKNOWN
     try:

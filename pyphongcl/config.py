@@ -50,14 +50,18 @@ silently). Example, every key shown:
 from __future__ import annotations
 
 import json
+import os
 import re
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .lights import DirectionalLights, PointLights, SpotLights
 from .materials import Material
+
+if TYPE_CHECKING:  # scene imports this module's users: import it only for the type
+    from .scene import Camera
 
 TOP_KEYS = ("camera", "lights", "materials", "ambient_light", "background")
 CAMERA_KEYS = ("position", "look_at", "up", "fov_y", "width", "height")
@@ -166,7 +170,8 @@ def _range_options(where, group, count):
     return kw
 
 
-def parse_lights(value, where="lights", shadows=None):
+def parse_lights(value: Any, where: str = "lights", shadows: list[bool] | None = None
+                 ) -> list[PointLights | SpotLights | DirectionalLights]:
     """The "lights" list -> a list of PointLights / DirectionalLights. shadows: a list that
     gets one bool per light set made (its group's "shadows"); None: "shadows": true is an error
     (where no scene can cast them)."""
@@ -238,7 +243,8 @@ def parse_lights(value, where="lights", shadows=None):
     return out
 
 
-def parse_materials(value, where="materials"):
+def parse_materials(value: Any, where: str = "materials"
+                    ) -> tuple[list[Material], list[str | None]]:
     """The "materials" list -> (list of Material, list of names: the entry's "name", None
     where it has none). Two entries of one name are an error."""
     if not isinstance(value, list):
@@ -268,7 +274,7 @@ def parse_materials(value, where="materials"):
     return mats, names
 
 
-def check_camera(value, where="camera"):
+def check_camera(value: Any, where: str = "camera") -> dict[str, Any]:
     """The settings file's camera checked field by field, before any image size is known
     (parse_camera makes the Camera later): a ConfigError naming the key, e.g.
     'camera.fov_y: expected a number, got "wide"'. Returns `value`."""
@@ -288,15 +294,15 @@ def check_camera(value, where="camera"):
     return value
 
 
-def parse_camera(value, width, height, where="camera"):
+def parse_camera(value: Any, width: int, height: int, where: str = "camera") -> Camera:
     from .scene import Camera
 
     _check_keys(where, value, CAMERA_KEYS)
     for key in ("position", "look_at"):
         if key not in value:
             raise ConfigError(f"{where}.{key}: required")
-    kw: dict[str, Any] = {k: tuple(_vectors(f"{where}.{k}", value[k])[0]) for k in ("position", "look_at", "up")
-          if k in value}
+    kw: dict[str, Any] = {k: tuple(_vectors(f"{where}.{k}", value[k])[0])
+                          for k in ("position", "look_at", "up") if k in value}
     if "fov_y" in value:
         kw["fov_y"] = _number(f"{where}.fov_y", value["fov_y"])
     for key, default in (("width", width), ("height", height)):
@@ -310,7 +316,7 @@ def parse_camera(value, width, height, where="camera"):
         raise _keyed(where, exc) from None
 
 
-def read_json(path, what="settings"):
+def read_json(path: str | os.PathLike, what: str = "settings") -> Any:
     """The JSON value in `path`; FileNotFoundError or ConfigError naming the file."""
     path = Path(path)
     try:
@@ -321,7 +327,7 @@ def read_json(path, what="settings"):
         raise ConfigError(f"{path}: not valid JSON: {exc}") from None
 
 
-def load_config(path):
+def load_config(path: str | os.PathLike) -> dict[str, Any]:
     """Read and check a settings file: a dict with the keys present, each parsed except
     camera (kept raw: it needs the image size, see parse_camera); "materials" comes with
     "material_names" (None where an entry has no name), "shadows" (only where some group asks

@@ -43,10 +43,20 @@ which turns such pixels into background and counts them in `nonfinite_count`.
 
 from __future__ import annotations
 
-import numpy as np
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, Union
 
-from ._validate import (UNORM_SCALE, as_float_array, as_real_array, host_array, require_finite,
-                        require_nonnegative)
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._validate import (
+    UNORM_SCALE,
+    as_float_array,
+    as_real_array,
+    host_array,
+    require_finite,
+    require_nonnegative,
+)
 from .color import srgb_to_linear
 
 try:  # pyopencl is a hard dependency, but keep this module importable for the reference alone
@@ -54,13 +64,20 @@ try:  # pyopencl is a hard dependency, but keep this module importable for the r
 except ImportError:  # pragma: no cover
     cl_array = None  # type: ignore[assignment]
 
+if TYPE_CHECKING:
+    from .materials import Material
+
+#: a per-pixel input: a NumPy array (or anything np.asarray / np.from_dlpack reads) or a
+#: pyopencl Array
+Array = Union[ArrayLike, Any]
+
 _FLOAT_CHANNELS = ("position", "normal", "view", "ambient", "diffuse", "specular",
                    "ambient_light")
 COLOUR_CHANNELS = ("ambient", "diffuse", "specular")
 COLOUR_ENCODINGS = ("linear", "srgb")
 
 
-def is_device_array(value):
+def is_device_array(value: object) -> bool:
     return cl_array is not None and isinstance(value, cl_array.Array)
 
 
@@ -75,9 +92,12 @@ class GBuffer:
     #: until uploaded)
     nonfinite_count: int | None
 
-    def __init__(self, position, normal, camera_position=None, view=None, material_id=None,
-                 ambient=None, diffuse=None, specular=None, shininess=None,
-                 ambient_light=None, nonfinite="raise", colour_encoding="linear"):
+    def __init__(self, position: Array, normal: Array, camera_position: ArrayLike | None = None,
+                 view: Array | None = None, material_id: Array | None = None,
+                 ambient: Array | None = None, diffuse: Array | None = None,
+                 specular: Array | None = None, shininess: Array | None = None,
+                 ambient_light: Array | None = None, nonfinite: str = "raise",
+                 colour_encoding: str = "linear") -> None:
         if nonfinite not in ("raise", "background"):
             raise ValueError(f"nonfinite: expected 'raise' or 'background', got {nonfinite!r}")
         if colour_encoding not in COLOUR_ENCODINGS:
@@ -88,7 +108,7 @@ class GBuffer:
         if (camera_position is None) == (view is None):
             raise ValueError("camera_position / view: give exactly one of them (the viewer "
                              "position, or per-pixel directions toward the viewer)")
-        inputs = dict(position=position, normal=normal, view=view, ambient=ambient,
+        inputs: dict[str, Any] = dict(position=position, normal=normal, view=view, ambient=ambient,
                       diffuse=diffuse, specular=specular, ambient_light=ambient_light)
         self.on_device = any(is_device_array(v) for v in
                              list(inputs.values()) + [material_id, shininess])
@@ -253,17 +273,17 @@ class GBuffer:
 
     # -- conveniences ---------------------------------------------------------------------------
     @property
-    def shape(self):
+    def shape(self) -> tuple[int, int]:
         return (self.height, self.width)
 
-    def valid_mask(self):
+    def valid_mask(self) -> np.ndarray:
         """(H, W) bool: pixels that are shaded (not background). Host G-buffers only."""
         if self.material_id is None:
             return np.ones(self.shape, dtype=bool)
         ids = self.material_id.get() if is_device_array(self.material_id) else self.material_id
         return ids >= 0
 
-    def check_materials(self, materials):
+    def check_materials(self, materials: Material | Sequence[Material] | None) -> None:
         """ValueError naming `material` when `materials` holds several materials but this
         G-buffer cannot tell them apart (`single_material` is set): every pixel would get
         material 0, silently. None, one Material or a one-element list pass."""
@@ -277,7 +297,7 @@ class GBuffer:
                              "channels={'material_index': ...}), set gbuf.material_id, or "
                              "pass one material")
 
-    def to_host(self):
+    def to_host(self) -> GBuffer:
         """A host copy of a device-resident GBuffer (used by the reference and tests)."""
         if not self.on_device:
             return self
@@ -288,7 +308,7 @@ class GBuffer:
                        diffuse=get(self.diffuse), specular=get(self.specular),
                        shininess=get(self.shininess), ambient_light=get(self.ambient_light))
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         extras = [c for c in COLOUR_CHANNELS + ("shininess", "ambient_light", "material_id")
                   if getattr(self, c) is not None]
         where = "device" if self.on_device else "host"

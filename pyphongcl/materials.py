@@ -16,13 +16,16 @@ Diffuse is kd / pi (Lambert).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ._validate import as_float_array, require_finite, rgb
 from .layout import MATERIAL
 
-def specular_normalisation(n, model):
+
+def specular_normalisation(n: ArrayLike, model: str) -> np.ndarray:
     """c(n) of the energy-conserving specular lobe for `model` ("phong" or "blinn-phong")."""
     n = np.asarray(n, dtype=np.float64)
     if model == "phong":
@@ -34,8 +37,14 @@ class Material:
     """One Phong material. Colours are (r, g, b) linear floats (uint8 and uint16 arrays mean
     value/255 and value/65535)."""
 
-    def __init__(self, ambient=(0.0, 0.0, 0.0), diffuse=(0.8, 0.8, 0.8),
-                 specular=(0.0, 0.0, 0.0), shininess=32.0):
+    ambient: np.ndarray
+    diffuse: np.ndarray
+    specular: np.ndarray
+    shininess: float
+
+    def __init__(self, ambient: ArrayLike = (0.0, 0.0, 0.0),
+                 diffuse: ArrayLike = (0.8, 0.8, 0.8), specular: ArrayLike = (0.0, 0.0, 0.0),
+                 shininess: float = 32.0) -> None:
         self.ambient = rgb("Material.ambient", ambient)
         self.diffuse = rgb("Material.diffuse", diffuse)
         self.specular = rgb("Material.specular", specular)
@@ -55,7 +64,7 @@ class Material:
                 f"specular={rgb3(self.specular)}, shininess={float(self.shininess)!r})")
 
 
-def collect_materials(materials):
+def collect_materials(materials: Material | Sequence[Material] | None) -> list[Material]:
     """`materials` (None, one Material or a sequence) as a list of Material (possibly empty)."""
     if materials is None:
         return []
@@ -70,7 +79,7 @@ def collect_materials(materials):
     return list(materials)
 
 
-def material_table(materials, model):
+def material_table(materials: Sequence[Material], model: str) -> np.ndarray:
     """The kernel's table, float64 (MATERIAL.size, M), rows by name (pyphongcl/layout.py
     MATERIAL). M >= 1."""
     if not materials:

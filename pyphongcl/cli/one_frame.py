@@ -79,6 +79,7 @@ def _shade_and_write(args, shader, gbuf, materials, lights, options, steps, t0, 
         tone = "" if args.exposure == 0 and args.tonemap == "clamp" else (
             f", exposure {args.exposure:+g}, {args.tonemap}")
         print(f"wrote {args.output}: {gbuf.width}x{gbuf.height}, {what}, {args.model}, "
-              f"{frame.describe_precision(shader, options, tolerance)}{tone}{', alpha' if args.alpha else ''}, on "
+              f"{frame.describe_precision(shader, options, tolerance)}{tone}"
+              f"{', alpha' if args.alpha else ''}, on "
               f"{shader.device.name.strip()} ({time.perf_counter() - t0:.2f} s)")
     return 0

@@ -4,16 +4,30 @@ table in its docstring and in exr_layers)."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import os
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .camera_metadata import _camera_from_metadata
-from .exr_layers import (_SCALAR_PASSES, _VECTOR_PASSES, _expected_names, _layer_label, _layers,
-                         _missing, _resolve, _summarise)
+from .exr_layers import (
+    _SCALAR_PASSES,
+    _VECTOR_PASSES,
+    _expected_names,
+    _layer_label,
+    _layers,
+    _missing,
+    _resolve,
+    _summarise,
+)
 from .exr_reader import _ExrFile
 from .oiio_files import _exr_spec, _oiio, _write_atomic
+
+if TYPE_CHECKING:
+    from ..gbuffer import GBuffer
 
 BACKGROUND_DEPTH = 1e9
 MAX_SHININESS_FROM_ROUGHNESS = 1e4
@@ -24,7 +38,7 @@ CHANNEL_FIELDS = ("position", "normal", "view", "diffuse", "ambient", "specular"
                   "depth")
 
 
-def write_gbuffer(path, gbuf):
+def write_gbuffer(path: str | os.PathLike, gbuf: GBuffer) -> Path:
     """Write a GBuffer as a single-part float32 EXR that `read_gbuffer` reads back.
 
     Channels (only those the G-buffer has): P.X/Y/Z (position), N.X/Y/Z (normal), V.X/Y/Z
@@ -78,7 +92,9 @@ def _roughness_to_shininess(r):
     return np.clip(n, 0.0, MAX_SHININESS_FROM_ROUGHNESS)
 
 
-def read_gbuffer(path, layer=None, *, material="auto", camera_position=None, channels=None):
+def read_gbuffer(path: str | os.PathLike, layer: str | None = None, *, material: str = "auto",
+                 camera_position: ArrayLike | None = None,
+                 channels: Mapping[str, str | Sequence[str]] | None = None) -> GBuffer:
     """Read a GBuffer from an EXR file: plain channel names, or multilayer files as Blender
     writes them (channels 'ViewLayer.Position.X', ... in one part, or one part per layer or
     per pass).

@@ -5,10 +5,13 @@ channels) and `read_image` (any of them back as float32)."""
 from __future__ import annotations
 
 import errno
+import os
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..color import linear_to_srgb, to_rgb8
 from ..tonemap import tone_map
@@ -21,7 +24,7 @@ SUFFIXES_TEXT = (".exr (linear float or half) or " + ", ".join(EIGHT_BIT_SUFFIXE
                  + " (8 bits)")
 
 
-def check_suffix(path):
+def check_suffix(path: str | os.PathLike) -> str:
     """ValueError naming `path` unless write_image writes its suffix (case-insensitive)."""
     ext = Path(path).suffix.lower()
     if ext != ".exr" and ext not in EIGHT_BIT_SUFFIXES:
@@ -34,8 +37,10 @@ def check_suffix(path):
 _AOV_SUFFIXES = {1: ("V",), 2: ("X", "Y"), 3: ("R", "G", "B"), 4: ("R", "G", "B", "A")}
 
 
-def write_image(path, image, *, encoding="srgb", half=False, aovs=None, exposure=0.0,
-                tonemap="clamp", alpha=None):
+def write_image(path: str | os.PathLike, image: ArrayLike, *, encoding: str = "srgb",
+                half: bool = False, aovs: Mapping[str, ArrayLike] | None = None,
+                exposure: float = 0.0, tonemap: str = "clamp",
+                alpha: ArrayLike | None = None) -> Path:
     """Write an (H, W, 3) linear image (also (H, W, 1) or (H, W, 4): R, G, B, A).
 
     The colour channels go through, in this order, in every format:
@@ -198,7 +203,7 @@ def _aov_channels(aovs, hw):
 
 
 
-def read_image(path):
+def read_image(path: str | os.PathLike) -> np.ndarray:
     """Read an image as float32 (H, W, C); 8-bit files come back as value/255 (no decoding;
     with alpha, the stored colour as it is, not multiplied by alpha)."""
     oiio = _oiio()

@@ -30,6 +30,7 @@ from .smoothing import DEFAULT_SMOOTH_ANGLE
 from .textures import Texture, read_texture
 from .trimesh_materials import DEFAULT_MATERIAL, DEFAULT_MATERIAL_NAME
 
-__all__ = ["DEFAULT_MATERIAL", "DEFAULT_MATERIAL_NAME", "DEFAULT_SMOOTH_ANGLE", "MeshScene", "PBR_AMBIENT_FRACTION",
+__all__ = ["DEFAULT_MATERIAL", "DEFAULT_MATERIAL_NAME", "DEFAULT_SMOOTH_ANGLE", "MeshScene",
+           "PBR_AMBIENT_FRACTION",
            "PBR_DIELECTRIC_F0", "PBR_SHININESS_RANGE", "Texture", "load_scene", "pbr_to_phong",
            "read_texture", "scene_from_trimesh"]

@@ -29,12 +29,12 @@ from typing import Any
 
 import numpy as np
 
-from .instancing import _instances, _local_geometry, _to_world
 from ..materials import Material
+from .instancing import _instances, _local_geometry, _to_world
 from .mesh_scene import MeshScene
-from .textures import Texture
 from .smoothing import DEFAULT_SMOOTH_ANGLE, check_smooth_angle
 from .texture_finder import _TextureFinder
+from .textures import Texture
 from .trimesh_import import _trimesh
 from .trimesh_materials import DEFAULT_MATERIAL, DEFAULT_MATERIAL_NAME, _copy_material
 

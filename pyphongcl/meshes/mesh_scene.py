@@ -29,12 +29,12 @@ class MeshScene:
     triangles: np.ndarray
     normals: np.ndarray
     material_ids: np.ndarray
-    materials: list = field(default_factory=list)
-    material_names: list = field(default_factory=list)
+    materials: list[Material] = field(default_factory=list)
+    material_names: list[str] = field(default_factory=list)
     uvs: np.ndarray | None = None
-    textures: list = field(default_factory=list)
+    textures: list[Texture | None] = field(default_factory=list)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         tri = np.asarray(self.triangles, np.float64)
         nrm = np.asarray(self.normals, np.float64)
         ids = np.asarray(self.material_ids)
@@ -58,7 +58,8 @@ class MeshScene:
                                 f"got {type(m).__name__}")
         if not self.material_names:
             self.material_names = [f"material{i}" for i in range(len(self.materials))]
-        textures = list(self.textures) if self.textures else [None] * len(self.materials)
+        textures: list[Texture | None] = (list(self.textures) if self.textures
+                                          else [None] * len(self.materials))
         if len(textures) != len(self.materials):
             raise ValueError(f"MeshScene.textures: expected one entry (a Texture or None) per "
                              f"material, {len(self.materials)}, got {len(textures)}")
@@ -89,15 +90,15 @@ class MeshScene:
                 + (f", {textured} textured" if textured else "") + ")")
 
     @property
-    def triangle_count(self):
+    def triangle_count(self) -> int:
         return int(self.triangles.shape[0])
 
     @property
-    def has_textures(self):
+    def has_textures(self) -> bool:
         """True if some material has a texture (and the scene texture coordinates)."""
         return self.uvs is not None and any(t is not None for t in self.textures)
 
-    def bounds(self):
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """(min, max) corners of the axis-aligned box around all vertices."""
         flat = self.triangles.reshape(-1, 3)
         return flat.min(axis=0), flat.max(axis=0)

@@ -14,6 +14,7 @@ clamped to [0, 1]):
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 #: the mapping's constants (see the module docstring)
 PBR_AMBIENT_FRACTION = 0.0
@@ -21,7 +22,8 @@ PBR_DIELECTRIC_F0 = 0.04
 PBR_SHININESS_RANGE = (1.0, 1.0e4)
 
 
-def pbr_to_phong(base_color=(1.0, 1.0, 1.0), metallic=1.0, roughness=1.0):
+def pbr_to_phong(base_color: ArrayLike = (1.0, 1.0, 1.0), metallic: float = 1.0,
+                 roughness: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """(ambient, diffuse, specular, shininess) of the glTF metallic-roughness mapping
     (module docstring). base_color: linear RGB; metallic, roughness: clamped to [0, 1]."""
     b = np.asarray(base_color, np.float64)[:3]

@@ -26,6 +26,7 @@ import os
 import warnings
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..color import srgb_to_linear
 
@@ -35,7 +36,7 @@ class Texture:
     image; finite, >= 0; an (H, W) grey image is replicated), read-only; `source`: where it
     came from (a path or a label, for reports)."""
 
-    def __init__(self, image, source=""):
+    def __init__(self, image: ArrayLike, source: str | os.PathLike = "") -> None:
         img = np.array(image, np.float32)
         if img.ndim == 2:
             img = np.repeat(img[:, :, None], 3, axis=2)
@@ -50,18 +51,18 @@ class Texture:
         self.image, self.source = img, str(source)
 
     @property
-    def height(self):
+    def height(self) -> int:
         return int(self.image.shape[0])
 
     @property
-    def width(self):
+    def width(self) -> int:
         return int(self.image.shape[1])
 
     def __repr__(self):
         return f"Texture({self.width}x{self.height}, {self.source!r})"
 
 
-def read_texture(path, srgb=None):
+def read_texture(path: str | os.PathLike, srgb: bool | None = None) -> Texture:
     """A Texture from an image file (anything OpenImageIO reads; the first subimage, full
     resolution). srgb: decode sRGB to linear; None: for integer formats (8- and 16-bit), not
     for float ones (EXR, HDR, float TIFF). Channels R, G, B by name where the file names them
