@@ -21,8 +21,10 @@ own, named as in its file): an entry with a "name" replaces the scene's material
 (case as written; an unknown name is an error that lists the scene's names), an entry without
 one replaces the material of its position in the list (id i: entry i, as ids index the list);
 the scene's other materials stay. A G-buffer file (shade, shade-many) has no material names:
-the settings file's list is its table, in order; without one, every pixel gets the default
-material pp.Material() (materials=None, as in the API).
+the settings file's list is its table, in order, indexed by the file's material index pass;
+without one, every pixel gets the default material pp.Material() (materials=None, as in the
+API). Several materials for a file without an index pass are an error
+(GBuffer.check_materials in shade_with_options), not a silent material 0.
 
 Lights (--lights N)
 -------------------
@@ -359,11 +361,13 @@ def gbuffer_eye(settings, camera_position=None, where="camera"):
     return tuple(parse_camera(raw, 1, 1, where=where).position)
 
 
-def read_gbuffer_for_command(path, layer=None, material="auto", camera_position=None):
+def read_gbuffer_for_command(path, layer=None, material="auto", camera_position=None,
+                             channels=None):
     """A G-buffer file as the commands read it (shade, shade-many): pyphongcl.io.read_gbuffer,
     its missing-camera error extended with the command line's ways to give one."""
     try:
-        return io.read_gbuffer(path, layer, material=material, camera_position=camera_position)
+        return io.read_gbuffer(path, layer, material=material, camera_position=camera_position,
+                               channels=channels)
     except ValueError as exc:
         if "camera_position=" not in str(exc):
             raise

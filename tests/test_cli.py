@@ -408,3 +408,53 @@ def test_shade_precision_auto(tmp_path, capsys):
                      str(tmp_path / "s.png"), "--precision", "auto", "--tolerance",
                      "0.002"]) == 0
     assert "auto: " in capsys.readouterr().out
+
+
+def test_shade_reads_an_index_pass_and_mapped_channels(tmp_path, capsys):
+    """A file with user-chosen channel names (--channel) and an index pass: the settings
+    file's materials are selected by it (issue 21: auto used to put every pixel on 0); the
+    same file without the index and several materials is an error naming material."""
+    import json
+
+    import OpenImageIO as oiio
+
+    import pyphongcl as pp
+
+    gbuf, _ = pp.scene.demo_gbuffer(24, 16)
+    ids = np.where(gbuf.material_id >= 0, gbuf.material_id % 2, -1)
+    planes = {"pp": gbuf.position, "nn": gbuf.normal}
+    names, data = [], []
+    for prefix, arr in planes.items():
+        for c, comp in enumerate("XYZ"):
+            names.append(f"{prefix}.{comp}")
+            data.append(arr[..., c])
+    names.append("mi")
+    data.append(np.maximum(ids, 0))
+    names.append("dd.Y")
+    data.append(np.where(ids < 0, 1e10, 1.0))
+    spec = oiio.ImageSpec(24, 16, len(names), "float")
+    spec.channelnames = tuple(names)
+    path = tmp_path / "aov.exr"
+    out = oiio.ImageOutput.create(str(path))
+    assert out.open(str(path), spec)
+    assert out.write_image(np.ascontiguousarray(np.stack(data, -1), np.float32))
+    out.close()
+    mats = [{"diffuse": [0.9, 0.1, 0.1]}, {"diffuse": [0.1, 0.1, 0.9]}]
+    lights = [{"type": "point", "position": [0, 3, 2], "intensity": 1.0}]
+    (tmp_path / "s.json").write_text(json.dumps({"materials": mats, "lights": lights,
+                                                 "camera": {"position": [0, 1, 4],
+                                                            "look_at": [0, 0, 0]}}))
+    common = ["shade", str(path), "--config", str(tmp_path / "s.json"), "-o",
+              str(tmp_path / "o.exr"), "-q", "--channel", "position=pp", "--channel",
+              "normal=nn", "--channel", "depth=dd"]
+    assert cli.main(common + ["--channel", "material_index=mi"]) == 0, capsys.readouterr().err
+    img = read_image(tmp_path / "o.exr")
+    fg = ids >= 0
+    red = fg & (ids == 0) & (img[..., 0] > 0.05)
+    blue = fg & (ids == 1) & (img[..., 2] > 0.05)
+    assert red.any() and blue.any()
+    assert np.all(img[red][:, 0] > img[red][:, 2]) and np.all(img[blue][:, 2] > img[blue][:, 0])
+    assert cli.main(common) == 1
+    assert "material: " in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(common + ["--channel", "albedo=x"])
