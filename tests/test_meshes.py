@@ -464,3 +464,16 @@ def test_scene_without_materials_warns_naming_default():
         b.visual = TextureVisuals(material=gold)
         s2.add_geometry(b, geom_name="b")
         assert sorted(scene_from_trimesh(s2).material_names) == ["default", "gold"]
+
+
+def test_crease_normals_batches_agree_and_ignore_degenerate_faces(monkeypatch):
+    from pyphongcl.meshes import smoothing
+
+    sphere = trimesh.creation.icosphere(2)
+    corners = np.asarray(sphere.vertices)[sphere.faces]
+    corners = np.concatenate([corners, [[corners[0, 0]] * 3]])   # a zero-area face at a corner
+    whole = smoothing.crease_normals(corners)
+    monkeypatch.setattr(smoothing, "_PAIR_BATCH", 5)
+    np.testing.assert_array_equal(smoothing.crease_normals(corners), whole)
+    np.testing.assert_array_equal(whole[-1], 0.0)   # the caller puts the face normal there
+    np.testing.assert_allclose(np.linalg.norm(whole[:-1], axis=-1), 1.0, atol=1e-12)

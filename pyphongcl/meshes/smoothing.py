@@ -43,6 +43,19 @@ def _corner_angles(corners):
     return out
 
 
+def _group_by_position(points):
+    """(order, counts): the corner indices sorted so that equal positions are adjacent, and
+    the size of each run of equal positions in that order (a lexsort: np.unique(axis=0) is
+    several times slower)."""
+    pts = points + 0.0   # -0.0 becomes 0.0: both spellings of a coordinate are one position
+    order = np.lexsort((pts[:, 2], pts[:, 1], pts[:, 0]))
+    ordered = pts[order]
+    new = np.concatenate([[True], np.any(ordered[1:] != ordered[:-1], axis=1)])
+    starts = np.flatnonzero(new)
+    counts = np.diff(np.append(starts, len(pts)))
+    return order, counts
+
+
 def check_smooth_angle(angle):
     """`angle` (degrees) as a float in [0, 180], or None (no smoothing); a ValueError or
     TypeError naming smooth_angle otherwise."""
@@ -66,11 +79,7 @@ def crease_normals(corners, angle=DEFAULT_SMOOTH_ANGLE):
     face, face_ok = _unit_rows(np.cross(corners[:, 1] - corners[:, 0],
                                         corners[:, 2] - corners[:, 0]))
     weight = np.where(face_ok[:, None], _corner_angles(corners), 0.0).reshape(-1)
-    # + 0.0 turns -0.0 into 0.0, so both spellings of a coordinate are one position
-    _, pos_id = np.unique(corners.reshape(-1, 3) + 0.0, axis=0, return_inverse=True)
-    pos_id = pos_id.reshape(-1)
-    order = np.argsort(pos_id, kind="stable")
-    counts = np.bincount(pos_id)
+    order, counts = _group_by_position(corners.reshape(-1, 3))
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     cos_limit = np.cos(np.radians(angle)) - 1e-12   # equal normals always smooth together
     acc = np.zeros((3 * n_faces, 3))
