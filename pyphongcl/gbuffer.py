@@ -49,14 +49,8 @@ from typing import TYPE_CHECKING, Any, Union
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validate import (
-    UNORM_SCALE,
-    as_float_array,
-    as_real_array,
-    host_array,
-    require_finite,
-    require_nonnegative,
-)
+from ._validate import (UNORM_SCALE, as_float_array, as_real_array, host_array, require_finite,
+                        require_nonnegative)
 from .color import srgb_to_linear
 
 try:  # pyopencl is a hard dependency, but keep this module importable for the reference alone

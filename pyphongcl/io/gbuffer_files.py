@@ -13,16 +13,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .camera_metadata import _camera_from_metadata
-from .exr_layers import (
-    _SCALAR_PASSES,
-    _VECTOR_PASSES,
-    _expected_names,
-    _layer_label,
-    _layers,
-    _missing,
-    _resolve,
-    _summarise,
-)
+from .exr_layers import (_SCALAR_PASSES, _VECTOR_PASSES, _expected_names, _layer_label, _layers,
+                         _missing, _resolve, _summarise)
 from .exr_reader import _ExrFile
 from .oiio_files import _exr_spec, _oiio, _write_atomic
 
