@@ -50,12 +50,18 @@ silently). Example, every key shown:
 from __future__ import annotations
 
 import json
+import os
+import re
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .lights import DirectionalLights, PointLights, SpotLights
 from .materials import Material
+
+if TYPE_CHECKING:  # scene imports this module's users: import it only for the type
+    from .scene import Camera
 
 TOP_KEYS = ("camera", "lights", "materials", "ambient_light", "background")
 CAMERA_KEYS = ("position", "look_at", "up", "fov_y", "width", "height")
@@ -81,6 +87,22 @@ def _check_keys(where, obj, allowed):
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {', '.join(map(repr, unknown))}; "
                           f"allowed: {', '.join(allowed)}")
+
+
+# "PointLights.range: must be ..." from a class's own check: the JSON key is the argument's
+_CLASS_KEY = re.compile(r"(?:PointLights|SpotLights|DirectionalLights|Material|Camera)"
+                        r"\.([a-z_]+(?:/[a-z_]+)?): (.*)", re.S)
+
+
+def _keyed(where, exc):
+    """A ConfigError for a class's own check (TypeError/ValueError) under `where`, naming
+    the key the class names: 'lights[0]' + 'PointLights.range: ...' -> 'lights[0].range:
+    ...'."""
+    text = str(exc)
+    m = _CLASS_KEY.match(text)
+    if m:
+        return ConfigError(f"{where}.{m.group(1)}: {m.group(2)}")
+    return ConfigError(f"{where}: {text}")
 
 
 def _number(where, value):
@@ -111,7 +133,7 @@ def _rgb(where, value):
     """A number (grey) or [r, g, b] -> an RGB tuple."""
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         return (float(value),) * 3
-    if np.ndim(value) != 1:
+    if np.ndim(value) != 1 or np.shape(value) != (3,):
         raise ConfigError(f"{where}: expected a number or [r, g, b], got {json.dumps(value)}")
     return tuple(_vectors(where, value)[0])
 
@@ -148,7 +170,8 @@ def _range_options(where, group, count):
     return kw
 
 
-def parse_lights(value, where="lights", shadows=None):
+def parse_lights(value: Any, where: str = "lights", shadows: list[bool] | None = None
+                 ) -> list[PointLights | SpotLights | DirectionalLights]:
     """The "lights" list -> a list of PointLights / DirectionalLights. shadows: a list that
     gets one bool per light set made (its group's "shadows"); None: "shadows": true is an error
     (where no scene can cast them)."""
@@ -156,7 +179,7 @@ def parse_lights(value, where="lights", shadows=None):
 
     if not isinstance(value, list):
         raise ConfigError(f"{where}: expected a list of light groups")
-    out = []
+    out: list[PointLights | SpotLights | DirectionalLights] = []
     for i, group in enumerate(value):
         w = f"{where}[{i}]"
         if not isinstance(group, dict) or group.get("type") not in LIGHT_KEYS:
@@ -214,18 +237,20 @@ def parse_lights(value, where="lights", shadows=None):
         except ConfigError:
             raise
         except (TypeError, ValueError) as exc:  # the light classes' own checks
-            raise ConfigError(f"{w}: {exc}") from None
+            raise _keyed(w, exc) from None
         if shadows is not None:
             shadows.extend([wants] * (len(out) - made))
     return out
 
 
-def parse_materials(value, where="materials"):
+def parse_materials(value: Any, where: str = "materials"
+                    ) -> tuple[list[Material], list[str | None]]:
     """The "materials" list -> (list of Material, list of names: the entry's "name", None
     where it has none). Two entries of one name are an error."""
     if not isinstance(value, list):
         raise ConfigError(f"{where}: expected a list of materials")
-    mats, names = [], []
+    mats: list[Material] = []
+    names: list[str | None] = []
     for i, entry in enumerate(value):
         w = f"{where}[{i}]"
         _check_keys(w, entry, MATERIAL_KEYS)
@@ -238,7 +263,7 @@ def parse_materials(value, where="materials"):
         try:
             mats.append(Material(**kw))
         except (TypeError, ValueError) as exc:
-            raise ConfigError(f"{w}: {exc}") from None
+            raise _keyed(w, exc) from None
         name = entry.get("name")
         if name is not None and (not isinstance(name, str) or not name):
             raise ConfigError(f"{w}.name: expected a non-empty string, got {json.dumps(name)}")
@@ -249,15 +274,35 @@ def parse_materials(value, where="materials"):
     return mats, names
 
 
-def parse_camera(value, width, height, where="camera"):
+def check_camera(value: Any, where: str = "camera") -> dict[str, Any]:
+    """The settings file's camera checked field by field, before any image size is known
+    (parse_camera makes the Camera later): a ConfigError naming the key, e.g.
+    'camera.fov_y: expected a number, got "wide"'. Returns `value`."""
+    _check_keys(where, value, CAMERA_KEYS)
+    for key in ("position", "look_at", "up"):
+        if key in value and len(_vectors(f"{where}.{key}", value[key])) != 1:
+            raise ConfigError(f"{where}.{key}: expected one [x, y, z], got "
+                              f"{json.dumps(value[key])}")
+    if "fov_y" in value:
+        fov = _number(f"{where}.fov_y", value["fov_y"])
+        if not 0.0 < fov < 180.0:
+            raise ConfigError(f"{where}.fov_y: expected degrees in (0, 180), got {fov:g}")
+    for key in ("width", "height"):
+        v = value.get(key, 1)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ConfigError(f"{where}.{key}: expected a positive integer, got {json.dumps(v)}")
+    return value
+
+
+def parse_camera(value: Any, width: int, height: int, where: str = "camera") -> Camera:
     from .scene import Camera
 
     _check_keys(where, value, CAMERA_KEYS)
     for key in ("position", "look_at"):
         if key not in value:
             raise ConfigError(f"{where}.{key}: required")
-    kw = {k: tuple(_vectors(f"{where}.{k}", value[k])[0]) for k in ("position", "look_at", "up")
-          if k in value}
+    kw: dict[str, Any] = {k: tuple(_vectors(f"{where}.{k}", value[k])[0])
+                          for k in ("position", "look_at", "up") if k in value}
     if "fov_y" in value:
         kw["fov_y"] = _number(f"{where}.fov_y", value["fov_y"])
     for key, default in (("width", width), ("height", height)):
@@ -268,10 +313,10 @@ def parse_camera(value, width, height, where="camera"):
     try:
         return Camera(**kw)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{where}: {exc}") from None
+        raise _keyed(where, exc) from None
 
 
-def read_json(path, what="settings"):
+def read_json(path: str | os.PathLike, what: str = "settings") -> Any:
     """The JSON value in `path`; FileNotFoundError or ConfigError naming the file."""
     path = Path(path)
     try:
@@ -282,7 +327,7 @@ def read_json(path, what="settings"):
         raise ConfigError(f"{path}: not valid JSON: {exc}") from None
 
 
-def load_config(path):
+def load_config(path: str | os.PathLike) -> dict[str, Any]:
     """Read and check a settings file: a dict with the keys present, each parsed except
     camera (kept raw: it needs the image size, see parse_camera); "materials" comes with
     "material_names" (None where an entry has no name), "shadows" (only where some group asks
@@ -291,13 +336,12 @@ def load_config(path):
     path = Path(path)
     data = read_json(path)
     _check_keys(str(path), data, TOP_KEYS)
-    out = {"source": str(path)}
+    out: dict[str, Any] = {"source": str(path)}
     try:
         if "camera" in data:
-            _check_keys("camera", data["camera"], CAMERA_KEYS)
-            out["camera"] = data["camera"]
+            out["camera"] = check_camera(data["camera"])
         if "lights" in data:
-            flags = []
+            flags: list[bool] = []
             out["lights"] = parse_lights(data["lights"], shadows=flags)
             if any(flags):   # one per set of "lights": which get shadow maps
                 out["shadows"] = flags

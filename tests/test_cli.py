@@ -357,3 +357,104 @@ def test_settings_materials_reach_the_rasteriser_of_a_textured_mesh(tmp_path):
                           outs[0][..., :3].shape)
     assert lit.any()
     np.testing.assert_allclose(outs[1][..., :3][lit], 0.5 * outs[0][..., :3][lit], rtol=1e-5)
+
+
+def test_version(capsys):
+    import pyphongcl as pp
+    from pyphongcl._version import _from_pyproject
+
+    assert isinstance(pp.__version__, str) and pp.__version__[0].isdigit()
+    # a source checkout: the version is its pyproject.toml's
+    from pathlib import Path
+    root = Path(pp.__file__).resolve().parent.parent
+    if (root / "pyproject.toml").exists():
+        assert pp.__version__ == _from_pyproject(root / "pyproject.toml")
+    with pytest.raises(SystemExit) as info:
+        cli.main(["--version"])
+    assert info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"pyphongcl {pp.__version__}"
+
+
+def test_precision_auto_and_tolerance(tmp_path, capsys):
+    out = tmp_path / "auto.png"
+    assert cli.main(["render", "-o", str(out), "--width", "32", "--height", "16",
+                     "--lights", "3", "--precision", "auto", "--tolerance", "0.01"]) == 0
+    line = capsys.readouterr().out
+    assert "auto: " in line and "(tolerance 0.01)" in line, line
+    ran = line.split("auto: ")[1].split(",")[0].split(" ")[0]
+    assert ran in ("float64", "float32", "fast"), line
+    assert read_image(out).shape == (16, 32, 3)
+    # the default tolerance, quiet: nothing printed
+    assert cli.main(["render", "-o", str(out), "--width", "32", "--height", "16", "-q",
+                     "--precision", "auto"]) == 0
+    assert capsys.readouterr().out == ""
+    # --tolerance needs auto; and a number > 0
+    assert cli.main(["render", "-o", str(out), "--width", "8", "--height", "8",
+                     "--precision", "fast", "--tolerance", "0.01"]) == 1
+    assert "tolerance: only with precision 'auto'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as info:
+        cli.main(["render", "--precision", "auto", "--tolerance", "0"])
+    assert info.value.code == 2
+    assert "--tolerance" in capsys.readouterr().err
+
+
+def test_shade_precision_auto(tmp_path, capsys):
+    import pyphongcl as pp
+    from pyphongcl.io import write_gbuffer
+
+    gbuf, _ = pp.scene.demo_gbuffer(24, 16)
+    write_gbuffer(tmp_path / "g.exr", gbuf)
+    assert cli.main(["shade", str(tmp_path / "g.exr"), "--lights", "4", "-o",
+                     str(tmp_path / "s.png"), "--precision", "auto", "--tolerance",
+                     "0.002"]) == 0
+    assert "auto: " in capsys.readouterr().out
+
+
+def test_shade_reads_an_index_pass_and_mapped_channels(tmp_path, capsys):
+    """A file with user-chosen channel names (--channel) and an index pass: the settings
+    file's materials are selected by it (issue 21: auto used to put every pixel on 0); the
+    same file without the index and several materials is an error naming material."""
+    import json
+
+    import OpenImageIO as oiio
+
+    import pyphongcl as pp
+
+    gbuf, _ = pp.scene.demo_gbuffer(24, 16)
+    ids = np.where(gbuf.material_id >= 0, gbuf.material_id % 2, -1)
+    planes = {"pp": gbuf.position, "nn": gbuf.normal}
+    names, data = [], []
+    for prefix, arr in planes.items():
+        for c, comp in enumerate("XYZ"):
+            names.append(f"{prefix}.{comp}")
+            data.append(arr[..., c])
+    names.append("mi")
+    data.append(np.maximum(ids, 0))
+    names.append("dd.Y")
+    data.append(np.where(ids < 0, 1e10, 1.0))
+    spec = oiio.ImageSpec(24, 16, len(names), "float")
+    spec.channelnames = tuple(names)
+    path = tmp_path / "aov.exr"
+    out = oiio.ImageOutput.create(str(path))
+    assert out.open(str(path), spec)
+    assert out.write_image(np.ascontiguousarray(np.stack(data, -1), np.float32))
+    out.close()
+    mats = [{"diffuse": [0.9, 0.1, 0.1]}, {"diffuse": [0.1, 0.1, 0.9]}]
+    lights = [{"type": "point", "position": [0, 3, 2], "intensity": 1.0}]
+    (tmp_path / "s.json").write_text(json.dumps({"materials": mats, "lights": lights,
+                                                 "camera": {"position": [0, 1, 4],
+                                                            "look_at": [0, 0, 0]}}))
+    common = ["shade", str(path), "--config", str(tmp_path / "s.json"), "-o",
+              str(tmp_path / "o.exr"), "-q", "--channel", "position=pp", "--channel",
+              "normal=nn", "--channel", "depth=dd"]
+    assert cli.main(common + ["--channel", "material_index=mi"]) == 0, capsys.readouterr().err
+    img = read_image(tmp_path / "o.exr")
+    fg = ids >= 0
+    red = fg & (ids == 0) & (img[..., 0] > 0.05)
+    blue = fg & (ids == 1) & (img[..., 2] > 0.05)
+    assert red.any() and blue.any()
+    assert np.all(img[red][:, 0] > img[red][:, 2]) and np.all(img[blue][:, 2] > img[blue][:, 0])
+    assert cli.main(common) == 1
+    assert "material: " in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli.main(common + ["--channel", "albedo=x"])

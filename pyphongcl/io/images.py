@@ -5,10 +5,13 @@ channels) and `read_image` (any of them back as float32)."""
 from __future__ import annotations
 
 import errno
+import os
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..color import linear_to_srgb, to_rgb8
 from ..tonemap import tone_map
@@ -16,12 +19,28 @@ from .oiio_files import _exr_spec, _oiio, _write_atomic
 
 #: the 8-bit formats write_image writes (every other suffix but .exr is refused)
 EIGHT_BIT_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".tga")
+#: every suffix write_image writes, in words (its error text and the CLI's)
+SUFFIXES_TEXT = (".exr (linear float or half) or " + ", ".join(EIGHT_BIT_SUFFIXES)
+                 + " (8 bits)")
+
+
+def check_suffix(path: str | os.PathLike) -> str:
+    """ValueError naming `path` unless write_image writes its suffix (case-insensitive)."""
+    ext = Path(path).suffix.lower()
+    if ext != ".exr" and ext not in EIGHT_BIT_SUFFIXES:
+        raise ValueError(f"path: {Path(path).name}: unsupported image extension {ext!r}; "
+                         f"write_image writes {SUFFIXES_TEXT}")
+    return ext
+
+
 # component suffixes of the extra channels written by write_image(aovs=...), by channel count
 _AOV_SUFFIXES = {1: ("V",), 2: ("X", "Y"), 3: ("R", "G", "B"), 4: ("R", "G", "B", "A")}
 
 
-def write_image(path, image, *, encoding="srgb", half=False, aovs=None, exposure=0.0,
-                tonemap="clamp", alpha=None):
+def write_image(path: str | os.PathLike, image: ArrayLike, *, encoding: str = "srgb",
+                half: bool = False, aovs: Mapping[str, ArrayLike] | None = None,
+                exposure: float = 0.0, tonemap: str = "clamp",
+                alpha: ArrayLike | None = None) -> Path:
     """Write an (H, W, 3) linear image (also (H, W, 1) or (H, W, 4): R, G, B, A).
 
     The colour channels go through, in this order, in every format:
@@ -70,9 +89,7 @@ def write_image(path, image, *, encoding="srgb", half=False, aovs=None, exposure
         raise ValueError(f"image: expected shape (H, W, 3), got {img.shape}")
     if encoding not in ("srgb", "linear"):
         raise ValueError(f"encoding: expected 'srgb' or 'linear', got {encoding!r}")
-    ext = path.suffix.lower()
-    if ext != ".exr" and ext not in EIGHT_BIT_SUFFIXES:
-        raise ValueError(f"path: unsupported image extension {ext!r} (use .exr or .png)")
+    ext = check_suffix(path)
     colour = tone_map(img[..., :3], tonemap, exposure)
     if alpha is not None:
         a = _coverage(alpha, img.shape)
@@ -186,7 +203,7 @@ def _aov_channels(aovs, hw):
 
 
 
-def read_image(path):
+def read_image(path: str | os.PathLike) -> np.ndarray:
     """Read an image as float32 (H, W, C); 8-bit files come back as value/255 (no decoding;
     with alpha, the stored colour as it is, not multiplied by alpha)."""
     oiio = _oiio()
