@@ -202,6 +202,7 @@ def shade_with_condition(gbuffer, materials=None, lights=None, ambient_light=(0.
     R.V has no such division: kappa = 1 (weighted equals image)."""
     if not isinstance(gbuffer, GBuffer):
         raise TypeError(f"gbuffer: expected a GBuffer, got {type(gbuffer).__name__}")
+    gbuffer.check_materials(materials)
     if model not in ("phong", "blinn-phong"):
         raise ValueError(f"model: expected 'phong' or 'blinn-phong', got {model!r}")
     gbuf = gbuffer.to_host()

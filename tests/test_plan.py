@@ -113,3 +113,18 @@ def test_the_shader_stays_a_thin_facade():
     long = [(n.name, n.end_lineno - n.lineno + 1) for n in ast.walk(ast.parse(src))
             if isinstance(n, ast.FunctionDef) and n.end_lineno - n.lineno + 1 > 40]
     assert not long, f"{path.name}: functions over 40 lines: {long}"
+
+
+def test_several_materials_on_a_gbuffer_that_cannot_tell_them_apart_are_refused(shader):
+    """A G-buffer read from a file without a material index pass (GBuffer.single_material)
+    shaded with several materials: the API refuses as the CLI does (never material 0 for
+    every pixel, silently); one material passes."""
+    g, mats, lights, _ = pp.scene.demo_scene(16, 12, lights=2)
+    g = pp.GBuffer(position=g.position, normal=g.normal, camera_position=g.camera_position)
+    g.single_material = "test.exr: no material index pass"
+    with pytest.raises(ValueError, match="material: test.exr"):
+        shader.shade(g, mats, lights)
+    with pytest.raises(ValueError, match="material: test.exr"):
+        pp.reference.shade(g, mats, lights)
+    np.testing.assert_allclose(shader.shade(g, mats[0], lights),
+                               pp.reference.shade(g, mats[0], lights), rtol=1e-4, atol=1e-5)

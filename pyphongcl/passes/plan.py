@@ -59,6 +59,7 @@ from .. import _cl
 from .. import culling as culling_mod
 from .. import precision as precision_mod
 from .._validate import plain, rgb
+from ..gbuffer import GBuffer
 from ..variants import PRECISIONS
 from . import shading
 from .culling import build_tile_lists, local_tile_lists
@@ -157,6 +158,8 @@ class FramePlan:
         self.queue = queue or shader.queue
         self.wait_for = list(wait_for or [])
         first = "float32" if auto else precision   # "auto": float32 planes decide
+        if isinstance(gbuffer, GBuffer):   # a file without an index pass and several materials
+            gbuffer.check_materials(materials)
         self.dev = shader.upload(gbuffer, precision=first, queue=self.queue, wait_for=wait_for)
         self.planes = self.dev.planes(real_type(first), self.queue, wait_for)
         self.inputs = self.memo.scene_inputs(self.dev, self.planes, materials, lights, model)
