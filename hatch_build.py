@@ -10,6 +10,8 @@ from pathlib import Path
 from hatchling.builders.hooks.plugin.interface import BuildHookInterface
 
 SHIPPED = {"kernels": ("*.cl", "*.h"), "bench": ("*.py", "*.md")}
+#: folders shipped with their subfolders (kernels/raster/...); bench/ keeps its top level only
+RECURSIVE = {"kernels"}
 
 
 class ShipFolders(BuildHookInterface):
@@ -19,5 +21,8 @@ class ShipFolders(BuildHookInterface):
         root = Path(self.root)
         for folder, patterns in SHIPPED.items():
             for pattern in patterns:
-                for path in sorted((root / folder).glob(pattern)):
-                    build_data["force_include"][str(path)] = f"pyphongcl/{folder}/{path.name}"
+                top = root / folder
+                found = top.rglob(pattern) if folder in RECURSIVE else top.glob(pattern)
+                for path in sorted(found):
+                    rel = path.relative_to(top).as_posix()
+                    build_data["force_include"][str(path)] = f"pyphongcl/{folder}/{rel}"

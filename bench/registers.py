@@ -1,46 +1,45 @@
-"""Register pressure of the exported kernels, read off clang's AMDGPU backend.
+"""Register pressure of the exported kernels, read off clang's AMDGPU backend and NVIDIA's ptxas.
 
     python -m pyphongcl kernels --target gpu --out DIR
-    python -m bench.registers DIR [--gpu gfx906,gfx1030] [--min-occupancy 4]
-                                  [--hold PREFIX,...] [--jobs 2] [--libclc DIR]
+    python -m bench.registers DIR [--gpu gfx906,gfx1030,sm_90] [--min-occupancy 4]
+                                  [--min-warps 32] [--hold PREFIX,...] [--jobs 2]
+                                  [--libclc DIR] [--ptxas PATH]
 
 What it measures. Every DIR/NAME.cl is compiled with the options in DIR/NAME.opts by
-clang-19 for each --gpu (OpenCL C 1.2, -O3, libclc linked as builtin bitcode), with
--Rpass-analysis=kernel-resource-usage. The backend then reports, per function after register
-allocation, the vector registers one lane needs ("VGPRs"), how many of them it had to spill
-("VGPRs Spill"), the private scratch memory per lane ("ScratchSize") and the waves a SIMD can
-keep resident with that many registers ("Occupancy [waves/SIMD]"). One row per
-file x gpu x function is printed: VGPRs, spilled, scratch, occupancy.
+clang-19 for each --gpu (OpenCL C 1.2, -O3, libclc linked as builtin bitcode). One row per
+file x gpu x function is printed: registers, spilled, scratch, occupancy.
+  AMD (gfxNNN): clang's AMDGPU backend with -Rpass-analysis=kernel-resource-usage reports, per
+    function after register allocation, the vector registers one lane needs ("VGPRs"), how many
+    of them it had to spill ("VGPRs Spill"), the private scratch memory per lane
+    ("ScratchSize") and the waves a SIMD can keep resident ("Occupancy [waves/SIMD]", of 10 on
+    gfx906, 16 on gfx1030).
+  NVIDIA (sm_NN, e.g. sm_90 = H100): clang's NVPTX backend (target nvptx64-nvidia-nvcl, libclc's
+    nvptx64--nvidiacl.bc) writes PTX, and NVIDIA's own ptxas -v (the assembler the driver runs)
+    reports per kernel the registers per thread, the bytes of spill stores and the stack frame.
+    Occupancy is resident warps per SM, from the registers alone (nvidia_warps): 65536
+    registers per SM, allocated per warp in units of 256, work-groups of 64 work-items
+    (pyphongcl's PREFERRED_LOCAL_SIZE), at most 64 warps (sm_90) and 32 groups per SM.
 
-Why. Nothing here runs on an AMD GPU: the AMDGPU backend is the one GPU code generator at hand
-offline, and it is used as a stand-in. The shading kernels are a light loop of arithmetic over a
-pixel's G-buffer values and its light sums, so how many registers they keep live is mostly a
-property of the kernel, not of the compiler. NVIDIA and Intel GPUs give a lane a register file
-of about the same size (NVIDIA: 64K 32-bit registers per SM, 64 per thread at full occupancy,
-255 at most; Intel: 128 GRFs of 32 bytes per hardware thread, 64-128 registers per lane in
-SIMD16/SIMD8), so a kernel that spills on gfx906/gfx1030, or that leaves few waves resident
-there, will likely spill or run at low occupancy on those too, and then has too few threads in
-flight to hide the latency of its G-buffer loads. A kernel change that costs registers shows
-up here, on a machine without a GPU.
+Why. Nothing here runs on a GPU: the backends are the GPU code generators at hand offline. The
+shading kernels are a light loop of arithmetic over a pixel's G-buffer values and its light
+sums, so how many registers they keep live is mostly a property of the kernel; a kernel that
+spills, or leaves few waves or warps resident, has too few threads in flight to hide the
+latency of its G-buffer loads. A kernel change that costs registers shows up here, on a
+machine without a GPU; a kernel that does not compile for a GPU compiler fails here.
 
-What is held. The gpu target's kernels must not spill (any VGPR spill fails the run), and the
-files named by --hold (by prefix, e.g. the float32 and fast shading variants
-shade_phong_fast,shade_phong_float32,shade_blinn_phong_fast,shade_blinn_phong_float32) must
-keep at least --min-occupancy waves per SIMD (default 4) on every --gpu. float64 shading is not
-held to that: every double takes two 32-bit registers, and those kernels keep 2-3 waves on
-gfx906 (a few simpler variants keep 4-5), which is expected and reported, not failed.
+What is held. The gpu target's kernels must compile and not spill (any spill fails the run),
+and the files named by --hold (by prefix, e.g. the float32 and fast shading variants) must keep
+at least --min-occupancy waves per SIMD (default 4) on every AMD --gpu and --min-warps resident
+warps per SM (default 32) on every NVIDIA --gpu. float64 shading is not held: every double
+takes two 32-bit registers; its figures are reported, not failed.
 
 Exit status: 0 when everything compiled and held; 1 when a file fails to compile (or reports no
-function), a kernel spills, or a held kernel runs below --min-occupancy; 2 when the tools are
-missing (clang-19, or the libclc bitcode for a --gpu) or DIR holds no .cl file, with a message
-saying what is missing.
+function), a kernel spills, or a held kernel runs below its occupancy floor; 2 when the tools
+are missing (clang-19, the libclc bitcode for a --gpu, ptxas for an sm_NN) or DIR holds no .cl
+file, with a message saying what is missing.
 
-libclc. The builtins come from Debian's libclc-19 package, <gpu>-amdgcn-mesa-mesa3d.bc. It
-conflicts with libclc-15, which Mesa's OpenCL driver needs, so it is not installed: on first
-use `apt-get download libclc-19` fetches the .deb into the cache directory
-($XDG_CACHE_HOME or ~/.cache)/pyphongcl/libclc-19 and `dpkg -x` unpacks it there; later runs
-reuse it. /usr/lib/clc is used instead when it belongs to an installed libclc-19, and --libclc
-DIR (or PYPHONGCL_LIBCLC) names a directory holding the .bc files directly.
+The toolchain (clang-19, libclc-19's bitcode, ptxas) is found or fetched by
+bench/gpu_toolchain.py.
 
 SGPR spills (into VGPR lanes, not memory) are not counted as spills. Functions that are not
 kernels (called, not inlined) are listed without an occupancy and are only checked for spills.
@@ -53,7 +52,6 @@ import concurrent.futures
 import os
 import re
 import shlex
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -61,114 +59,24 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-CLANG = "clang-19"
-LIBCLC_PACKAGE = "libclc-19"
-SYSTEM_CLC = Path("/usr/lib/clc")
-DEFAULT_GPUS = ("gfx906", "gfx1030")
+from .gpu_toolchain import (CLANG, ToolMissing, find_clang, find_libclc,  # noqa: F401
+                            find_ptxas, is_nvidia)
+
+DEFAULT_GPUS = ("gfx906", "gfx1030", "sm_90")
 DEFAULT_MIN_OCCUPANCY = 4
+DEFAULT_MIN_WARPS = 32
 COMPILE_TIMEOUT_S = 600
 
-
-class ToolMissing(Exception):
-    """clang-19 or a libclc bitcode cannot be had; the message says what to do."""
-
-
-# --------------------------------------------------------------------------- libclc
-
-def bitcode_name(gpu: str) -> str:
-    return f"{gpu}-amdgcn-mesa-mesa3d.bc"
-
-
-def cache_root() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "pyphongcl" / LIBCLC_PACKAGE
-
-
-def _system_clc_is_19() -> bool:
-    """True when /usr/lib/clc is (at least partly) the installed libclc-19 package; there is
-    usually an older libclc there (Mesa's), whose bitcode clang-19 should not link. Without
-    dpkg there is no telling which libclc it is: pass --libclc /usr/lib/clc to use it."""
-    query = shutil.which("dpkg-query")
-    if query is None:
-        return False
-    try:
-        out = subprocess.run([query, "-W", "-f", "${Status}", LIBCLC_PACKAGE],
-                             capture_output=True, text=True, timeout=30)
-    except (OSError, subprocess.SubprocessError):
-        return False
-    return out.returncode == 0 and out.stdout.strip().endswith(" installed")
-
-
-def _download_libclc(root: Path) -> None:
-    """apt-get download + dpkg -x into `root` (made atomically: a run that loses a race to
-    another uses the winner's copy)."""
-    for tool in ("apt-get", "dpkg"):
-        if shutil.which(tool) is None:
-            raise ToolMissing(f"cannot fetch {LIBCLC_PACKAGE}: no {tool} here; pass --libclc DIR "
-                              f"(a directory holding {bitcode_name('<gpu>')})")
-    root.parent.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix=".libclc-", dir=root.parent))
-    try:
-        got = subprocess.run(["apt-get", "download", LIBCLC_PACKAGE], cwd=work,
-                             capture_output=True, text=True, timeout=600)
-        debs = sorted(work.glob(f"{LIBCLC_PACKAGE}_*.deb"))
-        if got.returncode != 0 or not debs:
-            tail = (got.stderr or got.stdout).strip().splitlines()[-3:]
-            raise ToolMissing(f"`apt-get download {LIBCLC_PACKAGE}` failed (no network or no "
-                              f"such package?): " + " | ".join(tail))
-        unpacked = work / "root"
-        ex = subprocess.run(["dpkg", "-x", str(debs[0]), str(unpacked)],
-                            capture_output=True, text=True, timeout=600)
-        if ex.returncode != 0:
-            raise ToolMissing(f"`dpkg -x {debs[0].name}` failed: {ex.stderr.strip()}")
-        try:
-            os.rename(unpacked, root)
-        except OSError:
-            if not root.is_dir():
-                raise
-    except subprocess.TimeoutExpired as exc:
-        raise ToolMissing(f"fetching {LIBCLC_PACKAGE} timed out: {exc}") from None
-    finally:
-        shutil.rmtree(work, ignore_errors=True)
-
-
-def find_libclc(gpus, libclc_dir: str | None = None, fetch: bool = True) -> dict[str, Path]:
-    """{gpu: path of its libclc-19 bitcode}; raises ToolMissing when one cannot be had."""
-    libclc_dir = libclc_dir or os.environ.get("PYPHONGCL_LIBCLC")
-    if libclc_dir:
-        dirs = [Path(libclc_dir)]
-    else:
-        dirs = [SYSTEM_CLC] if _system_clc_is_19() else []
-        dirs.append(cache_root() / "usr" / "lib" / "clc")
-
-    def look():
-        found = {}
-        for gpu in gpus:
-            for d in dirs:
-                if (d / bitcode_name(gpu)).is_file():
-                    found[gpu] = d / bitcode_name(gpu)
-                    break
-        return found
-
-    found = look()
-    missing = [g for g in gpus if g not in found]
-    if missing and not libclc_dir and fetch and not cache_root().is_dir():
-        _download_libclc(cache_root())
-        found = look()
-        missing = [g for g in gpus if g not in found]
-    if missing:
-        where = ", ".join(str(d) for d in dirs)
-        raise ToolMissing(f"no libclc bitcode for {', '.join(missing)} "
-                          f"({', '.join(bitcode_name(g) for g in missing)}) in {where}; "
-                          f"is the gpu name right? (see {LIBCLC_PACKAGE}'s file list)")
-    return found
-
-
-def find_clang() -> str:
-    path = shutil.which(CLANG)
-    if path is None:
-        raise ToolMissing(f"{CLANG} not found on PATH (Debian: apt-get install {CLANG})")
-    return path
+#: NVIDIA register file and warp limits per SM, by architecture (CUDA C Programming Guide,
+#: "Compute Capabilities", table "Technical Specifications per Compute Capability")
+NVIDIA_SM = {"sm_70": dict(regs=65536, warps=64, groups=32),
+             "sm_75": dict(regs=65536, warps=32, groups=16),
+             "sm_80": dict(regs=65536, warps=64, groups=32),
+             "sm_86": dict(regs=65536, warps=48, groups=16),
+             "sm_89": dict(regs=65536, warps=48, groups=24),
+             "sm_90": dict(regs=65536, warps=64, groups=32)}
+#: work-items per work-group the occupancy model assumes (pyphongcl._cl.PREFERRED_LOCAL_SIZE)
+GROUP_SIZE = 64
 
 
 # --------------------------------------------------------------------------- compiling
@@ -176,10 +84,10 @@ def find_clang() -> str:
 @dataclass
 class Function:
     name: str
-    vgprs: int | None = None
-    spilled: int | None = None
-    scratch: int | None = None
-    occupancy: int | None = None   # None: not a kernel (the backend reports none for callees)
+    vgprs: int | None = None       # AMD: VGPRs per lane; NVIDIA: registers per thread
+    spilled: int | None = None     # AMD: VGPRs spilled; NVIDIA: bytes of spill stores
+    scratch: int | None = None     # AMD: scratch bytes per lane; NVIDIA: stack frame bytes
+    occupancy: int | None = None   # AMD: waves/SIMD; NVIDIA: warps/SM; None: not a kernel
 
 
 @dataclass
@@ -216,14 +124,61 @@ def parse_remarks(stderr: str) -> list[Function]:
     return functions
 
 
+def nvidia_warps(registers: int, gpu: str = "sm_90", group: int = GROUP_SIZE) -> int:
+    """Resident warps per SM for a kernel of `registers` per thread in work-groups of `group`:
+    registers are allocated per warp in units of 256 (8 per thread), whole groups at a time."""
+    sm = NVIDIA_SM[gpu]
+    per_warp = -(-max(registers, 1) * 32 // 256) * 256
+    warps_per_group = -(-group // 32)
+    groups = min(sm["regs"] // (per_warp * warps_per_group), sm["warps"] // warps_per_group,
+                 sm["groups"])
+    return groups * warps_per_group
+
+
+_PTX_ENTRY = re.compile(r"Compiling entry function '(?P<name>[^']+)'")
+_PTX_FUNC = re.compile(r"Function properties for (?P<name>\S+)")
+_PTX_STACK = re.compile(r"(?P<stack>\d+) bytes stack frame, (?P<spill>\d+) bytes spill stores")
+_PTX_REGS = re.compile(r"Used (?P<regs>\d+) registers")
+
+
+def parse_ptxas(stderr: str, gpu: str = "sm_90") -> list[Function]:
+    """ptxas -v's report: one Function per entry function (a kernel: registers, spill stores,
+    stack frame, warps per SM) and per called function (spills and stack only)."""
+    functions: dict[str, Function] = {}
+    entries: set[str] = set()
+    current = None
+    for line in stderr.splitlines():
+        m = _PTX_ENTRY.search(line) or _PTX_FUNC.search(line)
+        if m:
+            name = m.group("name")
+            current = functions.setdefault(name, Function(name))
+            if _PTX_ENTRY.search(line):
+                entries.add(name)
+            continue
+        if current is None:
+            continue
+        m = _PTX_STACK.search(line)
+        if m:
+            current.scratch, current.spilled = int(m.group("stack")), int(m.group("spill"))
+        m = _PTX_REGS.search(line)
+        if m:
+            current.vgprs = int(m.group("regs"))
+            if current.name in entries:
+                current.occupancy = nvidia_warps(current.vgprs, gpu)
+    return list(functions.values())
+
+
 def compile_command(clang: str, gpu: str, bitcode: Path, cl_file: Path,
-                    opts: list[str]) -> list[str]:
-    return [clang, "-x", "cl", "-cl-std=CL1.2", "-target", "amdgcn-mesa-mesa3d",
-            f"-mcpu={gpu}", "-nogpulib", "-O3",
-            "-Xclang", "-finclude-default-header",
-            "-Xclang", "-mlink-builtin-bitcode", "-Xclang", str(bitcode),
-            "-Rpass-analysis=kernel-resource-usage", "-S", "-o", os.devnull,
-            *opts, str(cl_file)]
+                    opts: list[str], out: str = os.devnull) -> list[str]:
+    common = ["-x", "cl", "-cl-std=CL1.2", "-O3", "-Xclang", "-finclude-default-header",
+              "-Xclang", "-mlink-builtin-bitcode", "-Xclang", str(bitcode)]
+    if is_nvidia(gpu):
+        # libclc's nvptx bitcode is built for triple nvptx64-unknown-nvidiacl: the same target,
+        # spelt differently (the linker's warning says only that)
+        return [clang, *common, "-target", "nvptx64-nvidia-nvcl", "-Xclang", "-target-cpu",
+                "-Xclang", gpu, "-Wno-linker-warnings", "-S", "-o", out, *opts, str(cl_file)]
+    return [clang, *common, "-target", "amdgcn-mesa-mesa3d", f"-mcpu={gpu}", "-nogpulib",
+            "-Rpass-analysis=kernel-resource-usage", "-S", "-o", out, *opts, str(cl_file)]
 
 
 def _errors(stderr: str, limit: int = 6) -> str:
@@ -232,13 +187,34 @@ def _errors(stderr: str, limit: int = 6) -> str:
     return "\n".join(lines[:limit])
 
 
-def compile_one(clang: str, gpu: str, bitcode: Path, cl_file: Path) -> Result:
+def _compile(clang, gpu, bitcode, cl_file, opts, ptxas):
+    """(functions, error): clang's remarks (AMD), or clang to PTX then ptxas -v (NVIDIA)."""
+    if not is_nvidia(gpu):
+        out = subprocess.run(compile_command(clang, gpu, bitcode, cl_file, opts),
+                             capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S)
+        if out.returncode != 0:
+            return [], f"clang exit {out.returncode}: " + _errors(out.stderr)
+        return parse_remarks(out.stderr), ""
+    with tempfile.TemporaryDirectory(prefix="registers-") as tmp:
+        ptx = os.path.join(tmp, cl_file.stem + ".ptx")
+        out = subprocess.run(compile_command(clang, gpu, bitcode, cl_file, opts, ptx),
+                             capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S)
+        if out.returncode != 0:
+            return [], f"clang exit {out.returncode}: " + _errors(out.stderr)
+        asm = subprocess.run([str(ptxas), f"-arch={gpu}", "-v", ptx, "-o", os.devnull],
+                             capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S)
+        if asm.returncode != 0:
+            return [], f"ptxas exit {asm.returncode}: " + _errors(asm.stderr)
+        return parse_ptxas(asm.stderr, gpu), ""
+
+
+def compile_one(clang: str, gpu: str, bitcode: Path, cl_file: Path,
+                ptxas: Path | None = None) -> Result:
     t0 = time.perf_counter()
     opts_file = cl_file.with_suffix(".opts")
     try:
         opts = shlex.split(opts_file.read_text()) if opts_file.exists() else []
-        out = subprocess.run(compile_command(clang, gpu, bitcode, cl_file, opts),
-                             capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S)
+        functions, error = _compile(clang, gpu, bitcode, cl_file, opts, ptxas)
     except subprocess.TimeoutExpired:
         return Result(cl_file.stem, gpu, False, error=f"timed out after {COMPILE_TIMEOUT_S} s",
                       seconds=time.perf_counter() - t0)
@@ -246,21 +222,20 @@ def compile_one(clang: str, gpu: str, bitcode: Path, cl_file: Path) -> Result:
         return Result(cl_file.stem, gpu, False, error=str(exc),
                       seconds=time.perf_counter() - t0)
     seconds = time.perf_counter() - t0
-    if out.returncode != 0:
-        return Result(cl_file.stem, gpu, False, error=f"clang exit {out.returncode}: "
-                      + _errors(out.stderr), seconds=seconds)
-    functions = parse_remarks(out.stderr)
+    if error:
+        return Result(cl_file.stem, gpu, False, error=error, seconds=seconds)
     if not functions:
-        return Result(cl_file.stem, gpu, False, error="compiled, but no kernel-resource-usage "
-                      "remark (no kernel?)", seconds=seconds)
+        return Result(cl_file.stem, gpu, False, error="compiled, but no resource-usage "
+                      "report (no kernel?)", seconds=seconds)
     return Result(cl_file.stem, gpu, True, functions, seconds=seconds)
 
 
-def compile_all(files, gpus, bitcodes, clang, jobs=2, progress=None) -> list[Result]:
-    """Every file x gpu, `jobs` clang processes at a time; results in file, gpu order."""
+def compile_all(files, gpus, bitcodes, clang, jobs=2, progress=None, ptxas=None) -> list[Result]:
+    """Every file x gpu, `jobs` compiles at a time; results in file, gpu order."""
     tasks = [(f, g) for f in files for g in gpus]
     with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-        futures = {pool.submit(compile_one, clang, g, bitcodes[g], f): (f, g) for f, g in tasks}
+        futures = {pool.submit(compile_one, clang, g, bitcodes[g], f, ptxas): (f, g)
+                   for f, g in tasks}
         done = 0
         results = {}
         for fut in concurrent.futures.as_completed(futures):
@@ -277,21 +252,31 @@ def held(file: str, prefixes) -> bool:
     return any(file.startswith(p) for p in prefixes)
 
 
-def problems(results, prefixes, min_occupancy) -> list[str]:
+def floor_of(gpu: str, min_occupancy: int, min_warps: int) -> int:
+    """The occupancy a held kernel must keep on `gpu`: waves/SIMD (AMD) or warps/SM (NVIDIA)."""
+    return min_warps if is_nvidia(gpu) else min_occupancy
+
+
+def _unit(gpu: str) -> str:
+    return "warps/SM" if is_nvidia(gpu) else "waves/SIMD"
+
+
+def problems(results, prefixes, min_occupancy, min_warps=DEFAULT_MIN_WARPS) -> list[str]:
     """One line per reason to exit 1."""
     out = []
     for r in results:
         if not r.ok:
             out.append(f"{r.file} [{r.gpu}]: does not compile: {r.error.splitlines()[0]}")
             continue
+        least = floor_of(r.gpu, min_occupancy, min_warps)
         for fn in r.functions:
             if fn.spilled:
-                out.append(f"{r.file} [{r.gpu}] {fn.name}: spills {fn.spilled} VGPRs "
-                           f"({fn.scratch} bytes/lane of scratch)")
-            if (held(r.file, prefixes) and fn.occupancy is not None
-                    and fn.occupancy < min_occupancy):
+                what = "bytes of spill stores" if is_nvidia(r.gpu) else "VGPRs"
+                out.append(f"{r.file} [{r.gpu}] {fn.name}: spills {fn.spilled} {what} "
+                           f"({fn.scratch} bytes of scratch)")
+            if held(r.file, prefixes) and fn.occupancy is not None and fn.occupancy < least:
                 out.append(f"{r.file} [{r.gpu}] {fn.name}: occupancy {fn.occupancy} "
-                           f"< {min_occupancy} waves/SIMD ({fn.vgprs} VGPRs)")
+                           f"< {least} {_unit(r.gpu)} ({fn.vgprs} registers)")
     return out
 
 
@@ -299,19 +284,20 @@ def _cell(v) -> str:
     return "-" if v is None else str(v)
 
 
-def table(results, prefixes, min_occupancy) -> str:
+def table(results, prefixes, min_occupancy, min_warps=DEFAULT_MIN_WARPS) -> str:
     header = ("file", "gpu", "kernel", "VGPRs", "spilled", "scratch", "occupancy", "check")
     rows = []
     for r in results:
         if not r.ok:
             rows.append((r.file, r.gpu, "-", "-", "-", "-", "-", "COMPILE FAILED"))
             continue
+        least = floor_of(r.gpu, min_occupancy, min_warps)
         for fn in r.functions:
             flag = []
             if fn.spilled:
                 flag.append("SPILL")
             if held(r.file, prefixes) and fn.occupancy is not None:
-                flag.append("LOW" if fn.occupancy < min_occupancy else "held")
+                flag.append("LOW" if fn.occupancy < least else "held")
             rows.append((r.file, r.gpu, fn.name, _cell(fn.vgprs), _cell(fn.spilled),
                          _cell(fn.scratch), _cell(fn.occupancy), " ".join(flag)))
     widths = [max(len(str(row[i])) for row in [header, *rows]) for i in range(len(header))]
@@ -324,6 +310,9 @@ def table(results, prefixes, min_occupancy) -> str:
 
     lines = [fmt(header), "  ".join("-" * w for w in widths).rstrip()]
     lines += [fmt(row) for row in rows]
+    lines.append("(VGPRs: per lane on AMD, registers per thread on NVIDIA; spilled: VGPRs on "
+                 "AMD, bytes of spill stores on NVIDIA; occupancy: waves/SIMD on AMD, "
+                 "warps/SM on NVIDIA)")
     return "\n".join(lines)
 
 
@@ -337,18 +326,24 @@ def _group(file: str) -> str:
     return parts[0]
 
 
-def summary(results, gpus, prefixes, min_occupancy, seconds) -> str:
+def summary(results, gpus, prefixes, min_occupancy, seconds,
+            min_warps=DEFAULT_MIN_WARPS) -> str:
     files = sorted({r.file for r in results})
     kernels = [(r, fn) for r in results if r.ok for fn in r.functions]
     failed = sum(1 for r in results if not r.ok)
     spilling = sum(1 for _, fn in kernels if fn.spilled)
     low = sum(1 for r, fn in kernels if held(r.file, prefixes) and fn.occupancy is not None
-              and fn.occupancy < min_occupancy)
+              and fn.occupancy < floor_of(r.gpu, min_occupancy, min_warps))
+    floors = []
+    if any(not is_nvidia(g) for g in gpus):
+        floors.append(f"{min_occupancy} waves/SIMD")
+    if any(is_nvidia(g) for g in gpus):
+        floors.append(f"{min_warps} warps/SM")
     lines = [f"{len(files)} files x {len(gpus)} gpus ({', '.join(gpus)}): "
              f"{len(kernels)} kernel builds, {failed} failed to compile, {spilling} spilling, "
-             f"{low} held below {min_occupancy} waves/SIMD; {seconds:.1f} s"]
+             f"{low} held below {' / '.join(floors)}; {seconds:.1f} s"]
     groups = sorted({_group(r.file) for r in results})
-    lines.append("per group (kernels only): max VGPRs / min occupancy")
+    lines.append("per group (kernels only): max registers / min occupancy")
     width = max(len(g) for g in groups) if groups else 0
     for g in groups:
         cells = []
@@ -372,19 +367,27 @@ def _csv(text: str) -> list[str]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.registers",
-                                 description="VGPRs, spills, scratch and occupancy of every "
-                                 "DIR/*.cl (with its .opts) on clang-19's AMDGPU backend.")
+                                 description="Registers, spills, scratch and occupancy of every "
+                                 "DIR/*.cl (with its .opts) on clang-19's AMDGPU backend and "
+                                 "NVIDIA's ptxas.")
     ap.add_argument("dir", help="a `pyphongcl kernels --out` directory")
     ap.add_argument("--gpu", default=",".join(DEFAULT_GPUS),
-                    help="comma-separated AMDGPU targets (default %(default)s)")
+                    help="comma-separated targets: AMD gfxNNN, NVIDIA sm_NN "
+                         f"({', '.join(NVIDIA_SM)}) (default %(default)s)")
     ap.add_argument("--min-occupancy", type=int, default=DEFAULT_MIN_OCCUPANCY,
-                    help="waves/SIMD the --hold files must keep (default %(default)s)")
+                    help="waves/SIMD the --hold files must keep on AMD (default %(default)s)")
+    ap.add_argument("--min-warps", type=int, default=DEFAULT_MIN_WARPS,
+                    help="resident warps/SM the --hold files must keep on NVIDIA "
+                         "(default %(default)s)")
     ap.add_argument("--hold", default="",
-                    help="comma-separated file-name prefixes held to --min-occupancy")
-    ap.add_argument("--jobs", type=int, default=2, help="clang processes at a time (default 2)")
+                    help="comma-separated file-name prefixes held to the occupancy floors")
+    ap.add_argument("--jobs", type=int, default=2, help="compiles at a time (default 2)")
     ap.add_argument("--libclc", default=None,
-                    help="directory holding <gpu>-amdgcn-mesa-mesa3d.bc (default: libclc-19 "
+                    help="directory holding the libclc-19 .bc files (default: libclc-19 "
                          "from /usr/lib/clc if installed, else fetched into the cache)")
+    ap.add_argument("--ptxas", default=None,
+                    help="NVIDIA's ptxas (default: from the nvidia-cuda-nvcc-cu12 wheel, "
+                         "fetched into the cache)")
     ap.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
     args = ap.parse_args(argv)
 
@@ -394,6 +397,10 @@ def main(argv=None) -> int:
     files = sorted(directory.glob("*.cl"))
     if not gpus:
         ap.error("--gpu names no target")
+    unknown = [g for g in gpus if is_nvidia(g) and g not in NVIDIA_SM]
+    if unknown:
+        ap.error(f"--gpu: no occupancy model for {', '.join(unknown)} "
+                 f"(known: {', '.join(NVIDIA_SM)})")
     if not directory.is_dir():
         print(f"registers: {directory} is not a directory", file=sys.stderr)
         return 2
@@ -403,6 +410,7 @@ def main(argv=None) -> int:
     try:
         clang = find_clang()
         bitcodes = find_libclc(gpus, args.libclc)
+        ptxas = find_ptxas(args.ptxas) if any(is_nvidia(g) for g in gpus) else None
     except ToolMissing as exc:
         print(f"registers: {exc}", file=sys.stderr)
         return 2
@@ -414,21 +422,22 @@ def main(argv=None) -> int:
                   file=sys.stderr, flush=True)
 
     t0 = time.perf_counter()
-    results = compile_all(files, gpus, bitcodes, clang, jobs=args.jobs, progress=progress)
+    results = compile_all(files, gpus, bitcodes, clang, jobs=args.jobs, progress=progress,
+                          ptxas=ptxas)
     seconds = time.perf_counter() - t0
 
-    print(table(results, prefixes, args.min_occupancy))
+    print(table(results, prefixes, args.min_occupancy, args.min_warps))
     print()
-    print(summary(results, gpus, prefixes, args.min_occupancy, seconds))
-    bad = problems(results, prefixes, args.min_occupancy)
+    print(summary(results, gpus, prefixes, args.min_occupancy, seconds, args.min_warps))
+    bad = problems(results, prefixes, args.min_occupancy, args.min_warps)
     if bad:
         print()
         print(f"FAIL: {len(bad)} problem(s)")
         for line in bad:
             print("  " + line)
         return 1
-    print("OK: no spills" + (f", held kernels at >= {args.min_occupancy} waves/SIMD"
-                             if prefixes else ""))
+    print("OK: no spills" + (f", held kernels at >= {args.min_occupancy} waves/SIMD (AMD), "
+                             f">= {args.min_warps} warps/SM (NVIDIA)" if prefixes else ""))
     return 0
 
 

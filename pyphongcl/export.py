@@ -19,8 +19,10 @@ reproduces the build. What is written:
   per-tile lists), spot (spot lights with both falloffs, tiled)}. Options from
   pyphongcl/variants.py (`Variant(...).canonical().build_options()`), nothing added.
 - cull.cl (`cull_float32`, `cull_float64`), gbuffer.cl (`gbuffer_float_float` and the
-  double variants, as pyphongcl/passes/upload.py builds them), raster.cl (`raster_key64`,
-  `raster_key32_pass1`, `raster_key32_pass2`, with pyphongcl/passes/raster.py's constants).
+  double variants, as pyphongcl/passes/upload.py builds them), raster/visibility.cl
+  (`raster_key64`, `raster_key32_pass1`, `raster_key32_pass2`), raster/convert.cl
+  (`raster_convert`) and raster/shadow_depth.cl (`shadow_depth`, in the target's shape), with
+  the options the raster passes build them with.
 """
 
 from __future__ import annotations
@@ -54,12 +56,18 @@ LIGHTS = {
 }
 
 
-def _raster_options():
-    from .passes.raster import SMALL_AREA, TILE
-    base = ("-DCOUNT_COVERAGE=0", f"-DSMALL_AREA={SMALL_AREA}", f"-DTILE={TILE}")
-    return {"raster_key64": ("-DKEY64=1",) + base,
-            "raster_key32_pass1": ("-DKEY64=0",) + base + ("-DPASS=1",),
-            "raster_key32_pass2": ("-DKEY64=0",) + base + ("-DPASS=2",)}
+def _raster_options(target="cpu"):
+    """{name: (kernel file, options, precision)} of the raster programs, with the passes' own
+    option functions (pyphongcl/passes/raster.py, raster_scene.py, shadow_depth.py)."""
+    from .passes.raster import VISIBILITY_SOURCE, visibility_options
+    from .passes.raster_scene import CONVERT_SOURCE, convert_options
+    from .passes.shadow_depth import SHADOW_DEPTH_SOURCE, shadow_depth_options
+    vis = VISIBILITY_SOURCE
+    return {"raster_key64": (vis, visibility_options(True), "float32"),
+            "raster_key32_pass1": (vis, visibility_options(False, pass_=1), "float32"),
+            "raster_key32_pass2": (vis, visibility_options(False, pass_=2), "float32"),
+            "raster_convert": (CONVERT_SOURCE, convert_options(), "float64"),
+            "shadow_depth": (SHADOW_DEPTH_SOURCE, shadow_depth_options(target == "gpu"), "float32")}
 
 
 def shade_variants(target="cpu"):
@@ -94,7 +102,7 @@ def entries(target="cpu"):
         rows.append((f"gbuffer_{in_t}_{out_t}", "gbuffer.cl",
                      opts + (("-DUSE_FP64",) if fp64 else ()),
                      "float64" if fp64 else "float32"))
-    rows += [(name, "raster.cl", opts, "float32") for name, opts in _raster_options().items()]
+    rows += [(name, *spec) for name, spec in _raster_options(target).items()]
     names = [r[0] for r in rows]
     assert len(set(names)) == len(names), "export names must be unique"
     return rows

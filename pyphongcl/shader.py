@@ -148,7 +148,7 @@ class Shader:
         normal_offset: the maps' filter (ShadowMap; None: its defaults).
         Attach them with set.with_shadow_maps(maps) or shadow_maps=maps. Not blocking but
         for one small read-back (the tile lists' length)."""
-        from .passes.shadows import make_maps
+        from .passes.shadow_depth import make_maps
 
         return make_maps(self, scene, lights, size=size, pcf=pcf, bias=bias,
                          normal_offset=normal_offset, bounds=bounds, queue=queue,

@@ -34,8 +34,8 @@ def test_names_unique_and_complete(target):
     opts = [r[2] for r in rows if r[1] == "phong.cl"]
     assert len(set(opts)) == len(opts)
     assert all(("-DTARGET_GPU" in o) == (target == "gpu") for o in opts)
-    kinds = ("cull.cl", "gbuffer.cl", "raster.cl") if target == "cpu" else ("gbuffer.cl",
-                                                                             "raster.cl")
+    raster = ("raster/visibility.cl", "raster/shadow_depth.cl", "raster/convert.cl")
+    kinds = (("cull.cl", "gbuffer.cl") if target == "cpu" else ("gbuffer.cl",)) + raster
     for kind in kinds:
         assert any(r[1] == kind for r in rows)
     if target == "gpu":   # tiled frames: one work-group per tile, lists in local memory

@@ -46,7 +46,8 @@ _PACKED = ("uniforms", "material_table", "point_lights", "dir_lights", "ranged_l
            "counters", "cam")
 
 
-@pytest.mark.parametrize("name", ["phong.cl", "cull.cl", "gbuffer.cl", "raster.cl"])
+@pytest.mark.parametrize("name", ["phong.cl", "cull.cl", "gbuffer.cl", "raster/visibility.cl",
+                                  "raster/shadow_depth.cl", "raster/triangle.h"])
 def test_kernels_index_packed_arrays_by_name(name):
     text = (_cl.kernel_dir() / name).read_text()
     code = re.sub(r"/\*.*?\*/|//[^\n]*", " ", text, flags=re.S)

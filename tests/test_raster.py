@@ -1,4 +1,5 @@
-"""The rasteriser (pyphongcl/passes/raster.py, kernels/raster.cl) against trimesh ray casting.
+"""The rasteriser (pyphongcl/passes/raster.py, kernels/raster/visibility.cl) against trimesh
+ray casting.
 
 Reference: trimesh.ray.ray_triangle.ray_triangle_id (pure NumPy, float64) on the camera's own
 rays (Camera.ray_directions), every hit kept, hits nearer than the near plane dropped, the
@@ -11,7 +12,7 @@ clipped to z >= near), where float32 coverage and float64 ray casting may legiti
 different sides, (b) its two nearest hits have view depths within DEPTH_TIE relative, or (c) a
 hit lies within DEPTH_TIE of the near plane. EDGE_PX: the kernel's edge positions are exact up
 to float32 rounding of the camera-relative corners and of the pixel coordinates, ~6e-8 * W
-pixels (kernels/raster.cl); 0.01 px is > 100x that, and leaves out well under 5% of pixels.
+pixels (kernels/raster/visibility.cl); 0.01 px is > 100x that, and leaves out well under 5% of pixels.
 
 Tolerances (float32 outputs), all divided by the cosine between the ray and the surface (the
 ray/plane intersection, hence depth and barycentrics, is ill-conditioned as the ray grazes the
@@ -705,7 +706,7 @@ def test_atomic_self_check_falls_back_and_raises(shader, sphere, monkeypatch):
     """A device whose int64 path fails the check rasterises with int32 ("auto"), or raises
     naming the device (explicit "int64"); if int32 fails too, a RuntimeError, never an empty
     image. A fresh context each time: the check is memoised per context."""
-    from pyphongcl.passes import raster as raster_pass
+    from pyphongcl.passes import raster_atomics   # where atomics_work finds probe_atomics
 
     cam = Camera((0.4, 0.3, 3.5), (0.0, 0.0, 0.0), fov_y=50.0, width=24, height=18)
     ref = rasterize_arrays(shader, sphere, cam, atomics="int32")
@@ -715,7 +716,7 @@ def test_atomic_self_check_falls_back_and_raises(shader, sphere, monkeypatch):
         calls.append(kind)
         return kind != "int64"
 
-    monkeypatch.setattr(raster_pass, "probe_atomics", int64_broken)
+    monkeypatch.setattr(raster_atomics, "probe_atomics", int64_broken)
     fresh = pp.Shader(shader.device)
     dev = rasterize(fresh, sphere, cam)
     assert dev.atomics == "int32"
@@ -728,7 +729,7 @@ def test_atomic_self_check_falls_back_and_raises(shader, sphere, monkeypatch):
             rasterize(fresh, sphere, cam, atomics="int64")
         assert name in str(exc.value)
 
-    monkeypatch.setattr(raster_pass, "probe_atomics", lambda sh, kind: False)
+    monkeypatch.setattr(raster_atomics, "probe_atomics", lambda sh, kind: False)
     broken = pp.Shader(shader.device)
     for atomics in ("auto", "int32"):
         with pytest.raises(RuntimeError, match="self-check") as exc:

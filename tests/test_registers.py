@@ -1,7 +1,8 @@
-"""bench.registers: the gpu export compiled by clang-19's AMDGPU backend, its resource-usage
-remarks parsed into a table; exit 0 on the raster kernels and a float32 shade variant held to
-4 waves, 1 on a file that does not compile or a held kernel below the occupancy asked.
-Skipped where clang-19 is absent or the libclc-19 bitcode cannot be had (no network)."""
+"""bench.registers: the gpu export compiled by clang-19's AMDGPU backend (resource-usage
+remarks) and its NVPTX backend + NVIDIA's ptxas (ptxas -v), parsed into a table; exit 0 on the
+raster kernels and a float32 shade variant held to 4 waves (AMD) and 32 warps (sm_90), 1 on a
+file that does not compile or a held kernel below the occupancy asked. Skipped where clang-19
+is absent or the libclc-19 bitcode or ptxas cannot be had (no network)."""
 
 from __future__ import annotations
 
@@ -23,8 +24,8 @@ except ImportError:
 
 
 ROOT = Path(__file__).resolve().parents[1]
-GPUS = ("gfx906", "gfx1030")
-ROW = re.compile(r"^(?P<file>\S+)\s+(?P<gpu>gfx\w+)\s+(?P<kernel>\w+)\s+(?P<vgprs>\d+)\s+"
+GPUS = ("gfx906", "gfx1030", "sm_90")
+ROW = re.compile(r"^(?P<file>\S+)\s+(?P<gpu>gfx\w+|sm_\d+)\s+(?P<kernel>\w+)\s+(?P<vgprs>\d+)\s+"
                  r"(?P<spilled>\d+)\s+(?P<scratch>\d+)\s+(?P<occupancy>\d+|-)"
                  r"(?:\s+(?P<check>.*))?$")
 
@@ -35,8 +36,9 @@ def tools():
         pytest.skip(f"{registers.CLANG} is not installed")
     try:
         registers.find_libclc(GPUS)
+        registers.find_ptxas()
     except registers.ToolMissing as exc:
-        pytest.skip(f"libclc-19 bitcode cannot be had: {exc}")
+        pytest.skip(f"libclc-19 bitcode or ptxas cannot be had: {exc}")
 
 
 def run(*args):
@@ -73,6 +75,29 @@ def test_parse_remarks():
         ("shade", 27, 3, 0, 9), ("helper", 12, 0, None, None)]
 
 
+def test_parse_ptxas():
+    text = "\n".join([
+        "ptxas info    : 0 bytes gmem",
+        "ptxas info    : Compiling entry function 'shade' for 'sm_90'",
+        "ptxas info    : Function properties for shade",
+        "    16 bytes stack frame, 8 bytes spill stores, 8 bytes spill loads",
+        "ptxas info    : Used 72 registers, used 0 barriers",
+        "ptxas info    : Function properties for helper",
+        "    0 bytes stack frame, 0 bytes spill stores, 0 bytes spill loads"])
+    fns = registers.parse_ptxas(text, "sm_90")
+    assert [(f.name, f.vgprs, f.spilled, f.scratch, f.occupancy) for f in fns] == [
+        ("shade", 72, 8, 16, 28), ("helper", None, 0, 0, None)]
+
+
+def test_nvidia_warps():
+    # sm_90: 65536 registers per SM, 256-register warp units, groups of 2 warps, 64 warps
+    assert registers.nvidia_warps(32) == 64
+    assert registers.nvidia_warps(64) == 32
+    assert registers.nvidia_warps(65) == 28    # 72 registers a thread: 9 groups
+    assert registers.nvidia_warps(80) == 24
+    assert registers.nvidia_warps(255) == 8
+
+
 def test_raster_export(tools, tmp_path):
     files = exported(tmp_path, "raster")
     out = run(tmp_path, "--gpu", ",".join(GPUS))
@@ -103,6 +128,11 @@ def test_float32_shade_held(tools, tmp_path):
     # the same kernel held to more waves than a SIMD has: exit 1, the kernel named
     out = run(tmp_path, "--gpu", "gfx906", "--hold", "shade_phong_float32",
               "--min-occupancy", "99")
+    assert out.returncode == 1, out.stdout + out.stderr
+    assert "FAIL" in out.stdout and "occupancy" in out.stdout and name in out.stdout
+
+    # and to more warps than an SM holds: exit 1
+    out = run(tmp_path, "--gpu", "sm_90", "--hold", "shade_phong_float32", "--min-warps", "65")
     assert out.returncode == 1, out.stdout + out.stderr
     assert "FAIL" in out.stdout and "occupancy" in out.stdout and name in out.stdout
 

@@ -1,5 +1,5 @@
-"""Shadow maps (pyphongcl/shadows.py, pyphongcl/passes/shadows.py, kernels/shadow.h and the
-depth-only pass of kernels/raster.cl): the maps against ray casting, the shading kernel against
+"""Shadow maps (pyphongcl/shadows.py, pyphongcl/passes/shadow_depth.py and shadow_lights.py,
+kernels/shadow.h and kernels/raster/shadow_depth.cl): the maps against ray casting, the shading kernel against
 the reference on both targets, visibility against Moller-Trumbore ray casting, acne and
 peter-panning at grazing light, and the frames without maps unchanged."""
 
@@ -346,7 +346,7 @@ def test_a_point_outside_every_face_is_lit(frames):
 
 
 def test_kernels_index_shadow_arrays_by_name():
-    for name in ("shadow.h", "raster.cl"):
+    for name in ("shadow.h", "raster/shadow_depth.cl", "raster/triangle.h"):
         code = re.sub(r"/\*.*?\*/|//[^\n]*", " ", (_cl.kernel_dir() / name).read_text(), flags=re.S)
         bare = re.findall(r"\bLROW\(\s*\w+\s*,\s*\w+\s*,\s*\d", code)
         bare += re.findall(r"\b(rf|ri|o|faces_i|faces_f|sfi|counters)\[\s*\d", code)

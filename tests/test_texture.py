@@ -344,4 +344,4 @@ def test_texture_kernel_indexes_packed_arrays_by_name():
     bare = re.findall(r"\b(tex_f|tex_i|texels)\[\s*\d", code)
     bare += re.findall(r"\b(tex_f|tex_i)\[\s*\(?\s*\d", code)
     assert not bare, bare
-    assert '#include "texture.h"' in (_cl.kernel_dir() / "raster.cl").read_text()
+    assert '#include "texture.h"' in (_cl.kernel_dir() / "raster" / "visibility.cl").read_text()

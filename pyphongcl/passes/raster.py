@@ -1,4 +1,5 @@
-"""Raster pass: a MeshScene rasterised into a device-resident planar G-buffer (kernels/raster.cl).
+"""The visibility pass: a MeshScene rasterised into a device-resident planar G-buffer
+(kernels/raster/visibility.cl).
 
     dev = rasterize(shader, scene, camera)      # RasterGBuffer: a DeviceGBuffer, shade() it
     gbuf = dev.to_host()                        # host GBuffer, + .depth, .triangle_id
@@ -6,31 +7,28 @@
     out = rasterize_arrays(shader, scene, camera)   # dict of the raw (H, W[, 3]) host arrays
 
 A visibility buffer: per triangle, 2D homogeneous edge functions (no clipping; corners behind
-the eye are exact) with the top-left fill rule, and an atom_min of a 64-bit key (view depth as
-float bits, high word; triangle id, low word) per covered pixel centre; then per pixel, the
-winning triangle's barycentrics (ray/triangle, camera-relative float32) give the position,
-interpolated normal and material id. Triangles with more than SMALL_AREA pixels in their box are
-rasterised by many work-items, TILE x TILE pixels each. See kernels/raster.cl for the numerics.
+the eye are exact) with the top-left fill rule, and an atomic minimum of a 64-bit key (view
+depth as float bits, high word; triangle id, low word) per covered pixel centre; then per
+pixel, the winning triangle's barycentrics (ray/triangle, camera-relative float32) give the
+position, interpolated normal and material id. Triangles with more than SMALL_AREA pixels in
+their box are rasterised by many work-items, TILE x TILE pixels each. See
+kernels/raster/visibility.cl and kernels/raster/triangle.h for the numerics.
 
-Atomics: devices without 64-bit atomics take a two-pass 32-bit path (same result). Since some
-drivers miscompile atomics (Mesa rusticl's llvmpipe dropped the 32-bit path's atomic_min; the
-kernel works around it), the first rasterisation on a context runs the path it takes once on a
-tiny known scene (atomics_work, memoised per context and path): "auto" falls back from int64 to
-int32 where int64 fails, and where nothing works a RuntimeError names the device.
+This module: the launches (visibility, resolve) and the public calls. Beside it:
+raster_scene.py (the scene's device copy, the camera block), raster_atomics.py (which atomic
+path a device takes: 64-bit keys or the two-pass 32-bit fallback, self-checked once per
+context), raster_gbuffer.py (RasterGBuffer, the result).
 
 `rasterize` leaves everything on the device: raster_resolve_planar writes the float32 planes of
 kernels/phong.cl directly (camera-relative positions, origin = the camera position; normals
 scaled per pixel by a power of two; material ids, -1 on background and padding), and the key
 buffer stays behind for the depth and triangle ids. Nothing comes back to the host but four
 counters (largest material id, background present, non-finite values) and, for the big-triangle
-launch, two more. The float64 planes are widened from the float32 ones on first use.
+launch, two more. The float64 planes are widened from the float32 ones on first use
+(kernels/raster/convert.cl).
 
 Per call, every buffer comes from the context's pool (pyphongcl._cl.buffers): a call after the
-first allocates nothing once the previous result is dropped. Per MeshScene (and context), the
-scene's float64 corners, its float32 normals and material ids are uploaded once and kept while
-the scene lives (its arrays are assumed not to change in place; assigning new arrays to the
-scene is noticed). With float64 on the device the camera-relative float32 corners are then made
-there each call (raster_corners: the same float64 difference, scale and rounding as the host's).
+first allocates nothing once the previous result is dropped.
 
 Textures (a MeshScene with scene.has_textures): raster_resolve_textured replaces
 raster_resolve_planar and also writes the per-pixel diffuse planes ("pixel_material", the
@@ -52,29 +50,34 @@ interpolated corner normal as given (it may face away from the viewer; un-normal
 from __future__ import annotations
 
 import numbers
-import threading
 import time
-import weakref
 
 import numpy as np
 import pyopencl as cl
 
 from .. import _cl
 from .._validate import plain
-from ..gbuffer import GBuffer
-from ..layout import (BIG_TRIANGLE_F, BIG_TRIANGLE_I, PIXEL_BITS, PLANE_PAD, RASTER_CAMERA,
-                      RASTER_COUNTERS, TEXEL_CHANNELS, TEXTURE_F, TEXTURE_I, UPLOAD_COUNTERS,
-                      pixel_plane_offsets)
-from ..materials import Material
+from ..layout import (BIG_TRIANGLE_F, BIG_TRIANGLE_I, PLANE_PAD, RASTER_COUNTERS, TEXTURE_F,
+                      UPLOAD_COUNTERS)
 from ..meshes import MeshScene
 from ..scene import Camera
+from .raster_atomics import (ATOMICS, atomic_path, atomics_work, has_int64_atomics,
+                             probe_atomics)
+from .raster_gbuffer import RasterGBuffer
+from .raster_scene import (_SCENES, CONVERT_SOURCE, NEAR_RELATIVE, box_far, camera_constants,
+                           convert_options, default_near, scene_data)
+from .raster_scene import has_fp64 as _has_fp64
+from .raster_scene import scene_data as _scene_data   # the name tests and the shadow pass knew
 from .upload import MAX_PIXELS as MAX_DEVICE_PIXELS
-from .upload import DeviceGBuffer, DevicePlanes
+from .upload import DevicePlanes
 
 __all__ = ["ATOMICS", "MAX_PIXELS", "MAX_SIDE", "MAX_TRIANGLES", "NEAR_RELATIVE", "SMALL_AREA",
            "TILE", "RasterGBuffer", "atomics_work", "camera_constants", "default_near",
-           "has_int64_atomics", "rasterize", "rasterize_arrays"]
+           "has_int64_atomics", "probe_atomics", "rasterize", "rasterize_arrays",
+           "visibility_options"]
 
+#: the visibility pass's kernels
+VISIBILITY_SOURCE = "raster/visibility.cl"
 #: triangles whose pixel box holds more pixels than this go to the tiled big-triangle kernel
 SMALL_AREA = 256
 #: big-triangle tile edge, in pixels
@@ -82,60 +85,18 @@ TILE = 8
 #: most work-items per big triangle (each takes every slots-th tile), by device type
 MAX_SLOTS_CPU = 256
 MAX_SLOTS_GPU = 4096
-#: default near plane, relative to the farthest corner of the scene's bounding box
-NEAR_RELATIVE = 1e-6
 MAX_TRIANGLES = 2 ** 26   # 16 * index fits in int32 (big-triangle records)
 MAX_PIXELS = 2 ** 28      # 3 * index fits in int32 (rasterize_arrays; rasterize: upload's limit)
 MAX_SIDE = 2 ** 23        # pixel centres i + 0.5 exact in float32
-
-ATOMICS = ("auto", "int64", "int32")
-_INT64_EXTENSIONS = ("cl_khr_int64_base_atomics", "cl_khr_int64_extended_atomics")
 _CNT = UPLOAD_COUNTERS.offset
 
 
-def has_int64_atomics(device):
-    """True if `device` has 64-bit atom_min (cl_khr_int64_base/extended_atomics)."""
-    ext = device.extensions.split()
-    return all(e in ext for e in _INT64_EXTENSIONS)
-
-
-def _has_fp64(device):
-    return "cl_khr_fp64" in device.extensions.split()
-
-
-def camera_constants(camera, near, depth_scale=1.0):
-    """The kernels' camera block (float32, see CAM_* in kernels/raster.cl), from float64.
-
-    h = M v maps a camera-relative point to homogeneous pixel coordinates (px z, py z, z);
-    d(px, py) = DX px + DY py + D0 is the pixel ray with forward component 1. near is in the
-    (scaled) units of the uploaded corners; depth_scale (a power of two) converts their depths
-    back to world units."""
-    w, h = camera.width, camera.height
-    t = np.tan(np.radians(camera.fov_y) / 2.0)
-    a = w / h
-    right, up, fwd = camera.right, camera.true_up, camera.forward
-    m = np.array([w / (2.0 * t * a) * right + (w / 2.0) * fwd,
-                  -h / (2.0 * t) * up + (h / 2.0) * fwd,
-                  fwd])
-    dx = (2.0 * t * a / w) * right
-    dy = (-2.0 * t / h) * up
-    d0 = fwd - t * a * right + t * up
-    # the unused rows stay 0: the kernels work camera-relative; the host adds the camera
-    block = RASTER_CAMERA.pack(1, m=m, dx=dx, dy=dy, d0=d0, unused=0.0, near=near,
-                               sign=1.0 if np.linalg.det(m) > 0 else -1.0, scale=depth_scale)
-    return block.reshape(-1).astype(np.float32)
-
-
-def _box_far(lo, hi, camera):
-    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                        for z in (lo[2], hi[2])])
-    return float(np.max(np.linalg.norm(corners - camera.position, axis=1)))
-
-
-def default_near(scene, camera):
-    """NEAR_RELATIVE times the distance from the camera to the farthest scene-box corner."""
-    lo, hi = scene.bounds()
-    return NEAR_RELATIVE * _box_far(lo, hi, camera)
+def visibility_options(key64, coverage=False, pass_=None):
+    """Build options of kernels/raster/visibility.cl: 64-bit keys or the 32-bit path's pass
+    (pass_ 1 or 2; None with 64-bit keys), overdraw counting, the tiling constants."""
+    opts = (f"-DKEY64={int(bool(key64))}", f"-DCOUNT_COVERAGE={int(bool(coverage))}",
+            f"-DSMALL_AREA={SMALL_AREA}", f"-DTILE={TILE}")
+    return opts if pass_ is None else opts + (f"-DPASS={int(pass_)}",)
 
 
 def _check_args(shader, scene, camera, near, atomics, queue, wait_for):
@@ -174,193 +135,6 @@ def _check_args(shader, scene, camera, near, atomics, queue, wait_for):
     return waits
 
 
-# -- the scene, uploaded once per (context, MeshScene) ------------------------------------------
-#: most reals in a scene's packed texel buffer (int32 indices)
-MAX_TEXEL_REALS = 2 ** 31 - 1
-
-
-class _SceneData:
-    """What a MeshScene's rasterisation needs that does not depend on the camera: its box,
-    and on the device its float32 normals, material ids and (with fp64) float64 corners; for
-    a textured scene also its float32 texture coordinates (each triangle's shifted by whole
-    periods so that its smallest is in [0, 1): repeat wrap makes that the same, and it keeps
-    float32 digits for coordinates far from 0), its textures packed into one texel buffer and
-    the TEXTURE_I table that locates them."""
-
-    def __init__(self, ctx, scene, fp64):
-        self.arrays = (scene.triangles, scene.normals, scene.material_ids, scene.uvs)
-        self.textures = tuple(scene.textures)
-        self.ntri = scene.triangle_count
-        flat = scene.triangles.reshape(-1, 3)
-        self.lo, self.hi = flat.min(axis=0), flat.max(axis=0)
-        nrm = scene.normals
-        nmax = float(np.max(np.abs(nrm)))
-        if nmax > 2.0 ** 60 or 0 < nmax < 2.0 ** -60:   # keep float32 normals finite and normal
-            nrm = np.ldexp(nrm, -int(np.frexp(nmax)[1]))
-        mf = cl.mem_flags
-
-        def upload(arr):
-            arr = np.ascontiguousarray(arr)
-            return cl.Buffer(ctx, mf.READ_ONLY | mf.COPY_HOST_PTR, hostbuf=arr)
-
-        self.nrm = upload(nrm.astype(np.float32).reshape(self.ntri, 9))
-        self.mat = upload(np.ascontiguousarray(scene.material_ids, np.int32))
-        self.textured = scene.has_textures
-        if self.textured:
-            uv = scene.uvs
-            with np.errstate(invalid="ignore"):
-                uv = uv - np.floor(uv.min(axis=1, keepdims=True))   # NaN rows stay NaN
-            self.uv = upload(uv.astype(np.float32).reshape(self.ntri, 6))
-            sizes = [(0, 0) if t is None else (t.width, t.height) for t in self.textures]
-            counts = [w * h for w, h in sizes]
-            offsets = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
-            if TEXEL_CHANNELS * sum(counts) > MAX_TEXEL_REALS:
-                raise ValueError(f"scene.textures: {sum(counts)} texels in all; at most "
-                                 f"{MAX_TEXEL_REALS // TEXEL_CHANNELS}")
-            self.tex_i = upload(TEXTURE_I.pack(
-                len(sizes), offset=offsets, width=[w for w, _ in sizes],
-                height=[h for _, h in sizes]).astype(np.int32))
-            self.texels = upload(np.concatenate(
-                [t.image.reshape(-1, TEXEL_CHANNELS) for t in self.textures if t is not None]))
-        self.world = None
-        if fp64:
-            self.world_buffer(ctx)
-        self._scratch = None
-
-    def world_buffer(self, ctx):
-        """The float64 world corners on the device (uploaded on first use)."""
-        if self.world is None:
-            self.world = cl.Buffer(ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
-                                   hostbuf=np.ascontiguousarray(self.arrays[0]))
-        return self.world
-
-    def fresh(self, scene):
-        return all(a is b for a, b in zip(self.arrays, (scene.triangles, scene.normals,
-                                                        scene.material_ids, scene.uvs))) \
-            and len(self.textures) == len(scene.textures) \
-            and all(a is b for a, b in zip(self.textures, scene.textures))
-
-    def extent(self, camera_position):
-        """max |corner - camera| over every coordinate, in float64: exactly that of the corners
-        (x - c rounds monotonically in x, so the box corners hold the extremes)."""
-        c = camera_position
-        return float(max(np.max(np.abs(self.hi - c)), np.max(np.abs(self.lo - c))))
-
-    def host_corners(self, camera_position, scale_exp):
-        """The float32 camera-relative corners / 2^scale_exp, made on the host (no fp64)."""
-        if self._scratch is None:
-            self._scratch = (np.empty((self.ntri, 9)), np.empty((self.ntri, 9), np.float32))
-        rel, out = self._scratch
-        np.subtract(self.arrays[0].reshape(self.ntri, 3, 3), camera_position,
-                    out=rel.reshape(self.ntri, 3, 3))
-        rel *= 2.0 ** -scale_exp   # a power of two: rounds exactly as np.ldexp would
-        out[...] = rel
-        return out
-
-
-_SCENES = {}
-_SCENES_LOCK = threading.Lock()
-
-
-def _scene_data(ctx, scene, fp64):
-    key = (ctx.int_ptr, id(scene))
-    with _SCENES_LOCK:
-        entry = _SCENES.get(key)
-        if entry is not None and entry[0]() is scene and entry[1].fresh(scene):
-            return entry[1]
-    data = _SceneData(ctx, scene, fp64)
-    with _SCENES_LOCK:
-        if key not in _SCENES:
-            weakref.finalize(scene, _SCENES.pop, key, None)
-        _SCENES[key] = (weakref.ref(scene), data)
-    return data
-
-
-# -- the atomic path's self-check, once per (context, path) --------------------------------------
-#: (context.int_ptr, "int64" | "int32") -> (context, works): what probe_atomics found
-_ATOMIC_CHECKS = {}
-_ATOMIC_LOCK = threading.Lock()
-PROBE_SIZE = 20   # pixels per side: 400 > SMALL_AREA, so the big triangles take raster_big
-
-
-def _probe_scene():
-    """The probe: looking down -z from the origin (fov 90, PROBE_SIZE^2 pixels), two triangles
-    covering the whole image at view depth 2 (ids 0 and 2) with one at depth 1 between them
-    (id 1), and a small one at depth 0.5 (id 3) over the pixels (i, j) with i, j >= 2 and
-    i + j <= 10 (its corners at pixel coordinates (2, 2), (9.2, 2), (2, 9.2): no pixel centre
-    within 0.2 px of an edge). The expected triangle per pixel, and the scene."""
-    s = PROBE_SIZE
-
-    def world(px, py, d):   # pixel coordinates (px, py) at view depth d
-        return ((px / (s / 2.0) - 1.0) * d, (1.0 - py / (s / 2.0)) * d, -d)
-
-    def cover(d):
-        return [world(-s, -s, d), world(3 * s, -s, d), world(-s, 3 * s, d)]
-
-    tri = np.array([cover(2.0), cover(1.0), cover(2.0),
-                    [world(2.0, 2.0, 0.5), world(9.2, 2.0, 0.5), world(2.0, 9.2, 0.5)]])
-    j, i = np.mgrid[0:s, 0:s]   # rows j (py), columns i (px)
-    want = np.where((i >= 2) & (j >= 2) & (i + j <= 10), 3, 1).astype(np.int32)
-    nrm = np.tile((0.0, 0.0, 1.0), (4, 3, 1))
-    scene = MeshScene(tri, nrm, np.arange(4, dtype=np.int32), [Material()] * 4)
-    cam = Camera((0.0, 0.0, 0.0), (0.0, 0.0, -1.0), fov_y=90.0, width=s, height=s)
-    return scene, cam, want
-
-
-def probe_atomics(shader, kind):
-    """Run the probe scene through the `kind` ("int64" / "int32") atomic path on `shader`'s
-    device; True if every pixel holds the expected triangle and depth. Some drivers miscompile
-    atomics: Mesa rusticl (llvmpipe) dropped the int32 path's atomic_min of a computed depth,
-    which returned an empty G-buffer (kernels/raster.cl works around it)."""
-    scene, cam, want = _probe_scene()
-    f = _visibility(shader, scene, cam, None, kind, False, shader.queue, None, probe=True)
-    out, _, _ = _resolve_arrays(f)
-    depth = np.where(want == 3, 0.5, 1.0).astype(np.float32)
-    return bool(np.array_equal(out["triangle_id"], want)
-                and np.allclose(out["depth"], depth, rtol=1e-5, atol=0.0))
-
-
-def atomics_work(shader, kind):
-    """Whether the `kind` atomic path rasterises correctly on `shader`'s device: probe_atomics,
-    memoised per (context, kind) for the life of the process."""
-    ctx = shader.context
-    key = (ctx.int_ptr, kind)
-    with _ATOMIC_LOCK:
-        entry = _ATOMIC_CHECKS.get(key)
-    if entry is None:
-        entry = (ctx, probe_atomics(shader, kind))
-        with _ATOMIC_LOCK:
-            _ATOMIC_CHECKS[key] = entry
-    return entry[1]
-
-
-def _atomic_path(shader, atomics):
-    """The key width, True for 64-bit, for `atomics` on this device, after the self-check
-    (one tiny rasterisation per context and path, the first time): "auto" takes int64 where
-    the device has the extensions and the check passes, else int32; a path the caller names
-    must pass; if none works a RuntimeError names the device."""
-    dev = shader.device
-    name = f"{dev.name.strip()!r} ({dev.platform.name.strip()} {dev.platform.version.strip()})"
-    key64 = has_int64_atomics(dev)
-    if atomics == "int64" and not key64:
-        raise ValueError(f"atomics='int64': device {dev.name.strip()!r} lacks "
-                         f"{' or '.join(e for e in _INT64_EXTENSIONS if e not in dev.extensions)}"
-                         "; use atomics='int32' (two-pass fallback) or 'auto'")
-    if atomics in ("auto", "int64") and key64:
-        if atomics_work(shader, "int64"):
-            return True
-        if atomics == "int64":
-            raise RuntimeError(f"atomics='int64': the 64-bit atomic rasteriser fails its "
-                               f"self-check on device {name}; use atomics='int32' or 'auto'")
-    if atomics_work(shader, "int32"):
-        return False
-    tried = "the 64-bit and the 32-bit atomic paths fail" if key64 and atomics == "auto" \
-        else "the 32-bit atomic path fails"
-    raise RuntimeError(f"rasterize: {tried} the rasteriser's self-check (a tiny known "
-                       f"scene came out with wrong or missing pixels) on device {name}: its "
-                       "OpenCL driver miscompiles the atomics; use another device "
-                       "(PYPHONGCL_DEVICE)")
-
 
 # -- visibility ---------------------------------------------------------------------------------
 class _Frame:
@@ -375,15 +149,15 @@ def _visibility(shader, scene, camera, near, atomics, coverage, queue, wait_for,
     q = queue or shader.queue
     ctx, dev = shader.context, shader.device
     pool = _cl.buffers(ctx)
-    key64 = atomics == "int64" if probe else _atomic_path(shader, atomics)
+    key64 = atomics == "int64" if probe else atomic_path(shader, atomics)
     fp64 = _has_fp64(dev)
     width, height = camera.width, camera.height
     npix, ntri = width * height, scene.triangle_count
     t_host = time.perf_counter()
 
-    sd = _scene_data(ctx, scene, fp64)
+    sd = scene_data(ctx, scene, fp64)
     if near is None:
-        near = NEAR_RELATIVE * _box_far(sd.lo, sd.hi, camera)
+        near = NEAR_RELATIVE * box_far(sd.lo, sd.hi, camera)
     # camera-relative float64 corners, scaled by a power of two (exact) so that the largest is
     # in [0.5, 1): the setup's products (|v|^3 in the plane offset, |h|^2 in the edge
     # coefficients) then neither overflow nor underflow float32 whatever the scene's units.
@@ -401,21 +175,12 @@ def _visibility(shader, scene, camera, near, atomics, coverage, queue, wait_for,
         raise ValueError(f"near: {near!r} is too small for float32 at this scene's extent "
                          f"({extent:.3g} from the camera): at least {least:.3g}")
     cam = camera_constants(camera, near_scaled, 2.0 ** scale_exp)
-    base = (f"-DKEY64={int(key64)}", f"-DCOUNT_COVERAGE={int(bool(coverage))}",
-            f"-DSMALL_AREA={SMALL_AREA}", f"-DTILE={TILE}", f"-DHAS_FP64={int(fp64)}")
-    passes = [base] if key64 else [base + ("-DPASS=1",), base + ("-DPASS=2",)]
+    passes = [visibility_options(True, coverage)] if key64 else \
+        [visibility_options(False, coverage, 1), visibility_options(False, coverage, 2)]
 
     tri_buf = pool.empty(ntri * 36)
-    upload_events = []
-    if fp64:
-        pos = camera.position
-        upload_events.append(_cl.kernel(ctx, "raster.cl", passes[0], "raster_corners")(
-            q, 9 * ntri, wait_for=waits, world=sd.world_buffer(ctx), n=9 * ntri, cx=pos[0],
-            cy=pos[1], cz=pos[2], inv_scale=2.0 ** -scale_exp, tri=tri_buf))
-    else:
-        upload_events.append(cl.enqueue_copy(q, tri_buf, sd.host_corners(camera.position,
-                                                                          scale_exp),
-                                             is_blocking=False, wait_for=waits))
+    upload_events = [sd.upload_corners(ctx, q, fp64, camera.position, scale_exp, tri_buf,
+                                       waits)]
     cam_buf, e_cam = pool.upload(q, cam, wait_for=waits)
     upload_events.append(e_cam)
     host_ms = (time.perf_counter() - t_host) * 1e3
@@ -440,8 +205,8 @@ def _visibility(shader, scene, camera, near, atomics, coverage, queue, wait_for,
     prev = upload_events + fills
     big_total = 0
     for opts in passes:
-        k_setup = _cl.kernel(ctx, "raster.cl", opts, "raster_setup")
-        k_big = _cl.kernel(ctx, "raster.cl", opts, "raster_big")
+        k_setup = _cl.kernel(ctx, VISIBILITY_SOURCE, opts, "raster_setup")
+        k_big = _cl.kernel(ctx, VISIBILITY_SOURCE, opts, "raster_big")
         e_zero = cl.enqueue_fill_buffer(q, counters, np.int32(0), 0, RASTER_COUNTERS.size * 4,
                                         wait_for=prev)
         e_setup = k_setup(q, ntri, wait_for=[e_zero] + prev, tri=tri_buf, ntri=ntri,
@@ -502,7 +267,7 @@ def _resolve_arrays(f, coverage=False):
     ctx, q, npix, pool = f.context, f.queue, f.npix, _cl.buffers(f.context)
     out_pos, out_nrm = pool.empty(npix * 12), pool.empty(npix * 12)
     out_depth, out_tri, out_mat = pool.empty(npix * 4), pool.empty(npix * 4), pool.empty(npix * 4)
-    e_res = _cl.kernel(ctx, "raster.cl", f.options, "raster_resolve")(
+    e_res = _cl.kernel(ctx, VISIBILITY_SOURCE, f.options, "raster_resolve")(
         q, npix, wait_for=f.events, keys=f.keys, tri=f.tri, nrm=f.scene_data.nrm,
         material=f.scene_data.mat, cam=f.cam, width=f.width, npix=npix, position=out_pos,
         normal=out_nrm, depth=out_depth, tri_id=out_tri, material_id=out_mat)
@@ -565,93 +330,6 @@ def rasterize_arrays(shader, scene, camera, *, near=None, atomics="auto", covera
     return result
 
 
-# -- the device-resident G-buffer -----------------------------------------------------------------
-class RasterGBuffer(DeviceGBuffer):
-    """A rasterised G-buffer on the device: a DeviceGBuffer (shade it directly) whose float32
-    planes the raster pass wrote, camera-relative with origin = camera_position = the camera's
-    position; material ids index the scene's materials (-1 background).
-
-    Also: camera, near, big_triangles, atomics (the path used: "int64" or "int32"), timings
-    ({phase: ms} when the queue profiles, else None);
-    `depth` and `triangle_id` ((H, W) float32 view depth, +inf on background; int32 triangle
-    index, -1 on background), read back from the device on first use; `to_host()`, the host
-    GBuffer with `.depth` and `.triangle_id` (what rasterize returned before it stayed on the
-    device). The frame's key buffer and the scene's device copy stay alive with it.
-    A textured scene's G-buffer also holds per-pixel diffuse planes (pixel_channels
-    ("diffuse",)): each material's diffuse colour times its texture's sample, at the time of
-    the call; the shading then takes kd from them, and ka, ks, n from its material table."""
-
-    def __init__(self, frame, planes32, make_planes, pixel_channels=()):
-        super().__init__(frame.context, frame.height, frame.width, frame.camera.position,
-                         frame.camera.position, pixel_channels, False, False, True,
-                         make_planes, planes={np.dtype(np.float32): planes32})
-        self._frame = frame
-        self.camera = frame.camera
-        self.near = frame.near
-        self.big_triangles = frame.big_triangles
-        self.atomics = "int64" if frame.key64 else "int32"
-        self.timings = None
-        self._host_keys = None
-
-    def _keys(self):
-        if self._host_keys is None:
-            f = self._frame
-            host = np.empty(f.npix if f.key64 else 2 * f.npix,
-                            np.uint64 if f.key64 else np.uint32)
-            cl.enqueue_copy(f.queue, host, f.keys, wait_for=f.events, is_blocking=True)
-            if f.key64:
-                tri = (host & np.uint64(0xFFFFFFFF)).astype(np.uint32)
-                zbits = (host >> np.uint64(32)).astype(np.uint32)
-            else:
-                zbits, tri = host[:f.npix], host[f.npix:]
-            hit = tri != np.uint32(0xFFFFFFFF)
-            depth = zbits.view(np.float32) * np.float32(f.scale)   # as the resolve: exact
-            depth[~hit] = np.inf
-            tid = tri.view(np.int32).copy()
-            tid[~hit] = -1
-            depth, tid = depth.reshape(f.height, f.width), tid.reshape(f.height, f.width)
-            depth.setflags(write=False)
-            tid.setflags(write=False)
-            self._host_keys = (depth, tid)
-        return self._host_keys
-
-    @property
-    def depth(self):
-        """(H, W) float32 view depth along camera.forward, +inf on background (read-only)."""
-        return self._keys()[0]
-
-    @property
-    def triangle_id(self):
-        """(H, W) int32 index into scene.triangles, -1 on background (read-only)."""
-        return self._keys()[1]
-
-    def to_host(self):
-        """The host GBuffer of this frame (position float64 world: the camera + the float32
-        camera-relative position; interpolated normal, un-normalised; material_id, -1
-        background; camera_position; for a textured scene the per-pixel diffuse, float32, 0 on
-        background), with `.depth` and `.triangle_id` attached: the arrays of
-        rasterize_arrays for the same scene and camera. Blocking."""
-        out, _, _ = _resolve_arrays(self._frame)
-        diffuse = None
-        if "diffuse" in self.pixel_channels:   # the planes the textured resolve wrote
-            planes = self.planes(np.float32)
-            host = np.empty((3, self.plane), np.float32)
-            at = pixel_plane_offsets(PIXEL_BITS["diffuse"])["diffuse"] * self.plane * 4
-            cl.enqueue_copy(self._frame.queue, host, planes["pixel_material"],
-                            src_offset=at, wait_for=self._frame.events, is_blocking=True)
-            diffuse = np.ascontiguousarray(host[:, :self.npix].T).reshape(
-                self.height, self.width, 3)
-        gbuf = GBuffer(position=out["position"], normal=out["normal"],
-                       camera_position=self.camera.position, material_id=out["material_id"],
-                       diffuse=diffuse)
-        gbuf.depth = out["depth"]
-        gbuf.triangle_id = out["triangle_id"]
-        return gbuf
-
-    def __repr__(self):
-        return (f"RasterGBuffer({self.height}x{self.width}, background={self.has_background}, "
-                f"max_id={self.max_id})")
-
 
 def _check_textured(scene):
     """The textured resolve indexes its per-material tables by material id: the scene's
@@ -708,7 +386,7 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
         # largest value (bilinear weights are convex), 1 where untextured
         tex_top = [1.0 if t is None else float(np.max(t.image)) for t in scene.textures]
         kd_max = float(np.max(kd * np.array(tex_top)[:, None], initial=0.0)) * (1 + 2.0 ** -20)
-    e_res = _cl.kernel(ctx, "raster.cl", f.options, "raster_resolve_textured" if sd.textured
+    e_res = _cl.kernel(ctx, VISIBILITY_SOURCE, f.options, "raster_resolve_textured" if sd.textured
                        else "raster_resolve_planar")(q, plane + PLANE_PAD, wait_for=waits,
                                                      **args)
     c = np.empty(UPLOAD_COUNTERS.size, np.int32)
@@ -732,7 +410,7 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
         if not _has_fp64(ctx.devices[0]):
             raise ValueError("float64 planes need cl_khr_fp64")
         qq = q2 or q
-        k = _cl.kernel(ctx, "raster.cl", f.options, "raster_widen")
+        k = _cl.kernel(ctx, CONVERT_SOURCE, convert_options(), "raster_widen")
         out, events = {"ids": ids}, []
         items = [("position", position, 3 * plane + PLANE_PAD), ("normal", normal, 3 * plane)]
         items += [(name, buf, 3 * plane) for name, buf in extra.items()]   # diffuse planes
