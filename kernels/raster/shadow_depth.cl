@@ -72,33 +72,33 @@ static inline int shadow_index(const int i, const int j, const int W)
            + (j % SHADOW_BLOCK) * SHADOW_BLOCK + i % SHADOW_BLOCK;
 }
 
-/* The NDC depth plane z = z[0] px + (z[1] py + z[2]) of a triangle with clip corners c, edge
- * coefficients e and determinant det, in centred texel coordinates; 0 where not finite.
+/* The NDC depth plane z = za px + (zb py + zc), returned as (za, zb, zc), of a triangle with
+ * clip corners c0, c1, c2, edge coefficients e and determinant det, in centred texel
+ * coordinates (corners by value: nothing of them goes through memory if this is not inlined).
  * Every corner in front (w > 0, the usual case): through the corners' texel positions and NDC
  * depths, from their differences to corner 0 (a perspective map's depths lie near 1, and
  * sum_k z_k E_k / det would cancel ~|h|^2 terms down to them: errors of 1e-4 in depth at 2048
  * texels, seen as triangle-shaped self-shadowing). Else (a triangle through the eye's plane)
  * the homogeneous form. */
-static inline int shadow_depth_plane(const float4 *c, const float *e, const float det,
-                                     const float hw, const float hh, float *z)
+static inline float3 shadow_depth_plane(const float4 c0, const float4 c1, const float4 c2,
+                                        const float *e, const float det, const float hw,
+                                        const float hh)
 {
-    if (c[0].w > 0.0f && c[1].w > 0.0f && c[2].w > 0.0f) {
-        const float2 p0 = shadow_texel(c[0], hw, hh), p1 = shadow_texel(c[1], hw, hh);
-        const float2 p2 = shadow_texel(c[2], hw, hh);
-        const float z0 = c[0].z / c[0].w, dz1 = c[1].z / c[1].w - z0;
-        const float dz2 = c[2].z / c[2].w - z0;
+    if (c0.w > 0.0f && c1.w > 0.0f && c2.w > 0.0f) {
+        const float2 p0 = shadow_texel(c0, hw, hh), p1 = shadow_texel(c1, hw, hh);
+        const float2 p2 = shadow_texel(c2, hw, hh);
+        const float z0 = c0.z / c0.w, dz1 = c1.z / c1.w - z0;
+        const float dz2 = c2.z / c2.w - z0;
         const float2 d1 = p1 - p0, d2 = p2 - p0;
         const float den = d1.x * d2.y - d1.y * d2.x;
-        z[0] = (dz1 * d2.y - dz2 * d1.y) / den;
-        z[1] = (dz2 * d1.x - dz1 * d2.x) / den;
-        z[2] = z0 - z[0] * p0.x - z[1] * p0.y;
-    } else {
-        const float inv = 1.0f / sh_abs(det);
-        z[0] = (c[0].z * e[0] + c[1].z * e[3] + c[2].z * e[6]) * inv;
-        z[1] = (c[0].z * e[1] + c[1].z * e[4] + c[2].z * e[7]) * inv;
-        z[2] = (c[0].z * e[2] + c[1].z * e[5] + c[2].z * e[8]) * inv;
+        const float za = (dz1 * d2.y - dz2 * d1.y) / den;
+        const float zb = (dz2 * d1.x - dz1 * d2.x) / den;
+        return (float3)(za, zb, z0 - za * p0.x - zb * p0.y);
     }
-    return is_finite_bits(z[0]) && is_finite_bits(z[1]) && is_finite_bits(z[2]);
+    const float inv = 1.0f / sh_abs(det);
+    return (float3)((c0.z * e[0] + c1.z * e[3] + c2.z * e[6]) * inv,
+                    (c0.z * e[1] + c1.z * e[4] + c2.z * e[7]) * inv,
+                    (c0.z * e[2] + c1.z * e[5] + c2.z * e[8]) * inv);
 }
 
 __kernel void shadow_setup(__global const float *tri, const int ntri, const int n_faces,
@@ -178,10 +178,12 @@ __kernel void shadow_setup(__global const float *tri, const int ntri, const int 
         e[3 * k + 2] = ek.z;
         own |= (ek.x > 0.0f || (ek.x == 0.0f && ek.y > 0.0f)) << k;
     }
-    float z[3];
-    if (!shadow_depth_plane(c, e, det, hw, hh, z)) return;
+    const float3 z = shadow_depth_plane(c[0], c[1], c[2], e, det, hw, hh);
+    if (!is_finite_bits(z.x) || !is_finite_bits(z.y) || !is_finite_bits(z.z)) return;
     for (int k = 0; k < 9; ++k) rf[STF_EDGES + k] = e[k];
-    for (int k = 0; k < 3; ++k) rf[STF_Z + k] = z[k];
+    rf[STF_Z] = z.x;
+    rf[STF_Z + 1] = z.y;
+    rf[STF_Z + 2] = z.z;
     ri[STI_X0] = x0;
     ri[STI_Y0] = y0;
     ri[STI_X1] = x1;
@@ -331,7 +333,7 @@ static inline void raster_tile_rows(__global const float *tile_list, const int i
         }
     }
     /* blocked stores (SHADOW_BLOCK 4: a row of 16 texels is 4 aligned float4 in 4 blocks) */
-    const int full = bx + SHADOW_TILE <= W && SHADOW_BLOCK == 4;
+    const int full = SHADOW_BLOCK == 4 && bx + SHADOW_TILE <= W;
     for (int r = 0; r < SHADOW_TILE && by + r < H; ++r) {
         const int y = by + r;
         __global float *row = out + shadow_index(bx, y, W);
