@@ -12,7 +12,8 @@ clipped to z >= near), where float32 coverage and float64 ray casting may legiti
 different sides, (b) its two nearest hits have view depths within DEPTH_TIE relative, or (c) a
 hit lies within DEPTH_TIE of the near plane. EDGE_PX: the kernel's edge positions are exact up
 to float32 rounding of the camera-relative corners and of the pixel coordinates, ~6e-8 * W
-pixels (kernels/raster/visibility.cl); 0.01 px is > 100x that, and leaves out well under 5% of pixels.
+pixels (kernels/raster/visibility.cl); 0.01 px is > 100x that, and leaves out well under 5% of
+pixels.
 
 Tolerances (float32 outputs), all divided by the cosine between the ray and the surface (the
 ray/plane intersection, hence depth and barycentrics, is ill-conditioned as the ray grazes the
