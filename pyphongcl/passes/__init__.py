@@ -1,10 +1,13 @@
-"""The passes pyphongcl.Shader runs, each on the program layer (pyphongcl/_cl.py):
+"""The passes pyphongcl.Shader runs, each on the program layer (pyphongcl/_cl.py); kernels
+under kernels/:
 
-    upload.py   GBuffer -> DeviceGBuffer (planar layout, checks)          kernels/gbuffer.cl
-    raster.py   MeshScene + Camera -> DeviceGBuffer (a visibility buffer)  kernels/raster/visibility.cl
-                (raster_scene.py, raster_atomics.py, raster_gbuffer.py beside it)
-    shadow_depth.py  MeshScene + light matrices -> shadow maps            kernels/raster/shadow_depth.cl
-    shadow_lights.py shadowed lights packed for the shading kernel        kernels/shadow.h
-    culling.py  per-tile ranged-light lists (cpu target)                   kernels/cull.cl
-    shading.py  materials and lights packed by name, the variant, launches  kernels/phong.cl
+    upload.py         GBuffer -> DeviceGBuffer (planar layout, checks)     gbuffer.cl
+    raster.py         MeshScene + Camera -> DeviceGBuffer (visibility)     raster/visibility.cl
+      raster_scene.py    the scene's device copy, the camera block         raster/convert.cl
+      raster_atomics.py  the atomic path a device takes, self-checked
+      raster_gbuffer.py  RasterGBuffer, the pass's result
+    shadow_depth.py   MeshScene + light matrices -> shadow maps            raster/shadow_depth.cl
+    shadow_lights.py  shadowed lights packed for the shading kernel        shadow.h
+    culling.py        per-tile ranged-light lists (cpu target)             cull.cl
+    shading.py        materials and lights packed by name, the variant     phong.cl
 """
