@@ -671,11 +671,11 @@ def test_device_normals_scaled_like_upload_for_tiny_and_huge_normals(shader):
 def test_host_corners_match_device_corners(shader, sphere, monkeypatch):
     """Without float64 on the device the camera-relative corners are made on the host: the
     same float64 difference, power-of-two scale and rounding as raster_corners."""
-    from pyphongcl.passes import raster as raster_pass
+    from pyphongcl.passes import raster_visibility   # where the visibility launches ask
 
     cam = Camera((0.7, 0.9, 4.5), (0.1, -0.2, 0.0), fov_y=40.0, width=48, height=36)
     a = rasterize_arrays(shader, sphere, cam)
-    monkeypatch.setattr(raster_pass, "_has_fp64", lambda device: False)
+    monkeypatch.setattr(raster_visibility, "_has_fp64", lambda device: False)
     b = rasterize_arrays(shader, sphere, cam)
     far = MeshScene(sphere.triangles + 1e6, sphere.normals, sphere.material_ids,
                     sphere.materials)

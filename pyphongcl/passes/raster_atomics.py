@@ -1,6 +1,6 @@
 """Which atomic path the visibility pass takes on a device, checked once per context.
 
-    key64 = atomic_path(shader, "auto")       # True: 64-bit keys; False: the two-pass 32-bit path
+    key64 = atomic_path(shader, "auto")   # True: 64-bit keys; False: the two-pass 32-bit path
     atomics_work(shader, "int32")             # the self-check, memoised per (context, path)
 
 Devices without 64-bit atomics take a two-pass 32-bit path (same result). Since some drivers
@@ -19,11 +19,11 @@ import numpy as np
 from ..materials import Material
 from ..meshes import MeshScene
 from ..scene import Camera
+from .raster_visibility import ATOMICS, resolve_arrays, visibility
 
 __all__ = ["ATOMICS", "PROBE_SIZE", "atomic_path", "atomics_work", "has_int64_atomics",
            "probe_atomics"]
 
-ATOMICS = ("auto", "int64", "int32")
 _INT64_EXTENSIONS = ("cl_khr_int64_base_atomics", "cl_khr_int64_extended_atomics")
 
 
@@ -68,11 +68,9 @@ def probe_atomics(shader, kind):
     device; True if every pixel holds the expected triangle and depth. Some drivers miscompile
     atomics: Mesa rusticl (llvmpipe) dropped the int32 path's atomic_min of a computed depth,
     which returned an empty G-buffer (kernels/raster/visibility.cl works around it)."""
-    from .raster import _resolve_arrays, _visibility   # the pass this module serves
-
     scene, cam, want = _probe_scene()
-    f = _visibility(shader, scene, cam, None, kind, False, shader.queue, None, probe=True)
-    out, _, _ = _resolve_arrays(f)
+    f = visibility(shader, scene, cam, None, kind == "int64", False, shader.queue, [])
+    out, _, _ = resolve_arrays(f)
     depth = np.where(want == 3, 0.5, 1.0).astype(np.float32)
     return bool(np.array_equal(out["triangle_id"], want)
                 and np.allclose(out["depth"], depth, rtol=1e-5, atol=0.0))

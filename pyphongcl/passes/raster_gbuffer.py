@@ -12,6 +12,7 @@ import pyopencl as cl
 
 from ..gbuffer import GBuffer
 from ..layout import PIXEL_BITS, pixel_plane_offsets
+from .raster_visibility import resolve_arrays
 from .upload import DeviceGBuffer
 
 __all__ = ["RasterGBuffer"]
@@ -82,9 +83,7 @@ class RasterGBuffer(DeviceGBuffer):
         background; camera_position; for a textured scene the per-pixel diffuse, float32, 0 on
         background), with `.depth` and `.triangle_id` attached: the arrays of
         rasterize_arrays for the same scene and camera. Blocking."""
-        from .raster import _resolve_arrays   # the pass that made this frame
-
-        out, _, _ = _resolve_arrays(self._frame)
+        out, _, _ = resolve_arrays(self._frame)
         diffuse = None
         if "diffuse" in self.pixel_channels:   # the planes the textured resolve wrote
             planes = self.planes(np.float32)
