@@ -3,6 +3,7 @@ under kernels/:
 
     upload.py         GBuffer -> DeviceGBuffer (planar layout, checks)     gbuffer.cl
     raster.py         MeshScene + Camera -> DeviceGBuffer (visibility)     raster/visibility.cl
+      raster_visibility.py  the visibility launches, the resolve to host arrays
       raster_scene.py    the scene's device copy, the camera block         raster/convert.cl
       raster_atomics.py  the atomic path a device takes, self-checked
       raster_gbuffer.py  RasterGBuffer, the pass's result
