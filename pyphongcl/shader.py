@@ -128,13 +128,13 @@ class Shader:
                     bounds=None, queue=None, wait_for=None):
         """Shadow maps of a MeshScene for `lights` (a light set: a list of one ShadowMap per
         light; a list of sets: one such list per set), rasterised depth-only into one device
-        buffer (pyphongcl/passes/shadows.py; conventions in pyphongcl/shadows.py): directional
+        buffer (pyphongcl/passes/shadow_depth.py; conventions in pyphongcl/shadows.py): directional
         lights orthographic, fitted to the scene's box (or `bounds`, (lo, hi)); spot lights
         their cone; point lights six cube faces; size x size texels per face; pcf, bias,
         normal_offset: the maps' filter (ShadowMap; None: its defaults). Attach them with
         set.with_shadow_maps(maps) or shadow_maps=maps. Not blocking but for one small
         read-back (the tile lists' length)."""
-        from .passes.shadows import make_maps
+        from .passes.shadow_depth import make_maps
 
         return make_maps(self, scene, lights, size=size, pcf=pcf, bias=bias,
                          normal_offset=normal_offset, bounds=bounds, queue=queue,

@@ -46,14 +46,11 @@ PRECISIONS = tuple(PRECISION_FLAGS)
 PRECISION_OPTIONS = {p: tuple(CL_FLAGS[f] for f in flags) for p, flags in PRECISION_FLAGS.items()}
 TARGETS = ("cpu", "gpu")
 
-#: the visibility rasteriser's constants (kernels/raster.cl): triangles whose pixel box holds at
-#: most SMALL_AREA pixels are rasterised by the work-item that set them up; larger ones are
-#: binned into TILE x TILE pixel tiles.
+#: the visibility rasteriser's constants (kernels/raster/visibility.cl): triangles whose pixel
+#: box holds at most RASTER_SMALL_AREA pixels are rasterised by the work-item that set them up;
+#: larger ones are binned into RASTER_TILE x RASTER_TILE pixel tiles.
 RASTER_SMALL_AREA = 256
 RASTER_TILE = 8
-#: the shadow-depth rasteriser's (the same kernels' depth-only form)
-SHADOW_SMALL_AREA = 256
-SHADOW_TILE = 8
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,13 +58,15 @@ class ProgramSpec:
     """One OpenCL program: `source` (a kernels/ file name, or a label when `text` is given),
     `defines` ((NAME, value) pairs: value None gives -DNAME, an int or str -DNAME=value),
     `precision` (the mode whose PRECISION_FLAGS apply; None: none), `flags` (more CL_FLAGS
-    names) and `text` (the source itself, for probes that are not kernels/ files)."""
+    names), `text` (the source itself, for probes that are not kernels/ files) and `doubles`
+    (the source computes in double whatever its defines: it needs cl_khr_fp64)."""
 
     source: str
     defines: tuple = ()
     precision: str | None = None
     flags: tuple = ()
     text: str | None = None
+    doubles: bool = False
 
     def __post_init__(self):
         if self.precision is not None and self.precision not in PRECISION_FLAGS:
@@ -89,12 +88,12 @@ class ProgramSpec:
     @property
     def uses_fp64(self):
         """Whether the program needs cl_khr_fp64 (it computes or stores doubles)."""
-        return self.precision == "float64" or any(
+        return self.doubles or self.precision == "float64" or any(
             name in _FP64_DEFINES and value != 0 for name, value in self.defines)
 
 
 #: defines that make a program use doubles (set, or set to a non-zero value)
-_FP64_DEFINES = ("PRECISION_FLOAT64", "INPUT_FLOAT64", "HAS_FP64", "CULL_DOUBLE", "USE_FP64")
+_FP64_DEFINES = ("PRECISION_FLOAT64", "INPUT_FLOAT64", "CULL_DOUBLE", "USE_FP64")
 
 
 def _options(spec):
@@ -136,28 +135,30 @@ def gbuffer(input="float32", output="float32"):
     return ProgramSpec("gbuffer.cl", defines)
 
 
-def raster(key64=True, coverage=False, fp64=True, pass_=None):
-    """kernels/raster.cl's visibility pass: 64-bit keys (one pass) or the 32-bit fallback's
-    pass 1 or 2; coverage: also count fragments; fp64: the device has doubles (the double
-    kernels raster_widen / raster_corners exist)."""
+def raster(key64=True, coverage=False, pass_=None):
+    """kernels/raster/visibility.cl: 64-bit keys (one pass) or the 32-bit fallback's pass 1
+    or 2; coverage: also count fragments (overdraw)."""
     if key64 and pass_ is not None:
         raise ValueError("pass_: only for the 32-bit path (key64=False)")
     if not key64 and pass_ not in (1, 2):
         raise ValueError(f"pass_: expected 1 or 2 with key64=False, got {pass_!r}")
     defines = (("KEY64", int(bool(key64))), ("COUNT_COVERAGE", int(bool(coverage))),
-               ("SMALL_AREA", RASTER_SMALL_AREA), ("TILE", RASTER_TILE),
-               ("HAS_FP64", int(bool(fp64))))
+               ("SMALL_AREA", RASTER_SMALL_AREA), ("TILE", RASTER_TILE))
     if pass_ is not None:
         defines += (("PASS", int(pass_)),)
-    return ProgramSpec("raster.cl", defines)
+    return ProgramSpec("raster/visibility.cl", defines)
 
 
-def shadow_depth(fp64=True, gpu=False):
-    """kernels/raster.cl's shadow-depth pass; gpu: a work-group of one work-item per texel."""
-    return ProgramSpec("raster.cl", (
-        ("SHADOW_DEPTH", 1), ("KEY64", 0), ("COUNT_COVERAGE", 0),
-        ("SMALL_AREA", SHADOW_SMALL_AREA), ("TILE", SHADOW_TILE), ("HAS_FP64", int(bool(fp64))),
-        ("SHADOW_GPU", int(bool(gpu)))))
+def raster_convert():
+    """kernels/raster/convert.cl: the scene's float64 corners to float32 camera-relative ones
+    and float32 planes widened to float64 (built only where the device has cl_khr_fp64)."""
+    return ProgramSpec("raster/convert.cl", doubles=True)
+
+
+def shadow_depth(gpu=False):
+    """kernels/raster/shadow_depth.cl, the shadow maps' depth-only rasteriser; gpu: its
+    raster kernel as one work-item per texel (else one per tile)."""
+    return ProgramSpec("raster/shadow_depth.cl", (("SHADOW_GPU", int(bool(gpu))),))
 
 
 #: the rsqrt probe's kernel, appended to kernels/common.h (precision.rsqrt_kind)

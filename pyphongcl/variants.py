@@ -254,13 +254,11 @@ def all_specs(target="cpu"):
     for i in ("float32", "float64"):
         for o in ("float32", "float64"):
             rows.append((f"gbuffer_{i}_{o}", spec_mod.gbuffer(i, o)))
-    # the 64-bit key path as on devices with doubles; the 32-bit fallback as on devices with
-    # neither 64-bit atomics nor doubles (Mesa rusticl)
     rows += [("raster_key64", spec_mod.raster(key64=True)),
-             ("raster_key32_pass1", spec_mod.raster(key64=False, fp64=False, pass_=1)),
-             ("raster_key32_pass2", spec_mod.raster(key64=False, fp64=False, pass_=2)),
-             ("shadow_depth", spec_mod.shadow_depth(fp64=True, gpu=target == "gpu")),
-             ("shadow_depth_float32", spec_mod.shadow_depth(fp64=False, gpu=target == "gpu"))]
+             ("raster_key32_pass1", spec_mod.raster(key64=False, pass_=1)),
+             ("raster_key32_pass2", spec_mod.raster(key64=False, pass_=2)),
+             ("raster_convert", spec_mod.raster_convert()),
+             ("shadow_depth", spec_mod.shadow_depth(gpu=target == "gpu"))]
     names = [r[0] for r in rows]
     assert len(set(names)) == len(names), "program names must be unique"
     return rows

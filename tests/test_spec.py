@@ -94,7 +94,8 @@ def test_variant_spec_is_the_shading_program():
 def test_all_specs_name_every_program_the_library_builds(target):
     specs = variants.all_specs(target)
     files = {s.source for _, s in specs}
-    expected = {"phong.cl", "encode.cl", "gbuffer.cl", "raster.cl"} | (
+    expected = {"phong.cl", "encode.cl", "gbuffer.cl", "raster/visibility.cl",
+                "raster/convert.cl", "raster/shadow_depth.cl"} | (
         {"cull.cl"} if target == "cpu" else set())
     assert expected <= files
     # every spec names a kernels/ file that exists
