@@ -561,12 +561,12 @@ def test_scene_upload_cached_and_refreshed(shader, sphere):
     assert not np.array_equal(a["triangle_id"], b["triangle_id"])
     for k in ("position", "normal", "depth", "triangle_id"):
         assert np.array_equal(b[k], c[k]), k
-    key = (shader.context.int_ptr, id(fresh))
-    assert key in raster_pass._SCENES
+    kept, key = raster_pass.scenes(shader.context), id(fresh)
+    assert key in kept
     del fresh
     import gc
     gc.collect()
-    assert key not in raster_pass._SCENES
+    assert key not in kept
 
 
 def test_queue_wait_for_and_profiling(shader, sphere):

@@ -330,9 +330,9 @@ def test_host_maps_shade_as_device_maps(frames, scene):
     np.testing.assert_array_equal(a, b)
     # host maps are uploaded once and kept while the same maps are shaded
     shader.shade(dev, MATS, SPOT.with_shadow_maps([copy]))
-    entry = shadow_pass._ATLAS[shader.context.int_ptr]
+    entry = shadow_pass.atlas_entry(shader.context)["entry"]
     c = shader.shade(dev, MATS, SPOT.with_shadow_maps([copy]))
-    assert shadow_pass._ATLAS[shader.context.int_ptr][3] is entry[3]
+    assert shadow_pass.atlas_entry(shader.context)["entry"][2] is entry[2]
     np.testing.assert_array_equal(a, c)
 
 

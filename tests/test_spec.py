@@ -133,6 +133,14 @@ def test_the_context_cache_is_released_with_its_context():
     g, mats, lights, _ = pp.scene.demo_scene(16, 16, lights=2)
     img = shader.shade(g, mats, lights)
     assert np.isfinite(img).all()
+    # the rasteriser's and the shadow pass's kept state lives in the same cache
+    scene = pp.scene.demo_mesh(spheres=2, subdivisions=1)
+    cam = pp.scene.frame_camera(*scene.bounds(), 16, 12)
+    spot = pp.SpotLights([(0.0, 5.0, 0.0)], [(0.0, -1.0, 0.0)], [(1.0, 1.0, 1.0)], 20.0, 30.0)
+    maps = shader.shadow_maps(scene, spot, size=32)
+    img = shader.shade(shader.rasterize(scene, cam), scene.materials, spot.with_shadow_maps(maps))
+    assert np.isfinite(img).all()
+    del maps
     cache = weakref.ref(_cl.context_cache(ctx))
     assert cache() is not None and cache().programs
     alive = weakref.ref(ctx)

@@ -60,7 +60,7 @@ from ..scene import Camera
 from .raster_atomics import atomic_path, atomics_work, has_int64_atomics  # noqa: F401
 from .raster_atomics import probe_atomics  # noqa: F401
 from .raster_gbuffer import RasterGBuffer
-from .raster_scene import (_SCENES, CONVERT_SOURCE, NEAR_RELATIVE,  # noqa: F401
+from .raster_scene import (scenes, CONVERT_SOURCE, NEAR_RELATIVE,  # noqa: F401
                            camera_constants, convert_options, default_near)
 from .raster_scene import has_fp64 as _has_fp64
 from .raster_scene import scene_data as _scene_data  # noqa: F401  (the name tests knew)

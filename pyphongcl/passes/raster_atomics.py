@@ -12,10 +12,9 @@ nothing works a RuntimeError names the device.
 
 from __future__ import annotations
 
-import threading
-
 import numpy as np
 
+from .. import _cl
 from ..materials import Material
 from ..meshes import MeshScene
 from ..scene import Camera
@@ -33,9 +32,6 @@ def has_int64_atomics(device):
     return all(e in ext for e in _INT64_EXTENSIONS)
 
 
-#: (context.int_ptr, "int64" | "int32") -> (context, works): what probe_atomics found
-_ATOMIC_CHECKS = {}
-_ATOMIC_LOCK = threading.Lock()
 PROBE_SIZE = 20   # pixels per side: 400 > raster.SMALL_AREA, so the big triangles take raster_big
 
 
@@ -78,16 +74,9 @@ def probe_atomics(shader, kind):
 
 def atomics_work(shader, kind):
     """Whether the `kind` atomic path rasterises correctly on `shader`'s device: probe_atomics,
-    memoised per (context, kind) for the life of the process."""
-    ctx = shader.context
-    key = (ctx.int_ptr, kind)
-    with _ATOMIC_LOCK:
-        entry = _ATOMIC_CHECKS.get(key)
-    if entry is None:
-        entry = (ctx, probe_atomics(shader, kind))
-        with _ATOMIC_LOCK:
-            _ATOMIC_CHECKS[key] = entry
-    return entry[1]
+    memoised per (context, kind) in the context's cache (released with the context)."""
+    return _cl.context_cache(shader.context).memo(("atomics_work", kind),
+                                                  lambda: probe_atomics(shader, kind))
 
 
 def atomic_path(shader, atomics):

@@ -175,22 +175,27 @@ class _SceneData:
                                is_blocking=False, wait_for=waits)
 
 
-_SCENES = {}
 _SCENES_LOCK = threading.Lock()
+
+
+def scenes(ctx):
+    """{id(scene): (weak reference, _SceneData)} of context `ctx` (in its cache: released with
+    the context; an entry is dropped when its scene is)."""
+    return _cl.context_cache(ctx).memo("raster_scenes", dict)
 
 
 def scene_data(ctx, scene, fp64):
     """The _SceneData of `scene` on context `ctx`, made on first use and while the scene's
     arrays are the same objects."""
-    key = (ctx.int_ptr, id(scene))
+    table, key = scenes(ctx), id(scene)
     with _SCENES_LOCK:
-        entry = _SCENES.get(key)
+        entry = table.get(key)
         if entry is not None and entry[0]() is scene and entry[1].fresh(scene):
             return entry[1]
     data = _SceneData(ctx, scene, fp64)
     with _SCENES_LOCK:
-        if key not in _SCENES:
-            weakref.finalize(scene, _SCENES.pop, key, None)
-        _SCENES[key] = (weakref.ref(scene), data)
+        if key not in table:
+            weakref.finalize(scene, table.pop, key, None)
+        table[key] = (weakref.ref(scene), data)
     return data
 

@@ -17,6 +17,7 @@ import weakref
 import numpy as np
 import pyopencl as cl
 
+from .. import _cl
 from .. import shadows as shadows_mod
 from ..layout import (RANGED_LIGHTS, SHADOW_FACES, SHADOW_FACES_I, SHADOW_LIGHTS,
                       shadow_face_texels)
@@ -24,8 +25,13 @@ from ..lights import DirectionalLights, PointLights, SpotLights, _ranged_rows
 
 __all__ = ["pack_shadowed"]
 
-_ATLAS = {}
 _ATLAS_LOCK = threading.Lock()
+
+
+def atlas_entry(context):
+    """The context's kept atlas, {"entry": (key, weak refs to its maps, buffer, offsets)} (in
+    the context's cache: released with it)."""
+    return _cl.context_cache(context).memo("shadow_atlas", dict)
 
 
 def _atlas(context, queue, maps):
@@ -41,10 +47,11 @@ def _atlas(context, queue, maps):
         events = [e for d in devs for e in d.events]
         return devs[0].buffer, [d.texel0 for d in devs], events, [devs[0].buffer]
     key = tuple(id(m) for m in maps)
+    kept = atlas_entry(context)
     with _ATLAS_LOCK:
-        entry = _ATLAS.get(context.int_ptr)
-    if entry is not None and entry[1] == key and all(r() is m for r, m in zip(entry[2], maps)):
-        return entry[3], entry[4], [], [entry[3]]
+        entry = kept.get("entry")
+    if entry is not None and entry[0] == key and all(r() is m for r, m in zip(entry[1], maps)):
+        return entry[2], entry[3], [], [entry[2]]
     sizes = [m.faces * shadow_face_texels(m.width, m.height) for m in maps]
     offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
     buf = cl.Buffer(context, cl.mem_flags.READ_ONLY, max(int(sum(sizes)), 1) * 4)
@@ -58,8 +65,7 @@ def _atlas(context, queue, maps):
                             dst_offset=4 * int(off), is_blocking=True)
     queue.finish()
     with _ATLAS_LOCK:
-        _ATLAS[context.int_ptr] = (context, key, [weakref.ref(m) for m in maps], buf,
-                                   [int(o) for o in offsets])
+        kept["entry"] = (key, [weakref.ref(m) for m in maps], buf, [int(o) for o in offsets])
     return buf, [int(o) for o in offsets], [], [buf]
 
 

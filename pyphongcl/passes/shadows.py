@@ -7,7 +7,7 @@ from __future__ import annotations
 from . import shadow_depth as _shadow_depth
 from .shadow_depth import (GPU_TILE_ITEMS, chunk_spheres, gpu_tiles_fit,  # noqa: F401
                            make_maps, render_depth, shadow_depth_options, work_units)
-from .shadow_lights import _ATLAS, pack_shadowed  # noqa: F401
+from .shadow_lights import atlas_entry, pack_shadowed  # noqa: F401
 
 
 def __getattr__(name):
