@@ -31,6 +31,7 @@ import functools
 import os
 import re
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -41,6 +42,102 @@ import pyphongcl as pp
 #: precision="auto" promises are the ones every kernel test asserts)
 TOLERANCES = {m: (e.atol, e.rtol, e.n_rtol) for m, e in pp.precision.MODE_ERRORS.items()}
 PRECISIONS = tuple(TOLERANCES)
+
+
+# -- skips: a test skips only for a reason tests/skips.txt lists -----------------------------------
+SKIPS_FILE = Path(__file__).with_name("skips.txt")
+#: PYPHONGCL_STRICT_SKIPS=1 fails a run that skips for an unlisted reason, =0 only reports it;
+#: unset, a CI run (CI=true, as CI services set it and .ci/run does) fails and a local one warns
+STRICT_SKIPS_ENV_VAR = "PYPHONGCL_STRICT_SKIPS"
+_WHERE = ("any", "local")
+
+
+def _truthy(value):
+    return value.strip().lower() not in ("", "0", "false", "no", "off")
+
+
+def in_ci():
+    """True in a CI run: the CI environment variable is set to a true value."""
+    return _truthy(os.environ.get("CI", ""))
+
+
+def strict_skips():
+    """True if a skip for an unlisted reason fails the run (see STRICT_SKIPS_ENV_VAR)."""
+    value = os.environ.get(STRICT_SKIPS_ENV_VAR)
+    return in_ci() if value is None or not value.strip() else _truthy(value)
+
+
+def allowed_skips(path=SKIPS_FILE):
+    """[(where, compiled pattern)] of tests/skips.txt: "WHERE PATTERN" lines, # comments."""
+    allowed = []
+    for number, line in enumerate(path.read_text().splitlines(), 1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        where, _, pattern = line.partition(" ")
+        if where not in _WHERE or not pattern.strip():
+            raise ValueError(f"{path}:{number}: expected 'WHERE PATTERN' with WHERE one of "
+                             f"{_WHERE}, got {line!r}")
+        allowed.append((where, re.compile(pattern.strip())))
+    return allowed
+
+
+def skip_reason(report):
+    """The reason of a skipped report, without pytest's "Skipped: " prefix."""
+    longrepr = report.longrepr
+    reason = str(longrepr[2] if isinstance(longrepr, tuple) and len(longrepr) == 3 else longrepr)
+    return reason[len("Skipped: "):] if reason.startswith("Skipped: ") else reason
+
+
+def unlisted_skip(reason, ci, allowed):
+    """None if `reason` is allowed in this run, else why it is not."""
+    matched = [where for where, pattern in allowed if pattern.search(reason)]
+    if "any" in matched or (matched and not ci):
+        return None
+    if matched:
+        return "allowed outside CI only (CI installs what it needs)"
+    return f"not listed in tests/{SKIPS_FILE.name}"
+
+
+_ALLOWED = allowed_skips()
+_UNLISTED = []   # [(report, reason, why)]
+
+
+def _check_skip(report):
+    if not report.skipped or hasattr(report, "wasxfail"):   # an xfail is no skip
+        return
+    reason = skip_reason(report)
+    why = unlisted_skip(reason, in_ci(), _ALLOWED)
+    if why is not None:
+        _UNLISTED.append((report, reason, why))
+
+
+def pytest_runtest_logreport(report):
+    _check_skip(report)
+
+
+def pytest_collectreport(report):   # a whole module skipped at import
+    _check_skip(report)
+
+
+def pytest_terminal_summary(terminalreporter):
+    if not _UNLISTED:
+        return
+    strict = strict_skips()
+    tr = terminalreporter
+    tr.write_sep("=", f"{len(_UNLISTED)} skipped for a reason tests/skips.txt does not allow",
+                 red=strict, yellow=not strict, bold=True)
+    for report, reason, why in _UNLISTED:
+        tr.write_line(f"UNLISTED SKIP {report.nodeid}: {reason!r} ({why})")
+    tr.write_line("this fails the run" if strict else
+                  f"a warning here; CI (CI=true or {STRICT_SKIPS_ENV_VAR}=1) fails the run")
+    tr.stats.setdefault("unlisted skip", []).extend(r for r, _, _ in _UNLISTED)
+
+
+def pytest_sessionfinish(session):
+    if _UNLISTED and strict_skips() and session.exitstatus in (pytest.ExitCode.OK,
+                                                               pytest.ExitCode.NO_TESTS_COLLECTED):
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
 @pytest.fixture(scope="session")
@@ -121,6 +218,16 @@ def skip_float64_if_missing(shader):
     if not shader.has_fp64:
         pytest.skip("float64 part skipped: the device has no cl_khr_fp64 (the test's other "
                     "parts passed)")
+
+
+def tolerance(precision, rtol, atol=0.0):
+    """rtol= / atol= for np.allclose-style checks of a kernel result against an exact value or
+    another launch: the float32/fast figures given, and for precision="float64" that mode's own
+    (TOLERANCES: RTOL 1e-12, ATOL 1e-14), as float64 results are promised to those bounds."""
+    if precision == "float64":
+        atol64, rtol64, _ = TOLERANCES["float64"]
+        return dict(rtol=rtol64, atol=atol64)
+    return dict(rtol=rtol, atol=atol)
 
 
 def assert_close(img, ref, precision, n_max=0.0, what="", weighted=None, peak=None):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import pyphongcl as pp
-from conftest import PRECISIONS, TOLERANCES, assert_close
+from conftest import PRECISIONS, TOLERANCES, assert_close, tolerance
 
 MATS = [pp.Material(ambient=(0.1, 0.1, 0.1), diffuse=(0.7, 0.6, 0.5), specular=(0.4, 0.4, 0.4),
                     shininess=24.0)] + pp.scene.demo_materials()[1:]
@@ -126,7 +126,7 @@ def test_light_at_exactly_its_range(shader, precision):
     lit = np.argwhere(ref.max(axis=-1) > 0)
     assert lit.tolist() == [[8, 8]]
     img = shader.shade(g, mat, lights, precision=precision, culling=True)
-    assert np.allclose(img[8, 8], (1.0, 0.5, 0.25), rtol=1e-5)
+    assert np.allclose(img[8, 8], (1.0, 0.5, 0.25), **tolerance(precision, rtol=1e-5, atol=1e-8))
     img[8, 8] = 0
     assert np.all(img == 0)
     for falloff in ("linear", "inverse-square"):      # both fall to 0 at the range

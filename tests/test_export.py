@@ -1,10 +1,14 @@
 """pyphongcl.export: every representative variant written as NAME.cl + NAME.opts, each one
 builds on the device with its options; names are unique. The float32/fast builds
 (and cull/gbuffer float, raster) are also checked by clang-19 with -Werror and without
-cl_khr_fp64: no double constant may appear in them (skipped where clang-19 is absent)."""
+cl_khr_fp64: no double constant may appear in them (skipped where clang-19 is absent).
+
+The two build checks take a representative sample of the variants by default (sampled());
+PYPHONGCL_ALL_VARIANTS=1 builds every one of them (CI's register job, .ci/run)."""
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import types
@@ -13,6 +17,48 @@ import pyopencl as cl
 import pytest
 
 from pyphongcl import export
+
+
+#: set to 1: the build checks take every exported variant, not sampled()'s
+ALL_VARIANTS_ENV_VAR = "PYPHONGCL_ALL_VARIANTS"
+
+
+def sampled(rows, every=None):
+    """`rows` (export.entries) to build: all of them if `every` (default: whether
+    PYPHONGCL_ALL_VARIANTS is set to 1), else every
+    kernel other than shading and, of the shading kernels, one per model, precision and
+    material set-up, with the light set-up rotated so that each precision, each model and each
+    material set-up meets every light set-up (24 of the 120)."""
+    if every is None:
+        every = os.environ.get(ALL_VARIANTS_ENV_VAR, "").strip() not in ("", "0")
+    if every:
+        return list(rows)
+    models = [m.replace("-", "_") for m in export.MODELS]
+    lights = list(export.LIGHTS)
+    keep = set()
+    for mi, model in enumerate(models):
+        for pi, precision in enumerate(export.PRECISIONS):
+            for ai, mat in enumerate(export.MATERIALS):
+                light = lights[(ai + pi + 2 * mi) % len(lights)]
+                keep.add(f"shade_{model}_{precision}_{mat}_{light}")
+    assert keep <= {r[0] for r in rows}, keep - {r[0] for r in rows}
+    return [r for r in rows if not r[0].startswith("shade_") or r[0] in keep]
+
+
+def test_sample_covers_every_setup():
+    rows = export.entries("gpu")
+    assert sampled(rows, every=True) == rows
+    names = [r[0] for r in sampled(rows, every=False)]
+    assert {r[0] for r in rows if not r[0].startswith("shade_")} <= set(names)
+    shade = [n.split("_")[1:] for n in names if n.startswith("shade_")]
+    shade = [(p[0] + "_" + p[1], *p[2:]) if p[0] == "blinn" else tuple(p) for p in shade]
+    assert len(shade) == 24
+    assert [len({s[k] for s in shade}) for k in range(4)] == [
+        len(export.MODELS), len(export.PRECISIONS), len(export.MATERIALS), len(export.LIGHTS)]
+    for i, j in ((1, 3), (0, 3), (2, 3), (0, 1), (1, 2)):   # precision x lights, ...
+        axis_i = {s[i] for s in shade}
+        axis_j = {s[j] for s in shade}
+        assert {(s[i], s[j]) for s in shade} == {(a, b) for a in axis_i for b in axis_j}, (i, j)
 
 
 @pytest.fixture(scope="module", params=["cpu", "gpu"])
@@ -64,7 +110,7 @@ def test_files_written(exported):
 
 def test_each_builds_on_device(exported, shader):
     failed = []
-    for name, _, _, precision in export.entries(exported.target):
+    for name, _, _, precision in sampled(export.entries(exported.target)):
         if precision == "float64" and not shader.has_fp64:
             continue
         src = (exported.dir / f"{name}.cl").read_text()
@@ -95,7 +141,7 @@ def test_float_builds_clean_without_fp64(exported):
     r = subprocess.run(base + ["-target", "spir", str(probe)], capture_output=True, text=True)
     assert r.returncode != 0 and "double precision constant" in r.stderr, r.stderr
     failed = []
-    for name, _, opts, precision in export.entries(exported.target):
+    for name, _, opts, precision in sampled(export.entries(exported.target)):
         if precision == "float64":
             continue
         targets = [["-target", "spir"]]

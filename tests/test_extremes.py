@@ -14,6 +14,7 @@ try:
 except ImportError:
     from pyphongcl.bench.accuracy import highlight_scene    # the wheel ships bench/ inside
 from conftest import PRECISIONS, assert_close, random_gbuffer, random_lights, random_materials
+from conftest import tolerance
 
 WHITE_SPEC = pp.Material(ambient=(0, 0, 0), diffuse=(0, 0, 0), specular=(1, 1, 1))
 
@@ -154,7 +155,7 @@ def test_normal_lengths(shader, precision):
         assert_close(img, ref, precision, 20, what=f"|N| = {scale}")
     zero = shader.shade(pixels(np.zeros((64, 3)), V), m, lights, ambient_light=(1, 1, 1),
                         precision=precision)
-    np.testing.assert_allclose(zero, 0.1, rtol=1e-6)  # a zero normal gets ambient only
+    np.testing.assert_allclose(zero, 0.1, **tolerance(precision, rtol=1e-6))  # ambient only
 
 
 @pytest.mark.parametrize("precision", PRECISIONS)
@@ -171,7 +172,7 @@ def test_light_at_near_and_far_distances(shader, precision):
         img = shader.shade(g, m, lights, ambient_light=(1, 1, 1), precision=precision)
         assert np.all(np.isfinite(img)) and np.all(img >= 0.25 - 1e-6) and np.all(img <= bound)
         if offset == 0.0:  # exactly at the point: no direction, no contribution
-            np.testing.assert_allclose(img, 0.25, rtol=1e-6)
+            np.testing.assert_allclose(img, 0.25, **tolerance(precision, rtol=1e-6))
     direction = np.array([0.2, 0.7, 0.3])
     direction /= np.linalg.norm(direction)
     for dist in (1e20, 1e30):

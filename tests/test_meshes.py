@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-trimesh = pytest.importorskip("trimesh")
+import trimesh
 
 from trimesh.visual import TextureVisuals  # noqa: E402
 from trimesh.visual.material import MultiMaterial, PBRMaterial, SimpleMaterial  # noqa: E402

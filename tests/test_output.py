@@ -9,7 +9,7 @@ import pyphongcl as pp
 from pyphongcl import _cl, encoding
 from pyphongcl.variants import OUTPUTS, Variant
 
-from conftest import PRECISIONS, random_gbuffer, random_lights, random_materials
+from conftest import PRECISIONS, random_gbuffer, random_lights, random_materials, tolerance
 
 ENCODED = ("half", "srgb8", "linear8")
 AMBIENT = (0.2, 0.15, 0.1)
@@ -142,7 +142,7 @@ def test_split_frames_encode_the_float_sum(scene, precision):
     for culling in (False, True):
         img = split.shade(gbuf, mats, lights, culling=culling, **kw)
         whole = pp.Shader(split.queue).shade(gbuf, mats, lights, culling=culling, **kw)
-        assert np.allclose(img, whole, rtol=1e-5, atol=1e-5)   # the split sum is the frame
+        assert np.allclose(img, whole, **tolerance(precision, rtol=1e-5, atol=1e-5))  # the frame
         for output in ENCODED:
             event, dimg = split.enqueue_shade(gbuf, mats, lights, culling=culling,
                                               output=output, **kw)

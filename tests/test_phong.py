@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import pyphongcl as pp
+from conftest import tolerance
 from conftest import (PRECISIONS, assert_close, device_precisions, random_gbuffer,
                       random_lights, random_materials, skip_float64_if_missing)
 
@@ -122,7 +123,7 @@ def test_no_lights_is_ambient_only(shader, precision):
     ka = np.array([m.ambient for m in mats])
     expect = np.where((ids >= 0)[..., None], ka[np.maximum(ids, 0)] * [0.4, 0.5, 0.6],
                       [1.0, 0.0, 0.5])
-    np.testing.assert_allclose(img, expect, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(img, expect, **tolerance(precision, rtol=1e-6, atol=1e-7))
 
 
 @pytest.mark.parametrize("size", [(1, 1), (1, 17), (5, 3), (16, 16), (33, 1)])

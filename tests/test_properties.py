@@ -3,6 +3,8 @@ with the reference to the mode's tolerance; arbitrary inputs never crash the API
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
@@ -110,27 +112,111 @@ def arbitrary_arrays(draw):
     return draw(hnp.arrays(dtype, shape))
 
 
+GBUFFER_ARGUMENTS = ("position", "normal", "camera_position", "material_id", "diffuse")
+
+
+@st.composite
+def gbuffer_inputs(draw):
+    """{argument: array} for pp.GBuffer: arbitrary arrays, or arrays of the shapes it accepts
+    ((H, W, 3), (H, W) ids, a (3,) camera) with any dtype and value, so that shading them is
+    met as well as the rejection."""
+    if draw(st.booleans()):
+        return {name: draw(arbitrary_arrays()) for name in GBUFFER_ARGUMENTS}
+    h, w = draw(st.integers(1, 3)), draw(st.integers(1, 5))
+    shapes = {"position": (h, w, 3), "normal": (h, w, 3), "camera_position": (3,),
+              "material_id": (h, w), "diffuse": (h, w, 3)}
+    out = {}
+    for name, shape in shapes.items():
+        kinds = ([np.int32, np.int64, np.uint8, np.float64] if name == "material_id" else
+                 [np.float64, np.float64, np.float32, np.float32, np.float16, np.int32,
+                  np.uint8])
+        dtype = draw(st.sampled_from(kinds))
+        if name == "material_id" and dtype is not np.float64:
+            out[name] = draw(hnp.arrays(dtype, shape, elements=st.integers(-1, 4)))
+        else:
+            out[name] = draw(hnp.arrays(dtype, shape))
+    return out
+
+
 @SETTINGS
-@given(position=arbitrary_arrays(), normal=arbitrary_arrays(), ids=arbitrary_arrays(),
-       diffuse=arbitrary_arrays(), cam=arbitrary_arrays())
-def test_gbuffer_never_crashes(shader, position, normal, ids, diffuse, cam):
+@given(arrays=gbuffer_inputs())
+def test_gbuffer_never_crashes(shader, arrays):
+    """A G-buffer from arbitrary arrays either raises TypeError/ValueError naming its
+    argument, or shades (four materials, ids up to 3, else a ValueError naming materials) to an
+    (H, W, 3) image."""
     try:
-        g = pp.GBuffer(position=position, normal=normal, camera_position=cam,
-                       material_id=ids, diffuse=diffuse)
-    except (TypeError, ValueError):
+        g = pp.GBuffer(**arrays)
+    except (TypeError, ValueError) as exc:
+        assert re.match(rf"({'|'.join(GBUFFER_ARGUMENTS)})\b", str(exc)), str(exc)
         return
     try:
         img = shader.shade(g, [pp.Material()] * 4, pp.PointLights([(0, 0, 1)], [(1, 1, 1)]))
-    except (TypeError, ValueError):
+    except (TypeError, ValueError) as exc:
+        assert re.match(rf"({'|'.join(GBUFFER_ARGUMENTS)}|materials)\b", str(exc)), str(exc)
         return
-    assert img.shape == g.shape + (3,)
+    assert img.shape == g.shape + (3,) and img.dtype == np.float32
+
+
+def _light_count(arr):
+    """The number of lights an accepted (K, 3) or single (3,) array stands for."""
+    arr = np.asarray(arr)
+    return 1 if arr.ndim == 1 and arr.size else (arr.shape[0] if arr.ndim else -1)
+
+
+@st.composite
+def light_inputs(draw):
+    """(position or direction, intensity): arbitrary arrays, or (3,) / (K, 3) arrays of any
+    dtype and value with the same K, the shapes a light set accepts, so that the accepting
+    branch of test_lights_never_crash is met as well as the rejecting one."""
+    if draw(st.booleans()):
+        return draw(arbitrary_arrays()), draw(arbitrary_arrays())
+    shape = draw(st.sampled_from([(3,), (0, 3), (1, 3), (2, 3)]))
+    out = []
+    for _ in range(2):
+        dtype = draw(st.sampled_from([np.float64, np.float64, np.float32, np.float16, np.int32,
+                                      np.uint8, np.bool_, object]))
+        out.append(np.empty(shape, dtype=object) if dtype is object
+                   else draw(hnp.arrays(dtype, shape)))
+    return tuple(out)
 
 
 @SETTINGS
-@given(pos=arbitrary_arrays(), inten=arbitrary_arrays())
-def test_lights_never_crash(pos, inten):
-    for make in (pp.PointLights, pp.DirectionalLights):
+@given(arrays=light_inputs())
+def test_lights_never_crash(arrays):
+    """A light set from arbitrary arrays either raises TypeError/ValueError naming its
+    argument, or holds finite float64 (K, 3) arrays, K the number of rows given, intensities
+    >= 0 and directions of unit length."""
+    pos, inten = arrays
+    for make, vec_name in ((pp.PointLights, "position"), (pp.DirectionalLights, "direction")):
+        kind = make.__name__
         try:
-            make(pos, inten)
-        except (TypeError, ValueError):
-            pass
+            lights = make(pos, inten)
+        except (TypeError, ValueError) as exc:
+            # "Kind.position: ...", "Kind.intensity: ..." or "Kind: position has ... intensity"
+            assert re.match(rf"{kind}(\.({vec_name}|intensity))?: ", str(exc)), str(exc)
+            continue
+        k = _light_count(pos)
+        assert len(lights) == k == _light_count(inten), (kind, pos.shape, inten.shape)
+        vec = getattr(lights, vec_name)
+        for name, arr in ((vec_name, vec), ("intensity", lights.intensity)):
+            assert arr.dtype == np.float64 and arr.shape == (k, 3), (kind, name, arr.dtype,
+                                                                     arr.shape)
+            assert np.all(np.isfinite(arr)), (kind, name, arr)
+        assert np.all(lights.intensity >= 0), (kind, lights.intensity)
+        if make is pp.DirectionalLights:
+            np.testing.assert_allclose(np.linalg.norm(vec, axis=1), 1.0, rtol=1e-15)
+
+
+@pytest.mark.xfail(strict=True, reason="library defect (pyphongcl/lights.py, DirectionalLights "
+                   "and SpotLights: d / np.linalg.norm(d)): |d|^2 overflows for |d| > ~1e154, "
+                   "so a direction of (1e200, 1e200, 0) is stored as (0, 0, 0), a light that "
+                   "lights nothing, and underflows below ~1e-154, so (1e-200, 1e-200, 0) is "
+                   "refused as 'zero length'; the docstring accepts any non-zero length")
+def test_directions_of_any_finite_nonzero_length_normalise():
+    want = np.array([[2 ** -0.5, 2 ** -0.5, 0.0]])
+    for scale in (1e-200, 1e200):
+        d = [[scale, scale, 0.0]]
+        got = [pp.DirectionalLights(d, [(1, 1, 1)]).direction,
+               pp.SpotLights([(0, 0, 0)], d, [(1, 1, 1)], 10, 20).direction]
+        for g in got:
+            np.testing.assert_allclose(g, want, rtol=1e-15)

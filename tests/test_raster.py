@@ -26,7 +26,7 @@ import numpy as np
 import pyopencl as cl
 import pytest
 
-trimesh = pytest.importorskip("trimesh")
+import trimesh
 from trimesh.ray.ray_triangle import ray_triangle_id  # noqa: E402
 from trimesh.triangles import points_to_barycentric  # noqa: E402
 
@@ -464,7 +464,7 @@ def test_device_gbuffer_matches_host_arrays(shader, sphere, atomics):
     planes hold the camera-relative positions, the normals scaled per pixel by a power of two,
     and ids -1 on background and on every padding entry."""
     if atomics == "int64" and not has_int64_atomics(shader.device):
-        pytest.skip("no 64-bit atomics")
+        pytest.skip("atomics int64: the device has no 64-bit atomics")
     cam = Camera((0.4, 0.3, 3.5), (0.0, 0.0, 0.0), fov_y=50.0, width=37, height=23)  # npix % 16
     dev = rasterize(shader, sphere, cam, atomics=atomics)
     ref = rasterize_arrays(shader, sphere, cam, atomics=atomics)

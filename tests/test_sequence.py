@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pytest
 
-distributed = pytest.importorskip("distributed")
+import distributed
 
 import pyphongcl as pp  # noqa: E402
 from pyphongcl import cli, sequence as sq  # noqa: E402
@@ -121,7 +121,6 @@ def test_frame_0_is_pyphongcl_render(tmp_path):
 def test_mesh_frame_0_is_pyphongcl_render(tmp_path):
     """A mesh file: frame 0 of render-sequence is `pyphongcl render SCENE`'s image, lights
     (--lights N over its bounding box), materials and options included."""
-    pytest.importorskip("pyphongcl.passes.raster")
     from pyphongcl import cli
 
     (tmp_path / "m.mtl").write_text("newmtl red\nKd 0.8 0.1 0.1\nKs 0.5 0.5 0.5\nNs 20\n")
@@ -221,9 +220,7 @@ def test_path_file_cameras_and_lights_via_scheduler(tmp_path, cluster, shader, c
 
 
 def test_shade_many_gbuffer_files(tmp_path, client, shader):
-    io = pytest.importorskip("pyphongcl.io")
-    if not hasattr(io, "write_gbuffer") or not hasattr(io, "read_gbuffer"):
-        pytest.skip("pyphongcl.io has no G-buffer files yet")
+    from pyphongcl import io
     files = []
     for i, cam in enumerate(sq.demo_orbit(3, W, H)):
         gbuf, _ = demo_gbuffer(W, H, camera=cam)
@@ -289,7 +286,6 @@ def test_shade_many_lights_n_as_shade(tmp_path):
 
 
 def test_mesh_scene_orbit(tmp_path):
-    pytest.importorskip("pyphongcl.passes.raster")
     from pyphongcl.meshes import MeshScene
 
     quad = np.array([[[-2, 0, -2], [-2, 0, 2], [2, 0, 2]], [[-2, 0, -2], [2, 0, 2], [2, 0, -2]],

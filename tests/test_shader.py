@@ -131,7 +131,7 @@ def test_float64_device_arrays_beyond_the_float32_range(shader):
     """Device float64 inputs are rounded to float32 on the device: a normal of length 1e300 is
     scaled first (still a direction), a position beyond 3.4e38 is an error, not an inf."""
     if not shader.has_fp64:
-        pytest.skip("device without doubles")
+        pytest.skip("precision float64: the device has no cl_khr_fp64")
     q = shader.queue
     pos = np.zeros((2, 8, 3))
     pos[..., 2] = -3.0

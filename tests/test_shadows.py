@@ -260,7 +260,7 @@ MATS = [pp.Material(ambient=(0.1, 0.1, 0.1), diffuse=(0.9, 0.8, 0.7), specular=(
 def test_shading_matches_reference(frames, scene, target, kind, precision):
     shader, dev, host = frames[target]
     if precision == "float64" and not shader.has_fp64:
-        pytest.skip("no cl_khr_fp64")
+        pytest.skip("precision float64: the device has no cl_khr_fp64")
     light = KINDS[kind]
     lit = light.with_shadow_maps(shader.shadow_maps(scene, light, size=128))
     img = shader.shade(dev, MATS, lit, ambient_light=0.2, precision=precision,

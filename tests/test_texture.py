@@ -14,8 +14,8 @@ import struct
 import numpy as np
 import pytest
 
-trimesh = pytest.importorskip("trimesh")
-oiio = pytest.importorskip("OpenImageIO")
+import trimesh
+import OpenImageIO as oiio
 
 import pyphongcl as pp  # noqa: E402
 from pyphongcl import _cl, layout  # noqa: E402
