@@ -1,5 +1,6 @@
 """Shared fixtures: one Shader per session, seeded random G-buffers and lights, and the
-per-mode tolerances every kernel test uses (documented in the README).
+per-mode tolerances every kernel test uses (documented in the README). A test skips only for a
+reason tests/skips.txt lists: any other skip is named at the end of the run and fails it in CI.
 
 Tolerance model. Every term of the sum is >= 0, so the error is judged relative to the
 reference pixel itself:  |kernel - ref| <= ATOL + (RTOL + n_max * N_RTOL) * ref,
@@ -74,7 +75,7 @@ def allowed_skips(path=SKIPS_FILE):
         line = line.strip()
         if not line or line.startswith("#"):
             continue
-        where, _, pattern = line.partition(" ")
+        where, _, pattern = line.replace("\t", " ").partition(" ")
         if where not in _WHERE or not pattern.strip():
             raise ValueError(f"{path}:{number}: expected 'WHERE PATTERN' with WHERE one of "
                              f"{_WHERE}, got {line!r}")
