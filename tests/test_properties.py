@@ -193,7 +193,9 @@ def test_lights_never_crash(arrays):
             lights = make(pos, inten)
         except (TypeError, ValueError) as exc:
             # "Kind.position: ...", "Kind.intensity: ..." or "Kind: position has ... intensity"
-            assert re.match(rf"{kind}(\.({vec_name}|intensity))?: ", str(exc)), str(exc)
+            msg = str(exc)
+            named = re.match(rf"{kind}(\.({vec_name}|intensity))?: ", msg)
+            assert named and (named.group(1) or (vec_name in msg and "intensity" in msg)), msg
             continue
         k = _light_count(pos)
         assert len(lights) == k == _light_count(inten), (kind, pos.shape, inten.shape)
