@@ -83,6 +83,18 @@ def _light_arrays(kind, vec_name, vec, intensity):
     return np.ascontiguousarray(vec), np.ascontiguousarray(inten)
 
 
+def _unit(kind, d):
+    """Rows of `d` (finite) scaled to unit length; a ValueError naming `kind` for a zero row.
+    Scaled by the largest component first: |d|^2 would overflow above ~1e154 and underflow
+    below ~1e-154 (a direction of any finite non-zero length is accepted)."""
+    big = np.max(np.abs(d), axis=1, initial=0.0) if d.size else np.zeros(len(d))
+    if np.any(big == 0):
+        raise ValueError(f"{kind}.direction: light {int(np.argmin(big))} has zero length; a "
+                         "direction is needed")
+    d = d / big[:, None]
+    return d / np.linalg.norm(d, axis=1)[:, None]
+
+
 def _per_light(kind, name, value, count):
     """A scalar or (K,) array -> (K,) float64."""
     arr = as_float_array(f"{kind}.{name}", value)
@@ -231,11 +243,7 @@ class SpotLights(_PositionedLights):
         if d.shape != (k, 3):
             raise ValueError(f"SpotLights.direction: expected shape ({k}, 3), got {d.shape}")
         require_finite("SpotLights.direction", d)
-        length = np.linalg.norm(d, axis=1)
-        if np.any(length == 0):
-            raise ValueError(f"SpotLights.direction: light {int(np.argmin(length))} has zero "
-                             "length; a direction is needed")
-        self.direction = d / length[:, None]
+        self.direction = _unit("SpotLights", d)
         self.inner_angle = _per_light("SpotLights", "inner_angle", inner_angle, k)
         self.outer_angle = _per_light("SpotLights", "outer_angle", outer_angle, k)
         bad = ~((self.inner_angle >= 0) & (self.inner_angle <= self.outer_angle)
@@ -259,11 +267,7 @@ class DirectionalLights(_ShadowCasting):
 
     def __init__(self, direction, intensity, shadow_maps=None):
         d, self.intensity = _light_arrays("DirectionalLights", "direction", direction, intensity)
-        length = np.linalg.norm(d, axis=1)
-        if np.any(length == 0):
-            raise ValueError(f"DirectionalLights.direction: light {int(np.argmin(length))} has "
-                             "zero length; a direction is needed")
-        self.direction = d / length[:, None]
+        self.direction = _unit("DirectionalLights", d)
         self.shadow_maps = _shadow_maps("DirectionalLights", shadow_maps, len(d))
 
     def __len__(self):

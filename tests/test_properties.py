@@ -132,7 +132,8 @@ def gbuffer_inputs(draw):
                   np.uint8])
         dtype = draw(st.sampled_from(kinds))
         if name == "material_id" and dtype is not np.float64:
-            out[name] = draw(hnp.arrays(dtype, shape, elements=st.integers(-1, 4)))
+            low = 0 if np.dtype(dtype).kind == "u" else -1   # -1 (background) is not a uint8
+            out[name] = draw(hnp.arrays(dtype, shape, elements=st.integers(low, 4)))
         else:
             out[name] = draw(hnp.arrays(dtype, shape))
     return out
@@ -209,11 +210,6 @@ def test_lights_never_crash(arrays):
             np.testing.assert_allclose(np.linalg.norm(vec, axis=1), 1.0, rtol=1e-15)
 
 
-@pytest.mark.xfail(strict=True, reason="library defect (pyphongcl/lights.py, DirectionalLights "
-                   "and SpotLights: d / np.linalg.norm(d)): |d|^2 overflows for |d| > ~1e154, "
-                   "so a direction of (1e200, 1e200, 0) is stored as (0, 0, 0), a light that "
-                   "lights nothing, and underflows below ~1e-154, so (1e-200, 1e-200, 0) is "
-                   "refused as 'zero length'; the docstring accepts any non-zero length")
 def test_directions_of_any_finite_nonzero_length_normalise():
     want = np.array([[2 ** -0.5, 2 ** -0.5, 0.0]])
     for scale in (1e-200, 1e200):
