@@ -1,5 +1,5 @@
-"""The typed public modules: a py.typed marker ships in the package, and mypy (where it is
-installed; CI runs it) finds no error in the modules pyproject.toml's [tool.mypy] lists."""
+"""The typed public modules: a py.typed marker ships in the package, and mypy (the test
+extra installs it) finds no error in the modules pyproject.toml's [tool.mypy] lists."""
 
 from __future__ import annotations
 
@@ -17,7 +17,8 @@ def test_py_typed_marker():
 
 
 def test_mypy_clean_on_the_typed_modules():
-    api = pytest.importorskip("mypy.api")
+    from mypy import api   # the test extra installs it
+
     out, err, status = api.run(["--config-file", str(ROOT / "pyproject.toml"),
                                 "--no-incremental"] + [str(ROOT / p) for p in (
         "pyphongcl/io", "pyphongcl/meshes", "pyphongcl/config.py", "pyphongcl/materials.py",
