@@ -22,9 +22,10 @@ import sys
 from pathlib import Path
 
 from . import _cl
-from .variants import LIGHTS, MATERIALS, all_specs, representative_variants
+from .variants import LIGHTS, MATERIALS, MODELS, PRECISIONS, all_specs, representative_variants
 
-__all__ = ["LIGHTS", "MATERIALS", "entries", "main", "shade_variants", "write"]
+__all__ = ["LIGHTS", "MATERIALS", "MODELS", "PRECISIONS", "entries", "main", "shade_variants",
+           "write"]
 
 
 def shade_variants(target="cpu"):
