@@ -16,7 +16,12 @@ export (every kernel variant as a file), cli (the `pyphongcl` command), shadows 
 shadow maps as data, their conventions).
 """
 
-from . import culling, precision, reference
+# first: PoCL reads POCL_CACHE_DIR once, when it initialises (pyphongcl/cache.py)
+from . import cache as _cache
+
+_cache.configure()
+
+from . import culling, precision, reference  # noqa: E402
 from .color import linear_to_srgb, srgb_to_linear, to_rgb8
 from .device import choose_device, describe_devices, list_devices
 from .gbuffer import GBuffer

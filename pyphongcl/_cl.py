@@ -29,14 +29,27 @@
 
 from __future__ import annotations
 
+import logging
+import os
 import re
+import sqlite3
 import threading
+import time
+import warnings
 import weakref
 from pathlib import Path
 
 import numpy as np
 import pyopencl as cl
 import pyopencl.tools as cl_tools
+
+from . import cache
+from .spec import CL_FLAGS
+from .spec import options as _define_options
+
+_log = logging.getLogger("pyphongcl.build")
+#: set to 1 to see the compiler's warnings and every non-empty build log (module docstring)
+ENV_COMPILER_OUTPUT = "PYPHONGCL_COMPILER_OUTPUT"
 
 #: work-items per work-group wanted, when the device and the kernel allow it. PoCL's default
 #: (NULL local size) picks 4096 and runs 2x slower, and PoCL compiles again per local size.
@@ -115,7 +128,12 @@ class Kernel:
 
     def __init__(self, program, source, name, device):
         self.name = name
-        self._kernel = cl.Kernel(program, name)
+        cache.check_invoker_cache()
+        try:
+            self._kernel = cl.Kernel(program, name)
+        except sqlite3.DatabaseError as exc:   # pyopencl's invoker cache file (cache.py)
+            cache.drop_invoker_cache(exc)
+            self._kernel = cl.Kernel(program, name)
         sig = signatures(source).get(name)
         if sig is None:
             raise RuntimeError(f"kernel {name}: no `__kernel void {name}(...)` in its source")
@@ -212,16 +230,49 @@ class ContextCache:
         with self.lock:
             entry = self.programs.get((spec, text))
             if entry is None:
-                options = spec.build_options()
-                try:
-                    prg = cl.Program(context, text).build(options=list(options))
-                except cl.RuntimeError as exc:
-                    raise RuntimeError(f"building kernels/{spec.source} with "
-                                       f"{' '.join(options)} failed:\n{exc}") from exc
+                prg = build(context, self.device, spec, text)
                 # the driver-level program: pyopencl's Program wrapper refers to its context
                 entry = {"program": prg._get_prg(), "source": text, "kernels": {}}
                 self.programs[(spec, text)] = entry
             return entry
+
+
+def compiler_output_wanted():
+    """Whether PYPHONGCL_COMPILER_OUTPUT asks for the compiler's output (1/true/yes/on)."""
+    return os.environ.get(ENV_COMPILER_OUTPUT, "").strip().lower() in ("1", "true", "yes", "on")
+
+
+def build(context, device, spec, text):
+    """The pyopencl Program of ProgramSpec `spec` (source `text`) built for `device`: quiet
+    unless compiler output is wanted, its on-disk cache entry checked first (pyphongcl/cache.py).
+    A failed build raises RuntimeError with the compiler's log."""
+    options = spec.build_options()
+    verbose = compiler_output_wanted()
+    extra = () if verbose else (CL_FLAGS["no_warnings"],)
+    guard = cache.kernel_cache(device)
+    if guard is not None:
+        key = cache.build_key(device, options + extra, text)
+        label = f"kernels/{spec.source}"
+        tag = guard.prepare(key, label)
+        extra += _define_options(PYPHONGCL_CACHE_TAG=tag)
+        # PoCL's mtimes come from the same clock; the slack covers coarse file-system stamps
+        since = time.time_ns() - 10_000_000
+    try:
+        with warnings.catch_warnings():
+            # pyopencl's "Non-empty compiler output encountered": the log goes to _log instead
+            warnings.simplefilter("ignore", cl.CompilerWarning)
+            prg = cl.Program(context, text).build(options=list(options + extra),
+                                                  cache_dir=str(cache.pyopencl_dir()))
+    except cl.RuntimeError as exc:
+        raise RuntimeError(f"building kernels/{spec.source} with "
+                           f"{' '.join(options)} failed:\n{exc}") from exc
+    build_log = prg.get_build_info(device, cl.program_build_info.LOG).strip()
+    if build_log:
+        _log.log(logging.WARNING if verbose else logging.DEBUG, "kernels/%s (%s):\n%s",
+                 spec.source, " ".join(options), build_log)
+    if guard is not None:
+        guard.built(key, tag, since, label)
+    return prg
 
 
 _CACHES = weakref.WeakKeyDictionary()

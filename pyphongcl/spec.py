@@ -30,6 +30,10 @@ CL_FLAGS = {
     # OpenCL otherwise allows 2.5 ulp division and 3 ulp sqrt; float32's error bound assumes
     # correctly rounded ones (added where CL_DEVICE_SINGLE_FP_CONFIG offers it)
     "correct_div_sqrt": "-cl-fp32-correctly-rounded-divide-sqrt",
+    # OpenCL's "inhibit all warnings": PoCL's clang otherwise prints "N warnings generated."
+    # straight to fd 2 and pyopencl warns about the non-empty log (pyphongcl/_cl.py adds it
+    # unless compiler output is asked for)
+    "no_warnings": "-w",
 }
 
 #: The flags each precision mode pins, here and only here. Never -cl-fast-relaxed-math or

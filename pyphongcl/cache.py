@@ -1,0 +1,448 @@
+"""Where pyphongcl's compiled kernels are cached on disk, how they are checked, and clearing them.
+
+    pyphongcl cache             # the locations and their sizes
+    pyphongcl cache --clear     # delete what pyphongcl cached (the next run rebuilds)
+
+**One place.** Everything the library caches lives under `root()`: $PYPHONGCL_CACHE_DIR, else
+$XDG_CACHE_HOME/pyphongcl, else ~/.cache/pyphongcl. `import pyphongcl` (`configure()`) points
+PoCL's kernel cache there (root/pocl) when the user has not set POCL_CACHE_DIR; it must run
+before PoCL initialises (the first `cl.get_platforms()`), which is why it runs at import. A
+POCL_CACHE_DIR the user set is used as it is (and checked the same way). pyopencl's own binary
+cache (used on drivers without a cache of their own; not PoCL, not NVIDIA) is given
+root/pyopencl. pyopencl's kernel-invoker cache is a pytools sqlite file under
+$XDG_CACHE_HOME/pytools that pyphongcl does not own: it is checked, not moved.
+
+**A damaged file costs a rebuild, never a crash.** PoCL loads whatever its cache holds: a
+truncated program.bc makes clCreateKernel fail and poisons the process (PoCL aborts at exit:
+"still have references to IRs"), a truncated or garbled kernel .so aborts or crashes at the
+first launch. Detection must therefore come before PoCL reads a file, and it does:
+
+- every program is built with a tag define (`-DPYPHONGCL_CACHE_TAG=...`, spec.py forms it) that
+  the manifest (root/manifest-*.json, one per PoCL cache directory) records with the PoCL entry
+  the build wrote and each of its files' size and SHA-1. A build whose manifest record is
+  missing gets a fresh tag, so PoCL compiles it anew: an entry nobody recorded (a killed
+  process's, an older version's, a lost manifest's) is never loaded;
+- before a recorded program is built, its entry's files are compared with the record (a few
+  hundred KB hashed: well under a millisecond per program); files added after the record (a
+  kernel .so compiled for a new local size) are checked structurally (an ELF whose tables fit
+  in the file). A mismatch removes the entry and the program is rebuilt under a new tag;
+- the manifest itself carries its own hash: a damaged manifest is discarded (every program
+  rebuilds once);
+- the invoker sqlite file is checked (`PRAGMA quick_check`) before pyopencl opens it, and
+  removed when damaged (pyopencl makes a new one).
+
+Each repair is logged once per process through the `logging` logger "pyphongcl.cache": one
+WARNING line naming what was rebuilt (later repairs in the same process at INFO).
+"""
+
+from __future__ import annotations
+
+import atexit
+import fcntl
+import glob
+import hashlib
+import json
+import logging
+import os
+import secrets
+import shutil
+import sqlite3
+import struct
+import sys
+import threading
+from pathlib import Path
+
+log = logging.getLogger("pyphongcl.cache")
+
+#: the library's cache root when set (else $XDG_CACHE_HOME/pyphongcl, else ~/.cache/pyphongcl)
+ENV_ROOT = "PYPHONGCL_CACHE_DIR"
+_MANIFEST_VERSION = 1
+_LOCK = threading.Lock()
+_warned = False
+
+
+def root():
+    """The directory holding everything pyphongcl caches (see the module docstring)."""
+    if os.environ.get(ENV_ROOT):
+        return Path(os.environ[ENV_ROOT]).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg) if xdg else Path.home() / ".cache"
+    return base / "pyphongcl"
+
+
+def configure():
+    """Point PoCL's kernel cache at root()/pocl unless the user chose POCL_CACHE_DIR. Runs at
+    `import pyphongcl`: PoCL reads the variable once, when it initialises."""
+    if not os.environ.get("POCL_CACHE_DIR"):
+        os.environ["POCL_CACHE_DIR"] = str(root() / "pocl")
+
+
+def pocl_dir():
+    """PoCL's kernel cache directory as PoCL 3 resolves it."""
+    if os.environ.get("POCL_CACHE_DIR"):
+        return Path(os.environ["POCL_CACHE_DIR"]).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "pocl" / "kcache"
+
+
+def pyopencl_dir():
+    """The cache_dir pyphongcl gives pyopencl's binary cache (drivers without their own)."""
+    return root() / "pyopencl"
+
+
+def _pytools_dir():
+    # the container pytools' PersistentDicts use (pytools/persistent_dict.py)
+    if sys.platform == "darwin" and os.environ.get("XDG_CACHE_HOME"):
+        return Path(os.environ["XDG_CACHE_HOME"]) / "pytools"
+    import platformdirs
+    return Path(platformdirs.user_cache_dir("pytools", "pytools"))
+
+
+def _invoker_files():
+    version = ".".join(str(i) for i in sys.version_info)
+    return sorted(Path(p) for p in glob.glob(str(
+        _pytools_dir() / f"pdict-*pyopencl-invoker-cache*-{version}.sqlite")))
+
+
+def repaired(what):
+    """Report one repair: the first of the process as a WARNING line, later ones at INFO."""
+    global _warned
+    with _LOCK:
+        first, _warned = not _warned, True
+    log.log(logging.WARNING if first else logging.INFO, "pyphongcl: %s", what)
+
+
+# -- pyopencl's invoker cache (pytools sqlite) ------------------------------------------------
+_invoker_checked = False
+
+
+def check_invoker_cache():
+    """Before pyopencl opens its invoker cache (at its first Kernel): remove the file if sqlite
+    finds it damaged. Once per process; nothing to do once pyopencl has opened it."""
+    global _invoker_checked
+    if _invoker_checked:
+        return
+    _invoker_checked = True
+    if "pyopencl.invoker" in sys.modules:
+        return
+    for path in _invoker_files():
+        if not _sqlite_ok(path):
+            _remove_sqlite(path)
+            repaired(f"pyopencl's invoker cache {path} was damaged; removed it (rebuilt)")
+
+
+def drop_invoker_cache(exc):
+    """After pyopencl failed on its invoker cache (`exc`, a sqlite3.DatabaseError) anyway:
+    remove the file and forget the module so that the next Kernel opens a fresh one."""
+    sys.modules.pop("pyopencl.invoker", None)
+    for path in _invoker_files():
+        _remove_sqlite(path)
+        repaired(f"pyopencl's invoker cache {path} failed ({exc}); removed it (rebuilt)")
+
+
+def _sqlite_ok(path):
+    try:
+        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+        try:
+            return conn.execute("PRAGMA quick_check").fetchone() == ("ok",)
+        finally:
+            conn.close()
+    except sqlite3.Error:
+        return False
+
+
+def _remove_sqlite(path):
+    for p in (path, Path(f"{path}-journal"), Path(f"{path}-wal"), Path(f"{path}-shm")):
+        try:
+            p.unlink()
+        except FileNotFoundError:
+            pass
+
+
+# -- PoCL's kernel cache ------------------------------------------------------------------------
+def _sha1(path):
+    with open(path, "rb") as f:
+        return hashlib.sha1(f.read()).hexdigest()
+
+
+def _elf_ok(path):
+    """Whether `path` is an ELF file whose program and section header tables lie inside it
+    (what a truncated or overwritten kernel .so fails)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(64)
+            size = os.fstat(f.fileno()).st_size
+    except OSError:
+        return False
+    if len(head) < 64 or head[:4] != b"\x7fELF" or head[4] != 2 or head[5] not in (1, 2):
+        return False
+    end = "<" if head[5] == 1 else ">"
+    phoff, shoff = struct.unpack(end + "QQ", head[32:48])
+    phentsize, phnum, shentsize, shnum = struct.unpack(end + "HHHH", head[54:62])
+    return phoff + phnum * phentsize <= size and shoff + shnum * shentsize <= size
+
+
+def _files(entry):
+    """{path relative to the entry: (size, mtime_ns)} of a PoCL entry directory."""
+    out = {}
+    for dirpath, _, names in os.walk(entry):
+        for n in names:
+            p = os.path.join(dirpath, n)
+            try:
+                st = os.stat(p)
+            except FileNotFoundError:
+                continue
+            out[os.path.relpath(p, entry)] = (st.st_size, st.st_mtime_ns)
+    return out
+
+
+#: files PoCL rewrites on every use or that it does not load as code
+_VOLATILE = ("last_accessed", "build.log")
+
+
+class KernelCache:
+    """The manifest of one PoCL cache directory (see the module docstring)."""
+
+    def __init__(self, directory):
+        self.dir = Path(directory)
+        tag = hashlib.sha1(str(self.dir.resolve()).encode()).hexdigest()[:12]
+        self.path = root() / f"manifest-{tag}.json"
+        self.lock = threading.Lock()
+        self.records = None      # key -> {"tag", "entry", "label", "files": {rel: [size, sha1]}}
+        self.used = {}           # key -> record, the programs this process built
+        self.dirty = set()
+
+    # the manifest file: {"version", "sha1" of the body, "body": {"pocl_dir", "records"}}
+    def _read(self):
+        try:
+            data = json.loads(self.path.read_text())
+            body = json.dumps(data["body"], sort_keys=True)
+            if data.get("version") != _MANIFEST_VERSION or \
+                    hashlib.sha1(body.encode()).hexdigest() != data["sha1"]:
+                raise ValueError("its hash does not match")
+            return dict(data["body"]["records"])
+        except FileNotFoundError:
+            return {}
+        except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
+            repaired(f"the kernel-cache manifest {self.path} was damaged ({exc}); "
+                     "rebuilding the kernels")
+            return {}
+
+    def _write(self, update):
+        """Merge `update` (key -> record or None to drop) into the file under a lock."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.path.with_suffix(".lock"), "a") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            records = self._read() if self.path.exists() else {}
+            for k, rec in update.items():
+                if rec is None:
+                    records.pop(k, None)
+                else:
+                    records[k] = rec
+            body = {"pocl_dir": str(self.dir), "records": records}
+            text = json.dumps({"version": _MANIFEST_VERSION, "body": body,
+                               "sha1": hashlib.sha1(json.dumps(body, sort_keys=True).encode())
+                               .hexdigest()})
+            tmp = self.path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(text)
+            os.replace(tmp, self.path)
+        self.records = records
+
+    def prepare(self, key, label):
+        """The tag to build `key` with: its recorded one when the recorded entry checks out,
+        else a fresh one (PoCL then compiles anew). A damaged entry is removed."""
+        with self.lock:
+            if self.records is None:
+                self.records = self._read()
+            rec = self.records.get(key)
+            if rec is not None:
+                entry = self.dir / rec["entry"]
+                bad = self._damaged(entry, rec["files"])
+                if bad is None:
+                    return rec["tag"]
+                shutil.rmtree(entry, ignore_errors=True)
+                self._write({key: None})
+                repaired(f"the cached build of {label} in {entry} was damaged ({bad}); "
+                         "removed it and rebuilt")
+            return secrets.token_hex(8)
+
+    @staticmethod
+    def _damaged(entry, recorded):
+        """What is wrong with a recorded entry (None: nothing)."""
+        if not entry.is_dir():
+            return "missing"
+        for rel, (size, _) in _files(entry).items():
+            if os.path.basename(rel) in _VOLATILE:
+                continue
+            p = entry / rel
+            if rel in recorded:
+                if size != recorded[rel][0] or _sha1(p) != recorded[rel][1]:
+                    return f"{rel} changed"
+            elif rel.endswith(".so") and not _elf_ok(p):
+                return f"{rel} is not a whole ELF file"
+        return None
+
+    def built(self, key, tag, since_ns, label):
+        """Record the PoCL entry of `key`, built with `tag` by a build that started at
+        `since_ns` (time.time_ns()). A fresh tag means a fresh entry: the one program.bc
+        written since then (none or several, when other processes build at the same time:
+        left unrecorded, the next run builds it again)."""
+        with self.lock:
+            rec = self.records.get(key)
+            if rec is None or rec["tag"] != tag:
+                found = _new_entries(self.dir, since_ns)
+                if len(found) != 1:
+                    return
+                rec = {"tag": tag, "entry": found[0], "label": label,
+                       "files": self._hash(found[0], {})}
+                self._write({key: rec})
+            self.used[key] = rec
+
+    def _hash(self, entry, known):
+        out = {}
+        for rel, (size, _) in _files(self.dir / entry).items():
+            if os.path.basename(rel) in _VOLATILE:
+                continue
+            if rel in known and known[rel][0] == size:
+                out[rel] = known[rel]
+            else:
+                out[rel] = [size, _sha1(self.dir / entry / rel)]
+        return out
+
+    def flush(self):
+        """Record the files PoCL added to this process's entries since they were built (the
+        kernel .so files, written at a kernel's first launch). Runs at exit."""
+        with self.lock:
+            update = {}
+            for key, rec in self.used.items():
+                files = self._hash(rec["entry"], rec["files"])
+                if files != rec["files"]:
+                    update[key] = dict(rec, files=files)
+            if update:
+                try:
+                    self._write(update)
+                except OSError:
+                    pass   # a read-only cache: the next run checks these files structurally
+                self.used.update(update)
+
+
+def _new_entries(directory, since_ns):
+    """The PoCL entries ("XX/YYYY...") whose program.bc was written at or after since_ns."""
+    out = []
+    try:
+        tops = [e for e in os.scandir(directory) if len(e.name) == 2 and e.is_dir()]
+    except FileNotFoundError:
+        return out
+    for top in tops:
+        for e in os.scandir(top.path):
+            try:
+                if os.stat(os.path.join(e.path, "program.bc")).st_mtime_ns >= since_ns:
+                    out.append(f"{top.name}/{e.name}")
+            except (FileNotFoundError, NotADirectoryError):
+                pass
+    return out
+
+
+_KERNEL_CACHES = {}
+
+
+def kernel_cache(device):
+    """The KernelCache guarding builds for `device` (None: not PoCL, or its cache is off)."""
+    import pyopencl as cl
+
+    try:
+        if device.platform.name != "Portable Computing Language":
+            return None
+    except cl.Error:
+        return None
+    if os.environ.get("POCL_KERNEL_CACHE", "1").strip().lower() in ("0", "false", "no", "off"):
+        return None
+    d = pocl_dir()
+    with _LOCK:
+        kc = _KERNEL_CACHES.get(d)
+        if kc is None:
+            kc = _KERNEL_CACHES[d] = KernelCache(d)
+        return kc
+
+
+@atexit.register
+def _flush_all():
+    for kc in list(_KERNEL_CACHES.values()):
+        try:
+            kc.flush()
+        except Exception:   # never fail an exit over a cache record
+            pass
+
+
+def build_key(device, options, text):
+    """The manifest key of a build: the device, the options and the source."""
+    h = hashlib.sha1()
+    for part in (device.platform.version, device.name, device.driver_version, " ".join(options),
+                 text):
+        h.update(part.encode())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+# -- the `pyphongcl cache` command ----------------------------------------------------------------
+def locations():
+    """[(what, path)] of every cache pyphongcl uses."""
+    return [("pyphongcl (root)", root()),
+            ("PoCL kernels" + ("" if pocl_dir() == root() / "pocl" else " (POCL_CACHE_DIR)"),
+             pocl_dir()),
+            ("pyopencl binaries", pyopencl_dir())] + \
+        [("pyopencl invoker (pytools)", p) for p in _invoker_files()]
+
+
+def _size(path):
+    if path.is_file():
+        return path.stat().st_size
+    total = 0
+    for dirpath, _, names in os.walk(path):
+        for n in names:
+            try:
+                total += os.stat(os.path.join(dirpath, n)).st_size
+            except OSError:
+                pass
+    return total
+
+
+def clear():
+    """Delete every cache pyphongcl uses (the root, PoCL's directory if elsewhere, the invoker
+    sqlite file); returns the paths removed."""
+    removed = []
+    for _, path in locations():
+        if path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
+        elif path.exists():
+            _remove_sqlite(path)
+            removed.append(path)
+    with _LOCK:
+        _KERNEL_CACHES.clear()
+    return removed
+
+
+def add_cli(subparsers):
+    """Add `pyphongcl cache [--clear]` to an argparse subparsers object."""
+    p = subparsers.add_parser(
+        "cache", help="show pyphongcl's kernel caches and their sizes; --clear deletes them",
+        description="Show where pyphongcl caches compiled kernels (PoCL's kernel cache, "
+                    "pyopencl's caches) and their sizes. Root: $PYPHONGCL_CACHE_DIR, else "
+                    "$XDG_CACHE_HOME/pyphongcl, else ~/.cache/pyphongcl.")
+    p.add_argument("--clear", action="store_true",
+                   help="delete them (the next run rebuilds its kernels)")
+    return p
+
+
+def run_cli(args, out=None):
+    """Run `pyphongcl cache` for parsed `args`; returns the exit status."""
+    out = out or sys.stdout
+    if getattr(args, "clear", False):
+        for path in clear():
+            print(f"removed {path}", file=out)
+        return 0
+    for what, path in locations():
+        size = f"{_size(path) / 1e6:.1f} MB" if path.exists() else "absent"
+        print(f"{what:28s} {path}  {size}", file=out)
+    return 0

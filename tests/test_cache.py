@@ -1,0 +1,165 @@
+"""The on-disk kernel caches (pyphongcl/cache.py): a damaged file in any of them costs a rebuild
+(exit 0, the clean image, at most one warning line naming what was rebuilt), and a render on a
+fresh cache prints nothing on stderr. Every render runs in a subprocess with private cache
+directories: PoCL reads its cache directory once, and a bad binary poisons its process."""
+
+import argparse
+import io
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pyphongcl import cache
+
+ROOT = Path(__file__).resolve().parent.parent
+#: the smallest render that builds the G-buffer upload, the rsqrt probe and a shading program
+RENDER = ["-m", "pyphongcl", "render", "--width", "32", "--height", "24", "--lights", "2"]
+
+
+def _env(xdg):
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("POCL_CACHE_DIR", cache.ENV_ROOT, "PYPHONGCL_COMPILER_OUTPUT",
+                        "PYOPENCL_COMPILER_OUTPUT")}
+    env["XDG_CACHE_HOME"] = str(xdg)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT)] + [p for p in [env.get("PYTHONPATH")] if p])
+    return env
+
+
+def _render(xdg, out):
+    return subprocess.run([sys.executable, *RENDER, "-o", str(out)], env=_env(xdg), cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+
+
+def _manifest(xdg):
+    (path,) = (xdg / "pyphongcl").glob("manifest-*.json")
+    return json.loads(path.read_text())["body"]["records"]
+
+
+@pytest.fixture(scope="module")
+def good(tmp_path_factory):
+    """A cache filled by one render on a fresh cache (kept as a pristine copy) and its image."""
+    base = tmp_path_factory.mktemp("cache")
+    work, pristine = base / "work", base / "pristine"
+    run = _render(work / "xdg", base / "clean.png")
+    assert run.returncode == 0, run.stderr
+    # issue 21: a first run on a fresh cache prints its result and nothing else
+    assert run.stderr == "", run.stderr
+    shutil.copytree(work, pristine)
+    return work, pristine, (base / "clean.png").read_bytes()
+
+
+def _restore(good):
+    # the damaged copy lives at the pristine run's path: the manifest is kept per PoCL directory
+    work, pristine, _ = good
+    shutil.rmtree(work, ignore_errors=True)
+    shutil.copytree(pristine, work)
+    return work / "xdg"
+
+
+def _damage(path, how):
+    data = path.read_bytes()
+    if how == "half":
+        path.write_bytes(data[:len(data) // 2])
+    elif how == "random":
+        path.write_bytes(os.urandom(len(data)))
+    else:
+        path.write_bytes(b"")
+
+
+def _check(good, xdg, tmp_path, names=()):
+    run = _render(xdg, tmp_path / "x.png")
+    assert run.returncode == 0, run.stderr
+    assert (tmp_path / "x.png").read_bytes() == good[2]
+    lines = run.stderr.splitlines()
+    assert len(lines) <= 1, run.stderr
+    for name in names:
+        assert lines and name in lines[0], run.stderr
+    return lines
+
+
+def test_a_warm_cache_loads_quietly(good, tmp_path):
+    xdg = _restore(good)
+    before = _manifest(xdg)
+    assert {r["label"] for r in before.values()} >= {"kernels/gbuffer.cl", "kernels/phong.cl"}
+    assert _check(good, xdg, tmp_path) == []
+    # nothing rebuilt: the same entries, tags and files
+    assert _manifest(xdg) == before
+
+
+@pytest.mark.parametrize("how, which", [("half", None), ("random", ".so"),
+                                        ("empty", "program.bc")])
+def test_a_damaged_pocl_entry_is_rebuilt(good, tmp_path, how, which):
+    xdg = _restore(good)
+    rec = next(r for r in _manifest(xdg).values() if r["label"] == "kernels/gbuffer.cl")
+    entry = xdg / "pyphongcl" / "pocl" / rec["entry"]
+    files = [p for p in entry.rglob("*") if p.is_file() and p.name != "last_accessed"
+             and (which is None or p.name.endswith(which))]
+    assert files
+    for p in files:
+        _damage(p, how)
+    _check(good, xdg, tmp_path, names=["kernels/gbuffer.cl", "rebuilt"])
+    again = next(r for r in _manifest(xdg).values() if r["label"] == "kernels/gbuffer.cl")
+    assert again["tag"] != rec["tag"]
+
+
+@pytest.mark.parametrize("how", ["half", "random", "empty"])
+def test_a_damaged_invoker_cache_is_rebuilt(good, tmp_path, how):
+    xdg = _restore(good)
+    (db,) = (xdg / "pytools").glob("*pyopencl-invoker-cache*.sqlite")
+    _damage(db, how)
+    # an empty file is a valid empty sqlite database: nothing to repair, nothing to say
+    lines = _check(good, xdg, tmp_path, names=[] if how == "empty" else ["invoker", "rebuilt"])
+    assert how != "empty" or lines == []
+
+
+def test_every_cache_damaged_at_once(good, tmp_path):
+    """Every file of every cache truncated to half (the manifest too): one warning, one
+    rebuild of everything."""
+    xdg = _restore(good)
+    for p in xdg.rglob("*"):
+        if p.is_file() and not p.name.endswith(".lock"):
+            _damage(p, "half")
+    _check(good, xdg, tmp_path, names=["rebuild"])
+
+
+def test_manifest_checks_its_own_hash(tmp_path, monkeypatch):
+    monkeypatch.setenv(cache.ENV_ROOT, str(tmp_path / "root"))
+    kc = cache.KernelCache(tmp_path / "pocl")
+    kc._write({"k": {"tag": "t", "entry": "AA/B", "label": "x", "files": {}}})
+    assert kc._read() == {"k": {"tag": "t", "entry": "AA/B", "label": "x", "files": {}}}
+    text = kc.path.read_text().replace('"t"', '"u"')
+    kc.path.write_text(text)
+    assert kc._read() == {}
+
+
+def test_elf_check(tmp_path):
+    so = tmp_path / "x.so"
+    so.write_bytes(Path(sys.executable).resolve().read_bytes())
+    assert cache._elf_ok(so)
+    _damage(so, "half")
+    assert not cache._elf_ok(so)
+    so.write_bytes(b"")
+    assert not cache._elf_ok(so)
+
+
+def test_cache_command_shows_and_clears(tmp_path, monkeypatch):
+    monkeypatch.setenv(cache.ENV_ROOT, str(tmp_path / "root"))
+    monkeypatch.setenv("POCL_CACHE_DIR", str(tmp_path / "root" / "pocl"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    (tmp_path / "root" / "pocl" / "AA").mkdir(parents=True)
+    (tmp_path / "root" / "pocl" / "AA" / "f").write_bytes(b"x" * 1000)
+    parser = argparse.ArgumentParser()
+    cache.add_cli(parser.add_subparsers(dest="command"))
+    out = io.StringIO()
+    assert cache.run_cli(parser.parse_args(["cache"]), out=out) == 0
+    text = out.getvalue()
+    assert str(tmp_path / "root" / "pocl") in text and "PoCL kernels" in text
+    out = io.StringIO()
+    assert cache.run_cli(parser.parse_args(["cache", "--clear"]), out=out) == 0
+    assert not (tmp_path / "root").exists()
+    assert "removed" in out.getvalue()
