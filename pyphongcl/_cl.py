@@ -9,6 +9,15 @@
 - Sources: kernels/NAME with their local `#include "..."` files inlined (once each), so the
   source string alone identifies a build (no include path; PoCL's binary cache can never serve a
   binary built from an older header).
+- Builds are quiet: every program is built with `-w` (spec.CL_FLAGS["no_warnings"]; PoCL's
+  clang prints "N warnings generated." straight to file descriptor 2, which no Python-level
+  capture sees) and pyopencl's "Non-empty compiler output encountered" CompilerWarning is
+  suppressed; a non-empty build log goes to the `logging` logger "pyphongcl.build" at DEBUG.
+  PYPHONGCL_COMPILER_OUTPUT=1 builds without `-w` and logs each non-empty build log at WARNING
+  (shown on stderr even where logging is not configured). A build that fails raises
+  RuntimeError carrying the compiler's log (its errors: `-w` silences warnings only).
+- On-disk caches (PoCL's kernel cache, pyopencl's) are checked before the driver reads them
+  and a damaged entry is rebuilt: pyphongcl/cache.py, and `pyphongcl cache [--clear]`.
 - One ContextCache per context holds its programs, kernels, buffer pool, dummy buffer and the
   passes' memos (`memo`). It is keyed weakly by the context and holds nothing that keeps the
   context alive, so it is released with the context (the last Shader using it).

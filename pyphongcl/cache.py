@@ -44,6 +44,7 @@ import hashlib
 import json
 import logging
 import os
+import re
 import secrets
 import shutil
 import sqlite3
@@ -229,7 +230,21 @@ class KernelCache:
             return {}
 
     def _write(self, update):
-        """Merge `update` (key -> record or None to drop) into the file under a lock."""
+        """Merge `update` (key -> record or None to drop) into the file under a lock. A cache
+        root that cannot be written only loses the record (those programs rebuild next run)."""
+        try:
+            self._merge(update)
+        except OSError as exc:
+            log.debug("pyphongcl: cannot write %s: %s", self.path, exc)
+            if self.records is None:
+                self.records = {}
+            for k, rec in update.items():
+                if rec is None:
+                    self.records.pop(k, None)
+                else:
+                    self.records[k] = rec
+
+    def _merge(self, update):
         self.path.parent.mkdir(parents=True, exist_ok=True)
         with open(self.path.with_suffix(".lock"), "a") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)
@@ -257,6 +272,11 @@ class KernelCache:
             rec = self.records.get(key)
             if rec is not None:
                 entry = self.dir / rec["entry"]
+                # (the name's shape is checked: it is a path removed when damaged)
+                if not _ENTRY.fullmatch(rec["entry"]) or not entry.is_dir():
+                    # removed by hand (or by `pyphongcl cache --clear`): just build it anew
+                    self._write({key: None})
+                    return secrets.token_hex(8)
                 bad = self._damaged(entry, rec["files"])
                 if bad is None:
                     return rec["tag"]
@@ -269,9 +289,11 @@ class KernelCache:
     @staticmethod
     def _damaged(entry, recorded):
         """What is wrong with a recorded entry (None: nothing)."""
-        if not entry.is_dir():
-            return "missing"
-        for rel, (size, _) in _files(entry).items():
+        present = _files(entry)
+        for rel in recorded:
+            if rel not in present:
+                return f"{rel} missing"
+        for rel, (size, _) in present.items():
             if os.path.basename(rel) in _VOLATILE:
                 continue
             p = entry / rel
@@ -290,7 +312,8 @@ class KernelCache:
         with self.lock:
             rec = self.records.get(key)
             if rec is None or rec["tag"] != tag:
-                found = _new_entries(self.dir, since_ns)
+                known = {r["entry"] for r in self.records.values()}
+                found = [e for e in _new_entries(self.dir, since_ns) if e not in known]
                 if len(found) != 1:
                     return
                 rec = {"tag": tag, "entry": found[0], "label": label,
@@ -319,11 +342,12 @@ class KernelCache:
                 if files != rec["files"]:
                     update[key] = dict(rec, files=files)
             if update:
-                try:
-                    self._write(update)
-                except OSError:
-                    pass   # a read-only cache: the next run checks these files structurally
+                self._write(update)
                 self.used.update(update)
+
+
+#: a PoCL entry's name: its build hash, 20 bytes as letters A-P, the third one a '/'
+_ENTRY = re.compile(r"[A-P]{2}/[A-P]{37}")
 
 
 def _new_entries(directory, since_ns):
@@ -337,7 +361,9 @@ def _new_entries(directory, since_ns):
         for e in os.scandir(top.path):
             try:
                 if os.stat(os.path.join(e.path, "program.bc")).st_mtime_ns >= since_ns:
-                    out.append(f"{top.name}/{e.name}")
+                    name = f"{top.name}/{e.name}"
+                    if _ENTRY.fullmatch(name):
+                        out.append(name)
             except (FileNotFoundError, NotADirectoryError):
                 pass
     return out

@@ -163,3 +163,24 @@ def test_cache_command_shows_and_clears(tmp_path, monkeypatch):
     assert cache.run_cli(parser.parse_args(["cache", "--clear"]), out=out) == 0
     assert not (tmp_path / "root").exists()
     assert "removed" in out.getvalue()
+
+
+def test_a_failed_build_carries_the_compiler_log(shader):
+    from pyphongcl import _cl, spec
+
+    bad = spec.ProgramSpec("broken.cl", text="__kernel void f(__global int *x) { x[0] = y; }")
+    with pytest.raises(RuntimeError, match="undeclared identifier 'y'"):
+        _cl.program(shader.context, bad)
+
+
+def test_compiler_output_on_request(shader, monkeypatch, caplog):
+    from pyphongcl import _cl, spec
+
+    text = "#warning pyphongcl-test-warning\n__kernel void f(__global int *x) { x[0] = 1; }"
+    with caplog.at_level("DEBUG", logger="pyphongcl.build"):
+        _cl.program(shader.context, spec.ProgramSpec("quiet.cl", text=text))
+        assert "pyphongcl-test-warning" not in caplog.text      # -w: no warnings at all
+        monkeypatch.setenv(_cl.ENV_COMPILER_OUTPUT, "1")
+        _cl.program(shader.context, spec.ProgramSpec("loud.cl", text=text))
+    assert any(r.levelname == "WARNING" and "pyphongcl-test-warning" in r.getMessage()
+               for r in caplog.records)
