@@ -246,6 +246,22 @@ class ContextCache:
             return entry
 
 
+_BUILD_LISTENERS = []
+
+
+def add_build_listener(callback):
+    """Call `callback(label, cold)` before each program build from now on: label is
+    "kernels/NAME"; cold is True when no checked on-disk build exists (the driver compiles:
+    seconds on PoCL), False when the build loads one, None when unknown (a driver whose cache
+    pyphongcl does not see). For a front end that says it is compiling kernels."""
+    _BUILD_LISTENERS.append(callback)
+
+
+def remove_build_listener(callback):
+    """Stop calling a callback given to add_build_listener."""
+    _BUILD_LISTENERS.remove(callback)
+
+
 def compiler_output_wanted():
     """Whether PYPHONGCL_COMPILER_OUTPUT asks for the compiler's output (1/true/yes/on)."""
     return os.environ.get(ENV_COMPILER_OUTPUT, "").strip().lower() in ("1", "true", "yes", "on")
@@ -259,13 +275,15 @@ def build(context, device, spec, text):
     verbose = compiler_output_wanted()
     extra = () if verbose else (CL_FLAGS["no_warnings"],)
     guard = cache.kernel_cache(device)
+    label, cold = f"kernels/{spec.source}", None
     if guard is not None:
         key = cache.build_key(device, options + extra, text)
-        label = f"kernels/{spec.source}"
-        tag = guard.prepare(key, label)
+        tag, cold = guard.prepare(key, label)
         extra += _define_options(PYPHONGCL_CACHE_TAG=tag)
         # PoCL's mtimes come from the same clock; the slack covers coarse file-system stamps
         since = time.time_ns() - 10_000_000
+    for callback in tuple(_BUILD_LISTENERS):
+        callback(label, cold)
     try:
         with warnings.catch_warnings():
             # pyopencl's "Non-empty compiler output encountered": the log goes to _log instead
@@ -280,7 +298,7 @@ def build(context, device, spec, text):
         _log.log(logging.WARNING if verbose else logging.DEBUG, "kernels/%s (%s):\n%s",
                  spec.source, " ".join(options), build_log)
     if guard is not None:
-        guard.built(key, tag, since, label)
+        guard.built(key, tag, since, label, tuple(signatures(text)))
     return prg
 
 

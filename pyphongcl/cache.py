@@ -1,7 +1,7 @@
 """Where pyphongcl's compiled kernels are cached on disk, how they are checked, and clearing them.
 
     pyphongcl cache             # the locations and their sizes
-    pyphongcl cache --clear     # delete what pyphongcl cached (the next run rebuilds)
+    pyphongcl cache --clear     # delete the compiled kernels (the next run rebuilds them)
 
 **One place.** Everything the library caches lives under `root()`: $PYPHONGCL_CACHE_DIR, else
 $XDG_CACHE_HOME/pyphongcl, else ~/.cache/pyphongcl. `import pyphongcl` (`configure()`) points
@@ -264,8 +264,9 @@ class KernelCache:
         self.records = records
 
     def prepare(self, key, label):
-        """The tag to build `key` with: its recorded one when the recorded entry checks out,
-        else a fresh one (PoCL then compiles anew). A damaged entry is removed."""
+        """(tag, cold): the tag to build `key` with, its recorded one when the recorded entry
+        checks out (cold False: PoCL loads it), else a fresh one (cold True: PoCL compiles
+        anew). A damaged entry is removed."""
         with self.lock:
             if self.records is None:
                 self.records = self._read()
@@ -276,15 +277,15 @@ class KernelCache:
                 if not _ENTRY.fullmatch(rec["entry"]) or not entry.is_dir():
                     # removed by hand (or by `pyphongcl cache --clear`): just build it anew
                     self._write({key: None})
-                    return secrets.token_hex(8)
+                    return secrets.token_hex(8), True
                 bad = self._damaged(entry, rec["files"])
                 if bad is None:
-                    return rec["tag"]
+                    return rec["tag"], False
                 shutil.rmtree(entry, ignore_errors=True)
                 self._write({key: None})
                 repaired(f"the cached build of {label} in {entry} was damaged ({bad}); "
                          "removed it and rebuilt")
-            return secrets.token_hex(8)
+            return secrets.token_hex(8), True
 
     @staticmethod
     def _damaged(entry, recorded):
@@ -304,16 +305,18 @@ class KernelCache:
                 return f"{rel} is not a whole ELF file"
         return None
 
-    def built(self, key, tag, since_ns, label):
+    def built(self, key, tag, since_ns, label, kernel_names):
         """Record the PoCL entry of `key`, built with `tag` by a build that started at
         `since_ns` (time.time_ns()). A fresh tag means a fresh entry: the one program.bc
-        written since then (none or several, when other processes build at the same time:
-        left unrecorded, the next run builds it again)."""
+        written since then that no record names and that holds `kernel_names` (none or
+        several, when other processes build the same program at the same time: left
+        unrecorded, the next run builds it again)."""
         with self.lock:
             rec = self.records.get(key)
             if rec is None or rec["tag"] != tag:
                 known = {r["entry"] for r in self.records.values()}
-                found = [e for e in _new_entries(self.dir, since_ns) if e not in known]
+                found = [e for e in _new_entries(self.dir, since_ns)
+                         if e not in known and _holds(self.dir / e / "program.bc", kernel_names)]
                 if len(found) != 1:
                     return
                 rec = {"tag": tag, "entry": found[0], "label": label,
@@ -344,6 +347,15 @@ class KernelCache:
             if update:
                 self._write(update)
                 self.used.update(update)
+
+
+def _holds(path, names):
+    """Whether the bitcode file at `path` names every kernel in `names` (its string table)."""
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return False
+    return all(n.encode() in data for n in names)
 
 
 #: a PoCL entry's name: its build hash, 20 bytes as letters A-P, the third one a '/'
@@ -412,10 +424,10 @@ def build_key(device, options, text):
 
 # -- the `pyphongcl cache` command ----------------------------------------------------------------
 def locations():
-    """[(what, path)] of every cache pyphongcl uses."""
-    return [("pyphongcl (root)", root()),
-            ("PoCL kernels" + ("" if pocl_dir() == root() / "pocl" else " (POCL_CACHE_DIR)"),
-             pocl_dir()),
+    """[(what, path)] of every compiler cache pyphongcl uses (the root itself first)."""
+    pocl = pocl_dir()
+    return [("pyphongcl root", root()),
+            ("PoCL kernels" + ("" if pocl == root() / "pocl" else " (POCL_CACHE_DIR)"), pocl),
             ("pyopencl binaries", pyopencl_dir())] + \
         [("pyopencl invoker (pytools)", p) for p in _invoker_files()]
 
@@ -434,16 +446,23 @@ def _size(path):
 
 
 def clear():
-    """Delete every cache pyphongcl uses (the root, PoCL's directory if elsewhere, the invoker
-    sqlite file); returns the paths removed."""
+    """Delete the compiler caches pyphongcl uses: PoCL's entries (the XX/ build-hash folders and
+    temporary files: a POCL_CACHE_DIR folder itself stays), pyopencl's binaries, the manifests,
+    the invoker sqlite file. Other things under the root (bench.registers' libclc download)
+    stay. Returns the paths removed."""
     removed = []
-    for _, path in locations():
-        if path.is_dir():
-            shutil.rmtree(path, ignore_errors=True)
-            removed.append(path)
-        elif path.exists():
-            _remove_sqlite(path)
-            removed.append(path)
+    pocl = pocl_dir()
+    if pocl.is_dir():
+        for e in pocl.iterdir():
+            if (len(e.name) == 2 and e.is_dir()) or e.name.startswith("tempfile"):
+                shutil.rmtree(e, ignore_errors=True) if e.is_dir() else e.unlink()
+                removed.append(e)
+    if pyopencl_dir().is_dir():
+        shutil.rmtree(pyopencl_dir(), ignore_errors=True)
+        removed.append(pyopencl_dir())
+    for p in list(root().glob("manifest-*")) + _invoker_files():
+        _remove_sqlite(p) if p.suffix == ".sqlite" else p.unlink()
+        removed.append(p)
     with _LOCK:
         _KERNEL_CACHES.clear()
     return removed
@@ -465,8 +484,9 @@ def run_cli(args, out=None):
     """Run `pyphongcl cache` for parsed `args`; returns the exit status."""
     out = out or sys.stdout
     if getattr(args, "clear", False):
-        for path in clear():
-            print(f"removed {path}", file=out)
+        removed = clear()
+        print(f"removed {len(removed)} cache entr{'y' if len(removed) == 1 else 'ies'} "
+              f"({', '.join(str(p) for _, p in locations()[1:3])} and the manifests)", file=out)
         return 0
     for what, path in locations():
         size = f"{_size(path) / 1e6:.1f} MB" if path.exists() else "absent"

@@ -159,10 +159,13 @@ def test_cache_command_shows_and_clears(tmp_path, monkeypatch):
     assert cache.run_cli(parser.parse_args(["cache"]), out=out) == 0
     text = out.getvalue()
     assert str(tmp_path / "root" / "pocl") in text and "PoCL kernels" in text
+    (tmp_path / "root" / "libclc-19").mkdir()        # bench.registers' download: kept
+    (tmp_path / "root" / "manifest-x.json").write_text("{}")
     out = io.StringIO()
     assert cache.run_cli(parser.parse_args(["cache", "--clear"]), out=out) == 0
-    assert not (tmp_path / "root").exists()
-    assert "removed" in out.getvalue()
+    assert sorted(p.name for p in (tmp_path / "root").iterdir()) == ["libclc-19", "pocl"]
+    assert list((tmp_path / "root" / "pocl").iterdir()) == []
+    assert "removed 2 cache entries" in out.getvalue()
 
 
 def test_a_failed_build_carries_the_compiler_log(shader):
@@ -184,3 +187,23 @@ def test_compiler_output_on_request(shader, monkeypatch, caplog):
         _cl.program(shader.context, spec.ProgramSpec("loud.cl", text=text))
     assert any(r.levelname == "WARNING" and "pyphongcl-test-warning" in r.getMessage()
                for r in caplog.records)
+
+
+def test_build_listeners_hear_cold_and_warm_builds(shader):
+    import pyopencl as cl
+
+    from pyphongcl import _cl, spec
+
+    heard = []
+    # a kernel name no other build uses: other processes may build into the same cache now
+    name = f"listened_{os.getpid()}_{os.urandom(6).hex()}"
+    s = spec.ProgramSpec("listened.cl", text=f"__kernel void {name}(__global int *x) {{ x[0] = 1; }}")
+    listener = lambda label, cold: heard.append((label, cold))  # noqa: E731
+    _cl.add_build_listener(listener)
+    try:
+        _cl.program(shader.context, s)
+        other = cl.Context([shader.device])
+        _cl.program(other, s)   # another context: loads the entry the first build wrote
+    finally:
+        _cl.remove_build_listener(listener)
+    assert heard == [("kernels/listened.cl", True), ("kernels/listened.cl", False)]
