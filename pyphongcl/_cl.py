@@ -282,6 +282,9 @@ def build(context, device, spec, text):
         extra += _define_options(PYPHONGCL_CACHE_TAG=tag)
         # PoCL's mtimes come from the same clock; the slack covers coarse file-system stamps
         since = time.time_ns() - 10_000_000
+    binaries = cache.pyopencl_guard(context, device, options + extra, text)
+    if binaries is not None:
+        binaries[0].check_entry(binaries[1], binaries[1], label)
     for callback in tuple(_BUILD_LISTENERS):
         callback(label, cold)
     try:
@@ -297,6 +300,8 @@ def build(context, device, spec, text):
     if build_log:
         _log.log(logging.WARNING if verbose else logging.DEBUG, "kernels/%s (%s):\n%s",
                  spec.source, " ".join(options), build_log)
+    if binaries is not None:
+        binaries[0].record_entry(binaries[1], binaries[1], label)
     if guard is not None:
         guard.built(key, tag, since, label, tuple(signatures(text)))
     return prg

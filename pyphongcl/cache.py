@@ -28,6 +28,9 @@ first launch. Detection must therefore come before PoCL reads a file, and it doe
   in the file). A mismatch removes the entry and the program is rebuilt under a new tag;
 - the manifest itself carries its own hash: a damaged manifest is discarded (every program
   rebuilds once);
+- pyopencl's binary cache (where it is used) is checked the same way: its folder for a build
+  is known in advance (pyopencl's cache key), so a folder whose files differ from the record,
+  or that no record names, is removed before pyopencl reads it;
 - the invoker sqlite file is checked (`PRAGMA quick_check`) before pyopencl opens it, and
   removed when damaged (pyopencl makes a new one).
 
@@ -324,6 +327,37 @@ class KernelCache:
                 self._write({key: rec})
             self.used[key] = rec
 
+    def check_entry(self, key, entry, label):
+        """Before a build whose cache folder `entry` is known in advance (pyopencl's binary
+        cache, `pyopencl_entry`): remove the folder unless its record vouches for it (a folder
+        nobody recorded may be a killed process's half-written one; it only costs a rebuild)."""
+        with self.lock:
+            if self.records is None:
+                self.records = self._read()
+            path = self.dir / entry
+            rec = self.records.get(key)
+            if not path.is_dir():
+                return
+            bad = "not recorded" if rec is None or rec["entry"] != entry else \
+                self._damaged(path, rec["files"])
+            if bad is None:
+                self.used[key] = rec
+                return
+            shutil.rmtree(path, ignore_errors=True)
+            if rec is not None:
+                self._write({key: None})
+                repaired(f"pyopencl's cached build of {label} in {path} was damaged ({bad}); "
+                         "removed it and rebuilt")
+
+    def record_entry(self, key, entry, label):
+        """After that build: record the folder pyopencl wrote (if it wrote one)."""
+        with self.lock:
+            if key in self.used or not (self.dir / entry).is_dir():
+                return
+            rec = {"tag": None, "entry": entry, "label": label, "files": self._hash(entry, {})}
+            self._write({key: rec})
+            self.used[key] = rec
+
     def _hash(self, entry, known):
         out = {}
         for rel, (size, _) in _files(self.dir / entry).items():
@@ -401,6 +435,31 @@ def kernel_cache(device):
         if kc is None:
             kc = _KERNEL_CACHES[d] = KernelCache(d)
         return kc
+
+
+def pyopencl_guard(context, device, options, text):
+    """(KernelCache of pyopencl's binary cache, the build's folder in it) when pyopencl will
+    cache this build itself (a driver without its own cache: not PoCL, not NVIDIA), else None.
+    The folder is pyopencl's cache key (pyopencl.cache.get_cache_key)."""
+    if os.environ.get("PYOPENCL_NO_CACHE", "").strip().lower() in ("1", "true", "yes", "on"):
+        return None
+    try:
+        import pyopencl as cl
+        from pyopencl.cache import get_cache_key
+        from pyopencl.characterize import has_src_build_cache
+
+        if has_src_build_cache(device):
+            return None
+        options_bytes = cl.Program._process_build_options(context, list(options))[0]
+        entry = get_cache_key(device, options_bytes, text)
+    except (ImportError, AttributeError, TypeError):   # another pyopencl: left unguarded
+        return None
+    d = pyopencl_dir()
+    with _LOCK:
+        kc = _KERNEL_CACHES.get(d)
+        if kc is None:
+            kc = _KERNEL_CACHES[d] = KernelCache(d)
+    return kc, entry
 
 
 @atexit.register

@@ -30,32 +30,50 @@ def _env(xdg):
     return env
 
 
-def _render(xdg, out):
-    return subprocess.run([sys.executable, *RENDER, "-o", str(out)], env=_env(xdg), cwd=ROOT,
-                          capture_output=True, text=True, timeout=300)
+#: the same render with pyopencl's own binary cache in use, as on a driver without a cache of
+#: its own (pyopencl skips it on PoCL: told here that PoCL has none)
+FORCED = ["-c", "import sys, pyopencl.characterize as c; c.has_src_build_cache = lambda d: False;"
+          " from pyphongcl.cli import main; sys.exit(main(sys.argv[1:]))", *RENDER[2:]]
 
 
-def _manifest(xdg):
-    (path,) = (xdg / "pyphongcl").glob("manifest-*.json")
-    return json.loads(path.read_text())["body"]["records"]
+def _render(xdg, out, forced=False):
+    return subprocess.run([sys.executable, *(FORCED if forced else RENDER), "-o", str(out)],
+                          env=_env(xdg), cwd=ROOT, capture_output=True, text=True, timeout=300)
+
+
+def _manifest(xdg, of="pocl"):
+    for path in (xdg / "pyphongcl").glob("manifest-*.json"):
+        body = json.loads(path.read_text())["body"]
+        if Path(body["pocl_dir"]).name == of:
+            return body["records"]
+    raise AssertionError(f"no manifest for {of}")
+
+
+def _good(base, forced=False):
+    work, pristine = base / "work", base / "pristine"
+    run = _render(work / "xdg", base / "clean.png", forced)
+    assert run.returncode == 0, run.stderr
+    # issue 21: a first run on a fresh cache prints its result and nothing else
+    assert run.stderr == "", run.stderr
+    shutil.copytree(work, pristine)
+    return work, pristine, (base / "clean.png").read_bytes(), forced
 
 
 @pytest.fixture(scope="module")
 def good(tmp_path_factory):
     """A cache filled by one render on a fresh cache (kept as a pristine copy) and its image."""
-    base = tmp_path_factory.mktemp("cache")
-    work, pristine = base / "work", base / "pristine"
-    run = _render(work / "xdg", base / "clean.png")
-    assert run.returncode == 0, run.stderr
-    # issue 21: a first run on a fresh cache prints its result and nothing else
-    assert run.stderr == "", run.stderr
-    shutil.copytree(work, pristine)
-    return work, pristine, (base / "clean.png").read_bytes()
+    return _good(tmp_path_factory.mktemp("cache"))
+
+
+@pytest.fixture(scope="module")
+def good_pyopencl(tmp_path_factory):
+    """The same with pyopencl's binary cache in use."""
+    return _good(tmp_path_factory.mktemp("cache-pyopencl"), forced=True)
 
 
 def _restore(good):
     # the damaged copy lives at the pristine run's path: the manifest is kept per PoCL directory
-    work, pristine, _ = good
+    work, pristine = good[:2]
     shutil.rmtree(work, ignore_errors=True)
     shutil.copytree(pristine, work)
     return work / "xdg"
@@ -72,7 +90,7 @@ def _damage(path, how):
 
 
 def _check(good, xdg, tmp_path, names=()):
-    run = _render(xdg, tmp_path / "x.png")
+    run = _render(xdg, tmp_path / "x.png", good[3])
     assert run.returncode == 0, run.stderr
     assert (tmp_path / "x.png").read_bytes() == good[2]
     lines = run.stderr.splitlines()
@@ -105,6 +123,21 @@ def test_a_damaged_pocl_entry_is_rebuilt(good, tmp_path, how, which):
     _check(good, xdg, tmp_path, names=["kernels/gbuffer.cl", "rebuilt"])
     again = next(r for r in _manifest(xdg).values() if r["label"] == "kernels/gbuffer.cl")
     assert again["tag"] != rec["tag"]
+
+
+def test_pyopencl_binary_cache_is_checked(good_pyopencl, tmp_path):
+    """Where pyopencl keeps the binaries itself: a warm run loads them, a damaged one (pyopencl
+    alone segfaults on a truncated binary and raises on a garbled info file) is rebuilt."""
+    xdg = _restore(good_pyopencl)
+    before = _manifest(xdg, of="pyopencl")
+    entries = {r["label"]: xdg / "pyphongcl" / "pyopencl" / r["entry"] for r in before.values()}
+    stamps = {p: p.stat().st_mtime_ns for d in entries.values() for p in d.iterdir()}
+    assert _check(good_pyopencl, xdg, tmp_path) == []
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps      # loaded, not rebuilt
+    for name, how in (("binary", "half"), ("info", "random")):
+        xdg = _restore(good_pyopencl)
+        _damage(entries["kernels/gbuffer.cl"] / name, how)   # the same path after _restore
+        _check(good_pyopencl, xdg, tmp_path, names=["pyopencl", "kernels/gbuffer.cl", "rebuilt"])
 
 
 @pytest.mark.parametrize("how", ["half", "random", "empty"])
