@@ -21,7 +21,7 @@ from . import cache as _cache
 
 _cache.configure()
 
-from . import culling, precision, reference  # noqa: E402
+from . import culling, precision, reference
 from .color import linear_to_srgb, srgb_to_linear, to_rgb8
 from .device import choose_device, describe_devices, list_devices
 from .gbuffer import GBuffer

@@ -284,7 +284,7 @@ def build(context, device, spec, text):
         since = time.time_ns() - 10_000_000
     binaries = cache.pyopencl_guard(context, device, options + extra, text)
     if binaries is not None:
-        binaries[0].check_entry(binaries[1], binaries[1], label)
+        binaries[0].check_entry(binaries[1], label)
     for callback in tuple(_BUILD_LISTENERS):
         callback(label, cold)
     try:
@@ -301,7 +301,7 @@ def build(context, device, spec, text):
         _log.log(logging.WARNING if verbose else logging.DEBUG, "kernels/%s (%s):\n%s",
                  spec.source, " ".join(options), build_log)
     if binaries is not None:
-        binaries[0].record_entry(binaries[1], binaries[1], label)
+        binaries[0].record_entry(binaries[1], label)
     if guard is not None:
         guard.built(key, tag, since, label, tuple(signatures(text)))
     return prg

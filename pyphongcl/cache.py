@@ -3,11 +3,13 @@
     pyphongcl cache             # the locations and their sizes
     pyphongcl cache --clear     # delete the compiled kernels (the next run rebuilds them)
 
-**One place.** Everything the library caches lives under `root()`: $PYPHONGCL_CACHE_DIR, else
+**One place.** The caches pyphongcl creates live under `root()`: $PYPHONGCL_CACHE_DIR, else
 $XDG_CACHE_HOME/pyphongcl, else ~/.cache/pyphongcl. `import pyphongcl` (`configure()`) points
-PoCL's kernel cache there (root/pocl) when the user has not set POCL_CACHE_DIR; it must run
-before PoCL initialises (the first `cl.get_platforms()`), which is why it runs at import. A
-POCL_CACHE_DIR the user set is used as it is (and checked the same way). pyopencl's own binary
+PoCL's kernel cache there (root/pocl) when the user has not set POCL_CACHE_DIR. PoCL reads the
+variable once, when it initialises (the first `cl.get_platforms()`), so this is done only when
+pyphongcl is imported before pyopencl; otherwise PoCL's own default
+($XDG_CACHE_HOME/pocl/kcache) stays. A POCL_CACHE_DIR the user set is used as it is. Either
+way the directory in use is checked as below. pyopencl's own binary
 cache (used on drivers without a cache of their own; not PoCL, not NVIDIA) is given
 root/pyopencl. pyopencl's kernel-invoker cache is a pytools sqlite file under
 $XDG_CACHE_HOME/pytools that pyphongcl does not own: it is checked, not moved.
@@ -22,10 +24,11 @@ first launch. Detection must therefore come before PoCL reads a file, and it doe
   the build wrote and each of its files' size and SHA-1. A build whose manifest record is
   missing gets a fresh tag, so PoCL compiles it anew: an entry nobody recorded (a killed
   process's, an older version's, a lost manifest's) is never loaded;
-- before a recorded program is built, its entry's files are compared with the record (a few
-  hundred KB hashed: well under a millisecond per program); files added after the record (a
-  kernel .so compiled for a new local size) are checked structurally (an ELF whose tables fit
-  in the file). A mismatch removes the entry and the program is rebuilt under a new tag;
+- before a recorded program is built, its entry's files are compared with the record (its
+  program.bc and kernel .so files, tens to hundreds of KB, hashed with SHA-1); files added
+  after the record (a kernel .so compiled for a new local size) are checked structurally (an
+  ELF whose tables fit in the file). A mismatch removes the entry and the program is rebuilt
+  under a new tag;
 - the manifest itself carries its own hash: a damaged manifest is discarded (every program
   rebuilds once);
 - pyopencl's binary cache (where it is used) is checked the same way: its folder for a build
@@ -75,9 +78,10 @@ def root():
 
 
 def configure():
-    """Point PoCL's kernel cache at root()/pocl unless the user chose POCL_CACHE_DIR. Runs at
-    `import pyphongcl`: PoCL reads the variable once, when it initialises."""
-    if not os.environ.get("POCL_CACHE_DIR"):
+    """Point PoCL's kernel cache at root()/pocl unless the user chose POCL_CACHE_DIR or
+    pyopencl is already imported (PoCL may have read its variables: the checks must look where
+    PoCL writes). Runs at `import pyphongcl`."""
+    if not os.environ.get("POCL_CACHE_DIR") and "pyopencl" not in sys.modules:
         os.environ["POCL_CACHE_DIR"] = str(root() / "pocl")
 
 
@@ -205,7 +209,9 @@ _VOLATILE = ("last_accessed", "build.log")
 
 
 class KernelCache:
-    """The manifest of one PoCL cache directory (see the module docstring)."""
+    """The manifest of one cache directory, PoCL's or pyopencl's binary cache (see the module
+    docstring): `prepare`/`built` around a PoCL build, `check_entry`/`record_entry` around a
+    build pyopencl caches, `flush` at exit."""
 
     def __init__(self, directory):
         self.dir = Path(directory)
@@ -214,7 +220,6 @@ class KernelCache:
         self.lock = threading.Lock()
         self.records = None      # key -> {"tag", "entry", "label", "files": {rel: [size, sha1]}}
         self.used = {}           # key -> record, the programs this process built
-        self.dirty = set()
 
     # the manifest file: {"version", "sha1" of the body, "body": {"pocl_dir", "records"}}
     def _read(self):
@@ -327,36 +332,36 @@ class KernelCache:
                 self._write({key: rec})
             self.used[key] = rec
 
-    def check_entry(self, key, entry, label):
+    def check_entry(self, entry, label):
         """Before a build whose cache folder `entry` is known in advance (pyopencl's binary
-        cache, `pyopencl_entry`): remove the folder unless its record vouches for it (a folder
-        nobody recorded may be a killed process's half-written one; it only costs a rebuild)."""
+        cache, `pyopencl_guard`): remove the folder unless its record vouches for it (a folder
+        nobody recorded may be a killed process's half-written one; it only costs a rebuild).
+        Such records are keyed by the folder's name."""
         with self.lock:
             if self.records is None:
                 self.records = self._read()
             path = self.dir / entry
-            rec = self.records.get(key)
+            rec = self.records.get(entry)
             if not path.is_dir():
                 return
-            bad = "not recorded" if rec is None or rec["entry"] != entry else \
-                self._damaged(path, rec["files"])
+            bad = "not recorded" if rec is None else self._damaged(path, rec["files"])
             if bad is None:
-                self.used[key] = rec
+                self.used[entry] = rec
                 return
             shutil.rmtree(path, ignore_errors=True)
             if rec is not None:
-                self._write({key: None})
+                self._write({entry: None})
                 repaired(f"pyopencl's cached build of {label} in {path} was damaged ({bad}); "
                          "removed it and rebuilt")
 
-    def record_entry(self, key, entry, label):
+    def record_entry(self, entry, label):
         """After that build: record the folder pyopencl wrote (if it wrote one)."""
         with self.lock:
-            if key in self.used or not (self.dir / entry).is_dir():
+            if entry in self.used or not (self.dir / entry).is_dir():
                 return
             rec = {"tag": None, "entry": entry, "label": label, "files": self._hash(entry, {})}
-            self._write({key: rec})
-            self.used[key] = rec
+            self._write({entry: rec})
+            self.used[entry] = rec
 
     def _hash(self, entry, known):
         out = {}
@@ -467,8 +472,8 @@ def _flush_all():
     for kc in list(_KERNEL_CACHES.values()):
         try:
             kc.flush()
-        except Exception:   # never fail an exit over a cache record
-            pass
+        except (OSError, ValueError, KeyError, TypeError) as exc:   # never fail an exit
+            log.debug("pyphongcl: cannot record %s: %s", kc.path, exc)
 
 
 def build_key(device, options, text):

@@ -32,13 +32,14 @@ def _env(xdg):
 
 #: the same render with pyopencl's own binary cache in use, as on a driver without a cache of
 #: its own (pyopencl skips it on PoCL: told here that PoCL has none)
-FORCED = ["-c", "import sys, pyopencl.characterize as c; c.has_src_build_cache = lambda d: False;"
-          " from pyphongcl.cli import main; sys.exit(main(sys.argv[1:]))", *RENDER[2:]]
+FORCED = ["-c", ("import sys, pyopencl.characterize as c; c.has_src_build_cache = lambda d: False;"
+                 " from pyphongcl.cli import main; sys.exit(main(sys.argv[1:]))"), *RENDER[2:]]
 
 
 def _render(xdg, out, forced=False):
     return subprocess.run([sys.executable, *(FORCED if forced else RENDER), "-o", str(out)],
-                          env=_env(xdg), cwd=ROOT, capture_output=True, text=True, timeout=300)
+                          env=_env(xdg), cwd=ROOT, capture_output=True, text=True, timeout=300,
+                          check=False)
 
 
 def _manifest(xdg, of="pocl"):
@@ -230,8 +231,12 @@ def test_build_listeners_hear_cold_and_warm_builds(shader):
     heard = []
     # a kernel name no other build uses: other processes may build into the same cache now
     name = f"listened_{os.getpid()}_{os.urandom(6).hex()}"
-    s = spec.ProgramSpec("listened.cl", text=f"__kernel void {name}(__global int *x) {{ x[0] = 1; }}")
-    listener = lambda label, cold: heard.append((label, cold))  # noqa: E731
+    s = spec.ProgramSpec("listened.cl",
+                         text=f"__kernel void {name}(__global int *x) {{ x[0] = 1; }}")
+
+    def listener(label, cold):
+        heard.append((label, cold))
+
     _cl.add_build_listener(listener)
     try:
         _cl.program(shader.context, s)
@@ -240,3 +245,14 @@ def test_build_listeners_hear_cold_and_warm_builds(shader):
     finally:
         _cl.remove_build_listener(listener)
     assert heard == [("kernels/listened.cl", True), ("kernels/listened.cl", False)]
+
+
+def test_pocl_dir_is_moved_only_before_pyopencl_is_imported(tmp_path):
+    code = "import os, {}; print(os.environ.get('POCL_CACHE_DIR'))"
+    for first, expected in (("pyphongcl", str(tmp_path / "xdg" / "pyphongcl" / "pocl")),
+                            ("pyopencl, pyphongcl", "None")):
+        run = subprocess.run([sys.executable, "-c", code.format(first)],
+                             env=_env(tmp_path / "xdg"), capture_output=True, text=True,
+                             timeout=120, cwd=ROOT, check=False)
+        assert run.returncode == 0, run.stderr
+        assert run.stdout.strip() == expected
