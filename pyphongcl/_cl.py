@@ -284,7 +284,8 @@ def build(context, device, spec, text):
         since = time.time_ns() - 10_000_000
     binaries = cache.pyopencl_guard(context, device, options + extra, text)
     if binaries is not None:
-        binaries[0].check_entry(binaries[1], label)
+        loads = binaries[0].check_entry(binaries[1], label)
+        cold = not loads if cold is None else cold and not loads
     for callback in tuple(_BUILD_LISTENERS):
         callback(label, cold)
     try:

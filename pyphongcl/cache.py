@@ -336,23 +336,25 @@ class KernelCache:
         """Before a build whose cache folder `entry` is known in advance (pyopencl's binary
         cache, `pyopencl_guard`): remove the folder unless its record vouches for it (a folder
         nobody recorded may be a killed process's half-written one; it only costs a rebuild).
-        Such records are keyed by the folder's name."""
+        Such records are keyed by the folder's name. Returns whether a checked folder stays
+        (pyopencl then loads it)."""
         with self.lock:
             if self.records is None:
                 self.records = self._read()
             path = self.dir / entry
             rec = self.records.get(entry)
             if not path.is_dir():
-                return
+                return False
             bad = "not recorded" if rec is None else self._damaged(path, rec["files"])
             if bad is None:
                 self.used[entry] = rec
-                return
+                return True
             shutil.rmtree(path, ignore_errors=True)
             if rec is not None:
                 self._write({entry: None})
                 repaired(f"pyopencl's cached build of {label} in {path} was damaged ({bad}); "
                          "removed it and rebuilt")
+            return False
 
     def record_entry(self, entry, label):
         """After that build: record the folder pyopencl wrote (if it wrote one)."""
