@@ -9,9 +9,9 @@
 - Sources: kernels/NAME with their local `#include "..."` files inlined (once each), so the
   source string alone identifies a build (no include path; PoCL's binary cache can never serve a
   binary built from an older header).
-- Builds are quiet: every program is built with `-w` (spec.CL_FLAGS["no_warnings"]; PoCL's
-  clang prints "N warnings generated." straight to file descriptor 2, which no Python-level
-  capture sees) and pyopencl's "Non-empty compiler output encountered" CompilerWarning is
+- Builds are quiet: every program is built with `-w` (ProgramSpec.build_options(quiet=True);
+  PoCL's clang prints "N warnings generated." straight to file descriptor 2, which no
+  Python-level capture sees) and pyopencl's "Non-empty compiler output encountered" CompilerWarning is
   suppressed; a non-empty build log goes to the `logging` logger "pyphongcl.build" at DEBUG.
   PYPHONGCL_COMPILER_OUTPUT=1 builds without `-w` and logs each non-empty build log at WARNING
   (shown on stderr even where logging is not configured). A build that fails raises
@@ -53,8 +53,6 @@ import pyopencl as cl
 import pyopencl.tools as cl_tools
 
 from . import cache
-from .spec import CL_FLAGS
-from .spec import options as _define_options
 
 _log = logging.getLogger("pyphongcl.build")
 #: set to 1 to see the compiler's warnings and every non-empty build log (module docstring)
@@ -272,17 +270,17 @@ def build(context, device, spec, text):
     unless compiler output is wanted, its on-disk cache entry checked first (pyphongcl/cache.py).
     A failed build raises RuntimeError with the compiler's log."""
     options = spec.build_options()
-    verbose = compiler_output_wanted()
-    extra = () if verbose else (CL_FLAGS["no_warnings"],)
+    quiet = not compiler_output_wanted()
+    build_options = spec.build_options(quiet=quiet)
     guard = cache.kernel_cache(device)
     label, cold = f"kernels/{spec.source}", None
     if guard is not None:
-        key = cache.build_key(device, options + extra, text)
+        key = cache.build_key(device, build_options, text)
         tag, cold = guard.prepare(key, label)
-        extra += _define_options(PYPHONGCL_CACHE_TAG=tag)
+        build_options = spec.build_options(quiet=quiet, cache_tag=tag)
         # PoCL's mtimes come from the same clock; the slack covers coarse file-system stamps
         since = time.time_ns() - 10_000_000
-    binaries = cache.pyopencl_guard(context, device, options + extra, text)
+    binaries = cache.pyopencl_guard(context, device, build_options, text)
     if binaries is not None:
         loads = binaries[0].check_entry(binaries[1], label)
         cold = not loads if cold is None else cold and not loads
@@ -292,14 +290,14 @@ def build(context, device, spec, text):
         with warnings.catch_warnings():
             # pyopencl's "Non-empty compiler output encountered": the log goes to _log instead
             warnings.simplefilter("ignore", cl.CompilerWarning)
-            prg = cl.Program(context, text).build(options=list(options + extra),
+            prg = cl.Program(context, text).build(options=list(build_options),
                                                   cache_dir=str(cache.pyopencl_dir()))
     except cl.RuntimeError as exc:
         raise RuntimeError(f"building kernels/{spec.source} with "
                            f"{' '.join(options)} failed:\n{exc}") from exc
     build_log = prg.get_build_info(device, cl.program_build_info.LOG).strip()
     if build_log:
-        _log.log(logging.WARNING if verbose else logging.DEBUG, "kernels/%s (%s):\n%s",
+        _log.log(logging.DEBUG if quiet else logging.WARNING, "kernels/%s (%s):\n%s",
                  spec.source, " ".join(options), build_log)
     if binaries is not None:
         binaries[0].record_entry(binaries[1], label)

@@ -19,7 +19,7 @@ truncated program.bc makes clCreateKernel fail and poisons the process (PoCL abo
 "still have references to IRs"), a truncated or garbled kernel .so aborts or crashes at the
 first launch. Detection must therefore come before PoCL reads a file, and it does:
 
-- every program is built with a tag define (`-DPYPHONGCL_CACHE_TAG=...`, spec.py forms it) that
+- every program is built with a tag define (`ProgramSpec.build_options(cache_tag=...)`) that
   the manifest (root/manifest-*.json, one per PoCL cache directory) records with the PoCL entry
   the build wrote and each of its files' size and SHA-1. A build whose manifest record is
   missing gets a fresh tag, so PoCL compiles it anew: an entry nobody recorded (a killed

@@ -85,10 +85,17 @@ class ProgramSpec:
                     and d[0].isidentifier() and (d[1] is None or isinstance(d[1], (int, str)))):
                 raise ValueError(f"defines: expected (NAME, None | int | str) pairs, got {d!r}")
 
-    def build_options(self):
+    def build_options(self, quiet=False, cache_tag=None):
         """The program's build options: the mode's pinned flags, the extra flags, then the
-        defines in order."""
-        return _options(self)
+        defines in order. quiet adds CL_FLAGS["no_warnings"]; cache_tag adds
+        -DPYPHONGCL_CACHE_TAG=cache_tag (the on-disk cache's tag, pyphongcl/cache.py). Both
+        change no code: pyphongcl/_cl.py adds them to every build."""
+        opts = _options(self)
+        if quiet:
+            opts += (CL_FLAGS["no_warnings"],)
+        if cache_tag is not None:
+            opts += (f"-DPYPHONGCL_CACHE_TAG={cache_tag}",)
+        return opts
 
     @property
     def uses_fp64(self):
