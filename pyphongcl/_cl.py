@@ -9,6 +9,15 @@
 - Sources: kernels/NAME with their local `#include "..."` files inlined (once each), so the
   source string alone identifies a build (no include path; PoCL's binary cache can never serve a
   binary built from an older header).
+- Builds are quiet: every program is built with `-w` (ProgramSpec.build_options(quiet=True);
+  PoCL's clang prints "N warnings generated." straight to file descriptor 2, which no
+  Python-level capture sees) and pyopencl's "Non-empty compiler output encountered" CompilerWarning is
+  suppressed; a non-empty build log goes to the `logging` logger "pyphongcl.build" at DEBUG.
+  PYPHONGCL_COMPILER_OUTPUT=1 builds without `-w` and logs each non-empty build log at WARNING
+  (shown on stderr even where logging is not configured). A build that fails raises
+  RuntimeError carrying the compiler's log (its errors: `-w` silences warnings only).
+- On-disk caches (PoCL's kernel cache, pyopencl's) are checked before the driver reads them
+  and a damaged entry is rebuilt: pyphongcl/cache.py, and `pyphongcl cache [--clear]`.
 - One ContextCache per context holds its programs, kernels, buffer pool, dummy buffer and the
   passes' memos (`memo`). It is keyed weakly by the context and holds nothing that keeps the
   context alive, so it is released with the context (the last Shader using it).
@@ -29,14 +38,25 @@
 
 from __future__ import annotations
 
+import logging
+import os
 import re
+import sqlite3
 import threading
+import time
+import warnings
 import weakref
 from pathlib import Path
 
 import numpy as np
 import pyopencl as cl
 import pyopencl.tools as cl_tools
+
+from . import cache
+
+_log = logging.getLogger("pyphongcl.build")
+#: set to 1 to see the compiler's warnings and every non-empty build log (module docstring)
+ENV_COMPILER_OUTPUT = "PYPHONGCL_COMPILER_OUTPUT"
 
 #: work-items per work-group wanted, when the device and the kernel allow it. PoCL's default
 #: (NULL local size) picks 4096 and runs 2x slower, and PoCL compiles again per local size.
@@ -115,7 +135,12 @@ class Kernel:
 
     def __init__(self, program, source, name, device):
         self.name = name
-        self._kernel = cl.Kernel(program, name)
+        cache.check_invoker_cache()
+        try:
+            self._kernel = cl.Kernel(program, name)
+        except sqlite3.DatabaseError as exc:   # pyopencl's invoker cache file (cache.py)
+            cache.drop_invoker_cache(exc)
+            self._kernel = cl.Kernel(program, name)
         sig = signatures(source).get(name)
         if sig is None:
             raise RuntimeError(f"kernel {name}: no `__kernel void {name}(...)` in its source")
@@ -212,16 +237,73 @@ class ContextCache:
         with self.lock:
             entry = self.programs.get((spec, text))
             if entry is None:
-                options = spec.build_options()
-                try:
-                    prg = cl.Program(context, text).build(options=list(options))
-                except cl.RuntimeError as exc:
-                    raise RuntimeError(f"building kernels/{spec.source} with "
-                                       f"{' '.join(options)} failed:\n{exc}") from exc
+                prg = build(context, self.device, spec, text)
                 # the driver-level program: pyopencl's Program wrapper refers to its context
                 entry = {"program": prg._get_prg(), "source": text, "kernels": {}}
                 self.programs[(spec, text)] = entry
             return entry
+
+
+_BUILD_LISTENERS = []
+
+
+def add_build_listener(callback):
+    """Call `callback(label, cold)` before each program build from now on: label is
+    "kernels/NAME"; cold is True when no checked on-disk build exists (the driver compiles:
+    seconds on PoCL), False when the build loads one, None when unknown (a driver whose cache
+    pyphongcl does not see). For a front end that says it is compiling kernels."""
+    _BUILD_LISTENERS.append(callback)
+
+
+def remove_build_listener(callback):
+    """Stop calling a callback given to add_build_listener."""
+    _BUILD_LISTENERS.remove(callback)
+
+
+def compiler_output_wanted():
+    """Whether PYPHONGCL_COMPILER_OUTPUT asks for the compiler's output (1/true/yes/on)."""
+    return os.environ.get(ENV_COMPILER_OUTPUT, "").strip().lower() in ("1", "true", "yes", "on")
+
+
+def build(context, device, spec, text):
+    """The pyopencl Program of ProgramSpec `spec` (source `text`) built for `device`: quiet
+    unless compiler output is wanted, its on-disk cache entry checked first (pyphongcl/cache.py).
+    A failed build raises RuntimeError with the compiler's log."""
+    options = spec.build_options()
+    quiet = not compiler_output_wanted()
+    build_options = spec.build_options(quiet=quiet)
+    guard = cache.kernel_cache(device)
+    label, cold = f"kernels/{spec.source}", None
+    if guard is not None:
+        key = cache.build_key(device, build_options, text)
+        tag, cold = guard.prepare(key, label)
+        build_options = spec.build_options(quiet=quiet, cache_tag=tag)
+        # PoCL's mtimes come from the same clock; the slack covers coarse file-system stamps
+        since = time.time_ns() - 10_000_000
+    binaries = cache.pyopencl_guard(context, device, build_options, text)
+    if binaries is not None:
+        loads = binaries[0].check_entry(binaries[1], label)
+        cold = not loads if cold is None else cold and not loads
+    for callback in tuple(_BUILD_LISTENERS):
+        callback(label, cold)
+    try:
+        with warnings.catch_warnings():
+            # pyopencl's "Non-empty compiler output encountered": the log goes to _log instead
+            warnings.simplefilter("ignore", cl.CompilerWarning)
+            prg = cl.Program(context, text).build(options=list(build_options),
+                                                  cache_dir=str(cache.pyopencl_dir()))
+    except cl.RuntimeError as exc:
+        raise RuntimeError(f"building kernels/{spec.source} with "
+                           f"{' '.join(options)} failed:\n{exc}") from exc
+    build_log = prg.get_build_info(device, cl.program_build_info.LOG).strip()
+    if build_log:
+        _log.log(logging.DEBUG if quiet else logging.WARNING, "kernels/%s (%s):\n%s",
+                 spec.source, " ".join(options), build_log)
+    if binaries is not None:
+        binaries[0].record_entry(binaries[1], label)
+    if guard is not None:
+        guard.built(key, tag, since, label, tuple(signatures(text)))
+    return prg
 
 
 _CACHES = weakref.WeakKeyDictionary()
