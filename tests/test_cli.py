@@ -458,3 +458,24 @@ def test_shade_reads_an_index_pass_and_mapped_channels(tmp_path, capsys):
     assert "material: " in capsys.readouterr().err
     with pytest.raises(SystemExit):
         cli.main(common + ["--channel", "albedo=x"])
+
+
+def test_cache_command_shows_and_clears(tmp_path, monkeypatch, capsys):
+    """`pyphongcl cache` lists the cache locations under the library's root; --clear empties
+    them (here a private root, so the user's caches are not touched)."""
+    from pyphongcl import cache, cli
+
+    monkeypatch.setenv(cache.ENV_ROOT, str(tmp_path))
+    monkeypatch.setenv("POCL_CACHE_DIR", str(tmp_path / "pocl"))   # as configure() sets it
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))     # pyopencl's invoker file
+    pocl = cache.pocl_dir()
+    assert pocl == tmp_path / "pocl"
+    entry = pocl / "ab" / "cdef0123"   # PoCL's layout: build-hash folders under XX/
+    entry.mkdir(parents=True)
+    (entry / "program.bc").write_bytes(b"x" * 10)
+    assert cli.main(["cache"]) == 0
+    shown = capsys.readouterr().out
+    assert str(tmp_path) in shown
+    assert cli.main(["cache", "--clear"]) == 0
+    assert "removed" in capsys.readouterr().out
+    assert not (pocl / "ab").exists()

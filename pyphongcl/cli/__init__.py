@@ -15,6 +15,7 @@
     pyphongcl kernels --out DIR [--target cpu|gpu]
                                    write every representative kernel variant (.cl + .opts)
     pyphongcl bench [--quick] ...  run the benchmark (its options: pyphongcl bench --help)
+    pyphongcl cache [--clear]      where the compiled kernels are cached, their sizes; clear them
     pyphongcl --version            the version (pyphongcl.__version__)
 
 render and shade take --precision auto [--tolerance X]: the cheapest precision mode whose
@@ -26,7 +27,7 @@ and the README. Options given on the command line win over the settings file. Ev
 makes its frames with pyphongcl.frame: the same defaults and the same --lights rule.
 
 One module per command group: render, shade (one frame each, on one_frame's steps),
-sequences (render-sequence, shade-many), tools (devices, kernels, bench); the options they
+sequences (render-sequence, shade-many), tools (devices, kernels, bench, cache); the options they
 share in arguments.
 
 Exit codes: 0 success, 1 failure (message on stderr), 2 bad command line.

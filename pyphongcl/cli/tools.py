@@ -1,9 +1,12 @@
 """The commands around the renderer: `devices` (OpenCL devices), `kernels` (every kernel variant
-as a file, pyphongcl.export) and `bench` (the benchmark)."""
+as a file, pyphongcl.export), `bench` (the benchmark) and `cache` (the compiled kernels' caches,
+pyphongcl.cache)."""
 
 from __future__ import annotations
 
 import argparse
+
+from .. import cache
 
 
 def _cmd_devices(args):
@@ -47,3 +50,5 @@ def add_parsers(sub):
                        add_help=False)
     b.add_argument("bench_args", nargs=argparse.REMAINDER)
     b.set_defaults(func=_cmd_bench)
+    c = cache.add_cli(sub)
+    c.set_defaults(func=cache.run_cli)
