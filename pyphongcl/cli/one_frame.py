@@ -7,14 +7,16 @@ from __future__ import annotations
 import sys
 import time
 
-from .. import frame
+from .. import _cl, frame
 
 
 class _Steps:
-    """A progress bar over the named steps of a command (tqdm), silent with --quiet."""
+    """A progress bar over the named steps of a command (tqdm), silent with --quiet. On a
+    terminal it also says, once, that kernels are being compiled (a cold cache: seconds per
+    program on PoCL) and counts them in the bar; piped or logged stderr stays empty."""
 
     def __init__(self, names, quiet):
-        self.bar, self.started = None, False
+        self.bar, self.started, self.name, self.compiled = None, False, "", 0
         if not quiet:
             from tqdm import tqdm
 
@@ -22,16 +24,30 @@ class _Steps:
             self.bar = tqdm(total=len(names), unit="step", leave=False, file=sys.stderr,
                             disable=None,
                             bar_format="{desc:<12} {bar} {n_fmt}/{total_fmt}")
+            if not self.bar.disable:
+                _cl.add_build_listener(self._built)
+
+    def _built(self, label, cold):
+        if not cold:
+            return
+        if self.compiled == 0:
+            self.bar.write("pyphongcl: compiling kernels for this device (the first run "
+                           "only: later runs load them from the cache)", file=sys.stderr)
+        self.compiled += 1
+        self.bar.set_description_str(f"{self.name} (compiling {self.compiled})")
 
     def step(self, name):
         if self.bar is not None:
             if self.started:
                 self.bar.update(1)
             self.started = True
+            self.name = name
             self.bar.set_description_str(name)
 
     def close(self):
         if self.bar is not None:
+            if not self.bar.disable:
+                _cl.remove_build_listener(self._built)
             self.bar.update(self.bar.total - self.bar.n)
             self.bar.close()
 
