@@ -69,7 +69,6 @@ def plot_accuracy(acc, path):
     plt = _pyplot()
     if plt is None:
         return False
-    import matplotlib
     colours = {"fast": "tab:red", "float32": "tab:blue", "float64": "tab:green"}
     models = sorted({r["model"] for r in acc["shininess"]})
     fig, axes = plt.subplots(1, len(models), figsize=(5.5 * len(models), 4.5), squeeze=False)

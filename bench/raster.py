@@ -124,14 +124,14 @@ def main(argv=None):
         return d
 
     rows = []
-    wall, dev = _median_ms(timed_device, args.repeats)
+    wall, last = _median_ms(timed_device, args.repeats)
     rows.append(("rasterize", wall, "device-resident G-buffer" if resident else "host GBuffer"))
     if resident:
-        rows.append(("to_host",) + (_median_ms(dev.to_host, args.repeats)[0], "its host copy"))
+        rows.append(("to_host",) + (_median_ms(last.to_host, args.repeats)[0], "its host copy"))
     else:
-        rows.append(("upload",) + (_median_ms(lambda: shader.upload(dev), args.repeats)[0],
+        rows.append(("upload",) + (_median_ms(lambda g=last: shader.upload(g), args.repeats)[0],
                                    "Shader.upload of it"))
-    del dev
+    del last
     rows.append(("arrays", _median_ms(lambda: rasterize_arrays(
         shader, scene, camera, atomics=args.atomics, queue=queue), args.repeats)[0],
         "rasterize_arrays"))

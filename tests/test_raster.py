@@ -414,8 +414,8 @@ def test_ground_grid_behind_camera_covered_once(shader):
     tris = []
     for i in range(n):
         for j in range(n):
-            a = (xs[i], 0.0, xs[j]); b = (xs[i + 1], 0.0, xs[j])
-            c = (xs[i + 1], 0.0, xs[j + 1]); d = (xs[i], 0.0, xs[j + 1])
+            a, b = (xs[i], 0.0, xs[j]), (xs[i + 1], 0.0, xs[j])
+            c, d = (xs[i + 1], 0.0, xs[j + 1]), (xs[i], 0.0, xs[j + 1])
             tris += [(a, b, c), (a, c, d)]
     scene = make_scene(tris)
     cam = Camera((0.3, 1.5, 0.2), (1.0, 0.9, -3.0), fov_y=80.0, width=64, height=48)
