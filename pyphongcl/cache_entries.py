@@ -1,0 +1,339 @@
+"""The checks of PoCL's and pyopencl's on-disk kernel caches (pyphongcl/cache.py's docstring
+says why and how): the manifest of each cache directory, the entry checks before the driver
+reads a file, and the build key."""
+
+from __future__ import annotations
+
+import atexit
+import fcntl
+import hashlib
+import json
+import os
+import re
+import secrets
+import shutil
+import struct
+import threading
+from pathlib import Path
+
+from .cache_paths import _MANIFEST_VERSION, _LOCK, root, pocl_dir, pyopencl_dir, repaired, log
+
+# -- PoCL's kernel cache ------------------------------------------------------------------------
+def _sha1(path):
+    with open(path, "rb") as f:
+        return hashlib.sha1(f.read()).hexdigest()
+
+
+def _elf_ok(path):
+    """Whether `path` is an ELF file whose program and section header tables lie inside it
+    (what a truncated or overwritten kernel .so fails)."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(64)
+            size = os.fstat(f.fileno()).st_size
+    except OSError:
+        return False
+    if len(head) < 64 or head[:4] != b"\x7fELF" or head[4] != 2 or head[5] not in (1, 2):
+        return False
+    end = "<" if head[5] == 1 else ">"
+    phoff, shoff = struct.unpack(end + "QQ", head[32:48])
+    phentsize, phnum, shentsize, shnum = struct.unpack(end + "HHHH", head[54:62])
+    return phoff + phnum * phentsize <= size and shoff + shnum * shentsize <= size
+
+
+def _files(entry):
+    """{path relative to the entry: (size, mtime_ns)} of a PoCL entry directory."""
+    out = {}
+    for dirpath, _, names in os.walk(entry):
+        for n in names:
+            p = os.path.join(dirpath, n)
+            try:
+                st = os.stat(p)
+            except FileNotFoundError:
+                continue
+            out[os.path.relpath(p, entry)] = (st.st_size, st.st_mtime_ns)
+    return out
+
+
+#: files PoCL rewrites on every use or that it does not load as code
+_VOLATILE = ("last_accessed", "build.log")
+
+
+class KernelCache:
+    """The manifest of one cache directory, PoCL's or pyopencl's binary cache (see the module
+    docstring): `prepare`/`built` around a PoCL build, `check_entry`/`record_entry` around a
+    build pyopencl caches, `flush` at exit."""
+
+    def __init__(self, directory):
+        self.dir = Path(directory)
+        tag = hashlib.sha1(str(self.dir.resolve()).encode()).hexdigest()[:12]
+        self.path = root() / f"manifest-{tag}.json"
+        self.lock = threading.Lock()
+        self.records = None      # key -> {"tag", "entry", "label", "files": {rel: [size, sha1]}}
+        self.used = {}           # key -> record, the programs this process built
+
+    # the manifest file: {"version", "sha1" of the body, "body": {"pocl_dir", "records"}}
+    def _read(self):
+        try:
+            data = json.loads(self.path.read_text())
+            body = json.dumps(data["body"], sort_keys=True)
+            if data.get("version") != _MANIFEST_VERSION or \
+                    hashlib.sha1(body.encode()).hexdigest() != data["sha1"]:
+                raise ValueError("its hash does not match")
+            return dict(data["body"]["records"])
+        except FileNotFoundError:
+            return {}
+        except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
+            repaired(f"the kernel-cache manifest {self.path} was damaged ({exc}); "
+                     "rebuilding the kernels")
+            return {}
+
+    def _write(self, update):
+        """Merge `update` (key -> record or None to drop) into the file under a lock. A cache
+        root that cannot be written only loses the record (those programs rebuild next run)."""
+        try:
+            self._merge(update)
+        except OSError as exc:
+            log.debug("pyphongcl: cannot write %s: %s", self.path, exc)
+            if self.records is None:
+                self.records = {}
+            for k, rec in update.items():
+                if rec is None:
+                    self.records.pop(k, None)
+                else:
+                    self.records[k] = rec
+
+    def _merge(self, update):
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with open(self.path.with_suffix(".lock"), "a") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            records = self._read() if self.path.exists() else {}
+            for k, rec in update.items():
+                if rec is None:
+                    records.pop(k, None)
+                else:
+                    records[k] = rec
+            body = {"pocl_dir": str(self.dir), "records": records}
+            text = json.dumps({"version": _MANIFEST_VERSION, "body": body,
+                               "sha1": hashlib.sha1(json.dumps(body, sort_keys=True).encode())
+                               .hexdigest()})
+            tmp = self.path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_text(text)
+            os.replace(tmp, self.path)
+        self.records = records
+
+    def prepare(self, key, label):
+        """(tag, cold): the tag to build `key` with, its recorded one when the recorded entry
+        checks out (cold False: PoCL loads it), else a fresh one (cold True: PoCL compiles
+        anew). A damaged entry is removed."""
+        with self.lock:
+            if self.records is None:
+                self.records = self._read()
+            rec = self.records.get(key)
+            if rec is not None:
+                entry = self.dir / rec["entry"]
+                # (the name's shape is checked: it is a path removed when damaged)
+                if not _ENTRY.fullmatch(rec["entry"]) or not entry.is_dir():
+                    # removed by hand (or by `pyphongcl cache --clear`): just build it anew
+                    self._write({key: None})
+                    return secrets.token_hex(8), True
+                bad = self._damaged(entry, rec["files"])
+                if bad is None:
+                    return rec["tag"], False
+                shutil.rmtree(entry, ignore_errors=True)
+                self._write({key: None})
+                repaired(f"the cached build of {label} in {entry} was damaged ({bad}); "
+                         "removed it and rebuilt")
+            return secrets.token_hex(8), True
+
+    @staticmethod
+    def _damaged(entry, recorded):
+        """What is wrong with a recorded entry (None: nothing)."""
+        present = _files(entry)
+        for rel in recorded:
+            if rel not in present:
+                return f"{rel} missing"
+        for rel, (size, _) in present.items():
+            if os.path.basename(rel) in _VOLATILE:
+                continue
+            p = entry / rel
+            if rel in recorded:
+                if size != recorded[rel][0] or _sha1(p) != recorded[rel][1]:
+                    return f"{rel} changed"
+            elif rel.endswith(".so") and not _elf_ok(p):
+                return f"{rel} is not a whole ELF file"
+        return None
+
+    def built(self, key, tag, since_ns, label, kernel_names):
+        """Record the PoCL entry of `key`, built with `tag` by a build that started at
+        `since_ns` (time.time_ns()). A fresh tag means a fresh entry: the one program.bc
+        written since then that no record names and that holds `kernel_names` (none or
+        several, when other processes build the same program at the same time: left
+        unrecorded, the next run builds it again)."""
+        with self.lock:
+            rec = self.records.get(key)
+            if rec is None or rec["tag"] != tag:
+                known = {r["entry"] for r in self.records.values()}
+                found = [e for e in _new_entries(self.dir, since_ns)
+                         if e not in known and _holds(self.dir / e / "program.bc", kernel_names)]
+                if len(found) != 1:
+                    return
+                rec = {"tag": tag, "entry": found[0], "label": label,
+                       "files": self._hash(found[0], {})}
+                self._write({key: rec})
+            self.used[key] = rec
+
+    def check_entry(self, entry, label):
+        """Before a build whose cache folder `entry` is known in advance (pyopencl's binary
+        cache, `pyopencl_guard`): remove the folder unless its record vouches for it (a folder
+        nobody recorded may be a killed process's half-written one; it only costs a rebuild).
+        Such records are keyed by the folder's name. Returns whether a checked folder stays
+        (pyopencl then loads it)."""
+        with self.lock:
+            if self.records is None:
+                self.records = self._read()
+            path = self.dir / entry
+            rec = self.records.get(entry)
+            if not path.is_dir():
+                return False
+            bad = "not recorded" if rec is None else self._damaged(path, rec["files"])
+            if bad is None:
+                self.used[entry] = rec
+                return True
+            shutil.rmtree(path, ignore_errors=True)
+            if rec is not None:
+                self._write({entry: None})
+                repaired(f"pyopencl's cached build of {label} in {path} was damaged ({bad}); "
+                         "removed it and rebuilt")
+            return False
+
+    def record_entry(self, entry, label):
+        """After that build: record the folder pyopencl wrote (if it wrote one)."""
+        with self.lock:
+            if entry in self.used or not (self.dir / entry).is_dir():
+                return
+            rec = {"tag": None, "entry": entry, "label": label, "files": self._hash(entry, {})}
+            self._write({entry: rec})
+            self.used[entry] = rec
+
+    def _hash(self, entry, known):
+        out = {}
+        for rel, (size, _) in _files(self.dir / entry).items():
+            if os.path.basename(rel) in _VOLATILE:
+                continue
+            if rel in known and known[rel][0] == size:
+                out[rel] = known[rel]
+            else:
+                out[rel] = [size, _sha1(self.dir / entry / rel)]
+        return out
+
+    def flush(self):
+        """Record the files PoCL added to this process's entries since they were built (the
+        kernel .so files, written at a kernel's first launch). Runs at exit."""
+        with self.lock:
+            update = {}
+            for key, rec in self.used.items():
+                files = self._hash(rec["entry"], rec["files"])
+                if files != rec["files"]:
+                    update[key] = dict(rec, files=files)
+            if update:
+                self._write(update)
+                self.used.update(update)
+
+
+def _holds(path, names):
+    """Whether the bitcode file at `path` names every kernel in `names` (its string table)."""
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return False
+    return all(n.encode() in data for n in names)
+
+
+#: a PoCL entry's name: its build hash, 20 bytes as letters A-P, the third one a '/'
+_ENTRY = re.compile(r"[A-P]{2}/[A-P]{37}")
+
+
+def _new_entries(directory, since_ns):
+    """The PoCL entries ("XX/YYYY...") whose program.bc was written at or after since_ns."""
+    out = []
+    try:
+        tops = [e for e in os.scandir(directory) if len(e.name) == 2 and e.is_dir()]
+    except FileNotFoundError:
+        return out
+    for top in tops:
+        for e in os.scandir(top.path):
+            try:
+                if os.stat(os.path.join(e.path, "program.bc")).st_mtime_ns >= since_ns:
+                    name = f"{top.name}/{e.name}"
+                    if _ENTRY.fullmatch(name):
+                        out.append(name)
+            except (FileNotFoundError, NotADirectoryError):
+                pass
+    return out
+
+
+_KERNEL_CACHES = {}
+
+
+def kernel_cache(device):
+    """The KernelCache guarding builds for `device` (None: not PoCL, or its cache is off)."""
+    import pyopencl as cl
+
+    try:
+        if device.platform.name != "Portable Computing Language":
+            return None
+    except cl.Error:
+        return None
+    if os.environ.get("POCL_KERNEL_CACHE", "1").strip().lower() in ("0", "false", "no", "off"):
+        return None
+    d = pocl_dir()
+    with _LOCK:
+        kc = _KERNEL_CACHES.get(d)
+        if kc is None:
+            kc = _KERNEL_CACHES[d] = KernelCache(d)
+        return kc
+
+
+def pyopencl_guard(context, device, options, text):
+    """(KernelCache of pyopencl's binary cache, the build's folder in it) when pyopencl will
+    cache this build itself (a driver without its own cache: not PoCL, not NVIDIA), else None.
+    The folder is pyopencl's cache key (pyopencl.cache.get_cache_key)."""
+    if os.environ.get("PYOPENCL_NO_CACHE", "").strip().lower() in ("1", "true", "yes", "on"):
+        return None
+    try:
+        import pyopencl as cl
+        from pyopencl.cache import get_cache_key
+        from pyopencl.characterize import has_src_build_cache
+
+        if has_src_build_cache(device):
+            return None
+        options_bytes = cl.Program._process_build_options(context, list(options))[0]
+        entry = get_cache_key(device, options_bytes, text)
+    except (ImportError, AttributeError, TypeError):   # another pyopencl: left unguarded
+        return None
+    d = pyopencl_dir()
+    with _LOCK:
+        kc = _KERNEL_CACHES.get(d)
+        if kc is None:
+            kc = _KERNEL_CACHES[d] = KernelCache(d)
+    return kc, entry
+
+
+@atexit.register
+def _flush_all():
+    for kc in list(_KERNEL_CACHES.values()):
+        try:
+            kc.flush()
+        except (OSError, ValueError, KeyError, TypeError) as exc:   # never fail an exit
+            log.debug("pyphongcl: cannot record %s: %s", kc.path, exc)
+
+
+def build_key(device, options, text):
+    """The manifest key of a build: the device, the options and the source."""
+    h = hashlib.sha1()
+    for part in (device.platform.version, device.name, device.driver_version, " ".join(options),
+                 text):
+        h.update(part.encode())
+        h.update(b"\0")
+    return h.hexdigest()
