@@ -15,73 +15,35 @@
 #ifndef PYPHONGCL_COMMON_H
 #define PYPHONGCL_COMMON_H
 
+#include "real.h"
 #include "pow_poly.h"
 
-#if defined(TARGET_GPU)
-/* gpu target (pyphongcl/variants.py): one pixel per work-item, scalars. A GPU runs many
- * work-items per SIMD unit and needs few registers each; LANES-wide vectors per work-item
- * spill there. NB: a scalar comparison is 1/0 (a vector one -1/0): masks are only used
- * through WHERE (a ternary), `&` of two masks and ANY, which all work for both. */
-#define LANES 1
-#if defined(PRECISION_FLOAT64)
-#pragma OPENCL EXTENSION cl_khr_fp64 : enable
-typedef double real;
-typedef double realv;
-typedef int intv;              /* scalar comparisons give int, whatever the operand type */
-#define RC(x) (x)
-#elif defined(PRECISION_FLOAT32) || defined(PRECISION_FAST)
-typedef float real;
-typedef float realv;
-typedef int intv;
-typedef uint uintv;
-#define AS_REALV(x) as_float(x)
-#define AS_INTV(x) as_int(x)
-#define AS_UINTV(x) as_uint(x)
-#define RC(x) (x##f)
-#else
+#if (defined(PRECISION_FLOAT64) + defined(PRECISION_FLOAT32) + defined(PRECISION_FAST)) != 1
 #error "exactly one PRECISION_* macro must be defined by the host"
 #endif
-#define R(x) ((real)(x))
+
+#if defined(TARGET_GPU)
+/* gpu target (pyphongcl/variants.py): one pixel per work-item, scalars (real.h: LANES 1). A
+ * GPU runs many work-items per SIMD unit and needs few registers each; LANES-wide vectors per
+ * work-item spill there. NB: a scalar comparison is 1/0 (a vector one -1/0): masks are only
+ * used through WHERE (a ternary), `&` of two masks and ANY, which all work for both. */
 #define VLOAD(ptr, g) ((ptr)[g])
 #define VSTORE(ptr, g, v) ((ptr)[g] = (v))
 #define INT_MASK(m) (m)
 #define ANY(m) (m)
 /* unranged point and directional lights are read by every work-item at the same index: the
- * constant cache broadcasts them (the host keeps each launch's two arrays together within
+ * constant cache broadcasts them (the host keeps each launch's unranged table within
  * CL_DEVICE_MAX_CONSTANT_BUFFER_SIZE). Ranged lights stay __global: their count is unbounded
  * and the tiled loop reads them through per-tile lists. */
 #define LIGHT_MEM __constant
 #elif defined(PRECISION_FLOAT64)
-#pragma OPENCL EXTENSION cl_khr_fp64 : enable
-#define LANES 8
-typedef double real;
-typedef double8 realv;
-typedef long8 intv;            /* comparison result type of realv */
-typedef ulong8 uintv;
-#define AS_REALV(x) as_double8(x)
-#define AS_INTV(x) as_long8(x)
-#define AS_UINTV(x) as_ulong8(x)
-#define R(x) ((real)(x))
-#define RC(x) (x)
 #define VLOAD(ptr, g) (((__global const double8 *)(ptr))[g])
 #define VSTORE(ptr, g, v) (((__global double8 *)(ptr))[g] = (v))
 #define INT_MASK(m) convert_long8(m)   /* int8 comparison mask -> mask for double8 selects */
-#elif defined(PRECISION_FLOAT32) || defined(PRECISION_FAST)
-#define LANES 16
-typedef float real;
-typedef float16 realv;
-typedef int16 intv;
-typedef uint16 uintv;
-#define AS_REALV(x) as_float16(x)
-#define AS_INTV(x) as_int16(x)
-#define AS_UINTV(x) as_uint16(x)
-#define R(x) ((real)(x))
-#define RC(x) (x##f)
+#else
 #define VLOAD(ptr, g) (((__global const float16 *)(ptr))[g])
 #define VSTORE(ptr, g, v) (((__global float16 *)(ptr))[g] = (v))
 #define INT_MASK(m) (m)
-#else
-#error "exactly one PRECISION_* macro must be defined by the host"
 #endif
 #if !defined(TARGET_GPU)
 /* ANY(m): 1 if any lane of the realv comparison mask m (an intv: -1 or 0 per lane; an idv
@@ -109,14 +71,9 @@ static inline int any_lane(long8 m) {
 #define LIGHT_MEM __global
 #endif
 /* Everything below is written over realv / intv / uintv and the AS_* reinterpretations: a
- * different lane count changes only the typedefs above. All helpers are `static inline`
+ * different lane count changes only the typedefs of kernels/real.h. All helpers are `static inline`
  * (OpenCL C 1.2 follows C99: a plain `inline` definition provides no external one, and some
  * implementations then fail to link a call that was not inlined). */
-/* R(x): an integer or a float-typed constant (0, 1, NAN) cast to real. RC(x): a decimal
- * floating literal of type real (float builds paste the f suffix: a double constant in a
- * float kernel is a warning on devices without cl_khr_fp64, an error with -Werror;
- * tests/test_export.py checks this with clang). Never RC(1.5): write RC(1.5). */
-
 /* Vector ternary with a vector condition is an element-wise select in OpenCL C (6.3.i); clang
  * lowers it to an IR select, unlike the select() built-in, which PoCL 3.0 calls out of line. */
 #define WHERE(cond, a, b) ((cond) ? (a) : (b))

@@ -24,7 +24,7 @@
  *
  * Lists: tile t's entries start at t * (capacity + LIST_PAD); compacted lists are padded with
  * r^2 = -1 up to a multiple of V, so the next level reads whole vectors.
- * Types: CULL_DOUBLE selects double (float64 mode, V = 8), else float (V = 16). Built-ins are
+ * Types: kernels/real.h (PRECISION_FLOAT64: double, V = 8; else float, V = 16). Built-ins are
  * fine here (no light loop of the shading kernel), but the hot light loop uses operators.
  */
 #include "layout.h"
@@ -36,39 +36,31 @@
 #if defined(__x86_64__) || defined(__i386__)
 #define VLOAD_UNALIGNED 1
 #endif
-#if defined(CULL_DOUBLE)
-#pragma OPENCL EXTENSION cl_khr_fp64 : enable
-typedef double real;
-typedef double8 realv;
-typedef long8 maskv;
-typedef long masks;
-#define V 8
+/* vectors of V = LANES reals on every target (real.h: REAL_VECTORS); maskv the comparison
+ * mask of realv, masks one lane of it */
+#define REAL_VECTORS
+#include "real.h"
+#define V LANES
+typedef intv maskv;
+typedef intr masks;
+#define BIG ((real)INFINITY)
+#if V == 16
+typedef int16 idv;
+#define VLOAD_REAL(off, p) vload16((off), (p))
+#define VLOAD_ID(p) vload16(0, (p))
+#else
+typedef int8 idv;
+#define VLOAD_REAL(off, p) vload8((off), (p))
+#define VLOAD_ID(p) vload8(0, (p))
+#endif
 #if defined(VLOAD_UNALIGNED)
-typedef double8 realv_u __attribute__((aligned(8)));
-typedef int8 idv_u __attribute__((aligned(4)));
+typedef realv realv_u __attribute__((aligned(sizeof(real))));
+typedef idv idv_u __attribute__((aligned(4)));
 #define VLOADN(off, p) (*(__global const realv_u *)((p) + V * (off)))
 #define VLOADI(p) (*(__global const idv_u *)(p))
 #else
-#define VLOADN(off, p) vload8((off), (p))
-#define VLOADI(p) vload8(0, (p))
-#endif
-#define BIG ((real)INFINITY)
-#else
-typedef float real;
-typedef float16 realv;
-typedef int16 maskv;
-typedef int masks;
-#define V 16
-#if defined(VLOAD_UNALIGNED)
-typedef float16 realv_u __attribute__((aligned(4)));
-typedef int16 idv_u __attribute__((aligned(4)));
-#define VLOADN(off, p) (*(__global const realv_u *)((p) + V * (off)))
-#define VLOADI(p) (*(__global const idv_u *)(p))
-#else
-#define VLOADN(off, p) vload16((off), (p))
-#define VLOADI(p) vload16(0, (p))
-#endif
-#define BIG ((real)INFINITY)
+#define VLOADN(off, p) VLOAD_REAL((off), (p))
+#define VLOADI(p) VLOAD_ID(p)
 #endif
 #define WHERE(c, a, b) ((c) ? (a) : (b))
 

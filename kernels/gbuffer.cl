@@ -1,8 +1,8 @@
 /* G-buffer preparation: interleaved (pixels, C) inputs -> the planar layout phong.cl reads.
  *
- * Runs once per upload (pyphongcl/shader.py, Shader.upload), never per frame. Built per
- * (IN_T, OUT_T) pair: -DIN_T=float|double -DOUT_T=float|double (-DUSE_FP64 when either is
- * double).
+ * Runs once per upload (pyphongcl/shader.py, Shader.upload), never per frame. Types
+ * (kernels/real.h): the planes are `real` (double with PRECISION_FLOAT64, else float), the
+ * interleaved input `in_real` (double with INPUT_FLOAT64, else float).
  *
  * counters (int[4], zeroed by the host):
  *   [0] non-finite values on valid pixels   [1] negative values on valid pixels; with
@@ -14,12 +14,9 @@
  * Each kernel reduces them over its work-group and adds them with atomics (group_counters.h):
  * no plain access to a counter races with another work-item's.
  */
+#include "real.h"
 #include "layout.h"
 #include "group_counters.h"
-
-#if defined(USE_FP64)
-#pragma OPENCL EXTENSION cl_khr_fp64 : enable
-#endif
 
 /* material ids: copy (or 0 where no id buffer is given), pad with -1, track the max id */
 __kernel void resolve_ids(__global const int *src, const int has_src, const int npix,
@@ -38,39 +35,39 @@ __kernel void resolve_ids(__global const int *src, const int has_src, const int 
  * each pixel's vector by a power of two, exactly, so that its largest component is in [1, 2):
  * |v|^2 can then neither under- nor overflow in the shading kernel (normals of length 1e-20
  * or 1e20 are still normalised correctly). `bad` marks pixels with a non-finite value. */
-__kernel void planarize(__global const IN_T *src, const int channels, const int npix,
-                        const int plane, const IN_T ox, const IN_T oy, const IN_T oz,
+__kernel void planarize(__global const in_real *src, const int channels, const int npix,
+                        const int plane, const in_real ox, const in_real oy, const in_real oz,
                         const int scale_pow2, const int count_zero, __global const int *ids,
-                        __global OUT_T *dst, const int dst_offset, __global uchar *bad, __global int *counters)
+                        __global real *dst, const int dst_offset, __global uchar *bad, __global int *counters)
 {
     GROUP_COUNTERS_SCRATCH(scratch);
     const int i = get_global_id(0);
-    OUT_T v[3] = {0, 0, 0};
+    real v[3] = {0, 0, 0};
     const int valid = i < npix && ids[i] >= 0;
     int n_nonfinite = 0, n_negative = 0, any_positive = 0, max_bits = -1;
     if (i < npix) {
-        const IN_T origin[3] = {ox, oy, oz};
-        IN_T w[3] = {0, 0, 0};
+        const in_real origin[3] = {ox, oy, oz};
+        in_real w[3] = {0, 0, 0};
         int finite = 1, negative = 0, positive = 0;
         for (int c = 0; c < channels; ++c) {
-            IN_T x = src[i * channels + c];
+            in_real x = src[i * channels + c];
             finite &= isfinite(x);
             negative |= x < 0;
             positive |= x > 0;
             w[c] = x - origin[c];
         }
-        /* scaled in the input type, before the rounding to OUT_T: a float64 normal of
+        /* scaled in the input type, before the rounding to real: a float64 normal of
          * length 1e300 still becomes a finite float32 direction */
         if (scale_pow2 && finite) {
-            IN_T m = fmax(fabs(w[0]), fmax(fabs(w[1]), fabs(w[2])));
+            in_real m = fmax(fabs(w[0]), fmax(fabs(w[1]), fabs(w[2])));
             if (m > 0) {
                 int e = ilogb(m);
                 for (int c = 0; c < channels; ++c) w[c] = ldexp(w[c], -e);
             }
         }
-        /* a finite input beyond the OUT_T range becomes inf here: counted as non-finite */
+        /* a finite input beyond the real range becomes inf here: counted as non-finite */
         for (int c = 0; c < channels; ++c) {
-            v[c] = (OUT_T)w[c];
+            v[c] = (real)w[c];
             finite &= isfinite(v[c]);
         }
         if (!finite) {
@@ -105,8 +102,8 @@ __kernel void apply_bad(__global const uchar *bad, const int npix, __global int 
 }
 
 /* positions times a power of two s, in place (the device frame's scale, pyphongcl/passes/
- * upload.py frame_scale): exact for every normal OUT_T value, so done after the rounding */
-__kernel void scale_planes(__global OUT_T *dst, const int n, const OUT_T s)
+ * upload.py frame_scale): exact for every normal real value, so done after the rounding */
+__kernel void scale_planes(__global real *dst, const int n, const real s)
 {
     const int i = get_global_id(0);
     if (i < n) dst[i] *= s;

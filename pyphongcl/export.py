@@ -30,6 +30,7 @@ import sys
 from pathlib import Path
 
 from . import _cl
+from .passes.upload import gbuffer_options
 from .variants import MODELS, PRECISIONS, SRC_PIXEL, SRC_TABLE, Variant
 
 #: material set-ups: Variant fields
@@ -86,13 +87,12 @@ def entries(target="cpu"):
             for name, v in shade_variants(target).items()]
     if target == "cpu":   # the gpu target culls inside its tiled shading kernel
         rows += [("cull_float32", "cull.cl", (), "float32"),
-                 ("cull_float64", "cull.cl", ("-DCULL_DOUBLE",), "float64")]
+                 ("cull_float64", "cull.cl", ("-DPRECISION_FLOAT64",), "float64")]
     for in_t, out_t in (("float", "float"), ("double", "float"), ("float", "double"),
                         ("double", "double")):
-        opts = (f"-DIN_T={in_t}", f"-DOUT_T={out_t}")
         fp64 = "double" in (in_t, out_t)
         rows.append((f"gbuffer_{in_t}_{out_t}", "gbuffer.cl",
-                     opts + (("-DUSE_FP64",) if fp64 else ()),
+                     gbuffer_options(in_t == "double", out_t == "double"),
                      "float64" if fp64 else "float32"))
     rows += [(name, "raster.cl", opts, "float32") for name, opts in _raster_options().items()]
     names = [r[0] for r in rows]

@@ -26,7 +26,7 @@ def build_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_f
     tw, th = tile
     tiles_x, tiles_y = -(-dev.width // tw), -(-dev.height // th)
     n_tiles = tiles_x * tiles_y
-    opts = ("-DCULL_DOUBLE",) if dtype == np.float64 else ()
+    opts = ("-DPRECISION_FLOAT64",) if dtype == np.float64 else ()   # kernels/real.h
     item = dtype.itemsize
     def spheres():
         sph, idx, kpad = culling.sphere_planes(ranged, dev.origin, dtype, dev.scale)

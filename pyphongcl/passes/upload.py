@@ -137,6 +137,13 @@ class DeviceGBuffer:
                 f"background={self.has_background})")
 
 
+def gbuffer_options(double_input, double_planes):
+    """kernels/gbuffer.cl's build options (kernels/real.h): planes of double
+    (PRECISION_FLOAT64) or float, from an input of double (INPUT_FLOAT64) or float."""
+    return ((("-DINPUT_FLOAT64",) if double_input else ())
+            + (("-DPRECISION_FLOAT64",) if double_planes else ()))
+
+
 def default_origin(gbuf, origin):
     """The float64 origin of the camera-relative frame: `origin`, else the camera position,
     else (per-pixel view) the centre of the valid positions' bounds (0 for device inputs)."""
@@ -231,11 +238,10 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
         counters[name] = (c, cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=c))
         return counters[name][1]
 
-    plain = ("-DIN_T=float", "-DOUT_T=float")
     ids = cl.Buffer(ctx, mf.READ_WRITE, (plane + PLANE_PAD) * 4)
     id_src = (src_buffer(gbuf.material_id, np.int32)[0] if gbuf.material_id is not None
               else _cl.dummy(ctx))
-    events = [_cl.kernel(ctx, "gbuffer.cl", plain, "resolve_ids")(
+    events = [_cl.kernel(ctx, "gbuffer.cl", gbuffer_options(False, False), "resolve_ids")(
         q, plane, wait_for=waits, src=id_src, has_src=int(gbuf.material_id is not None),
         npix=npix, plane=plane, ids=ids, counters=new_counters("ids"))]
     bad = cl.Buffer(ctx, mf.READ_WRITE, plane)
@@ -252,10 +258,7 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
             if name == "position":  # float64 shift on the host, then the real type
                 host = np.asarray(arr, np.float64) - dev.origin
             buf, in_dtype = src_buffer(host, dtype)
-        in_t = "double" if in_dtype == np.float64 else "float"
-        opts = (f"-DIN_T={in_t}", f"-DOUT_T={out_t}")
-        if "double" in (in_t, out_t):
-            opts += ("-DUSE_FP64",)
+        opts = gbuffer_options(in_dtype == np.float64, out_t == "double")
         o = [np.dtype(in_dtype).type(x) for x in origin]
         events.append(_cl.kernel(ctx, "gbuffer.cl", opts, "planarize")(
             q, plane, wait_for=events, src=buf, channels=channels, npix=npix, plane=plane,
@@ -295,8 +298,8 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
         dev.scale = frame_scale(extent)
     if dev.scale != 1.0:
         n = 3 * plane + PLANE_PAD
-        _cl.kernel(ctx, "gbuffer.cl", (f"-DIN_T={out_t}", f"-DOUT_T={out_t}")
-                   + (("-DUSE_FP64",) if out_t == "double" else ()), "scale_planes")(
+        _cl.kernel(ctx, "gbuffer.cl", gbuffer_options(False, out_t == "double"),
+                   "scale_planes")(
             q, n, dst=planes["position"], n=n, s=dtype.type(dev.scale)).wait()
     return _checked_planes(ctx, q, gbuf, dev, dtype, planes, counters, bad)
 
@@ -316,7 +319,7 @@ def _checked_planes(ctx, q, gbuf, dev, dtype, planes, counters, bad):
         if gbuf.nonfinite_policy != "background":
             raise ValueError(f"{first}: {nonfinite[first]} non-finite pixel(s) (NaN or "
                              f"Inf) on non-background pixels")
-        _cl.kernel(ctx, "gbuffer.cl", ("-DIN_T=float", "-DOUT_T=float"), "apply_bad")(
+        _cl.kernel(ctx, "gbuffer.cl", gbuffer_options(False, False), "apply_bad")(
             q, dev.npix, bad=bad, npix=dev.npix, ids=planes["ids"]).wait()
         has_background = True
         nonfinite_count += total_bad
