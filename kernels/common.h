@@ -1,4 +1,6 @@
-/* pyphongcl common definitions: precision-mode types and the numerics shared by every kernel.
+/* The numerics shared by the shading kernels (kernels/phong.cl, encode.cl): vector loads and
+ * stores of LANES pixels, masks (WHERE, ANY), reciprocal square roots, log2/exp2 polynomials
+ * and x^n; no kernel of its own. Types come from kernels/real.h.
  *
  * The host (pyphongcl/variants.py) defines exactly one PRECISION_* macro and the kernel's
  * feature flags; build options for each mode are pinned there, nothing here adds any.
@@ -92,7 +94,6 @@ static inline int any_lane(long8 m) {
  *   fast:    1 step,  2.91e-7 rel. for any seed within Intel's bound (`python -m
  *            bench.fit_pow --rsqrt` simulates it; Zen 3: 1.67e-7), 4 operations + the estimate
  *   float32: 2 steps, max 1.00 ulp (7.5e-8 rel.): more accurate than IEEE 1/sqrt(x)
- * (Zen 3: with IEEE sqrt and division in its place fast Phong ran 1.56x slower, DEVELOPERS.md.)
  * Elsewhere: fast uses a bit-trick seed and two Newton steps (2.46e-6 rel.); float32 uses the
  * IEEE 1/sqrt(x). x = +0 gives +inf or NaN (hardware) or a huge finite value (bit trick):
  * callers mask the result by their own tests (N.L > 0 fails on NaN; N.L is clamped to 1). */

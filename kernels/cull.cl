@@ -1,4 +1,9 @@
-/* Tiled light culling on the device (pyphongcl/culling.py drives it).
+/* Tiled light culling on the device (pyphongcl/culling.py drives it): per screen tile, the
+ * ranged lights that can reach its pixels, for kernels/phong.cl's TILED variants.
+ * Inputs: the planar G-buffer's positions and ids, every ranged light's bounding sphere (4
+ * planes cx cy cz r^2) and index. Outputs: per tile two boxes and its valid-pixel count
+ * (tile_bounds), the coarse tiles' boxes (merge_bounds), per tile its light count and list
+ * (tile_lights; the coarse level also the survivors' spheres).
  *
  * The image is cut into tiles of tile_w x tile_h pixels (tiles_x per row, row-major). Per tile:
  *   tile_bounds   two axis-aligned boxes of its valid pixels' positions (camera-relative frame
@@ -27,10 +32,8 @@
  * Types: kernels/real.h (PRECISION_FLOAT64: double, V = 8; else float, V = 16). Built-ins are
  * fine here (no light loop of the shading kernel), but the hot light loop uses operators.
  */
-#include "layout.h"
-
-/* Vector loads at any element: vloadN is an out-of-line call in PoCL 3.0 (tile_bounds spent as
- * long in _cl_vload16 as in its own code), and so are fmin / fmax (MIN_ / MAX_ below). On x86
+/* Vector loads at any element: vloadN is an out-of-line call in PoCL 3.0, and so are fmin /
+ * fmax (MIN_ / MAX_ below). On x86
  * (PoCL's CPU device) the loads go through a vector type of element alignment instead: plain
  * unaligned moves, no call. */
 #if defined(__x86_64__) || defined(__i386__)
@@ -40,6 +43,7 @@
  * mask of realv, masks one lane of it */
 #define REAL_VECTORS
 #include "real.h"
+#include "layout.h"
 #define V LANES
 typedef intv maskv;
 typedef intr masks;
@@ -199,23 +203,23 @@ __kernel void merge_bounds(const int n_coarse, const int coarse_x, const int rat
     coarse_valid[c] = n;
 }
 
-/* One work-item per tile of this level. Candidates: the parent (coarse) tile's compacted list
+/* One work-item per tile of this level (level: layout.py CULL_LEVEL, by value). Candidates: the parent (coarse) tile's compacted list
  * when there is a parent (ratio > 0) that did not overflow, else every light (all_*: 4 planes
  * cx cy cz r^2 of stride n_all, n_all a multiple of V, and the light indices).
  * compact != 0: write the survivors' spheres (4 planes of stride out_stride) and indices,
  * padded with r^2 = -1 to a multiple of V (for the level below); else write indices only.
  * count[t] is always the true number of survivors, also past the capacity. */
-__kernel void tile_lights(const int n_tiles, const int tiles_x,
+__kernel void tile_lights(const cull_level level,
                           __global const real *bounds, __global const int *valid,
                           __global const real *all_sph, __global const int *all_idx,
-                          const int n_all,
                           __global const real *par_sph, __global const int *par_idx,
-                          __global const int *par_count, const int par_stride,
-                          const int par_cap, const int par_x, const int ratio,
-                          const int capacity, const int compact,
-                          __global int *count, __global real *out_sph, __global int *out_idx,
-                          const int out_stride)
+                          __global const int *par_count,
+                          __global int *count, __global real *out_sph, __global int *out_idx)
 {
+    const int n_tiles = level.n_tiles, tiles_x = level.tiles_x, n_all = level.n_all;
+    const int par_stride = level.par_stride, par_cap = level.par_cap, par_x = level.par_x;
+    const int ratio = level.ratio, capacity = level.capacity, compact = level.compact;
+    const int out_stride = level.out_stride;
     const int t = get_global_id(0);
     if (t >= n_tiles) return;
     if (valid[t] == 0) { count[t] = 0; return; }   /* empty tile: no pixel to light */

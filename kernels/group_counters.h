@@ -3,10 +3,10 @@
  * work-item per group adds them to the global counters with atomics (only where the group has
  * something to add). Nothing reads the counters on the device while a kernel writes them.
  *
- * Before: every work-item wrote the flag `counters[CNT_ANY] = 1`, or read a counter with a plain
- * (volatile) load before its atomic_max: data races under the OpenCL memory model, which
- * Oclgrind reports (.ci/portability runs the tests there with its race detector); and a
- * per-pixel atomic on one address bounces its cache line between the cores of a CPU device.
+ * Why not a plain write or a per-pixel atomic: a flag written by every work-item, or a counter
+ * read with a plain load before its atomic_max, is a data race under the OpenCL memory model
+ * (Oclgrind's race detector, .ci/portability, reports it); and a per-pixel atomic on one
+ * address bounces its cache line between the cores of a CPU device.
  *
  * Every work-item of the group must call group_counters (it holds a barrier): kernels using
  * it do not return before the call. Local sizes never exceed GROUP_MAX: pyphongcl/_cl.py picks

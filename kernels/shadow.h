@@ -1,13 +1,14 @@
-/* Shadowed lights (HAS_SHADOWS): their own loop in kernels/phong.cl's shade, after the
- * unshadowed ones; each light's diffuse and specular are multiplied by its visibility in
- * [0, 1] from its shadow map. Host: pyphongcl/shadows.py (the conventions, the packing) and
- * pyphongcl/passes/shading.py. Variants without HAS_SHADOWS compile none of this.
+/* Shadowed lights (HAS_SHADOWS): what one shadowed light adds to the light sums (shadow_light,
+ * summed by kernels/phong.cl's shade in its own loop after the unshadowed lights): its diffuse
+ * and specular times its visibility in [0, 1] from its shadow map. Host: pyphongcl/shadows.py
+ * (the conventions, the packing) and pyphongcl/passes/shading.py. Variants without
+ * HAS_SHADOWS compile none of this. Inputs (tables, kernels/phong.cl's scene and buffers):
  *
  *   shadow_lights   SHADOW_LIGHTS rows (layout.h SL_*) of n_shadow lights: a point flag
  *                   (0: directional, pos = the to-light unit vector), the RANGED_LIGHTS
- *                   fields (neutral for directional and unranged lights), the map's first
- *                   face and face count, texels per face, the PCF size n, the depth bias and
- *                   the normal offset (texels)
+ *                   rows from SL_RANGED (neutral for directional and unranged lights), the
+ *                   map's first face and face count, texels per face, the PCF size n, the
+ *                   depth bias and the normal offset (texels)
  *   shadow_faces    SHADOW_FACES rows (SF_*) of n_shadow_faces faces: clip = M (p, 1) for p
  *                   in the device frame (row-major 4x4), and the device-frame size of one
  *                   texel at clip w = 1
@@ -151,31 +152,15 @@ static inline realv shadow_visibility(const pixels *q, realv ndl, __global const
     return WHERE(have, lit * (R(1) / (real)(n * n)), R(1));
 }
 
-/* distance falloff x spot cone of shadowed light k: ranged_att with every term (a few lights:
- * the neutral coefficients of the terms a light lacks cost nothing that matters) */
-static inline realv shadow_att(__global const real *sl, int count, int k, realv ux, realv uy,
-                               realv uz, realv d2, realv inv) {
-    realv t = LROW(sl, count, SL_LIN_B, k) - (d2 * inv) * LROW(sl, count, SL_LIN_A, k);
-    t = WHERE(t < R(1), t, R(1));
-    realv att = POS(t);
-    const realv w = POS(R(1) - d2 * (d2 * LROW(sl, count, SL_INV_R4, k)));
-    realv qq = WHERE(d2 > LROW(sl, count, SL_DMIN2, k), inv * inv,
-                     (realv)(LROW(sl, count, SL_INV_DMIN2, k)));
-    qq = (LROW(sl, count, SL_INVSQ, k) != R(0)) ? qq : (realv)(R(1));
-    att *= w * w * qq;
-    const realv ct = -(ux * LROW(sl, count, SL_AXIS, k) + uy * LROW(sl, count, SL_AXIS + 1, k)
-                       + uz * LROW(sl, count, SL_AXIS + 2, k)) * inv;
-    realv st = (ct - LROW(sl, count, SL_COS_OUTER, k)) * LROW(sl, count, SL_SPOT_SCALE, k);
-    st = POS(WHERE(st < R(1), st, R(1)));
-    return att * (st * st * (R(3) - R(2) * st));
-}
-
-/* shadowed light k */
+/* shadowed light k: its RANGED_LIGHTS rows (from SL_RANGED) attenuate it as a ranged light
+ * with every falloff term (a few lights: the neutral coefficients of the terms a light lacks
+ * cost nothing that matters); its map's visibility multiplies that */
 static inline void shadow_light(sums *b, const pixels *q, __global const real *sl, int count,
                                 int k, __global const real *sf, int n_faces,
                                 __global const int *sfi, __global const float *depth) {
-    const real lx = LROW(sl, count, SL_POS, k), ly = LROW(sl, count, SL_POS + 1, k);
-    const real lz = LROW(sl, count, SL_POS + 2, k);
+    __global const real *rl = sl + SL_RANGED * count;   /* RL_* rows of the same lights */
+    const real lx = LROW(rl, count, RL_POS, k), ly = LROW(rl, count, RL_POS + 1, k);
+    const real lz = LROW(rl, count, RL_POS + 2, k);
     realv ux, uy, uz, d2, inv;
     if (LROW(sl, count, SL_POINT, k) != R(0)) {
         ux = lx - q->px; uy = ly - q->py; uz = lz - q->pz;
@@ -187,24 +172,14 @@ static inline void shadow_light(sums *b, const pixels *q, __global const real *s
     }
     const realv ndl = (q->nx * ux + q->ny * uy + q->nz * uz) * inv;
     const realv ldv = (ux * q->vx + uy * q->vy + uz * q->vz) * inv;
-    const intv inr = d2 <= LROW(sl, count, SL_R2, k);
-    realv att = shadow_att(sl, count, k, ux, uy, uz, d2, inv);
+    const intv inr = d2 <= LROW(rl, count, RL_R2, k);
+    realv att = light_att(rl, count, k, ux, uy, uz, d2, inv, 1, 1, 1);
     /* the map only where the light reaches (lit, in range, inside the cone: most pixels
      * are outside a spot light's cone) */
     if (ANY((ndl > R(0)) & inr & (att > R(0))))
         att *= shadow_visibility(q, ndl, sl, count, k, sf, n_faces, sfi, depth);
-    add_light_att(b, q, sl + SL_INTENSITY * count + k, count, ndl, ldv, ux * inv, uy * inv,
+    add_light_att(b, q, rl + RL_INTENSITY * count + k, count, ndl, ldv, ux * inv, uy * inv,
                   uz * inv, inr, att);
-}
-
-/* every shadowed light, one block (a few lights), into total */
-static inline void shadow_lights_add(sums *total, const pixels *q, __global const real *sl,
-                                     int count, __global const real *sf, int n_faces,
-                                     __global const int *sfi, __global const float *depth) {
-    sums b = sums_zero();
-    for (int k = 0; k < count; ++k)
-        shadow_light(&b, q, sl, count, k, sf, n_faces, sfi, depth);
-    sums_add(total, &b);
 }
 
 #endif

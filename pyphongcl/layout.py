@@ -12,15 +12,15 @@ Each packed array is a table of named rows (planes): the host packs it by name w
 | DIR_LIGHTS        | DL_           | to-light unit vector xyz, intensity rgb                      |
 | RANGED_LIGHTS     | RL_           | position, intensity, r^2, linear a and b, 1/r^4, invsq flag, |
 |                   |               | 1/d_min^2, d_min^2, spot axis, cos(outer), spot scale        |
-| UNIFORMS          | U_            | ambient light rgb, background rgb, camera position xyz       |
 | RASTER_CAMERA     | CAM_          | kernels/raster.cl's camera block (pyphongcl/passes/raster.py)|
 | UPLOAD_COUNTERS   | CNT_          | kernels/gbuffer.cl's check counters                          |
 | RASTER_COUNTERS   | RC_           | kernels/raster.cl's big-triangle counters                    |
 | BIG_TRIANGLE_F/_I | BTF_, BTI_    | kernels/raster.cl's big-triangle records (one per triangle)  |
 | TEXTURE_F/_I      | TXF_, TXI_    | base-colour textures, one column per material: kd rgb (the   |
 |                   |               | texture's factor); first texel, width, height (0: untextured)|
-| SHADOW_LIGHTS     | SL_           | shadowed lights (kernels/shadow.h): the RANGED_LIGHTS rows,  |
-|                   |               | a point flag, their map: first face, faces, size, PCF, biases|
+| SHADOW_LIGHTS     | SL_           | shadowed lights (kernels/shadow.h): a point flag, the        |
+|                   |               | RANGED_LIGHTS rows (from SL_RANGED), their map: first face,  |
+|                   |               | faces, size, PCF, biases                                     |
 | SHADOW_FACES(_I)  | SF_, SFI_     | one column per map face: clip matrix (device frame), texel   |
 |                   |               | size at w = 1; first texel in the depth buffer               |
 | SHADOW_RASTER_F/_I| SRF_, SRI_    | the depth-only rasteriser's faces (kernels/raster.cl)        |
@@ -28,6 +28,15 @@ Each packed array is a table of named rows (planes): the host packs it by name w
 | SHADOW_TRI_F/_I   | STF_, STI_    | its per (triangle, face) records                             |
 | SHADOW_ENTRY      | SE_           | its tile lists' entries (copies of the records' fields)      |
 | SHADOW_COUNTERS   | SC_           | its list length                                              |
+
+Scalar records (Struct, written to layout.h as C structs): SHADE_UNIFORMS (the shading
+kernel's counts, sizes and colours), CULL_LEVEL (one level of tile_lights).
+
+Tables of the shading kernel (pyphongcl/passes/shading.py packs them): `lights`, the unranged
+lights: the POINT_LIGHTS rows of n_point lights, then the DIR_LIGHTS rows of n_dir (one table:
+on the gpu target in __constant memory); `scene`: the MATERIAL rows of n_materials, the
+RANGED_LIGHTS rows of n_ranged, the SHADOW_LIGHTS rows of n_shadow, the SHADOW_FACES rows of
+n_shadow_faces, in that order (each kind's offset the rows before it times their counts).
 
 Per-pixel material planes: PIXEL_CHANNELS in this order, each present channel packed as its
 planes (3 for colours, 1 for n) in one buffer; a variant's PIXEL_PLANES define holds one bit per
@@ -89,6 +98,41 @@ class Rows:
         return lines
 
 
+class Struct:
+    """A C struct of scalars that the host writes as one numpy record and a kernel reads
+    through one pointer (once, at its entry): `fields` of (name, "int" | "real", count), in
+    order, ints first by convention so that the reals' alignment costs at most one pad.
+    `real` is float or double by precision (kernels/real.h); numpy's aligned layout is C's."""
+
+    def __init__(self, name, ctype, fields):
+        self.name, self.ctype, self.fields = name, ctype, tuple(fields)
+
+    def dtype(self, real):
+        """The numpy record type for the device type `real` (float32 or float64)."""
+        kinds = {"int": np.int32, "real": np.dtype(real)}
+        return np.dtype([(f, kinds[k], (n,)) if n > 1 else (f, kinds[k])
+                         for f, k, n in self.fields], align=True)
+
+    def pack(self, real, **values):
+        """A one-record array with every field given by name (a missing or unknown one is an
+        error)."""
+        names = {f for f, _, _ in self.fields}
+        if set(values) != names:
+            raise TypeError(f"{self.name}.pack: missing {sorted(names - set(values))}, "
+                            f"unknown {sorted(set(values) - names)}")
+        out = np.zeros(1, self.dtype(real))
+        for f, _, _ in self.fields:
+            out[f] = values[f]
+        return out
+
+    def declaration(self):
+        lines = [f"/* {self.name} (pyphongcl/layout.py Struct) */", "typedef struct {"]
+        for f, k, n in self.fields:
+            lines.append(f"    {k} {f}{f'[{n}]' if n > 1 else ''};")
+        lines.append(f"}} {self.ctype};")
+        return lines
+
+
 MATERIAL = Rows("MATERIAL", "MAT_", [("ka", 3), ("kd", 3), ("ks", 3), ("n", 1), ("norm", 1)])
 POINT_LIGHTS = Rows("POINT_LIGHTS", "PL_", [("pos", 3), ("intensity", 3)])
 DIR_LIGHTS = Rows("DIR_LIGHTS", "DL_", [("dir", 3), ("intensity", 3)])
@@ -105,7 +149,31 @@ RANGED_LIGHTS = Rows("RANGED_LIGHTS", "RL_", [
     ("cos_outer", 1),
     ("spot_scale", 1),         # 1 / (cos(inner) - cos(outer))
 ])
-UNIFORMS = Rows("UNIFORMS", "U_", [("ambient", 3), ("background", 3), ("camera", 3)])
+#: the shading kernel's scalars (kernels/phong.cl shade), one record per launch
+SHADE_UNIFORMS = Struct("SHADE_UNIFORMS", "shade_uniforms", [
+    ("n_groups", "int", 1),    # work-items that shade (LANES pixels each)
+    ("plane", "int", 1),       # plane stride of the G-buffer planes (a multiple of LANES)
+    ("width", "int", 1), ("height", "int", 1), ("npix", "int", 1),
+    ("n_materials", "int", 1), ("n_point", "int", 1), ("n_dir", "int", 1),
+    ("n_ranged", "int", 1), ("n_shadow", "int", 1), ("n_shadow_faces", "int", 1),
+    ("tile_w", "int", 1), ("tile_h", "int", 1), ("tiles_x", "int", 1),
+    ("tile_capacity", "int", 1),   # TILED: entries a tile list holds
+    ("n_spheres", "int", 1),   # TILE_LOCAL: bounding spheres (a multiple of the lanes)
+    ("accumulate", "int", 1),  # 1: add this launch's lights to out (a split frame)
+    ("ambient", "real", 3),    # Ia rgb (unless AMBIENT_PER_PIXEL)
+    ("background", "real", 3),
+    ("camera", "real", 3),     # camera position in the device frame (unless VIEW_PER_PIXEL)
+])
+#: one level of kernels/cull.cl tile_lights, one record per launch
+CULL_LEVEL = Struct("CULL_LEVEL", "cull_level", [
+    ("n_tiles", "int", 1), ("tiles_x", "int", 1),
+    ("n_all", "int", 1),       # every light's sphere planes: stride (a multiple of V)
+    ("par_stride", "int", 1), ("par_cap", "int", 1), ("par_x", "int", 1),   # parent level
+    ("ratio", "int", 1),       # tiles per parent tile side; 0: no parent level
+    ("capacity", "int", 1),
+    ("compact", "int", 1),     # 1: also write the survivors' spheres (for the level below)
+    ("out_stride", "int", 1),
+])
 RASTER_CAMERA = Rows("RASTER_CAMERA", "CAM_", [
     ("m", 9),                  # 3x3 row-major: h = M v (homogeneous pixel coordinates)
     ("dx", 3), ("dy", 3), ("d0", 3),   # pixel ray d(px, py) = DX px + DY py + D0
@@ -152,15 +220,15 @@ TEXTURE_I = Rows("TEXTURE_I", "TXI_", [
 #: neutral falloff), then its map's faces and filter
 SHADOW_LIGHTS = Rows("SHADOW_LIGHTS", "SL_", [
     ("point", 1),              # 1: point or spot light (pos is a position), 0: directional
-    ("pos", 3), ("intensity", 3), ("r2", 1), ("lin_a", 1), ("lin_b", 1), ("inv_r4", 1),
-    ("invsq", 1), ("inv_dmin2", 1), ("dmin2", 1), ("axis", 3), ("cos_outer", 1),
-    ("spot_scale", 1),         # as RANGED_LIGHTS
+    *RANGED_LIGHTS.fields,     # as RANGED_LIGHTS, from row SL_RANGED (kernels/shadow.h)
     ("face0", 1), ("faces", 1),   # its first face (SHADOW_FACES column) and face count
     ("width", 1), ("height", 1),  # texels per face
     ("pcf", 1),                # filter kernel size n (n x n taps)
     ("bias", 1),               # depth bias, in the map's depth units
     ("normal_offset", 1),      # normal offset, in texels
 ])
+#: the first row of the RANGED_LIGHTS rows inside SHADOW_LIGHTS
+SHADOW_RANGED_ROW = SHADOW_LIGHTS.offset[RANGED_LIGHTS.fields[0][0]]
 #: one column per shadow-map face
 SHADOW_FACES = Rows("SHADOW_FACES", "SF_", [
     ("m", 16),                 # 4x4 row-major: clip = M (p, 1), p in the device frame
@@ -204,11 +272,13 @@ SHADOW_COUNTERS = Rows("SHADOW_COUNTERS", "SC_", [
     ("total", 1),              # entries in all tile lists
     ("unused", 3),
 ])
-LAYOUTS = (MATERIAL, POINT_LIGHTS, DIR_LIGHTS, RANGED_LIGHTS, UNIFORMS, RASTER_CAMERA,
+LAYOUTS = (MATERIAL, POINT_LIGHTS, DIR_LIGHTS, RANGED_LIGHTS, RASTER_CAMERA,
            UPLOAD_COUNTERS, RASTER_COUNTERS, BIG_TRIANGLE_F, BIG_TRIANGLE_I, TEXTURE_F,
            TEXTURE_I, SHADOW_LIGHTS, SHADOW_FACES, SHADOW_FACES_I, SHADOW_RASTER_F,
            SHADOW_RASTER_I, SHADOW_UNITS, SHADOW_TRI_F, SHADOW_TRI_I, SHADOW_ENTRY,
            SHADOW_COUNTERS)
+#: the kernels' scalar records
+STRUCTS = (SHADE_UNIFORMS, CULL_LEVEL)
 
 #: per-pixel material channels, in packing order, with their plane counts and PIXEL_PLANES bits
 PIXEL_CHANNELS = (("ambient", 3), ("diffuse", 3), ("specular", 3), ("shininess", 1))
@@ -266,11 +336,19 @@ def header_path():
 
 
 def header_text():
-    lines = ["/* Generated by `python -m pyphongcl.layout --write` from pyphongcl/layout.py: do not",
+    lines = ["/* The packed layouts the host and the kernels share: the rows of every packed table",
+             " * (PREFIX_FIELD: first row of FIELD), the scalar records (C structs) and the constants.",
+             " * Generated by `python -m pyphongcl.layout --write` from pyphongcl/layout.py: do not",
              " * edit by hand (tests/test_layout.py checks that it is current). */",
              "#ifndef PYPHONGCL_LAYOUT_H", "#define PYPHONGCL_LAYOUT_H", ""]
     for rows in LAYOUTS:
         lines += rows.defines() + [""]
+    lines.append(f"#define SL_RANGED {SHADOW_RANGED_ROW}   /* the RANGED_LIGHTS rows in SHADOW_LIGHTS */")
+    lines += ["", "/* the scalar records: they hold `real`, so only after kernels/real.h */",
+              "#if defined(PYPHONGCL_REAL_H)"]
+    for st in STRUCTS:
+        lines += st.declaration()
+    lines += ["#endif", ""]
     lines.append("/* material channel sources (*_SRC) */")
     lines += [f"#define SRC_{n} {v}" for n, v in (("CONST", SRC_CONST), ("TABLE", SRC_TABLE),
                                                   ("PIXEL", SRC_PIXEL))]

@@ -53,3 +53,57 @@ def test_kernels_index_packed_arrays_by_name(name):
     bare = re.findall(r"\b(%s)\[\s*\d" % "|".join(_PACKED), code)
     bare += re.findall(r"\b(RL|PL|DL|FIELD\(\w+)\s*[(,]\s*\d", code)
     assert not bare, f"{name}: packed arrays indexed by bare numbers: {bare}"
+
+
+def test_shadow_lights_hold_the_ranged_rows():
+    """SHADOW_LIGHTS is derived from RANGED_LIGHTS: the same fields, in order, from SL_RANGED
+    (kernels/shadow.h reads them with the RL_* offsets)."""
+    start = layout.SHADOW_RANGED_ROW
+    for field, width in layout.RANGED_LIGHTS.fields:
+        assert layout.SHADOW_LIGHTS.offset[field] == start + layout.RANGED_LIGHTS.offset[field]
+        assert dict(layout.SHADOW_LIGHTS.fields)[field] == width
+    assert "#define SL_RANGED %d" % start in layout.header_text()
+
+
+@pytest.mark.parametrize("real", [np.float32, np.float64], ids=["float", "double"])
+@pytest.mark.parametrize("st", layout.STRUCTS, ids=lambda s: s.name)
+def test_struct_records_match_the_device_layout(shader, real, st):
+    """The numpy record of each layout.Struct has the size and field offsets the OpenCL
+    compiler gives its C struct."""
+    import pyopencl as cl
+
+    if real == np.float64 and not shader.has_fp64:
+        pytest.skip("no cl_khr_fp64")
+    fields = [f for f, _, _ in st.fields]
+    body = "".join(f"out[{i + 1}] = (int)((char *)&s.{f} - (char *)&s);\n"
+                   for i, f in enumerate(fields))
+    src = ('#include "real.h"\n#include "layout.h"\n'
+           f"__kernel void probe(__global int *out) {{ {st.ctype} s;\n"
+           f"out[0] = (int)sizeof({st.ctype});\n{body}}}\n")
+    opts = ("-DPRECISION_FLOAT64",) if real == np.float64 else ()
+    prg = cl.Program(shader.context, src).build(
+        options=list(opts) + ["-I", str(_cl.kernel_dir())])
+    out = np.zeros(len(fields) + 1, np.int32)
+    buf = cl.Buffer(shader.context, cl.mem_flags.WRITE_ONLY, out.nbytes)
+    prg.probe(shader.queue, (1,), None, buf)
+    cl.enqueue_copy(shader.queue, out, buf)
+    dt = st.dtype(real)
+    assert out[0] == dt.itemsize
+    assert list(out[1:]) == [dt.fields[f][1] for f in fields]
+
+
+def test_struct_pack_by_name():
+    rec = layout.SHADE_UNIFORMS.pack(np.float32, **{f: 1 for f, _, _ in layout.SHADE_UNIFORMS.fields})
+    assert rec.shape == (1,) and rec["ambient"].shape == (1, 3)
+    with pytest.raises(TypeError, match="missing"):
+        layout.CULL_LEVEL.pack(np.float32, n_tiles=1)
+
+
+_PARAM_LIMITS = ("phong.cl", "cull.cl", "gbuffer.cl", "encode.cl")
+
+
+@pytest.mark.parametrize("name", _PARAM_LIMITS)
+def test_kernels_take_at_most_16_parameters(name):
+    sigs = _cl.signatures(_cl.load_source(name))
+    assert sigs and all(len(p) <= 16 for p in sigs.values()), \
+        {k: len(p) for k, p in sigs.items() if len(p) > 16}

@@ -13,7 +13,7 @@ import numpy as np
 
 from .. import _cl
 from .. import culling   # its tunables (culling.COARSE_CAPACITY, ...) are read at call time
-from ..layout import BOUNDS_STRIDE, LIST_PAD, TILE_LIST_LOCAL
+from ..layout import BOUNDS_STRIDE, CULL_LEVEL, LIST_PAD, TILE_LIST_LOCAL
 
 
 def build_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_for=None,
@@ -60,9 +60,13 @@ def build_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_f
     keep = [sph_buf, idx_buf, bounds]
     tile_lights = kernel("tile_lights")
     coarse = None
-    parent = dict(par_sph=dummy, par_idx=dummy, par_count=dummy, par_stride=0, par_cap=0,
-                  par_x=0, ratio=0)
-    common = dict(all_sph=sph_buf, all_idx=idx_buf, n_all=kpad)
+    parent = dict(par_sph=dummy, par_idx=dummy, par_count=dummy)
+    parent_level = dict(par_stride=0, par_cap=0, par_x=0, ratio=0)
+    common = dict(all_sph=sph_buf, all_idx=idx_buf)
+
+    def level(**fields):   # tile_lights' scalars, one CULL_LEVEL record passed by value
+        return CULL_LEVEL.pack(dtype, n_all=kpad, **fields)[0]
+
     if kpad > culling.TWO_LEVEL_MIN:
         ratio = max(1, culling.COARSE_PIXELS // max(tw, th))
         cx, cy = -(-tiles_x // ratio), -(-tiles_y // ratio)
@@ -79,20 +83,21 @@ def build_tile_lists(context, queue, dev, planes, ranged, tile, capacity, wait_f
             tiles_x=tiles_x, tiles_y=tiles_y, bounds=bounds, valid=valid,
             coarse_bounds=cbounds, coarse_valid=cvalid)
         events.append(tile_lights(
-            queue, ncoarse, wait_for=[e], n_tiles=ncoarse, tiles_x=cx, bounds=cbounds,
-            valid=cvalid, **common, par_sph=dummy, par_idx=dummy, par_count=dummy,
-            par_stride=0, par_cap=0, par_x=0, ratio=0, capacity=ccap, compact=1,
-            count=ccount, out_sph=csph, out_idx=cidx, out_stride=cstride))
-        parent = dict(par_sph=csph, par_idx=cidx, par_count=ccount, par_stride=cstride,
-                      par_cap=ccap, par_x=cx, ratio=ratio)
+            queue, ncoarse, wait_for=[e], bounds=cbounds, valid=cvalid, **common, **parent,
+            level=level(n_tiles=ncoarse, tiles_x=cx, **parent_level, capacity=ccap, compact=1,
+                        out_stride=cstride),
+            count=ccount, out_sph=csph, out_idx=cidx))
+        parent = dict(par_sph=csph, par_idx=cidx, par_count=ccount)
+        parent_level = dict(par_stride=cstride, par_cap=ccap, par_x=cx, ratio=ratio)
         coarse = (ccount, ncoarse, ccap)
         keep += [cbounds, cvalid, csph, cidx]
     counts = pool.empty(4 * n_tiles)
     lists = pool.empty(4 * n_tiles * (capacity + LIST_PAD))
     events.append(tile_lights(
-        queue, n_tiles, wait_for=events[-1:], n_tiles=n_tiles, tiles_x=tiles_x, bounds=bounds,
-        valid=valid, **common, **parent, capacity=capacity, compact=0, count=counts,
-        out_sph=dummy, out_idx=lists, out_stride=0))
+        queue, n_tiles, wait_for=events[-1:], bounds=bounds, valid=valid, **common, **parent,
+        level=level(n_tiles=n_tiles, tiles_x=tiles_x, **parent_level, capacity=capacity,
+                    compact=0, out_stride=0),
+        count=counts, out_sph=dummy, out_idx=lists))
     return culling.TileLists((tw, th), tiles_x, tiles_y, capacity, counts, lists, valid, events,
                              coarse, len(ranged), n_unranged, queue, keep)
 

@@ -11,9 +11,11 @@ Output formats (Variant.output, kernels/output.h): "float" (the precision's real
 "half" (float16), "srgb8" and "linear8" (uint8), stored by the shading kernel itself; a frame
 split across launches sums in a float image and is encoded at the end by kernels/encode.cl.
 
-Per frame this uploads only what is small and may change: the material table, the three light
-arrays and the uniforms, into pooled buffers (pyphongcl/_cl.py); with a FrameMemo (passes/
-memo.py, the Shader's) nothing when they are those of the frame before.
+Per frame this uploads only what is small and may change, into pooled buffers (pyphongcl/
+_cl.py): the kernel's two tables (layout.py: `lights`, the unranged point and directional
+lights; `scene`, the material table, the ranged lights and the shadowed lights) and its one
+SHADE_UNIFORMS record; with a FrameMemo (passes/memo.py, the Shader's) nothing when they are
+those of the frame before.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import pyopencl as cl
 
 from .. import _cl
 from ..layout import (DIR_LIGHTS, MATERIAL, PIXEL_BITS, POINT_LIGHTS, RANGED_LIGHTS,
-                      SRC_CONST, SRC_PIXEL, SRC_TABLE, UNIFORMS)
+                      SHADE_UNIFORMS, SRC_CONST, SRC_PIXEL, SRC_TABLE)
 from ..lights import FALLOFFS, RangedLights, collect_lights, split_shadowed
 from ..materials import collect_materials, material_table
 from ..variants import HIGH_N_MIN, OUTPUTS, Variant
@@ -262,50 +264,72 @@ def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, o
 
     n_point, n_dir, n_ranged = (len(inputs.point_position), len(inputs.dir_to_light),
                                 len(inputs.ranged))
-    uniforms = UNIFORMS.pack(1, ambient=ambient, background=background,
-                             camera=dev.camera_relative)
-    # the uniforms are kept too, by value: with the memo, a frame like the last one uploads
-    # nothing (a blocking upload would also wait here for the culling passes enqueued before)
-    uniform_values = tuple(float(v) for v in uniforms.ravel())
+    n_materials = inputs.table.shape[1]
+
+    def unranged():   # the `lights` table (layout.py): point rows, then directional rows
+        return np.concatenate([
+            POINT_LIGHTS.pack(n_point, pos=dev.to_frame(inputs.point_position),
+                              intensity=inputs.point_intensity).ravel(),
+            DIR_LIGHTS.pack(n_dir, dir=inputs.dir_to_light, intensity=inputs.dir_intensity).ravel()])
+
+    def scene(*shadow_tables):   # the `scene` table (layout.py): materials, ranged, shadowed
+        parts = [inputs.table, pack_ranged(inputs.ranged, dev)] if n_ranged else [inputs.table]
+        return np.concatenate([np.asarray(t, np.float64).ravel()
+                               for t in parts + list(shadow_tables)])
+
+    shadow = shadow_tables(context, queue, dev, inputs, variant, keep, waits)
+    if shadow is None:
+        n_shadow = n_faces = 0
+        faces_i = depth = dummy
+        scene_buf = kept("scene", 1, scene)
+    else:
+        rows, faces, faces_i, depth = shadow
+        n_shadow, n_faces = rows.shape[1], faces.shape[1]
+        scene_buf = upload(scene(rows, faces))
+    tiled = tile_lists is not None
+    local_tiles = tiled and variant.tile_local
+    n_groups = dev.plane // variant.lanes
+    uniforms = SHADE_UNIFORMS.pack(
+        real, n_groups=n_groups, plane=dev.plane, width=dev.width, height=dev.height,
+        npix=dev.npix, n_materials=n_materials, n_point=n_point, n_dir=n_dir,
+        n_ranged=n_ranged, n_shadow=n_shadow, n_shadow_faces=n_faces, tile_w=tile[0],
+        tile_h=tile[1], tiles_x=tile_lists.tiles_x if tiled else 0,
+        tile_capacity=tile_lists.capacity if tiled else 0,
+        n_spheres=tile_lists.n_spheres if local_tiles else 0,
+        accumulate=int(bool(accumulate)), ambient=ambient, background=background,
+        camera=dev.camera_relative)
+    # kept by value: with the memo, a frame like the last one uploads nothing (a blocking
+    # upload would also wait here for the culling passes enqueued before)
+    if memo is None:
+        uniform_buf, evt = pool.upload(queue, uniforms)
+    else:
+        uniform_buf, evt = memo.upload(
+            context, queue, ("uniforms", inputs, tuple(uniforms.view(np.uint8).tolist())),
+            lambda: uniforms)
+    keep.append(uniform_buf)
+    waits.append(evt)
     args = dict(
-        position=planes["position"], normal=planes["normal"],
+        uniforms=uniform_buf, position=planes["position"], normal=planes["normal"],
         view=planes.get("view", dummy), material_id=planes["ids"],
         pixel_material=planes.get("pixel_material", dummy),
-        material_table=kept("table", inputs.table.shape[1], lambda: inputs.table),
-        n_materials=inputs.table.shape[1],
-        ambient_light=planes.get("ambient_light", dummy),
-        point_lights=kept("point", n_point, lambda: POINT_LIGHTS.pack(
-            n_point, pos=dev.to_frame(inputs.point_position), intensity=inputs.point_intensity)),
-        n_point=n_point,
-        dir_lights=kept("dir", n_dir, lambda: DIR_LIGHTS.pack(
-            n_dir, dir=inputs.dir_to_light, intensity=inputs.dir_intensity)),
-        n_dir=n_dir,
-        uniforms=kept("uniforms", 1, lambda: uniforms, uniform_values), out=out,
-        ranged_lights=kept("ranged", n_ranged, lambda: pack_ranged(inputs.ranged, dev)),
-        n_ranged=n_ranged,
-        width=dev.width, height=dev.height, npix=dev.npix, plane=dev.plane,
-        tile_w=tile[0], tile_h=tile[1], accumulate=int(bool(accumulate)),
-        spheres=dummy, n_spheres=0, tile_valid=dummy)
-    args.update(shadow_args(context, queue, dev, inputs, variant, upload, keep, waits))
+        ambient_light=planes.get("ambient_light", dummy), out=out,
+        lights=kept("lights", n_point + n_dir, unranged), scene=scene_buf,
+        tile_count=dummy, tile_list=dummy, spheres=dummy, tile_valid=dummy,
+        shadow_faces_i=faces_i, shadow_depth=depth)
     kernel = _cl.kernel(context, "phong.cl", variant.build_options(), "shade")
-    n_groups = dev.plane // variant.lanes
     work_items, local = n_groups, None
-    if tile_lists is None:
-        args.update(tile_count=dummy, tile_list=dummy, tile_capacity=0, tiles_x=0)
-    elif variant.tile_local:
+    if local_tiles:
         # one work-group per tile, one work-item per pixel of the tile
         local = tile[0] * tile[1]
         work_items = tile_lists.tiles_x * tile_lists.tiles_y * local
-        args.update(tile_count=tile_lists.counts, tile_list=dummy,
-                    tile_capacity=tile_lists.capacity, tiles_x=tile_lists.tiles_x,
-                    spheres=tile_lists.spheres, n_spheres=tile_lists.n_spheres,
+        args.update(tile_count=tile_lists.counts, spheres=tile_lists.spheres,
                     tile_valid=tile_lists.valid)
         waits += tile_lists.events
-    else:
-        args.update(tile_count=tile_lists.counts, tile_list=tile_lists.lists,
-                    tile_capacity=tile_lists.capacity, tiles_x=tile_lists.tiles_x)
+    elif tiled:
+        args.update(tile_count=tile_lists.counts, tile_list=tile_lists.lists)
         waits += tile_lists.events[-1:]
-    event = kernel(queue, work_items, wait_for=waits, local=local, n_groups=n_groups, **args)
+    event = kernel(queue, work_items, wait_for=[w for w in waits if w is not None],
+                   local=local, **args)
     if tile_lists is not None and variant.tile_local:
         tile_lists.events.append(event)   # the counts are written by this kernel
     return event, keep
@@ -339,13 +363,12 @@ def bound_inputs(inputs):
         dir_intensity=np.concatenate([inputs.dir_intensity, di]), ranged=merged, shadowed=())
 
 
-def shadow_args(context, queue, dev, inputs, variant, upload, keep, waits):
-    """The shadowed loop's kernel arguments (kernels/shadow.h): dummies where the frame (or
-    this launch of it) has no shadowed lights."""
-    dummy = _cl.dummy(context)
+def shadow_tables(context, queue, dev, inputs, variant, keep, waits):
+    """The shadowed loop's tables (kernels/shadow.h): (SHADOW_LIGHTS rows, SHADOW_FACES rows,
+    the faces' first-texel buffer, the depth buffer), or None where the frame (or this launch
+    of it) has no shadowed lights."""
     if not (variant.has_shadows and inputs.shadowed):
-        return dict(shadow_lights=dummy, n_shadow=0, shadow_faces=dummy, n_shadow_faces=0,
-                    shadow_faces_i=dummy, shadow_depth=dummy)
+        return None
     from . import shadows as shadow_pass
 
     rows, faces, faces_i, depth, events, held = shadow_pass.pack_shadowed(
@@ -354,11 +377,8 @@ def shadow_args(context, queue, dev, inputs, variant, upload, keep, waits):
     waits.extend(events)
     buf, evt = _cl.buffers(context).upload(queue, faces_i)
     keep.append(buf)
-    if evt is not None:
-        waits.append(evt)
-    return dict(shadow_lights=upload(rows), n_shadow=rows.shape[1],
-                shadow_faces=upload(faces), n_shadow_faces=faces.shape[1],
-                shadow_faces_i=buf, shadow_depth=depth)
+    waits.append(evt)
+    return rows, faces, buf, depth
 
 
 def local_tiles_fit(context, variant, tile):

@@ -1,0 +1,370 @@
+/* The light terms of the shading kernel (kernels/phong.cl): per light kind, what one light adds
+ * to the diffuse and specular sums of a work-item's LANES pixels, and the one blocked loop
+ * that sums them (SUM_LIGHTS).
+ *
+ * Inputs: a `pixels` (position, unit normal and view, N.V, the reflected view, the exponent),
+ * the light tables (layout.h rows: PL_* point, DL_* directional, RL_* ranged lights), the
+ * tile lists (tile_lookup). Output: `sums` (diffuse and specular rgb), added to by every light.
+ * The variant's flags (MODEL_*, HAS_DIFFUSE, HAS_SPECULAR, SHININESS_INT, HIGH_N,
+ * ENERGY_CONSERVING, RANGE_LINEAR, RANGE_INVSQ, HAS_SPOT, LIGHT_BLOCK) are described in
+ * kernels/phong.cl. No built-in is called on a light loop's path except where a comment says
+ * so (kernels/common.h: PoCL 3.0 calls them out of line).
+ */
+#ifndef PYPHONGCL_LIGHTING_H
+#define PYPHONGCL_LIGHTING_H
+
+/* x^n for base x in [0, 1] */
+#if defined(SHININESS_INT)
+/* n is a compile-time integer 0..4096: binary powering, fully unrolled by the #if chain.
+ * Exact up to one rounding per multiply (<= 13 squarings + 12 products). */
+static inline realv spec_pow(realv x, realv unused) {
+    realv r = (realv)(R(1));
+    realv p = x;
+#define POW_BIT(b) if ((SHININESS_INT >> (b)) & 1) r *= p; if ((SHININESS_INT >> ((b) + 1)) != 0) p *= p;
+    POW_BIT(0) POW_BIT(1) POW_BIT(2) POW_BIT(3) POW_BIT(4) POW_BIT(5) POW_BIT(6)
+    POW_BIT(7) POW_BIT(8) POW_BIT(9) POW_BIT(10) POW_BIT(11) POW_BIT(12)
+#undef POW_BIT
+    return r;
+}
+#elif defined(PRECISION_FLOAT64)
+/* float64 with a non-integer exponent: built-in exp2/log2 (accurate; slow, out of line on
+ * PoCL). Not pow(): PoCL 3.0 and 3.1 return inf for some lanes of pow(double8, double8) in
+ * this loop. x == 0 is masked as in pow_poly: 0 for n > 0, 1 for n = 0. */
+static inline realv spec_pow(realv x, realv n) {
+    realv p = exp2(n * log2(x));
+    return WHERE(x > R(0), p, WHERE(n > R(0), R(0), R(1)));
+}
+#else
+static inline realv spec_pow(realv x, realv n) { return pow_poly(x, n); }
+#endif
+
+/* ---- the light loops' helpers: static inline functions over small structs (after inlining
+ * the structs live in registers; they take no kernel locals, unlike macros) ---------------- */
+
+/* row `row` (layout.h PL_*, DL_*, RL_*) of light k in planar light arrays of `count` lights */
+#define LROW(lights, count, row, k) ((lights)[(row) * (count) + (k)])
+
+/* one work-item's LANES pixels, as the light loops read them */
+typedef struct {
+    realv px, py, pz;   /* position (camera-relative) */
+    realv nx, ny, nz;   /* unit normal, 0 = unlit */
+    realv vx, vy, vz;   /* unit vector toward the viewer */
+    realv ndv;          /* N.V */
+#if defined(MODEL_PHONG)
+    realv rx, ry, rz;   /* V reflected about N, 2 (N.V) N - V (spec_dot) */
+#endif
+    realv n;            /* exponent (unused with SHININESS_INT) */
+} pixels;
+
+/* sums over lights: diffuse sum Ik * max(N.L, 0), specular sum Ik * S_k (times N.L if
+ * energy conserving), rgb each */
+typedef struct { realv dr, dg, db, sr, sg, sb; } sums;
+
+static inline sums sums_zero(void) {
+    sums s;
+    s.dr = R(0); s.dg = R(0); s.db = R(0); s.sr = R(0); s.sg = R(0); s.sb = R(0);
+    return s;
+}
+static inline void sums_add(sums *total, const sums *b) {
+    total->dr += b->dr; total->dg += b->dg; total->db += b->db;
+    total->sr += b->sr; total->sg += b->sg; total->sb += b->sb;
+}
+
+/* Blocked summation: lights are summed in blocks of LIGHT_BLOCK, each block's sum then
+ * added to the total. The float32 rounding error of a sum of K positive terms drops from
+ * ~K ulp (one long chain) to ~(LIGHT_BLOCK + K / LIGHT_BLOCK) ulp, at the cost of six
+ * additions per block. LIGHT_BLOCK = 0 (the host's choice) means one block. Each loop reads
+ *   for (k0 = 0; k0 < count; k0 += BLOCK_LEN) { b = 0; for k in [k0, block_end): ...;
+ *                                               total += b; } */
+#if LIGHT_BLOCK > 0
+#define BLOCK_LEN LIGHT_BLOCK
+#else
+#define BLOCK_LEN 0x40000000
+#endif
+static inline int block_end(int k0, int count) {
+    return (count - k0 < BLOCK_LEN) ? count : k0 + BLOCK_LEN;
+}
+
+/* The blocked light sum, the one loop of every light kind: `stmt` adds light k into the block
+ * sums `b`, for k in [0, count); each block's b is then added to *total. */
+#define SUM_LIGHTS(total, count, k, stmt)                                                  \
+    for (int k0_ = 0; k0_ < (count); k0_ += BLOCK_LEN) {                                   \
+        const int k1_ = block_end(k0_, (count));                                           \
+        sums b = sums_zero();                                                              \
+        for (int k = k0_; k < k1_; ++k) { stmt; }                                          \
+        sums_add((total), &b);                                                             \
+    }
+
+/* The specular dot product of a light direction (x, y, z), what spec_base reads: Phong
+ * (x, y, z).Rv with Rv = 2 (N.V) N - V (pixels.rx, ry, rz), since for unit L
+ * R.V = (2 (N.L) N - L).V = L.(2 (N.V) N - V): one dot product per light instead of L.V and
+ * then 2 (N.L)(N.V) - L.V; Blinn-Phong (x, y, z).V. (V = 0: N.V reads -2, so Rv = -4 N and
+ * R.V = -4 N.L, as 2 (N.L)(N.V) - L.V gave: base 0 for every lit light.) */
+static inline realv spec_dot(const pixels *q, realv x, realv y, realv z) {
+#if defined(MODEL_PHONG)
+    return x * q->rx + y * q->ry + z * q->rz;
+#else
+    return x * q->vx + y * q->vy + z * q->vz;
+#endif
+}
+
+/* The specular base before clamping from sdot = spec_dot(L) of unit L: Phong R.V = sdot,
+ * Blinn-Phong N.H (|L+V|^2 = 2 + 2 L.V clamped at 0: rounding can make it slightly negative
+ * near L = -V) */
+static inline realv spec_base(realv ndl, realv sdot, realv ndv) {
+#if defined(MODEL_PHONG)
+    return sdot;
+#else
+    return (ndl + ndv) * RSQRT(POS(R(2) + R(2) * sdot));
+#endif
+}
+#if defined(ENERGY_CONSERVING)
+#define SPEC_WEIGHT(s, dif) ((s) * (dif))
+#else
+#define SPEC_WEIGHT(s, dif) (s)
+#endif
+
+#if defined(HIGH_N)
+/* High exponents (HIGH_N: the host sets it where the scene's largest n exceeds
+ * variants.HIGH_N_MIN). S = (1 - d)^n with the complement d computed without cancellation:
+ *   Phong:        d = 1 - R.V = |R - V|^2 / 2,  R = 2 (N.L) N - L
+ *   Blinn-Phong:  d = 1 - N.H = |N - H|^2 / 2,  H = (L + V) / |L + V|
+ * (N, V, L, R, H unit vectors). Its error is about theta * eps (theta the angle between R and V,
+ * or N and H) instead of the eps of 1 - R.V near 1, so the error of n * d, and of S, grows as
+ * sqrt(n) * eps instead of n * eps: S matters only where n theta^2 is O(1).
+ * Precision note: d's error scales with the accuracy of L's normalisation (RSQRT) too. */
+static inline realv spec_complement(const pixels *q, realv ndl, realv lx, realv ly, realv lz) {
+#if defined(MODEL_PHONG)
+    const realv t = R(2) * ndl;
+    const realv wx = t * q->nx - lx - q->vx, wy = t * q->ny - ly - q->vy;
+    const realv wz = t * q->nz - lz - q->vz;
+#else
+    /* |L + V| = 0 (L = -V): 0 * inf = NaN, and spec_pow_1m maps NaN to S = 0 (n > 0) */
+    const realv hx = lx + q->vx, hy = ly + q->vy, hz = lz + q->vz;
+    const realv ih = RSQRT(hx * hx + hy * hy + hz * hz);
+    const realv wx = q->nx - hx * ih, wy = q->ny - hy * ih, wz = q->nz - hz * ih;
+#endif
+    return RC(0.5) * (wx * wx + wy * wy + wz * wz);
+}
+
+/* (1 - d)^n, d >= 0: 0 where 1 - d < FLT_MIN (R.V <= 0, or NaN) for n > 0, 1 for n = 0 */
+static inline realv spec_pow_1m(realv d, realv n) {
+    const realv x = R(1) - d;
+#if defined(PRECISION_FLOAT64)
+    /* log1p: accurate near x = 1 (OpenCL: 2 ulp), built-in as in the float64 spec_pow */
+    const realv p = exp2(n * (log1p(-d) * RC(1.44269504088896340736)));
+    return WHERE(x > R(0), p, WHERE(n > R(0), R(0), R(1)));
+#else
+    const realv p = exp2_poly(n * log2_1m(x, d));
+    return WHERE(x >= FLT_MIN, p, WHERE(n > R(0), R(0), R(1)));
+#endif
+}
+#endif
+
+/* S before the lit mask, for unit L = (lx, ly, lz) with N.L = ndl, sdot = spec_dot(L). The
+ * base is clamped to [0, 1]: rounding can push R.V or N.H above 1, and S must never exceed 1.
+ * HIGH_N reads L's components (spec_complement); elsewhere they are unused and compiled away
+ * (and sdot is unused with HIGH_N). */
+static inline realv spec_s(const pixels *q, realv ndl, realv sdot, realv lx, realv ly, realv lz) {
+#if defined(HIGH_N)
+    return spec_pow_1m(spec_complement(q, ndl, lx, ly, lz), q->n);
+#else
+    realv base = POS(spec_base(ndl, sdot, q->ndv));
+    base = WHERE(base < R(1), base, R(1));
+    return spec_pow(base, q->n);
+#endif
+}
+
+/* Accumulate one light of intensity (ir, ig, ib) given N.L and sdot = spec_dot(L) (L unit
+ * length) into the block sums. NaN from degenerate geometry (L = 0) fails the N.L > 0 test
+ * and is masked to an exact 0. N.L is clamped to 1: a light closer than float precision can
+ * resolve (|L|^2 flushed to 0 while L is not) gives an inf or huge N.L; clamped, its
+ * contribution stays within Ik*(kd + ks). The specular base is clamped to [0, 1]: rounding can push R.V or N.H above 1,
+ * and S must never exceed 1. */
+static inline void add_light(sums *b, const pixels *q, real ir, real ig, real ib, realv ndl,
+                             realv sdot, realv lx, realv ly, realv lz) {
+#if defined(__AVX512F__)
+    /* AVX-512: N.L > 0 is a mask register, the zero select a masked min */
+    const realv dif = WHERE(ndl > R(0), WHERE(ndl < R(1), ndl, R(1)), R(0));
+#else
+    /* elsewhere a max then a min (AVX2: not compare, blend, compare, and) */
+    const realv pos = POS(ndl);                        /* NaN -> 0 */
+    const realv dif = WHERE(pos < R(1), pos, R(1));
+#endif
+#if defined(HAS_DIFFUSE)
+    b->dr += ir * dif; b->dg += ig * dif; b->db += ib * dif;
+#endif
+#if defined(HAS_SPECULAR)
+    const realv s = WHERE(ndl > R(0), SPEC_WEIGHT(spec_s(q, ndl, sdot, lx, ly, lz), dif), R(0));
+    b->sr += ir * s; b->sg += ig * s; b->sb += ib * s;
+#endif
+}
+
+/* The same with an attenuation att (distance falloff x spot cone) and a range mask inr; the
+ * intensity rgb at in[0], in[stride], in[2 * stride] (a pointer: 5 fewer instructions per
+ * light in PoCL 3.0's tiled loop than three values).
+ * att multiplies inside the lit select, so a NaN att (d = 0 * inf at a light exactly on the
+ * point, where N.L is NaN and lit is false anyway) never reaches the sums. In energy-
+ * conserving mode the specular weight is the unattenuated N.L times att. */
+static inline void add_light_att_dot(sums *b, const pixels *q, __global const real *in,
+                                     int stride, realv ndl, realv sdot, realv lx, realv ly,
+                                     realv lz, intv inr, realv att) {
+    /* the range mask as a select on att, not an AND of two masks: for a mask AND of float16
+     * compares AVX2 packs both to bytes and back (11 instructions a light in the tiled loop) */
+    const realv atr = WHERE(inr, att, R(0));
+    const intv lit = ndl > R(0);
+    const realv cl = WHERE(ndl < R(1), ndl, R(1));
+#if defined(HAS_DIFFUSE)
+    const realv difa = WHERE(lit, cl * atr, R(0));
+    b->dr += in[0] * difa; b->dg += in[stride] * difa; b->db += in[2 * stride] * difa;
+#endif
+#if defined(HAS_SPECULAR)
+    const realv s = WHERE(lit, SPEC_WEIGHT(spec_s(q, ndl, sdot, lx, ly, lz), cl) * atr, R(0));
+    b->sr += in[0] * s; b->sg += in[stride] * s; b->sb += in[2 * stride] * s;
+#endif
+}
+
+/* add_light_att_dot given L.V = ldv instead of spec_dot(L) (kernels/shadow.h) */
+static inline void add_light_att(sums *b, const pixels *q, __global const real *in, int stride,
+                                 realv ndl, realv ldv, realv lx, realv ly, realv lz, intv inr,
+                                 realv att) {
+#if defined(MODEL_PHONG)
+    const realv sdot = R(2) * ndl * q->ndv - ldv;
+#else
+    const realv sdot = ldv;
+#endif
+    add_light_att_dot(b, q, in, stride, ndl, sdot, lx, ly, lz, inr, att);
+}
+
+/* unranged point light k */
+static inline void point_light(sums *b, const pixels *q, LIGHT_MEM const real *pl, int count,
+                               int k) {
+    const real lx = LROW(pl, count, PL_POS, k), ly = LROW(pl, count, PL_POS + 1, k);
+    const real lz = LROW(pl, count, PL_POS + 2, k);
+    const realv ux = lx - q->px, uy = ly - q->py, uz = lz - q->pz;   /* unnormalised L */
+    const realv inv = RSQRT(ux * ux + uy * uy + uz * uz);
+    const realv ndl = (q->nx * ux + q->ny * uy + q->nz * uz) * inv;
+    const realv sdot = spec_dot(q, ux, uy, uz) * inv;
+    add_light(b, q, LROW(pl, count, PL_INTENSITY, k), LROW(pl, count, PL_INTENSITY + 1, k),
+              LROW(pl, count, PL_INTENSITY + 2, k), ndl, sdot, ux * inv, uy * inv, uz * inv);
+}
+
+/* directional light k */
+static inline void dir_light(sums *b, const pixels *q, LIGHT_MEM const real *dl, int count,
+                             int k) {
+    const real lx = LROW(dl, count, DL_DIR, k), ly = LROW(dl, count, DL_DIR + 1, k);
+    const real lz = LROW(dl, count, DL_DIR + 2, k);
+    const realv ndl = q->nx * lx + q->ny * ly + q->nz * lz;
+    const realv sdot = spec_dot(q, (realv)(lx), (realv)(ly), (realv)(lz));
+    add_light(b, q, LROW(dl, count, DL_INTENSITY, k), LROW(dl, count, DL_INTENSITY + 1, k),
+              LROW(dl, count, DL_INTENSITY + 2, k), ndl, sdot, (realv)(lx), (realv)(ly),
+              (realv)(lz));
+}
+
+/* Attenuation of ranged light k at L = u (unnormalised), d^2 = |u|^2, inv = rsqrt(d^2):
+ *   linear:  clamp(b - d a, 0, 1), d = d^2 * rsqrt(d^2)
+ *   inverse-square:  saturate(1 - d^2 (d^2 / r^4))^2 * (d^2 > d_min^2 ? rsqrt(d^2)^2 :
+ *                    1/d_min^2); d^2 (d^2 c4) cannot overflow to inf*0 for c4 = 0
+ *                    (precision: rsqrt(d^2)^2 carries twice the rsqrt error, fast: 5e-6)
+ *   spot:  t = clamp((cos_t - cos_o) * scale, 0, 1), t^2 (3 - 2t)
+ * linear, invsq, spot: compile-time constants, which terms are computed (ranged_att: those the
+ * variant compiles in, RANGE_LINEAR, RANGE_INVSQ, HAS_SPOT; kernels/shadow.h: all three). */
+static inline realv light_att(__global const real *rl, int count, int k, realv ux, realv uy,
+                              realv uz, realv d2, realv inv, const int linear, const int invsq,
+                              const int spot) {
+    realv att = (realv)(R(1));
+    if (linear) {
+        realv t = LROW(rl, count, RL_LIN_B, k) - (d2 * inv) * LROW(rl, count, RL_LIN_A, k);
+        t = WHERE(t < R(1), t, R(1));
+        att = POS(t);
+    }
+    if (invsq) {
+        const realv w = POS(R(1) - d2 * (d2 * LROW(rl, count, RL_INV_R4, k)));
+        realv q = WHERE(d2 > LROW(rl, count, RL_DMIN2, k), inv * inv,
+                        (realv)(LROW(rl, count, RL_INV_DMIN2, k)));
+        q = (LROW(rl, count, RL_INVSQ, k) != R(0)) ? q : (realv)(R(1));
+        att *= w * w * q;
+    }
+    if (spot) {
+        const realv ct = -(ux * LROW(rl, count, RL_AXIS, k) + uy * LROW(rl, count, RL_AXIS + 1, k)
+                           + uz * LROW(rl, count, RL_AXIS + 2, k)) * inv;
+        realv t = (ct - LROW(rl, count, RL_COS_OUTER, k)) * LROW(rl, count, RL_SPOT_SCALE, k);
+        t = POS(WHERE(t < R(1), t, R(1)));
+        att *= t * t * (R(3) - R(2) * t);
+    }
+    return att;
+}
+#if defined(RANGE_LINEAR)
+#define ATT_LINEAR 1
+#else
+#define ATT_LINEAR 0
+#endif
+#if defined(RANGE_INVSQ)
+#define ATT_INVSQ 1
+#else
+#define ATT_INVSQ 0
+#endif
+#if defined(HAS_SPOT)
+#define ATT_SPOT 1
+#else
+#define ATT_SPOT 0
+#endif
+/* the terms this variant compiles in */
+static inline realv ranged_att(__global const real *rl, int count, int k, realv ux, realv uy,
+                               realv uz, realv d2, realv inv) {
+    return light_att(rl, count, k, ux, uy, uz, d2, inv, ATT_LINEAR, ATT_INVSQ, ATT_SPOT);
+}
+
+/* One ranged light k. The range test d^2 <= r^2 is on d^2 itself (no rsqrt error): beyond the
+ * range exactly 0. masked (a compile-time constant at each call): lane_off is added to d^2
+ * before the test (TILED: NaN on the lanes outside the current tile segment, so the test
+ * fails and they get exactly nothing from this list; not +inf, which would pass inf <= r^2 =
+ * inf for an unbounded spot); unmasked, d^2 is tested as it is (no addition).
+ * A light that no lane has both in range and in front (N.u > 0, the sign of N.L before the
+ * rsqrt) is skipped: every lane would add an exact 0 (not lit: N.L <= 0 or NaN; out of range:
+ * att selected to 0), so the sums are the same bits. Most of a tile list's lights miss most
+ * of its 16-pixel rows (ISPC's scene: 30% of the pairs). */
+static inline void ranged_light(sums *b, const pixels *q, __global const real *rl, int count,
+                                int k, const int masked, realv lane_off) {
+    const realv ux = LROW(rl, count, RL_POS, k) - q->px;
+    const realv uy = LROW(rl, count, RL_POS + 1, k) - q->py;
+    const realv uz = LROW(rl, count, RL_POS + 2, k) - q->pz;
+    const realv d2 = ux * ux + uy * uy + uz * uz;
+    const realv nu = q->nx * ux + q->ny * uy + q->nz * uz;   /* N.L |L| */
+    const intv inr = (masked ? d2 + lane_off : d2) <= LROW(rl, count, RL_R2, k);
+    if (!ANY(WHERE(inr, nu, R(-1)) > R(0)))
+        return;
+    const realv inv = RSQRT(d2);
+    const realv ndl = nu * inv;
+    const realv sdot = spec_dot(q, ux, uy, uz) * inv;
+    const realv att = ranged_att(rl, count, k, ux, uy, uz, d2, inv);
+    add_light_att_dot(b, q, rl + RL_INTENSITY * count + k, count, ndl, sdot, ux * inv,
+                      uy * inv, uz * inv, inr, att);
+}
+
+/* ---- the tile lists (TILED) ----------------------------------------------------------------
+ * The ranged lights a tile loops over: its list where the list holds them all, else (an
+ * overflowed tile, count > capacity) every ranged light: brute force, never a drop. */
+typedef struct {
+    int count;                  /* lights to loop over */
+    int use_list;               /* 1: light k is list[k]; 0: light k is k */
+    __global const int *list;   /* the tile's list (entries at tile * (capacity + LIST_PAD)) */
+} tile_span;
+
+static inline tile_span tile_span_of(int cnt, int capacity, int n_ranged,
+                                     __global const int *list) {
+    tile_span s;
+    s.use_list = cnt <= capacity;
+    s.count = s.use_list ? cnt : n_ranged;
+    s.list = list;
+    return s;
+}
+
+/* tile t of the culling pass's lists (kernels/cull.cl tile_lights) */
+static inline tile_span tile_lookup(__global const int *tile_count, __global const int *tile_list,
+                                    int t, int capacity, int n_ranged) {
+    return tile_span_of(tile_count[t], capacity, n_ranged,
+                        tile_list + t * (capacity + LIST_PAD));
+}
+
+#endif /* PYPHONGCL_LIGHTING_H */
