@@ -2,7 +2,7 @@
 
 Arrays are (H, W, ...) row-major, row 0 at the top:
 
-    position       (H, W, 3) float32 or float64, world coordinates
+    position       (H, W, 3) real (any integer or float type, see below), world coordinates
     normal         (H, W, 3) float, any length (normalised by the kernel); 0 = unlit
     camera_position (3,)  -- or --  view (H, W, 3): directions toward the viewer (any length)
     material_id    (H, W) int, -1 = background; omitted = material 0 everywhere
@@ -43,7 +43,11 @@ which turns such pixels into background and counts them in `nonfinite_count`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, Union
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ._validate import (UNORM_SCALE, as_float_array, as_real_array, host_array, require_finite,
                         require_nonnegative)
@@ -52,7 +56,14 @@ from .color import srgb_to_linear
 try:  # pyopencl is a hard dependency, but keep this module importable for the reference alone
     import pyopencl.array as cl_array
 except ImportError:  # pragma: no cover
-    cl_array = None
+    cl_array = None  # type: ignore[assignment]
+
+if TYPE_CHECKING:
+    from .materials import Material
+
+#: a per-pixel input: a NumPy array (or anything np.asarray / np.from_dlpack reads) or a
+#: pyopencl Array
+Array = Union[ArrayLike, Any]
 
 _FLOAT_CHANNELS = ("position", "normal", "view", "ambient", "diffuse", "specular",
                    "ambient_light")
@@ -60,16 +71,27 @@ COLOUR_CHANNELS = ("ambient", "diffuse", "specular")
 COLOUR_ENCODINGS = ("linear", "srgb")
 
 
-def is_device_array(value):
+def is_device_array(value: object) -> bool:
     return cl_array is not None and isinstance(value, cl_array.Array)
 
 
 class GBuffer:
     """Per-pixel shading inputs (see the module docstring for the arrays and their meaning)."""
 
-    def __init__(self, position, normal, camera_position=None, view=None, material_id=None,
-                 ambient=None, diffuse=None, specular=None, shininess=None,
-                 ambient_light=None, nonfinite="raise", colour_encoding="linear"):
+    #: why every pixel is material 0 where the source could not tell materials apart (set by
+    #: read_gbuffer for a file without a material index pass), else None: check_materials
+    #: then refuses a list of several materials
+    single_material: str | None = None
+    #: pixels turned into background by nonfinite="background" (None for device inputs
+    #: until uploaded)
+    nonfinite_count: int | None
+
+    def __init__(self, position: Array, normal: Array, camera_position: ArrayLike | None = None,
+                 view: Array | None = None, material_id: Array | None = None,
+                 ambient: Array | None = None, diffuse: Array | None = None,
+                 specular: Array | None = None, shininess: Array | None = None,
+                 ambient_light: Array | None = None, nonfinite: str = "raise",
+                 colour_encoding: str = "linear") -> None:
         if nonfinite not in ("raise", "background"):
             raise ValueError(f"nonfinite: expected 'raise' or 'background', got {nonfinite!r}")
         if colour_encoding not in COLOUR_ENCODINGS:
@@ -80,7 +102,7 @@ class GBuffer:
         if (camera_position is None) == (view is None):
             raise ValueError("camera_position / view: give exactly one of them (the viewer "
                              "position, or per-pixel directions toward the viewer)")
-        inputs = dict(position=position, normal=normal, view=view, ambient=ambient,
+        inputs: dict[str, Any] = dict(position=position, normal=normal, view=view, ambient=ambient,
                       diffuse=diffuse, specular=specular, ambient_light=ambient_light)
         self.on_device = any(is_device_array(v) for v in
                              list(inputs.values()) + [material_id, shininess])
@@ -157,8 +179,9 @@ class GBuffer:
             # other real types (ints, float16) are converted; bool, complex, objects are not
             if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.integer)
                                          or np.issubdtype(arr.dtype, np.floating)):
-                raise TypeError(f"{name}: expected a float32 or float64 array, got dtype "
-                                f"{arr.dtype}")
+                raise TypeError(f"{name}: expected a real array (any integer or float type: "
+                                f"float32 and float64 are used as they are, others become "
+                                f"float64), got dtype {arr.dtype}")
             arr = arr.astype(np.float64)
         if arr.ndim != 3 or arr.shape[2] != 3:
             raise ValueError(f"{name}: expected shape (H, W, 3), got {arr.shape}")
@@ -244,17 +267,31 @@ class GBuffer:
 
     # -- conveniences ---------------------------------------------------------------------------
     @property
-    def shape(self):
+    def shape(self) -> tuple[int, int]:
         return (self.height, self.width)
 
-    def valid_mask(self):
+    def valid_mask(self) -> np.ndarray:
         """(H, W) bool: pixels that are shaded (not background). Host G-buffers only."""
         if self.material_id is None:
             return np.ones(self.shape, dtype=bool)
         ids = self.material_id.get() if is_device_array(self.material_id) else self.material_id
         return ids >= 0
 
-    def to_host(self):
+    def check_materials(self, materials: Material | Sequence[Material] | None) -> None:
+        """ValueError naming `material` when `materials` holds several materials but this
+        G-buffer cannot tell them apart (`single_material` is set): every pixel would get
+        material 0, silently. None, one Material or a one-element list pass."""
+        if self.single_material is None or materials is None:
+            return
+        count = 1 if not isinstance(materials, (list, tuple)) else len(materials)
+        if count > 1:
+            raise ValueError(f"material: {self.single_material}, but {count} materials were "
+                             "passed: give the file a material index pass (Blender: the "
+                             "Material Index pass, IndexMA), map one with read_gbuffer("
+                             "channels={'material_index': ...}), set gbuf.material_id, or "
+                             "pass one material")
+
+    def to_host(self) -> GBuffer:
         """A host copy of a device-resident GBuffer (used by the reference and tests)."""
         if not self.on_device:
             return self
@@ -265,7 +302,7 @@ class GBuffer:
                        diffuse=get(self.diffuse), specular=get(self.specular),
                        shininess=get(self.shininess), ambient_light=get(self.ambient_light))
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         extras = [c for c in COLOUR_CHANNELS + ("shininess", "ambient_light", "material_id")
                   if getattr(self, c) is not None]
         where = "device" if self.on_device else "host"

@@ -24,7 +24,7 @@ from collections.abc import Mapping
 import numpy as np
 import pyopencl as cl
 
-from .. import _cl
+from .. import _cl, spec
 from ..gbuffer import GBuffer, is_device_array
 from .._validate import plain
 from ..layout import (PIXEL_BITS, PIXEL_CHANNELS, PLANE_PAD, UPLOAD_COUNTERS,
@@ -34,6 +34,10 @@ from ..layout import (PIXEL_BITS, PIXEL_CHANNELS, PLANE_PAD, UPLOAD_COUNTERS,
 MAX_PIXELS = 2**27 - 64
 
 _COUNTERS = UPLOAD_COUNTERS.offset
+
+
+#: the OpenCL C type name of a plane type -> its precision name (pyphongcl/spec.py gbuffer)
+_MODE = {"float": "float32", "double": "float64"}
 
 
 class DevicePlanes(Mapping):
@@ -137,13 +141,6 @@ class DeviceGBuffer:
                 f"background={self.has_background})")
 
 
-def gbuffer_options(double_input, double_planes):
-    """kernels/gbuffer.cl's build options (kernels/real.h): planes of double
-    (PRECISION_FLOAT64) or float, from an input of double (INPUT_FLOAT64) or float."""
-    return ((("-DINPUT_FLOAT64",) if double_input else ())
-            + (("-DPRECISION_FLOAT64",) if double_planes else ()))
-
-
 def default_origin(gbuf, origin):
     """The float64 origin of the camera-relative frame: `origin`, else the camera position,
     else (per-pixel view) the centre of the valid positions' bounds (0 for device inputs)."""
@@ -238,10 +235,11 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
         counters[name] = (c, cl.Buffer(ctx, mf.READ_WRITE | mf.COPY_HOST_PTR, hostbuf=c))
         return counters[name][1]
 
+    plain = spec.gbuffer("float32", "float32")
     ids = cl.Buffer(ctx, mf.READ_WRITE, (plane + PLANE_PAD) * 4)
     id_src = (src_buffer(gbuf.material_id, np.int32)[0] if gbuf.material_id is not None
               else _cl.dummy(ctx))
-    events = [_cl.kernel(ctx, "gbuffer.cl", gbuffer_options(False, False), "resolve_ids")(
+    events = [_cl.kernel(ctx, plain, "resolve_ids")(
         q, plane, wait_for=waits, src=id_src, has_src=int(gbuf.material_id is not None),
         npix=npix, plane=plane, ids=ids, counters=new_counters("ids"))]
     bad = cl.Buffer(ctx, mf.READ_WRITE, plane)
@@ -258,9 +256,10 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
             if name == "position":  # float64 shift on the host, then the real type
                 host = np.asarray(arr, np.float64) - dev.origin
             buf, in_dtype = src_buffer(host, dtype)
-        opts = gbuffer_options(in_dtype == np.float64, out_t == "double")
+        in_t = "double" if in_dtype == np.float64 else "float"
+        program = spec.gbuffer(_MODE[in_t], _MODE[out_t])
         o = [np.dtype(in_dtype).type(x) for x in origin]
-        events.append(_cl.kernel(ctx, "gbuffer.cl", opts, "planarize")(
+        events.append(_cl.kernel(ctx, program, "planarize")(
             q, plane, wait_for=events, src=buf, channels=channels, npix=npix, plane=plane,
             ox=o[0], oy=o[1], oz=o[2], scale_pow2=int(scale_pow2),
             count_zero=int(count_zero), ids=ids, dst=dst,
@@ -298,8 +297,7 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
         dev.scale = frame_scale(extent)
     if dev.scale != 1.0:
         n = 3 * plane + PLANE_PAD
-        _cl.kernel(ctx, "gbuffer.cl", gbuffer_options(False, out_t == "double"),
-                   "scale_planes")(
+        _cl.kernel(ctx, spec.gbuffer(_MODE[out_t], _MODE[out_t]), "scale_planes")(
             q, n, dst=planes["position"], n=n, s=dtype.type(dev.scale)).wait()
     return _checked_planes(ctx, q, gbuf, dev, dtype, planes, counters, bad)
 
@@ -319,7 +317,7 @@ def _checked_planes(ctx, q, gbuf, dev, dtype, planes, counters, bad):
         if gbuf.nonfinite_policy != "background":
             raise ValueError(f"{first}: {nonfinite[first]} non-finite pixel(s) (NaN or "
                              f"Inf) on non-background pixels")
-        _cl.kernel(ctx, "gbuffer.cl", gbuffer_options(False, False), "apply_bad")(
+        _cl.kernel(ctx, spec.gbuffer(), "apply_bad")(
             q, dev.npix, bad=bad, npix=dev.npix, ids=planes["ids"]).wait()
         has_background = True
         nonfinite_count += total_bad
