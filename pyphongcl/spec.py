@@ -104,7 +104,7 @@ class ProgramSpec:
 
 
 #: defines that make a program use doubles (set, or set to a non-zero value)
-_FP64_DEFINES = ("PRECISION_FLOAT64", "INPUT_FLOAT64", "CULL_DOUBLE", "USE_FP64")
+_FP64_DEFINES = ("PRECISION_FLOAT64", "INPUT_FLOAT64")
 
 
 def _options(spec):
@@ -129,8 +129,7 @@ def _real_defines(precision):
 # -- the programs other than shading ----------------------------------------------------------
 def culling(precision="float32"):
     """kernels/cull.cl (tile bounds and light lists) in `precision`'s real type."""
-    real = "float64" if precision == "float64" else "float32"
-    return ProgramSpec("cull.cl", (("CULL_DOUBLE", None),) if real == "float64" else ())
+    return ProgramSpec("cull.cl", _real_defines(precision))
 
 
 def gbuffer(input="float32", output="float32"):
@@ -139,11 +138,8 @@ def gbuffer(input="float32", output="float32"):
     for what, v in (("input", input), ("output", output)):
         if v not in ("float32", "float64"):
             raise ValueError(f"{what}: expected 'float32' or 'float64', got {v!r}")
-    c = {"float32": "float", "float64": "double"}
-    defines = (("IN_T", c[input]), ("OUT_T", c[output]))
-    if "float64" in (input, output):
-        defines += (("USE_FP64", None),)
-    return ProgramSpec("gbuffer.cl", defines)
+    defines = (("INPUT_FLOAT64", None),) if input == "float64" else ()
+    return ProgramSpec("gbuffer.cl", defines + _real_defines(output))
 
 
 def raster(key64=True, coverage=False, pass_=None):
