@@ -129,7 +129,7 @@ static inline float from_ordered_int(int i) { return as_float(i ^ ((i >> 31) & 0
 #define PART static inline __attribute__((always_inline))
 
 /* Load and normalise a work-item's position, normal and view (pixels q, all but n). */
-PART pixels load_pixels(const shade_uniforms *u, int g, __global const real *position,
+PART pixels load_pixels(__global const shade_uniforms *u, int g, __global const real *position,
                         __global const real *normal, __global const real *view) {
     const int plane = u->plane;
     pixels q;
@@ -186,8 +186,8 @@ PART pixels load_pixels(const shade_uniforms *u, int g, __global const real *pos
 #if defined(HAS_RANGED) && defined(TILED) && LANES == 1
 /* The ranged lights of a work-item's pixel from the tile lists (gpu target): its tile's list,
  * or every ranged light where it overflowed */
-PART void sum_ranged_tiled(sums *total, const pixels *q, const shade_uniforms *u, int g,
-                           __global const real *rl, __global const int *tile_count,
+PART void sum_ranged_tiled(sums *total, const pixels *q, __global const shade_uniforms *u,
+                           int g, __global const real *rl, __global const int *tile_count,
                            __global const int *tile_list) {
     if (u->n_ranged > 0 && g < u->npix) {
         const int y = g / u->width, x = g - y * u->width;
@@ -204,8 +204,8 @@ PART void sum_ranged_tiled(sums *total, const pixels *q, const shade_uniforms *u
  * one segment when the tile width is a multiple of LANES and so is the image width; two for
  * 8-wide tiles; more where a row ends inside the group. Each segment loops over its tile's
  * list with the other lanes masked. */
-PART void sum_ranged_tiled(sums *total, const pixels *q, const shade_uniforms *u, int g,
-                           __global const real *rl, __global const int *tile_count,
+PART void sum_ranged_tiled(sums *total, const pixels *q, __global const shade_uniforms *u,
+                           int g, __global const real *rl, __global const int *tile_count,
                            __global const int *tile_list) {
     const int n_ranged = u->n_ranged, width = u->width;
 #if LANES == 16
@@ -249,8 +249,8 @@ PART void sum_ranged_tiled(sums *total, const pixels *q, const shade_uniforms *u
  * (<= TILE_LIST_LOCAL) lights keeps its true count and is shaded with every ranged light
  * (brute force, never a drop); the counts go to tile_count for CullingStats. Every work-item
  * of the group calls it (barriers). */
-PART tile_span build_local_list(const shade_uniforms *u, const pixels *q, int lid, int tile,
-                                int valid, __global const real *spheres,
+PART tile_span build_local_list(__global const shade_uniforms *u, const pixels *q, int lid,
+                                int tile, int valid, __global const real *spheres,
                                 __global int *tile_count, __global int *tile_valid,
                                 __local int *box, __local int *n_hit, __local int *n_valid,
                                 __local int *list) {
@@ -296,7 +296,7 @@ PART tile_span build_local_list(const shade_uniforms *u, const pixels *q, int li
 
 /* The colour of the work-item's pixels from the light sums and the material: ambient (unless
  * accumulating), diffuse, specular. */
-PART void combine(const shade_uniforms *u, const materials *mat, const sums *total,
+PART void combine(__global const shade_uniforms *u, const materials *mat, const sums *total,
                   const pixels *q, int g, __global const real *ambient_light,
                   realv *cr_out, realv *cg_out, realv *cb_out) {
     const realv dr = total->dr, dg = total->dg, db = total->db;
@@ -390,7 +390,9 @@ __kernel void shade(__global const shade_uniforms *uniforms,
                     __global int *tile_valid, __global const int *shadow_faces_i,
                     __global const float *shadow_depth)
 {
-    const shade_uniforms u = *uniforms;   /* read once: the scalars stay in registers */
+    /* the record is read through its pointer, not copied: a private copy kept its colours
+     * live across the light loops (more spills in the loop on AVX2) */
+    __global const shade_uniforms *u = uniforms;
 #if defined(TILE_LOCAL)
     /* gpu target, tiled: one work-group per tile (tile_w x tile_h work-items, one pixel
      * each); every work-item reaches the barriers of build_local_list, those outside the
@@ -398,30 +400,30 @@ __kernel void shade(__global const shade_uniforms *uniforms,
     __local int box[6], n_hit, n_valid;      /* the tile's box, list length, valid pixels */
     __local int list[TILE_LIST_LOCAL];       /* the tile's light list */
     const int lid = get_local_id(0), tile = get_group_id(0);
-    const int x = (tile % u.tiles_x) * u.tile_w + lid % u.tile_w;
-    const int y = (tile / u.tiles_x) * u.tile_h + lid / u.tile_w;
-    const int inside = x < u.width && y < u.height;
-    const int g = inside ? y * u.width + x : 0;
+    const int x = (tile % u->tiles_x) * u->tile_w + lid % u->tile_w;
+    const int y = (tile / u->tiles_x) * u->tile_h + lid / u->tile_w;
+    const int inside = x < u->width && y < u->height;
+    const int g = inside ? y * u->width + x : 0;
 #else
     const int g = get_global_id(0);
-    if (g >= u.n_groups) return;
+    if (g >= u->n_groups) return;
 #endif
     /* the tables (layout.py): unranged lights point then directional; the scene's materials,
      * ranged lights, shadowed lights and their faces */
     LIGHT_MEM const real *point_lights = lights;
-    LIGHT_MEM const real *dir_lights = lights + PL_ROWS * u.n_point;
+    LIGHT_MEM const real *dir_lights = lights + PL_ROWS * u->n_point;
     __global const real *material_table = scene;
-    __global const real *ranged_lights = material_table + MAT_ROWS * u.n_materials;
-    __global const real *shadow_lights = ranged_lights + RL_ROWS * u.n_ranged;
-    __global const real *shadow_faces = shadow_lights + SL_ROWS * u.n_shadow;
+    __global const real *ranged_lights = material_table + MAT_ROWS * u->n_materials;
+    __global const real *shadow_lights = ranged_lights + RL_ROWS * u->n_ranged;
+    __global const real *shadow_faces = shadow_lights + SL_ROWS * u->n_shadow;
 
-    pixels q = load_pixels(&u, g, position, normal, view);
+    pixels q = load_pixels(u, g, position, normal, view);
 #if defined(NEEDS_ID)
     const idv id = ID_LOAD(material_id, g);
 #endif
     materials mat;
-    mat.table = material_table; mat.n_materials = u.n_materials;
-    mat.pixel = pixel_material; mat.plane = u.plane; mat.g = g;
+    mat.table = material_table; mat.n_materials = u->n_materials;
+    mat.pixel = pixel_material; mat.plane = u->plane; mat.g = g;
 #if defined(NEEDS_ID)
     mat.mid = WHERE(id >= 0, id, 0);
 #endif
@@ -438,10 +440,10 @@ __kernel void shade(__global const shade_uniforms *uniforms,
 #else
     const int any_shaded = 1;
 #endif
-    const int n_point = any_shaded ? u.n_point : 0, n_dir = any_shaded ? u.n_dir : 0;
+    const int n_point = any_shaded ? u->n_point : 0, n_dir = any_shaded ? u->n_dir : 0;
     sums total = sums_zero();
 #if defined(HAS_POINT)
-    SUM_LIGHTS(&total, n_point, k, point_light(&b, &q, point_lights, u.n_point, k))
+    SUM_LIGHTS(&total, n_point, k, point_light(&b, &q, point_lights, u->n_point, k))
 #endif
 #if defined(HAS_RANGED)
 #if defined(TILE_LOCAL)
@@ -451,39 +453,39 @@ __kernel void shade(__global const shade_uniforms *uniforms,
     const int valid = inside;
 #endif
     {
-        const tile_span s = build_local_list(&u, &q, lid, tile, valid, spheres, tile_count,
+        const tile_span s = build_local_list(u, &q, lid, tile, valid, spheres, tile_count,
                                              tile_valid, box, &n_hit, &n_valid, list);
         if (any_shaded && valid)
-            SUM_LIGHTS(&total, s.count, k, ranged_light(&b, &q, ranged_lights, u.n_ranged,
+            SUM_LIGHTS(&total, s.count, k, ranged_light(&b, &q, ranged_lights, u->n_ranged,
                                                         s.use_list ? list[k] : k, 0, R(0)))
     }
 #elif defined(TILED)
     if (any_shaded)   /* kernels/cull.cl's lists */
-        sum_ranged_tiled(&total, &q, &u, g, ranged_lights, tile_count, tile_list);
+        sum_ranged_tiled(&total, &q, u, g, ranged_lights, tile_count, tile_list);
 #else
-    const int n_ranged = any_shaded ? u.n_ranged : 0;
-    SUM_LIGHTS(&total, n_ranged, k, ranged_light(&b, &q, ranged_lights, u.n_ranged, k, 0,
+    const int n_ranged = any_shaded ? u->n_ranged : 0;
+    SUM_LIGHTS(&total, n_ranged, k, ranged_light(&b, &q, ranged_lights, u->n_ranged, k, 0,
                                                  (realv)(R(0))))
 #endif
 #endif
 #if defined(HAS_DIRECTIONAL)
-    SUM_LIGHTS(&total, n_dir, k, dir_light(&b, &q, dir_lights, u.n_dir, k))
+    SUM_LIGHTS(&total, n_dir, k, dir_light(&b, &q, dir_lights, u->n_dir, k))
 #endif
 #if defined(HAS_SHADOWS)
     /* shadowed lights (kernels/shadow.h): a loop of their own, each light times its visibility */
-    const int n_shadow = any_shaded ? u.n_shadow : 0;
-    SUM_LIGHTS(&total, n_shadow, k, shadow_light(&b, &q, shadow_lights, u.n_shadow, k,
-                                                 shadow_faces, u.n_shadow_faces,
+    const int n_shadow = any_shaded ? u->n_shadow : 0;
+    SUM_LIGHTS(&total, n_shadow, k, shadow_light(&b, &q, shadow_lights, u->n_shadow, k,
+                                                 shadow_faces, u->n_shadow_faces,
                                                  shadow_faces_i, shadow_depth))
 #endif
 
     realv cr, cg, cb;
-    combine(&u, &mat, &total, &q, g, ambient_light, &cr, &cg, &cb);
+    combine(u, &mat, &total, &q, g, ambient_light, &cr, &cg, &cb);
 #if defined(HAS_BACKGROUND)
     const intv shaded = INT_MASK(id >= 0);
-    const real bgr = u.accumulate ? R(0) : u.background[0];
-    const real bgg = u.accumulate ? R(0) : u.background[1];
-    const real bgb = u.accumulate ? R(0) : u.background[2];
+    const real bgr = u->accumulate ? R(0) : u->background[0];
+    const real bgg = u->accumulate ? R(0) : u->background[1];
+    const real bgb = u->accumulate ? R(0) : u->background[2];
     cr = WHERE(shaded, cr, (realv)(bgr));
     cg = WHERE(shaded, cg, (realv)(bgg));
     cb = WHERE(shaded, cb, (realv)(bgb));
@@ -491,5 +493,5 @@ __kernel void shade(__global const shade_uniforms *uniforms,
 #if defined(TILE_LOCAL)
     if (!inside) return;
 #endif
-    store(out, g, u.accumulate, cr, cg, cb);
+    store(out, g, u->accumulate, cr, cg, cb);
 }
