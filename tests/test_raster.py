@@ -985,3 +985,17 @@ def test_untextured_scene_variant_and_planes_unchanged(shader, sphere, tmp_path,
         assert dev.to_host().diffuse is None
         v = shader.variant(dev, scene.materials, lights)
         assert v.kd_src == layout.SRC_CONST and v.pixel_planes == 0
+
+
+def test_host_arrays_of_a_raster_gbuffer_name_to_host(shader, sphere):
+    """Code written for the host GBuffer rasterize returned before (gb.material_id,
+    gb.position) is told where the arrays went."""
+    cam = Camera((0.2, 0.3, 4.0), (0.0, 0.0, 0.0), width=16, height=12)
+    dev = shader.rasterize(sphere, cam)
+    for name in ("material_id", "position", "normal"):
+        with pytest.raises(AttributeError, match=rf"to_host\(\)\.{name}"):
+            getattr(dev, name)
+        assert getattr(dev.to_host(), name) is not None
+    with pytest.raises(AttributeError, match="no attribute 'nonsense'"):
+        dev.nonsense
+    assert getattr(dev, "material_id", None) is None   # getattr with a default still works

@@ -45,6 +45,19 @@ class RasterGBuffer(DeviceGBuffer):
         self.timings = None
         self._host_keys = None
 
+    #: the host GBuffer's array fields: a RasterGBuffer holds them on the device
+    _HOST_FIELDS = ("position", "normal", "view", "material_id", "ambient", "diffuse",
+                    "specular", "shininess", "ambient_light")
+
+    def __getattr__(self, name):
+        # called only for names the object does not have: code written for the host GBuffer
+        # rasterize returned before gets a pointer to what replaced it
+        if name in RasterGBuffer._HOST_FIELDS:
+            raise AttributeError(
+                f"RasterGBuffer has no host array {name!r}: it stays on the device (shade it "
+                f"directly); gbuf.to_host().{name} reads it back (a host GBuffer)")
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
     def _keys(self):
         if self._host_keys is None:
             f = self._frame
