@@ -34,7 +34,7 @@ import pyopencl as cl
 
 import pyphongcl as pp
 from bench.raster import bench_scene
-from pyphongcl.passes import shadows as shadow_pass
+from pyphongcl.passes import shadow_depth as shadow_pass
 from pyphongcl.scene import Camera
 
 CAMERA = dict(position=(0.0, 3.0, 7.5), look_at=(0.0, 0.6, -0.5), fov_y=45.0)

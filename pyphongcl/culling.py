@@ -9,7 +9,7 @@ heat map.
 Which lights are culled: ranged point lights and spot lights (pyphongcl.lights). Unranged point
 lights and directional lights reach every pixel and are shaded by every tile, never culled.
 
-Passes (kernels/cull.cl, run by pyphongcl/passes/culling.py), all on the device, per frame:
+Passes (kernels/cull.cl, run by pyphongcl/passes/tile_lists.py), all on the device, per frame:
   1. tile_bounds: per tile (tile_w x tile_h pixels) two boxes of its valid pixels' positions
      in the camera-relative frame of the uploaded planes (the nearer and the farther half of
      its distance range: a silhouette tile is not one box spanning the gap), and its number

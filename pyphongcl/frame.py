@@ -409,10 +409,6 @@ def describe_precision(shader, options, tolerance=None):
     return text + f" (tolerance {tol:.3g})"
 
 
-#: shade_with_options' earlier name (tests/test_frame.py calls it so)
-shade = shade_with_options
-
-
 #: write_image's defaults of the tone options (pyphongcl.io): not passed when unchanged
 TONE_DEFAULTS = {"exposure": 0.0, "tonemap": "clamp", "alpha": None}
 

@@ -24,7 +24,7 @@ from . import device as device_mod
 from . import precision as precision_mod
 from .gbuffer import GBuffer
 from .passes import shading
-from .passes.culling import build_tile_lists
+from .passes.tile_lists import build_tile_lists
 from .passes.memo import FrameMemo
 from .passes.plan import (FramePlan, check_host_dtype, check_precision, frame_variant,
                           real_type, use_culling)

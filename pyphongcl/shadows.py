@@ -32,7 +32,7 @@ Conventions (what a map made elsewhere, e.g. by a deferred renderer, must follow
   to the face): lit where z <= depth; visibility = lit taps / pcf^2. kernels/shadow.h and
   pyphongcl.reference.shadow_visibility implement it.
 
-Maps made here (`shader.shadow_maps`, pyphongcl/passes/shadows.py): directional lights get an
+Maps made here (`shader.shadow_maps`, pyphongcl/passes/shadow_depth.py): directional lights get an
 orthographic map fitted to the scene's vertices (their extent across the light, padded so that
 the filter never leaves the map, and their depth range); spot lights a perspective map of the
 cone (plus the same padding) from the light, near = far * NEAR_RATIO, far the farthest vertex
@@ -175,7 +175,7 @@ def from_blocked(flat, faces, height, width):
 
 
 class DeviceDepth:
-    """Depth faces in a device buffer (made by pyphongcl/passes/shadows.py): `buffer` holds
+    """Depth faces in a device buffer (made by pyphongcl/passes/shadow_depth.py): `buffer` holds
     faces * shadow_face_texels(width, height) float32 texels from texel `texel0` on, face
     after face, each blocked (to_blocked); `events` complete when they are written. Several
     maps of one call share one buffer."""

@@ -196,8 +196,8 @@ def test_no_materials_is_the_default_material(shader):
     lights = [pp.PointLights([(0, 2, 3)], [(1, 1, 1)])]
     opts = frame.Shading()
     one = [pp.Material()] * (int(gbuf.material_id.max()) + 1)
-    np.testing.assert_array_equal(frame.shade(shader, gbuf, None, lights, opts),
-                                  frame.shade(shader, gbuf, one, lights, opts))
+    np.testing.assert_array_equal(frame.shade_with_options(shader, gbuf, None, lights, opts),
+                                  frame.shade_with_options(shader, gbuf, one, lights, opts))
 
 
 def test_describe_lights_and_materials():

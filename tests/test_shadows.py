@@ -10,7 +10,7 @@ import pytest
 
 import pyphongcl as pp
 from pyphongcl import _cl, shadows
-from pyphongcl.passes import shadows as shadow_pass
+from pyphongcl.passes import shadow_lights as shadow_pass
 
 TARGETS = ("cpu", "gpu")
 

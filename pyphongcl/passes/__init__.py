@@ -9,6 +9,8 @@ under kernels/:
       raster_gbuffer.py  RasterGBuffer, the pass's result
     shadow_depth.py   MeshScene + light matrices -> shadow maps            raster/shadow_depth.cl
     shadow_lights.py  shadowed lights packed for the shading kernel        shadow.h
-    culling.py        per-tile ranged-light lists (cpu target)             cull.cl
+    tile_lists.py     per-tile ranged-light lists (cpu target)             cull.cl
     shading.py        materials and lights packed by name, the variant     phong.cl
+    plan.py           one frame's decisions and pass sequence (FramePlan)
+    memo.py           the last frame's packing and uploads, reused while unchanged
 """

@@ -22,7 +22,7 @@ A plan is built per call and made in this order, each decision from the ones bef
     out_buf, shade_buf       the image buffer (pooled, or `out`'s) and the float sum's
 
 `run` then enqueues the passes on the plan's queue, each waiting for the one before: per part
-its tile lists (passes/culling.py; the cull) and its shading (the shading kernel reads the
+its tile lists (passes/tile_lists.py; the cull) and its shading (the shading kernel reads the
 shadow maps of shadowed light sets, made beforehand by Shader.shadow_maps), then the encoding.
 
 Parameters (Shader.enqueue_shade, Shader.shade):
@@ -62,7 +62,7 @@ from .._validate import plain, rgb
 from ..gbuffer import GBuffer
 from ..variants import PRECISIONS
 from . import shading
-from .culling import build_tile_lists, local_tile_lists
+from .tile_lists import build_tile_lists, local_tile_lists
 from .shading import DeviceImage
 
 MODELS = ("phong", "blinn-phong")

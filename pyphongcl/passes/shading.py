@@ -368,7 +368,7 @@ def shadow_tables(context, queue, dev, inputs, variant, keep, waits):
     of it) has no shadowed lights."""
     if not (variant.has_shadows and inputs.shadowed):
         return None
-    from . import shadows as shadow_pass
+    from . import shadow_lights as shadow_pass
 
     rows, faces, faces_i, depth, events, held = shadow_pass.pack_shadowed(
         context, queue, dev, inputs.shadowed, pack_ranged)
