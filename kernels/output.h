@@ -15,8 +15,24 @@
 #ifndef PYPHONGCL_OUTPUT_H
 #define PYPHONGCL_OUTPUT_H
 
-#if defined(OUTPUT_HALF) || defined(OUTPUT_SRGB8) || defined(OUTPUT_LINEAR8)
+#if defined(OUTPUT_HALF) || defined(OUTPUT_SRGB8) || defined(OUTPUT_LINEAR8) \
+    || defined(OUTPUT_FLOAT32)
 #define OUTPUT_ENCODED
+#endif
+
+#if defined(OUTPUT_FLOAT32)
+/* float32 from the real value (round to nearest even): a float64 kernel re-shading tiles of
+ * a float32 image in place (precision="auto", pyphongcl/passes/bound.py) */
+#if LANES == 8
+#define STORE_F32(v, i, p) vstore8(convert_float8(v), (i), (p))
+#else
+#define STORE_F32(v, i, p) ((p)[i] = (float)(v))
+#endif
+#define STORE_ENCODED(out, g, o0, o1, o2) do {                              \
+        __global float *fp_ = (__global float *)(out);                      \
+        STORE_F32((o0), 3 * (g), fp_); STORE_F32((o1), 3 * (g) + 1, fp_);   \
+        STORE_F32((o2), 3 * (g) + 2, fp_);                                  \
+    } while (0)
 #endif
 
 #if defined(OUTPUT_HALF)

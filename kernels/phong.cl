@@ -34,7 +34,9 @@
  *                 bounding `spheres` and writes tile_count and tile_valid
  *   shadow_faces_i, shadow_depth   (HAS_SHADOWS) kernels/shadow.h
  * Output: out, interleaved rgb per pixel: real, or the OUTPUT_* format (kernels/output.h);
- * with accumulate, added to what it holds. Unused buffers are bound to a 1-element dummy: the
+ * with accumulate, added to what it holds. ERROR_BOUND: after the image, the float32 plane of
+ * the pixels' error bounds (kernels/bound.h). GROUP_LIST: only the work-groups (TILE_LOCAL:
+ * tiles) listed after the uniform record in its buffer are shaded. Unused buffers are bound to a 1-element dummy: the
  * signature never changes between variants.
  *
  * Feature flags (pyphongcl/variants.py canonicalises them; one #if per choice):
@@ -294,6 +296,25 @@ PART tile_span build_local_list(const shade_uniforms *u, const pixels *q, int li
 }
 #endif
 
+#if defined(HAS_SPECULAR)
+/* The specular sums' factor: c(n) (ENERGY_CONSERVING), else 1 */
+PART realv spec_scale(const materials *mat, const pixels *q) {
+    const realv n = q->n;
+#if defined(ENERGY_CONSERVING) && (N_SRC == SRC_PIXEL)
+    /* c(n) per pixel: outside the light loop, so built-ins are fine here */
+#if defined(MODEL_PHONG)
+    return (n + R(2)) * RC(0.159154943091895335769);
+#else
+    return (n + R(2)) * (n + R(4)) * RC(0.0397887357729738339423) / (exp2(RC(-0.5) * n) + n);
+#endif
+#elif defined(ENERGY_CONSERVING)
+    return field(mat, N_SRC, MAT_NORM, 0);
+#else
+    return (realv)(R(1));
+#endif
+}
+#endif
+
 /* The colour of the work-item's pixels from the light sums and the material: ambient (unless
  * accumulating), diffuse, specular. */
 PART void combine(const shade_uniforms *u, const materials *mat, const sums *total,
@@ -330,19 +351,7 @@ PART void combine(const shade_uniforms *u, const materials *mat, const sums *tot
     cb += dscale * field(mat, KD_SRC, MAT_KD + 2, OFF_KD + 2) * db;
 #endif
 #if defined(HAS_SPECULAR)
-    const realv n = q->n;
-#if defined(ENERGY_CONSERVING) && (N_SRC == SRC_PIXEL)
-    /* c(n) per pixel: outside the light loop, so built-ins are fine here */
-#if defined(MODEL_PHONG)
-    const realv sscale = (n + R(2)) * RC(0.159154943091895335769);
-#else
-    const realv sscale = (n + R(2)) * (n + R(4)) * RC(0.0397887357729738339423) / (exp2(RC(-0.5) * n) + n);
-#endif
-#elif defined(ENERGY_CONSERVING)
-    const realv sscale = field(mat, N_SRC, MAT_NORM, 0);
-#else
-    const real sscale = R(1);
-#endif
+    const realv sscale = spec_scale(mat, q);
     cr += sscale * field(mat, KS_SRC, MAT_KS + 0, OFF_KS) * sr;
     cg += sscale * field(mat, KS_SRC, MAT_KS + 1, OFF_KS + 1) * sg;
     cb += sscale * field(mat, KS_SRC, MAT_KS + 2, OFF_KS + 2) * sb;
@@ -380,6 +389,72 @@ PART void store(__global real *out, int g, int accumulate, realv cr, realv cg, r
 #endif
 }
 
+#if defined(ERROR_BOUND)
+/* The pixels' error bound (kernels/bound.h) from their colour (cr, cg, cb: ambient included),
+ * the exponent term's sum and the lights looped over */
+PART realv pixel_bound(const shade_uniforms *u, const materials *mat, const sums *total,
+                       const pixels *q, realv cr, realv cg, realv cb) {
+    realv v = WHERE(cr > cg, cr, cg);
+    v = WHERE(v > cb, v, cb);
+    v = v * (R(1) + R(2) * EB_RTOL);   /* the true value from the computed one */
+    const int k = u->n_point + u->n_dir + u->n_ranged + u->n_shadow;
+    const int block = LIGHT_BLOCK > 0 && LIGHT_BLOCK < k ? LIGHT_BLOCK : (k > 0 ? k : 1);
+    real sum_ulps = R(block + k / block + 2);   /* blocked summation, and the combine */
+#if defined(OUTPUT_HALF)
+    sum_ulps += RC(0.00048828125) / EB_U;    /* the half store: 2^-11 relative */
+#elif defined(OUTPUT_FLOAT32)
+    sum_ulps += RC(5.9604644775390625e-8) / EB_U;   /* the float32 store: 2^-24 relative */
+#endif
+    realv e = EB_ATOL + (EB_RTOL + sum_ulps * EB_U) * v;
+#if defined(HAS_SPECULAR)
+    realv ks = field(mat, KS_SRC, MAT_KS + 0, OFF_KS);
+    const realv ksg = field(mat, KS_SRC, MAT_KS + 1, OFF_KS + 1);
+    const realv ksb = field(mat, KS_SRC, MAT_KS + 2, OFF_KS + 2);
+    ks = WHERE(ks > ksg, ks, ksg);
+    ks = WHERE(ks > ksb, ks, ksb);
+#if defined(SHININESS_INT)
+    const realv n = (realv)(R(SHININESS_INT));
+#else
+    const realv n = q->n;
+#endif
+#if defined(HIGH_N)
+    const realv term = sqrt(n) * EB_SQRT_N_RTOL;
+#else
+    const realv term = n * EB_N_RTOL;
+#endif
+    e += term * (R(1) + R(2) * EB_RTOL) * spec_scale(mat, q) * ks * total->eb;
+#endif
+    return e;
+}
+
+/* The bound plane (plane float32 values) follows the image (3 planes) in out */
+#if defined(PRECISION_FLOAT64) && !defined(OUTPUT_FLOAT32)
+#define BOUND_PLANE(out, plane) ((__global float *)((out) + 3 * (plane)))
+#else
+#define BOUND_PLANE(out, plane) ((__global float *)(out) + 3 * (plane))
+#endif
+
+/* Store the bound of LANES pixels (float32 planar, rounded up from a double bound) */
+PART void store_bound(__global float *bound, int g, int accumulate, realv e) {
+#if defined(PRECISION_FLOAT64)
+    e *= RC(1.0000002);
+#endif
+#if LANES == 1
+    float f = (float)e;
+    if (accumulate) f += bound[g];
+    bound[g] = f;
+#elif LANES == 8
+    float8 f = convert_float8(e);
+    if (accumulate) f += vload8(g, bound);
+    vstore8(f, g, bound);
+#else
+    float16 f = e;
+    if (accumulate) f += vload16(g, bound);
+    vstore16(f, g, bound);
+#endif
+}
+#endif
+
 __kernel void shade(__global const shade_uniforms *uniforms,
                     __global const real *position, __global const real *normal,
                     __global const real *view, __global const int *material_id,
@@ -391,19 +466,31 @@ __kernel void shade(__global const shade_uniforms *uniforms,
                     __global const float *shadow_depth)
 {
     const shade_uniforms u = *uniforms;   /* read once: the scalars stay in registers */
+#if defined(GROUP_LIST)
+    /* the work-groups to shade follow the uniform record in its buffer */
+    __global const int *group_list = (__global const int *)(uniforms + 1);
+#endif
 #if defined(TILE_LOCAL)
     /* gpu target, tiled: one work-group per tile (tile_w x tile_h work-items, one pixel
      * each); every work-item reaches the barriers of build_local_list, those outside the
      * image too */
     __local int box[6], n_hit, n_valid;      /* the tile's box, list length, valid pixels */
     __local int list[TILE_LIST_LOCAL];       /* the tile's light list */
+#if defined(GROUP_LIST)
+    const int lid = get_local_id(0), tile = group_list[get_group_id(0)];   /* listed tiles */
+#else
     const int lid = get_local_id(0), tile = get_group_id(0);
+#endif
     const int x = (tile % u.tiles_x) * u.tile_w + lid % u.tile_w;
     const int y = (tile / u.tiles_x) * u.tile_h + lid / u.tile_w;
     const int inside = x < u.width && y < u.height;
     const int g = inside ? y * u.width + x : 0;
 #else
+#if defined(GROUP_LIST)
+    const int g = group_list[get_global_id(0)];   /* re-shading listed groups (a tile list) */
+#else
     const int g = get_global_id(0);
+#endif
     if (g >= u.n_groups) return;
 #endif
     /* the tables (layout.py): unranged lights point then directional; the scene's materials,
@@ -488,8 +575,17 @@ __kernel void shade(__global const shade_uniforms *uniforms,
     cg = WHERE(shaded, cg, (realv)(bgg));
     cb = WHERE(shaded, cb, (realv)(bgb));
 #endif
+#if defined(ERROR_BOUND)
+    realv e = pixel_bound(&u, &mat, &total, &q, cr, cg, cb);
+#if defined(HAS_BACKGROUND)
+    e = WHERE(shaded, e, EB_ATOL + EB_RTOL * (realv)(fmax(fmax(bgr, bgg), bgb)));
+#endif
+#endif
 #if defined(TILE_LOCAL)
     if (!inside) return;
 #endif
     store(out, g, u.accumulate, cr, cg, cb);
+#if defined(ERROR_BOUND)
+    store_bound(BOUND_PLANE(out, u.plane), g, u.accumulate, e);
+#endif
 }

@@ -160,3 +160,10 @@ def plain(value):
     if isinstance(value, str):
         return repr(str(value))
     return repr(value)
+
+
+def count(name, value, least):
+    """int(value) if it is an integer >= least (not a bool), else a ValueError naming `name`."""
+    if isinstance(value, (bool, np.bool_)) or int(value) != value or value < least:
+        raise ValueError(f"{name}: expected an integer >= {least}, got {plain(value)}")
+    return int(value)

@@ -161,3 +161,18 @@ def describe_devices(spec=None):
         lines.append("no OpenCL device found")
     lines.append(f"{ENV_VAR}={spec!r}" if spec else f"{ENV_VAR} unset: first GPU, else first CPU")
     return "\n".join(lines)
+
+
+def queue_for(device):
+    """(context, queue) of Shader(device=...)."""
+    if isinstance(device, cl.CommandQueue):
+        return device.context, device
+    if isinstance(device, cl.Context):
+        return device, cl.CommandQueue(device)
+    if device is None or isinstance(device, str):
+        device = choose_device(device)
+    elif not isinstance(device, cl.Device):
+        raise TypeError(f"device: expected None, a selection string, or a pyopencl "
+                        f"Device, Context or CommandQueue, got {type(device).__name__}")
+    context = cl.Context([device])
+    return context, cl.CommandQueue(context)

@@ -52,6 +52,10 @@ from .variants import HIGH_N_MIN
 DEFAULT_TOLERANCE = 0.5 / 255
 #: the largest Blinn-Phong condition max(1, 1/|L + V|) the scene bound covers
 BLINN_KAPPA = 16.0
+#: the smallest tolerance precision="auto" meets by re-shading tiles of a float32 image (its
+#: own rounding, 6e-8 of a value of 1, must stay well below it); below, the a-priori bound
+#: picks one mode for the whole frame (float64: a float64 image)
+TILE_MIN_TOLERANCE = 1e-6
 #: modes from the cheapest to the most accurate (bench/: fast and float32 cost about the same
 #: on PoCL, float64 2.5-3x more)
 BY_COST = ("fast", "float32", "float64")

@@ -31,31 +31,9 @@ from .passes.plan import (FramePlan, check_host_dtype, check_precision, frame_va
 from .passes.raster import rasterize
 from .passes.shading import DeviceImage
 from .passes.upload import DeviceGBuffer, upload
-from ._validate import plain as _plain
+from ._validate import count as _checked_count
 
 __all__ = ["DeviceGBuffer", "DeviceImage", "Shader"]
-
-
-def _queue_for(device):
-    """(context, queue) of Shader(device=...)."""
-    if isinstance(device, cl.CommandQueue):
-        return device.context, device
-    if isinstance(device, cl.Context):
-        return device, cl.CommandQueue(device)
-    if device is None or isinstance(device, str):
-        device = device_mod.choose_device(device)
-    elif not isinstance(device, cl.Device):
-        raise TypeError(f"device: expected None, a selection string, or a pyopencl "
-                        f"Device, Context or CommandQueue, got {type(device).__name__}")
-    context = cl.Context([device])
-    return context, cl.CommandQueue(context)
-
-
-def _count(name, value, least):
-    """int(value) if it is an integer >= least (not a bool), else a ValueError naming `name`."""
-    if isinstance(value, (bool, np.bool_)) or int(value) != value or value < least:
-        raise ValueError(f"{name}: expected an integer >= {least}, got {_plain(value)}")
-    return int(value)
 
 
 class Shader:
@@ -72,21 +50,21 @@ class Shader:
 
     def __init__(self, device=None, light_block=256, tile_capacity=None, target="auto",
                  max_lights_per_launch=shading.MAX_LIGHTS_PER_LAUNCH):
-        self.context, self.queue = _queue_for(device)
+        self.context, self.queue = device_mod.queue_for(device)
         self.device = self.queue.device
         #: "cpu" or "gpu" (pyphongcl.device.target_for)
         self.target = device_mod.target_for(self.device, target)
-        self.max_lights_per_launch = _count("max_lights_per_launch", max_lights_per_launch, 1)
+        self.max_lights_per_launch = _checked_count("max_lights_per_launch", max_lights_per_launch, 1)
         fp = cl.device_fp_config
         #: float32 builds ask for correctly rounded division and sqrt where the device has them
         self.correct_div_sqrt = bool(self.device.single_fp_config
                                      & fp.CORRECTLY_ROUNDED_DIVIDE_SQRT)
         #: lights summed per block before adding to the total (kernels/phong.cl); 0 = one sum
-        self.light_block = _count("light_block", light_block, 0)
+        self.light_block = _checked_count("light_block", light_block, 0)
         self.upload_count = 0  # G-buffer plane uploads (tests assert frames do not re-upload)
         #: ranged lights a tile's list holds (pyphongcl.culling); past it, brute force
         self.tile_capacity = (culling_mod.DEFAULT_CAPACITY if tile_capacity is None
-                              else _count("tile_capacity", tile_capacity, 1))
+                              else _checked_count("tile_capacity", tile_capacity, 1))
         #: pyphongcl.culling.TileLists of the last culled frame (None: not culled), of its
         #: first launch if split across launches (last_culling_stats covers them all)
         self.last_tile_lists = None
@@ -201,32 +179,39 @@ class Shader:
     def enqueue_shade(self, gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
                       model="phong", precision="float32", background=(0.0, 0.0, 0.0),
                       energy_conserving=False, queue=None, wait_for=None, out=None,
-                      culling="auto", tile=16, tolerance=None, output="float"):
+                      culling="auto", tile=16, tolerance=None, output="float", error_bound=False):
         """Enqueue shading; returns (event, DeviceImage). Nothing here waits for its kernel (the
         small per-frame uploads are blocking writes: on an in-order queue they wait for what
         was enqueued before them). The parameters (precision, tolerance, output, out, culling,
         tile), the frame's decisions and passes: pyphongcl/passes/plan.py. Afterwards
-        last_precision is the mode that ran, last_error_bound its bound (None: not formed)."""
+        last_precision is what ran ("auto": e.g. "fast+float64 on 3% of tiles"),
+        last_error_bound its bound of the largest absolute error in any channel (None: not
+        formed): a-priori (pp.precision), or with error_bound=True and "auto" the frame's own.
+        error_bound=True (output "float"): the kernel also computes each pixel's bound of
+        |image - float64 reference| (pyphongcl/passes/bound.py), image.bound.get() the (H, W)
+        float32 plane; the call then waits for the frame's bound, as "auto" always does."""
         self.last_precision = self.last_error_bound = None
         self.last_tile_lists, self._frame_tile_lists = None, []
         plan = FramePlan(self, gbuffer, materials, lights, ambient_light, model, precision,
                          background, energy_conserving, queue, wait_for, out, culling, tile,
-                         tolerance, output)
-        self.last_precision, self.last_error_bound = plan.precision, plan.error_bound
+                         tolerance, output, error_bound)
         self._frame_tile_lists, self._frame_unranged = plan.tile_lists, plan.n_unranged
         event, image = plan.run()
+        self.last_precision, self.last_error_bound = plan.precision, plan.error_bound
         self.last_tile_lists = plan.tile_lists[0] if plan.tile_lists else None
         return event, image
 
     def shade(self, gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
               model="phong", precision="float32", background=(0.0, 0.0, 0.0),
               energy_conserving=False, queue=None, wait_for=None, culling="auto", tile=16,
-              out_dtype=None, tolerance=None, output="float"):
+              out_dtype=None, tolerance=None, output="float", error_bound=False):
         """Shade and return the (H, W, 3) image (blocking; see enqueue_shade): float64 for
         precision="float64" (computed and returned in doubles end to end), float32 for
         "float32" and "fast"; out_dtype (np.float32 or np.float64) asks for another type.
         output: "float" (that), "half" (float16), "srgb8" or "linear8" (uint8), encoded on
         the device (enqueue_shade); out_dtype only applies to output="float".
+        error_bound=True returns (image, bound): bound the (H, W) float32 per-pixel bound of
+        |image - float64 reference| in any channel, computed with the frame (enqueue_shade).
 
         Inputs are finite (validated), so an inf in the image means a sum of intensities
         beyond the range of the device type (~3.4e38 in float32): reported as a
@@ -235,16 +220,24 @@ class Shader:
         _, image = self.enqueue_shade(gbuffer, materials, lights, ambient_light, model,
                                       precision, background, energy_conserving, queue,
                                       wait_for, culling=culling, tile=tile,
-                                      tolerance=tolerance, output=output)
+                                      tolerance=tolerance, output=output,
+                                      error_bound=error_bound)
         with np.errstate(over="ignore"):
             img = image.get(out_dtype=out_dtype)
+        if error_bound:
+            return self._checked(img), image.bound.get(image.queue)
         if img.dtype.kind != "f":   # 8-bit: clamped on the device, nothing can overflow
             return img
+        return self._checked(img)
+
+    @staticmethod
+    def _checked(img):
+        """`img`, with a RuntimeWarning where a value overflowed to inf."""
         # one max() pass (no NaN can occur; an overflow is +inf): counted only if present
         overflow = 0 if np.isfinite(img.max(initial=0.0)) else np.count_nonzero(~np.isfinite(img))
         if overflow:
             limit = np.finfo(img.dtype).max
             warnings.warn(f"{overflow} image value(s) overflowed {img.dtype.name} "
                           f"(> {limit:.3g}): the light intensities sum beyond its range; "
-                          "scale them down", RuntimeWarning, stacklevel=2)
+                          "scale them down", RuntimeWarning, stacklevel=3)
         return img

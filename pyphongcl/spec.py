@@ -156,6 +156,11 @@ def shadow_depth(fp64=True, gpu=False):
         ("SHADOW_GPU", int(bool(gpu)))))
 
 
+def bound_reduce():
+    """kernels/bound.cl: the per-tile and frame maxima of the error-bound plane."""
+    return ProgramSpec("bound.cl")
+
+
 #: the rsqrt probe's kernel, appended to kernels/common.h (precision.rsqrt_kind)
 _RSQRT_PROBE = "\n__kernel void kind(__global int *out) { out[0] = RSQRT_KIND; }\n"
 

@@ -27,6 +27,8 @@ MODELS = ("phong", "blinn-phong")
 OUTPUT_DEFINES = {"float": None, "half": "OUTPUT_HALF", "srgb8": "OUTPUT_SRGB8",
                   "linear8": "OUTPUT_LINEAR8"}
 OUTPUTS = tuple(OUTPUT_DEFINES)
+#: internal: a float64 kernel storing float32 (precision="auto" re-shading a float32 image)
+OUTPUT_DEFINES["float32"] = "OUTPUT_FLOAT32"
 #: kernel shapes (pyphongcl/device.py target_for) and the define of each
 TARGET_DEFINES = {"cpu": None, "gpu": "TARGET_GPU"}
 TARGETS = tuple(TARGET_DEFINES)
@@ -82,6 +84,11 @@ class Variant:
     has_shadows: bool = False
     #: the image format the kernel stores (OUTPUTS): "float" (real), "half", "srgb8", "linear8"
     output: str = "float"
+    #: the per-pixel error bound computed with the frame (kernels/bound.h; pyphongcl/passes/
+    #: bound.py): a float32 plane beside the image; off, the program is the plain mode's
+    error_bound: bool = False
+    #: shade only the work-groups of a list (precision="auto" re-shading tiles in place)
+    group_list: bool = False
 
     def canonical(self):
         """The equivalent variant with every flag that cannot change the result normalised
@@ -157,7 +164,8 @@ class Variant:
                          ("RANGE_INVSQ", v.range_invsq), ("HAS_SPOT", v.has_spot),
                          ("TILED", v.tiled), ("TILE_LOCAL", v.tile_local),
                          ("HIGH_N", v.high_n), ("HAS_SHADOWS", v.has_shadows),
-                         ("VIEW_ZERO", v.view_zero)):
+                         ("VIEW_ZERO", v.view_zero), ("ERROR_BOUND", v.error_bound),
+                         ("GROUP_LIST", v.group_list)):
             if on:
                 defines.append(flag)
         pairs = [(d, None) for d in defines]

@@ -61,6 +61,7 @@ from .. import precision as precision_mod
 from .._validate import plain, rgb
 from ..gbuffer import GBuffer
 from ..variants import PRECISIONS
+from . import bound as bound_mod
 from . import shading
 from .culling import build_tile_lists, local_tile_lists
 from .shading import DeviceImage
@@ -141,14 +142,22 @@ class FramePlan:
                  ambient_light=(0.0, 0.0, 0.0), model="phong", precision="float32",
                  background=(0.0, 0.0, 0.0), energy_conserving=False, queue=None,
                  wait_for=None, out=None, culling="auto", tile=16, tolerance=None,
-                 output="float"):
+                 output="float", error_bound=False):
         if model not in MODELS:
             raise ValueError(f"model: expected 'phong' or 'blinn-phong', got {model!r}")
         self.output = shading.check_output(output)
         auto = precision == "auto"
         if not auto:
             check_precision(shader, precision)
-        tolerance = _check_tolerance(precision, tolerance)
+        self.tolerance = tolerance = _check_tolerance(precision, tolerance)
+        if error_bound not in (True, False):
+            raise TypeError(f"error_bound: expected True or False, got {plain(error_bound)}")
+        if error_bound and self.output != "float":
+            raise ValueError(f"error_bound: only with output='float' (got output={output!r})")
+        if error_bound and out is not None:
+            raise ValueError("error_bound: not with out= (the bound plane follows the image "
+                             "in a buffer of the frame's own)")
+        self.with_bound = bool(error_bound)
         if not isinstance(energy_conserving, (bool, np.bool_)):
             raise TypeError("energy_conserving: expected True or False")
         self.shader, self.model, self.energy_conserving = shader, model, bool(energy_conserving)
@@ -163,6 +172,9 @@ class FramePlan:
         self.dev = shader.upload(gbuffer, precision=first, queue=self.queue, wait_for=wait_for)
         self.planes = self.dev.planes(real_type(first), self.queue, wait_for)
         self.inputs = self.memo.scene_inputs(self.dev, self.planes, materials, lights, model)
+        #: "auto" decided per tile by the bound computed with the frame (passes/bound.py)
+        self.auto_tiles = auto and out is None and self._tiles_can_escalate()
+        self.with_bound = self.with_bound or self.auto_tiles
         self.precision, self.error_bound = self._resolve_precision(precision, tolerance)
         self.tile = culling_mod.tile_shape(tile)
         self.tiled = use_culling(culling, self.inputs.ranged)
@@ -177,6 +189,12 @@ class FramePlan:
         self.parts = shading.split(self.inputs, shader.max_lights_per_launch, const_bytes,
                                    np.dtype(self.real).itemsize)
         self._plan_encoding()
+        self.bound = None
+        if self.with_bound:
+            self.bound = bound_mod.BoundPlanes(shader.context, self.dev, self.tile,
+                                               self.out_buf, shading.image_bytes(self.dev,
+                                                                                 self.dtype))
+            self.shade_variant = bound_mod.with_bound(self.shade_variant)
         #: the tile lists `run` builds (pyphongcl.culling.TileLists), one per culled launch
         self.tile_lists = []
         self._ran = False
@@ -190,11 +208,23 @@ class FramePlan:
         return frame_variant(self.shader, self.dev, self.planes, self.inputs, self.model,
                              self.precision, self.energy_conserving, self.tiled, self.tile)
 
+    def _tiles_can_escalate(self):
+        """Whether "auto" can re-shade tiles in place: a float image shaded in one launch in
+        every mode (else the a-priori bound decides for the whole frame)."""
+        s = self.shader
+        const_bytes = s.device.max_constant_buffer_size if s.target == "gpu" else None
+        if self.tolerance < precision_mod.TILE_MIN_TOLERANCE:
+            return False
+        return self.output == "float" and len(shading.split(
+            self.inputs, s.max_lights_per_launch, const_bytes, 8)) == 1
+
     def _resolve_precision(self, precision, tolerance):
         """(mode, its a-priori bound): "auto" resolved against `tolerance`; an explicit mode
         with its bound, None where the scene's maxima cannot be formed."""
         shader, dev, planes, model = self.shader, self.dev, self.planes, self.model
         auto = precision == "auto"
+        if self.auto_tiles:   # the cheapest mode first; `run` escalates tiles
+            return precision_mod.BY_COST[0], None
         try:
             maxima = self.memo.derived(
                 ("maxima", self.inputs, planes.dtype.str, model, tuple(map(float, self.ambient)),
@@ -219,8 +249,9 @@ class FramePlan:
         """The image's buffer: a pooled one (back to the pool with the image) or `out`'s."""
         dev, dtype, output = self.dev, self.dtype, self.output
         context = self.shader.context
-        if out is None:
-            return _cl.buffers(context).empty(shading.image_bytes(dev, dtype))
+        if out is None:   # with the bound plane after the image (passes/bound.py)
+            extra = shading.bound_bytes(dev) if self.with_bound else 0
+            return _cl.buffers(context).empty(shading.image_bytes(dev, dtype) + extra)
         if not isinstance(out, DeviceImage):
             raise TypeError(f"out: expected a DeviceImage, got {type(out).__name__}")
         if (out.dtype != dtype or out.output != output or out.queue.context != context
@@ -246,14 +277,16 @@ class FramePlan:
             self.shade_buf = _cl.buffers(self.shader.context).empty(
                 shading.image_bytes(self.dev, self.real))
 
-    def _cull(self, part, waits):
-        """The tile lists of launch `part` (None: not culled)."""
+    def _cull(self, part, waits, planes=None, variant=None):
+        """The tile lists of launch `part` (None: not culled), from `planes` (default: the
+        frame's) for `variant` (default: the frame's)."""
         s = self.shader
-        if self.variant.tile_local:   # every launch is one work-group per tile
-            return local_tile_lists(s.context, self.queue, self.dev, self.planes, part.ranged,
+        planes, variant = planes or self.planes, variant or self.variant
+        if variant.tile_local:   # every launch is one work-group per tile
+            return local_tile_lists(s.context, self.queue, self.dev, planes, part.ranged,
                                     self.tile, s.tile_capacity, waits, part.n_unranged)
         if self.tiled and len(part.ranged):
-            return build_tile_lists(s.context, self.queue, self.dev, self.planes, part.ranged,
+            return build_tile_lists(s.context, self.queue, self.dev, planes, part.ranged,
                                     self.tile, s.tile_capacity, waits, part.n_unranged,
                                     memo=self.memo)
         return None
@@ -277,9 +310,50 @@ class FramePlan:
                 memo=self.memo)
             keep += part_keep
             waits = [event]
+        if self.bound is not None:
+            event = self.bound.reduce(q, waits)
+            if self.auto_tiles:
+                event = self._escalate(event, keep)
+            self.error_bound = self.bound.frame_max(q)   # the frame's own (blocking)
+            waits = [event]
         if self.encoded is not None:
             event = shading.enqueue_encode(context, q, dev, self.encoded, self.shade_buf,
                                            self.out_buf, waits)
             keep.append(self.shade_buf)
-        return event, DeviceImage(q, self.out_buf, dev.height, dev.width, self.dtype, event,
-                                  keep, output=self.output)
+        image = DeviceImage(q, self.out_buf, dev.height, dev.width, self.dtype, event, keep,
+                            output=self.output)
+        #: the frame's BoundPlanes (error_bound=True or "auto"); None without
+        image.bound = self.bound
+        return event, image
+
+    def _escalate(self, event, keep):
+        """"auto": the tiles whose bound exceeds the tolerance shaded again in place in the
+        next mode (passes/bound.py), until none does; precision then says what ran. A
+        ValueError naming `tolerance` where float64 leaves a tile above it."""
+        s, q, dev, bp, part = self.shader, self.queue, self.dev, self.bound, self.parts[0]
+        passes, n_tiles = [], bp.tiles_x * bp.tiles_y
+        for mode in bound_mod.next_modes(self.precision, s):
+            bad = np.flatnonzero(bp.tile_maxima(q).ravel() > self.tolerance)
+            if not bad.size:
+                break
+            planes = dev.planes(real_type(mode), q, [event])
+            variant = bound_mod.with_bound(
+                frame_variant(s, dev, planes, self.inputs, self.model, mode,
+                              self.energy_conserving, self.tiled, self.tile),
+                groups=True, output="float32" if mode == "float64" else "float")
+            groups = bound_mod.groups_of_tiles(bad, bp.tiles_x, self.tile, dev.width,
+                                               dev.height, variant.lanes, variant.tile_local)
+            lists = self._cull(part, [event], planes, variant)
+            event, part_keep = shading.enqueue(
+                s.context, q, dev, planes, part, variant, self.ambient, self.background,
+                self.out_buf, lists, self.tile, [event], memo=self.memo, groups=groups)
+            keep += part_keep + ([lists] if lists is not None else [])
+            event = bp.reduce(q, [event])
+            passes.append((mode, bad.size / n_tiles))
+        worst = bp.frame_max(q)
+        if worst > self.tolerance:
+            raise ValueError(f"tolerance: {self.tolerance:.3g} is below this frame's error "
+                             f"bound in the most accurate mode ({worst:.3g}); raise it, or "
+                             "scale the scene's intensities down")
+        self.precision = bound_mod.describe(self.precision, passes)
+        return event

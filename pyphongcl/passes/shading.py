@@ -195,6 +195,11 @@ def image_bytes(dev, dtype):
     return dev.plane * 3 * np.dtype(dtype).itemsize
 
 
+def bound_bytes(dev):
+    """Bytes of the float32 bound plane that follows an ERROR_BOUND frame's image."""
+    return 4 * dev.plane
+
+
 def split(inputs, max_lights, const_bytes=None, itemsize=4):
     """`inputs` cut into ShadingInputs of at most `max_lights` lights each (point lights first,
     then ranged, then directional), in order; with `const_bytes` also at most that many bytes
@@ -225,12 +230,16 @@ def split(inputs, max_lights, const_bytes=None, itemsize=4):
 
 
 def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, out,
-            tile_lists=None, tile=(16, 16), wait_for=None, accumulate=False, memo=None):
+            tile_lists=None, tile=(16, 16), wait_for=None, accumulate=False, memo=None,
+            groups=None):
     """Enqueue kernels/phong.cl into the buffer `out`; returns (event, per-frame buffers that
     must stay alive until the event completes). accumulate: add these lights' light to `out`
     (a later part of a frame split by `split`) instead of writing the whole colour; only for
     variant.output "float" (an encoded store cannot be added to). memo: a FrameMemo
-    (passes/memo.py) that keeps the packed lights and table of these inputs across frames."""
+    (passes/memo.py) that keeps the packed lights and table of these inputs across frames.
+    With variant.error_bound `out` holds the float32 bound plane after the image
+    (bound_bytes). groups: int32 indices of the work-groups to shade (variant.group_list; the
+    gpu tiled build: tiles), else all."""
     if accumulate and variant.output != "float":
         raise ValueError(f"accumulate: a {variant.output!r} image cannot be added to; shade "
                          "split frames in float and encode them (enqueue_encode)")
@@ -300,7 +309,11 @@ def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, o
         camera=dev.camera_relative)
     # kept by value: with the memo, a frame like the last one uploads nothing (a blocking
     # upload would also wait here for the culling passes enqueued before)
-    if memo is None:
+    if groups is not None:   # the group list after the record (kernels/phong.cl GROUP_LIST)
+        uniforms = np.concatenate([uniforms.view(np.uint8),
+                                   np.asarray(groups, np.int32).view(np.uint8)])
+        uniform_buf, evt = pool.upload(queue, uniforms)
+    elif memo is None:
         uniform_buf, evt = pool.upload(queue, uniforms)
     else:
         uniform_buf, evt = memo.upload(
@@ -321,13 +334,16 @@ def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, o
     if local_tiles:
         # one work-group per tile, one work-item per pixel of the tile
         local = tile[0] * tile[1]
-        work_items = tile_lists.tiles_x * tile_lists.tiles_y * local
+        work_items = (tile_lists.tiles_x * tile_lists.tiles_y if groups is None
+                      else len(groups)) * local
         args.update(tile_count=tile_lists.counts, spheres=tile_lists.spheres,
                     tile_valid=tile_lists.valid)
         waits += tile_lists.events
     elif tiled:
         args.update(tile_count=tile_lists.counts, tile_list=tile_lists.lists)
         waits += tile_lists.events[-1:]
+    if groups is not None and not local_tiles:
+        work_items = len(groups)
     event = kernel(queue, work_items, wait_for=[w for w in waits if w is not None],
                    local=local, **args)
     if tile_lists is not None and variant.tile_local:
