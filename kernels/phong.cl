@@ -467,8 +467,10 @@ __kernel void shade(__global const shade_uniforms *uniforms,
 {
     const shade_uniforms u = *uniforms;   /* read once: the scalars stay in registers */
 #if defined(GROUP_LIST)
-    /* the work-groups to shade follow the uniform record in its buffer */
-    __global const int *group_list = (__global const int *)(uniforms + 1);
+    /* the work-groups to shade follow the uniform record in its buffer: their count, then
+     * their indices (the launch is rounded up to the local size) */
+    __global const int *group_list = (__global const int *)(uniforms + 1) + 1;
+    const int n_listed = group_list[-1];
 #endif
 #if defined(TILE_LOCAL)
     /* gpu target, tiled: one work-group per tile (tile_w x tile_h work-items, one pixel
@@ -477,7 +479,8 @@ __kernel void shade(__global const shade_uniforms *uniforms,
     __local int box[6], n_hit, n_valid;      /* the tile's box, list length, valid pixels */
     __local int list[TILE_LIST_LOCAL];       /* the tile's light list */
 #if defined(GROUP_LIST)
-    const int lid = get_local_id(0), tile = group_list[get_group_id(0)];   /* listed tiles */
+    const int lid = get_local_id(0);
+    const int tile = group_list[get_group_id(0) < n_listed ? get_group_id(0) : 0];   /* listed */
 #else
     const int lid = get_local_id(0), tile = get_group_id(0);
 #endif
@@ -487,6 +490,7 @@ __kernel void shade(__global const shade_uniforms *uniforms,
     const int g = inside ? y * u.width + x : 0;
 #else
 #if defined(GROUP_LIST)
+    if (get_global_id(0) >= n_listed) return;
     const int g = group_list[get_global_id(0)];   /* re-shading listed groups (a tile list) */
 #else
     const int g = get_global_id(0);

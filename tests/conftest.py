@@ -199,3 +199,20 @@ def random_lights(rng, n_point, n_dir):
         sets.append(pp.DirectionalLights(rng.normal(size=(n_dir, 3)),
                                          rng.uniform(0, 1.0 / n_dir, (n_dir, 3))))
     return sets
+
+
+def assert_within_bound(shader, gbuf, materials, lights, ref, plain=None, what="", **kw):
+    """Shade with error_bound=True (kw: Shader.shade's other parameters) and assert the
+    kernel's own per-pixel bound holds: |image - ref| <= bound at every pixel, in every channel
+    (pyphongcl/passes/bound.py); `plain`, the image shaded without the bound, must be
+    bit-identical (the bound never changes the colour). Returns the bound."""
+    img, bound = shader.shade(gbuf, materials, lights, error_bound=True, **kw)
+    assert bound.shape == ref.shape[:2] and bound.dtype == np.float32
+    if plain is not None:
+        assert np.array_equal(img, plain), f"{what}: the bound build changed the image"
+    err = np.abs(np.asarray(img, np.float64) - np.asarray(ref, np.float64)).max(axis=-1)
+    worst = np.unravel_index(np.argmax(err - bound), err.shape)
+    assert np.all(err <= bound), (
+        f"{what}: error {err[worst]:.3g} > the kernel's bound {bound[worst]:.3g} at {worst}")
+    assert shader.last_error_bound == float(bound.max())
+    return bound

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import pyphongcl as pp
-from conftest import PRECISIONS, TOLERANCES, assert_close
+from conftest import PRECISIONS, TOLERANCES, assert_close, assert_within_bound
 
 MATS = [pp.Material(ambient=(0.1, 0.1, 0.1), diffuse=(0.7, 0.6, 0.5), specular=(0.4, 0.4, 0.4),
                     shininess=24.0)] + pp.scene.demo_materials()[1:]
@@ -48,6 +48,8 @@ def check_all(shader, gbuf, mats, lights, precision, model="blinn-phong", tiles=
         assert_close(img, ref, precision, N_MAX, what=f"culled tile={tile}", weighted=weighted)
         assert_close(img, brute, precision, N_MAX, what=f"culled vs brute tile={tile}",
                      weighted=weighted)
+        assert_within_bound(shader, gbuf, mats, lights, ref, img, what=f"bound tile={tile}",
+                            model=model, precision=precision, culling=True, tile=tile, **kw)
     return ref, stats
 
 

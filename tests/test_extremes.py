@@ -13,7 +13,8 @@ try:
     from bench.accuracy import highlight_scene              # a source checkout
 except ImportError:
     from pyphongcl.bench.accuracy import highlight_scene    # the wheel ships bench/ inside
-from conftest import PRECISIONS, assert_close, random_gbuffer, random_lights, random_materials
+from conftest import (PRECISIONS, assert_close, assert_within_bound, random_gbuffer,
+                      random_lights, random_materials)
 
 WHITE_SPEC = pp.Material(ambient=(0, 0, 0), diffuse=(0, 0, 0), specular=(1, 1, 1))
 
@@ -56,6 +57,8 @@ def test_exponents(shader, precision, n, model):
     # every mode holds its tolerance at every exponent (n > 1000: the HIGH_N complement);
     # the specular peak here is Ik * ks = 1
     assert_close(img, ref, precision, n_max=n, peak=1.0)
+    assert_within_bound(shader, g, m, SUN, ref, img, what=f"n={n} bound", model=model,
+                        precision=precision)
     assert np.all(img[ref > 1e-3] > 0)  # no spurious zeros
 
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import pyphongcl as pp
-from conftest import (PRECISIONS, assert_close, device_precisions, random_gbuffer,
-                      random_lights, random_materials, skip_float64_if_missing)
+from conftest import (PRECISIONS, assert_close, assert_within_bound, device_precisions,
+                      random_gbuffer, random_lights, random_materials, skip_float64_if_missing)
 
 LIGHT_COUNTS = (1, 7, 64, 1000)
 
@@ -23,6 +23,8 @@ def _check(shader, gbuf, mats, lights, precision, model="phong", n_max=None, **k
             n_max = max(n_max, float(gbuf.shininess.max()))
     assert_close(img, ref, precision, n_max, what=f"{model} {len(mats or [])} mats",
                  weighted=weighted)
+    assert_within_bound(shader, gbuf, mats, lights, ref, img, what=f"{model} bound",
+                        model=model, precision=precision, **kw)
     return img, ref
 
 

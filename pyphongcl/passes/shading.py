@@ -310,8 +310,8 @@ def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, o
     # kept by value: with the memo, a frame like the last one uploads nothing (a blocking
     # upload would also wait here for the culling passes enqueued before)
     if groups is not None:   # the group list after the record (kernels/phong.cl GROUP_LIST)
-        uniforms = np.concatenate([uniforms.view(np.uint8),
-                                   np.asarray(groups, np.int32).view(np.uint8)])
+        listed = np.concatenate([[len(groups)], groups]).astype(np.int32)
+        uniforms = np.concatenate([uniforms.view(np.uint8), listed.view(np.uint8)])
         uniform_buf, evt = pool.upload(queue, uniforms)
     elif memo is None:
         uniform_buf, evt = pool.upload(queue, uniforms)

@@ -1,0 +1,108 @@
+"""The error bound computed with the frame (pyphongcl/passes/bound.py, kernels/bound.h) and
+precision="auto" re-shading only the tiles that need it. The per-pixel guarantee itself is
+asserted by the kernel tests (conftest.assert_within_bound in test_phong, test_culling,
+test_extremes)."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pyphongcl as pp
+from pyphongcl.variants import Variant
+
+ROOT = Path(__file__).resolve().parent.parent
+DEMO = dict(model="blinn-phong", ambient_light=0.2)
+
+
+@pytest.fixture(scope="module")
+def demo():
+    g, mats, lights, _ = pp.scene.demo_scene(160, 100, lights=32)
+    ref = pp.reference.shade(g, mats, lights, **DEMO)
+    return g, mats, lights, ref
+
+
+def test_kernel_figures_are_precision_py_figures():
+    text = (ROOT / "kernels" / "bound.h").read_text()
+    got = [(k, float(v)) for k, v in re.findall(r"#define EB_(\w+) RC\(([-0-9.e]+)\)", text)
+           if k != "U"]
+    e64, e32, fast = (pp.precision.MODE_ERRORS[m] for m in ("float64", "float32", "fast"))
+    acc = pp.precision.FAST_ACCURATE_RSQRT
+    want = [("ATOL", e64.atol), ("RTOL", e64.rtol), ("N_RTOL", e64.n_rtol),
+            ("SQRT_N_RTOL", e64.sqrt_n_rtol),
+            ("ATOL", fast.atol), ("RTOL", fast.rtol), ("N_RTOL", acc.n_rtol),
+            ("N_RTOL", fast.n_rtol), ("SQRT_N_RTOL", fast.sqrt_n_rtol),
+            ("ATOL", e32.atol), ("RTOL", e32.rtol), ("N_RTOL", e32.n_rtol),
+            ("SQRT_N_RTOL", e32.sqrt_n_rtol)]
+    assert got == want
+    assert pp.precision.ACCURATE_RSQRT_KINDS == (1, 4, 5)
+    assert "RSQRT_KIND == 1 || RSQRT_KIND == 4 || RSQRT_KIND == 5" in text
+
+
+def test_bound_off_is_the_plain_program():
+    v = Variant(precision="fast", model="blinn-phong", has_point=True).canonical()
+    assert "-DERROR_BOUND" not in v.build_options() and "-DGROUP_LIST" not in v.build_options()
+    on = Variant(precision="fast", model="blinn-phong", has_point=True, error_bound=True)
+    assert sorted(on.build_options()) == sorted(v.build_options() + ("-DERROR_BOUND",))
+
+
+@pytest.fixture(scope="module")
+def issue_demo():
+    """issue 22's scene: demo_scene(480, 300, lights=32), Blinn-Phong, ambient 0.2"""
+    g, mats, lights, _ = pp.scene.demo_scene(480, 300, lights=32)
+    return g, mats, lights, pp.reference.shade(g, mats, lights, **DEMO)
+
+
+@pytest.mark.parametrize("precision", ["fast", "float32", "float64"])
+def test_demo_frame_bound_is_tight(shader, issue_demo, precision):
+    g, mats, lights, ref = issue_demo
+    img, bound = shader.shade(g, mats, lights, precision=precision, error_bound=True, **DEMO)
+    err = np.abs(img - ref).max(axis=-1)
+    assert np.all(err <= bound)
+    if precision != "float64":   # issue 22's target: within 30x of the measured max error
+        assert bound.max() <= 30 * err.max(), (bound.max(), err.max())
+
+
+def test_auto_default_tolerance_runs_a_float32_mode(shader, demo):
+    g, mats, lights, ref = demo
+    img = shader.shade(g, mats, lights, precision="auto", **DEMO)
+    assert shader.last_precision.split("+")[0] == "fast"
+    assert "float64" not in shader.last_precision
+    assert shader.last_error_bound <= pp.precision.DEFAULT_TOLERANCE
+    assert np.abs(img - ref).max() <= shader.last_error_bound
+
+
+@pytest.mark.parametrize("tolerance", [1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9])
+def test_auto_never_exceeds_the_tolerance(shader, demo, tolerance):
+    g, mats, lights, ref = demo
+    img = shader.shade(g, mats, lights, precision="auto", tolerance=tolerance, **DEMO)
+    assert np.abs(np.asarray(img, np.float64) - ref).max() <= tolerance, shader.last_precision
+    assert shader.last_error_bound <= tolerance
+
+
+def test_auto_escalates_tiles_and_says_so(shader, demo):
+    g, mats, lights, ref = demo
+    shader.shade(g, mats, lights, precision="auto", tolerance=1e-4, **DEMO)
+    assert re.fullmatch(r"fast(\+float(32|64) on [0-9.]+% of tiles)+", shader.last_precision)
+
+
+def test_groups_of_tiles():
+    from pyphongcl.passes.bound import groups_of_tiles
+
+    # 20x5 image, 8x4 tiles (3 x 2), 16-pixel groups: tile 1 is x 8..15, y 0..3
+    g = groups_of_tiles([1], 3, (8, 4), 20, 5, 16, False)
+    want = sorted({(y * 20 + x) // 16 for y in range(4) for x in range(8, 16)})
+    assert g.tolist() == want
+    assert groups_of_tiles([4], 3, (8, 4), 20, 5, 1, False).tolist() == [88 + i for i in range(8)]
+    assert groups_of_tiles([2, 5], 3, (8, 4), 20, 5, 1, True).tolist() == [2, 5]
+
+
+def test_error_bound_arguments(shader, demo):
+    g, mats, lights, _ = demo
+    with pytest.raises(ValueError, match="error_bound"):
+        shader.shade(g, mats, lights, error_bound=True, output="srgb8")
+    with pytest.raises(TypeError, match="error_bound"):
+        shader.shade(g, mats, lights, error_bound="yes")
