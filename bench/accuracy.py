@@ -3,6 +3,8 @@ over the shininess range, and the error of scenes far from the world origin with
 the camera-relative origin shift.
 
     python -m bench.accuracy [--quick]        print both tables (also part of `python -m bench`)
+    python -m bench.accuracy --trade [--write docs/_generated]   the speed/accuracy trade per
+                                              mode on three scenes (bench/trade.py)
 
 Shininess sweep: the benchmark's demo G-buffer (spheres on a plane, ray-cast), one material,
 SWEEP_LIGHTS point lights, n over SHININESS (integer n compile to repeated squaring, the others
@@ -228,8 +230,23 @@ def main(argv=None):
     p.add_argument("--device", default=None, help="PYPHONGCL_DEVICE syntax")
     p.add_argument("--plot", default=None, metavar="PNG",
                    help="also plot measured error and the a-priori bound over n per mode")
+    p.add_argument("--trade", action="store_true",
+                   help="the speed/accuracy trade per mode on three scenes (bench/trade.py)")
+    p.add_argument("--write", default=None, metavar="DIR",
+                   help="with --trade: write precision_table.md and precision_trade.png there")
+    p.add_argument("--machine", default="this machine",
+                   help="with --write: the machine named in the generated table")
     args = p.parse_args(argv)
     shader = pp.Shader(args.device)
+    if args.trade:
+        from . import trade
+
+        rows = trade.run(shader)
+        print(trade.table(rows))
+        if args.write:
+            trade.write(rows, args.write, "python -m bench.accuracy --trade --write "
+                        + args.write, args.machine)
+        return 0
     precisions = [m for m in pp.PRECISIONS if m != "float64" or shader.has_fp64]
     acc = run(shader, precisions, ("phong", "blinn-phong"), quick=args.quick)
     print(report(acc))

@@ -55,7 +55,10 @@ def test_the_error_never_exceeds_the_reported_bound(shader, model, precision, sc
         assert precision == "auto" and "tolerance" in str(e)
         return
     bound = shader.last_error_bound
-    assert shader.last_precision in pp.PRECISIONS and bound is not None
+    assert bound is not None
+    # "auto" re-shading tiles says so: "fast+float32 on 12% of tiles+float64 on 0.2% of tiles"
+    modes = [part.split(" on ")[0] for part in shader.last_precision.split("+")]
+    assert all(m in pp.PRECISIONS for m in modes), shader.last_precision
     if precision == "auto":
         assert bound <= tolerance
     else:
@@ -83,9 +86,8 @@ def test_half_an_8bit_level_picks_fast_up_to_n_100(shader, model, n):
     float32 from n = 32 on (the portable fast rsqrt's 2.5e-6 is 16x amplified near L = -V)."""
     g, mat, lights = _typical(np.random.default_rng(1), n)
     img = shader.shade(g, mat, lights, model=model, precision="auto")  # default tolerance
-    accurate = shader.fast_rsqrt_kind in pp.precision.ACCURATE_RSQRT_KINDS
-    want = "fast" if model == "phong" or accurate or n < 32 else "float32"
-    assert shader.last_precision == want
+    # the bound computed with the frame (passes/bound.py) decides per tile: fast everywhere
+    assert shader.last_precision == "fast"
     assert shader.last_error_bound <= pp.precision.DEFAULT_TOLERANCE == 0.5 / 255
     ref = pp.reference.shade(g, mat, lights, model=model)
     assert np.abs(img - ref).max() <= shader.last_error_bound
@@ -94,7 +96,8 @@ def test_half_an_8bit_level_picks_fast_up_to_n_100(shader, model, n):
 def test_tight_tolerances_need_float32_then_float64(shader):
     g, mat, lights = _typical(np.random.default_rng(2), 32.0)
     shader.shade(g, mat, lights, precision="auto", tolerance=1e-4)
-    assert shader.last_precision == "float32"
+    assert shader.last_precision.startswith("fast+float32 on ")   # only the tiles above it
+    assert "float64" not in shader.last_precision
     if not shader.has_fp64:
         with pytest.raises(ValueError, match="tolerance"):
             shader.shade(g, mat, lights, precision="auto", tolerance=1e-8)
