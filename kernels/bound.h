@@ -45,14 +45,12 @@
 #endif
 
 /* the Blinn-Phong condition max(1, 1/|L + V|) from sdot = L.V (the same rsqrt as spec_base:
- * the compiler shares it); inf where L = -V (the bound is then inf: nothing is promised) */
+ * the compiler shares it), capped at 2^60 (L = -V: 1/0; the bound is then ~2^60 times the
+ * term, nothing is promised, and 0 * kappa stays 0) */
 static inline realv eb_kappa(realv sdot) {
-#if defined(MODEL_PHONG)
-    return (realv)(R(1));
-#else
     const realv k = RSQRT(POS(R(2) + R(2) * sdot));
-    return WHERE(k > R(1), k, R(1));
-#endif
+    const realv c = WHERE(k > R(1), k, R(1));
+    return WHERE(c < RC(1.152921504606846976e18), c, RC(1.152921504606846976e18));
 }
 
 /* the largest of a light's rgb intensities (no built-in on the light loop's path) */
@@ -61,23 +59,29 @@ static inline real eb_max3(real r, real g, real b) {
     return m > b ? m : b;
 }
 
+#if defined(MODEL_PHONG) && !defined(HIGH_N)
+/* Phong's classic base: kappa = 1, so the exponent term's sum is the specular sums
+ * themselves (pixel_bound reads them): nothing per light */
+#define EB_LIGHT(b, q, imax, s, peak, sdot)
+#else
 /* What light k adds to the exponent term's sum (before n * n_rtol or sqrt(n) * sqrt_n_rtol and
  * ks): imax its largest intensity, s its specular weight as summed (attenuation included),
- * peak the weight S = 1 would give where it is lit (HIGH_N), sdot = spec_dot(L). */
-static inline realv eb_light(const pixels *q, real imax, realv s, realv peak, realv sdot) {
-    const realv kappa = eb_kappa(sdot);
+ * peak the weight S = 1 would give where it is lit (HIGH_N), sdot = spec_dot(L); eb_kmax keeps
+ * the largest kappa (S_k's inflation, pixel_bound). */
 #if defined(HIGH_N)
-    const realv w = peak * kappa;
+#define EB_WEIGHT(s, peak) (peak)
 #else
-#if defined(SHININESS_INT)
-    const realv t = R(2) * R(SHININESS_INT) * EB_N_RTOL;
+#define EB_WEIGHT(s, peak) (s)
+#endif
+#if defined(MODEL_PHONG)
+#define EB_LIGHT(b, q, imax, s, peak, sdot) ((b)->eb += (imax) * EB_WEIGHT((s), (peak)))
 #else
-    const realv t = R(2) * q->n * EB_N_RTOL;
+#define EB_LIGHT(b, q, imax, s, peak, sdot) do {                                   \
+        const realv kappa_ = eb_kappa(sdot);                                        \
+        (b)->eb += (imax) * (EB_WEIGHT((s), (peak)) * kappa_);                     \
+        (b)->kmax = WHERE((b)->kmax > kappa_, (b)->kmax, kappa_);                  \
+    } while (0)
 #endif
-    const realv w = s * kappa * (R(1) + t * kappa);
 #endif
-    return WHERE((s > R(0)) | (peak > R(0)), imax * w, R(0));   /* 0 * inf (L = -V unlit) */
-}
-#define EB_LIGHT(b, q, imax, s, peak, sdot) ((b)->eb += eb_light((q), (imax), (s), (peak), (sdot)))
 
 #endif /* PYPHONGCL_BOUND_H */

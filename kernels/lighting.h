@@ -61,7 +61,7 @@ typedef struct {
 typedef struct {
     realv dr, dg, db, sr, sg, sb;
 #if defined(ERROR_BOUND)
-    realv eb;           /* the exponent term's sum (kernels/bound.h eb_light) */
+    realv eb, kmax;     /* the exponent term's sum, the largest kappa (kernels/bound.h) */
 #endif
 } sums;
 
@@ -69,7 +69,7 @@ static inline sums sums_zero(void) {
     sums s;
     s.dr = R(0); s.dg = R(0); s.db = R(0); s.sr = R(0); s.sg = R(0); s.sb = R(0);
 #if defined(ERROR_BOUND)
-    s.eb = R(0);
+    s.eb = R(0); s.kmax = R(1);
 #endif
     return s;
 }
@@ -78,6 +78,7 @@ static inline void sums_add(sums *total, const sums *b) {
     total->sr += b->sr; total->sg += b->sg; total->sb += b->sb;
 #if defined(ERROR_BOUND)
     total->eb += b->eb;
+    total->kmax = WHERE(total->kmax > b->kmax, total->kmax, b->kmax);
 #endif
 }
 

@@ -407,11 +407,20 @@ PART realv pixel_bound(const shade_uniforms *u, const materials *mat, const sums
 #endif
     realv e = EB_ATOL + (EB_RTOL + sum_ulps * EB_U) * v;
 #if defined(HAS_SPECULAR)
-    realv ks = field(mat, KS_SRC, MAT_KS + 0, OFF_KS);
+    const realv ksr = field(mat, KS_SRC, MAT_KS + 0, OFF_KS);
     const realv ksg = field(mat, KS_SRC, MAT_KS + 1, OFF_KS + 1);
     const realv ksb = field(mat, KS_SRC, MAT_KS + 2, OFF_KS + 2);
-    ks = WHERE(ks > ksg, ks, ksg);
+#if defined(MODEL_PHONG) && !defined(HIGH_N)
+    /* kappa = 1: the exponent term's sum is ks times the specular sums, per channel */
+    const realv sr = ksr * total->sr, sg = ksg * total->sg, sb = ksb * total->sb;
+    realv se = WHERE(sr > sg, sr, sg);
+    se = WHERE(se > sb, se, sb);
+    const realv kmax = (realv)(R(1));
+#else
+    realv ks = WHERE(ksr > ksg, ksr, ksg);
     ks = WHERE(ks > ksb, ks, ksb);
+    const realv se = ks * total->eb, kmax = total->kmax;
+#endif
 #if defined(SHININESS_INT)
     const realv n = (realv)(R(SHININESS_INT));
 #else
@@ -419,10 +428,13 @@ PART realv pixel_bound(const shade_uniforms *u, const materials *mat, const sums
 #endif
 #if defined(HIGH_N)
     const realv term = sqrt(n) * EB_SQRT_N_RTOL;
+    const realv inflate = (realv)(R(1) + R(2) * EB_RTOL);
 #else
     const realv term = n * EB_N_RTOL;
+    /* S_k computed stands for the true one: its relative error is n n_rtol kappa_k */
+    const realv inflate = (R(1) + R(2) * EB_RTOL) * (R(1) + R(2) * term * kmax);
 #endif
-    e += term * (R(1) + R(2) * EB_RTOL) * spec_scale(mat, q) * ks * total->eb;
+    e += term * inflate * spec_scale(mat, q) * se;
 #endif
     return e;
 }

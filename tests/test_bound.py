@@ -106,3 +106,21 @@ def test_error_bound_arguments(shader, demo):
         shader.shade(g, mats, lights, error_bound=True, output="srgb8")
     with pytest.raises(TypeError, match="error_bound"):
         shader.shade(g, mats, lights, error_bound="yes")
+
+
+@pytest.mark.parametrize("model", ["phong", "blinn-phong"])
+def test_auto_escalates_culled_frames(shader, model):
+    """Tiled culling (cpu: the culling pass's lists; gpu target: one work-group per tile
+    building its list) re-shading listed tiles in float32 and float64."""
+    g, mats, _, cam = pp.scene.demo_scene(96, 64, lights=4)
+    rng = np.random.default_rng(3)
+    centre = np.asarray(cam.look_at, np.float64)
+    pos = centre + rng.uniform(-3, 3, (48, 3))
+    ranged = pp.PointLights(pos, rng.uniform(0.02, 0.1, (48, 3)), range=np.full(48, 4.0))
+    kw = dict(model=model, ambient_light=0.2)
+    ref = pp.reference.shade(g, mats, ranged, **kw)
+    for tol in (1e-4, 1e-5, 2e-6):
+        img = shader.shade(g, mats, ranged, precision="auto", tolerance=tol, culling=True, **kw)
+        assert shader.last_culling_stats is not None
+        assert np.abs(np.asarray(img, np.float64) - ref).max() <= shader.last_error_bound <= tol
+    assert "float64" in shader.last_precision or not shader.has_fp64
