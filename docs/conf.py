@@ -28,7 +28,7 @@ extensions = [
 sys.path.insert(0, str(Path(__file__).parent / "_ext"))
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
-exclude_patterns = ["_build", "gallery/*", "Thumbs.db", ".DS_Store"]
+exclude_patterns = ["_build", "_generated", "gallery/*", "Thumbs.db", ".DS_Store"]
 default_role = "literal"  # `name` in docstrings is code, as in Markdown
 # every cross-reference must resolve (-W makes a broken one fail the build), except types of
 # other libraries (no intersphinx: the build needs no network) and private base classes

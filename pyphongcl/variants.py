@@ -252,6 +252,20 @@ def all_specs(target="cpu"):
     if target not in TARGETS:
         raise ValueError(f"target: expected one of {TARGETS}, got {target!r}")
     rows = [(name, v.spec()) for name, v in representative_variants(target).items()]
+    # the error-bound builds (precision="auto", error_bound=True) and auto's tile re-shading
+    # (a group list; float64 over a float32 image stores float32)
+    for model in MODELS:
+        for precision in PRECISIONS:
+            m = model.replace("-", "_")
+            local = target == "gpu"
+            bound = Variant(precision=precision, model=model, target=target, tile_local=local,
+                            error_bound=True, **MATERIALS["pixel"], **LIGHTS["spot"])
+            again = Variant(precision=precision, model=model, target=target, error_bound=True,
+                            group_list=True, output="float32" if precision == "float64"
+                            else "float", **MATERIALS["highn"], **LIGHTS["point"])
+            rows += [(f"bound_{m}_{precision}", bound.canonical().spec()),
+                     (f"bound_{m}_{precision}_tiles", again.canonical().spec())]
+    rows.append(("bound_tile_max", spec_mod.bound_reduce()))
     for precision in PRECISIONS:
         for output in OUTPUTS:
             if output != "float":

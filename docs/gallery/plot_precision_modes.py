@@ -40,10 +40,12 @@ fig.colorbar(im, ax=axes[1, :], shrink=0.8, label="log10 error")
 plt.show()
 
 # %%
-# ``precision="auto"`` runs the cheapest mode whose bound is within the tolerance (half an
-# 8-bit level, 2.0e-3, by default). The bounds are a-priori, for the worst pixel the inputs
-# allow; in Blinn-Phong the exponent term is multiplied by 16 for the half vector's
-# condition, so here fast's and float32's bounds (above) exceed the tolerance, although
-# their measured errors are far below it:
+# ``precision="auto"`` shades in fast with the error bound computed with the frame (each
+# pixel's own, from the terms it sums) and re-shades only the tiles whose bound exceeds the
+# tolerance (half an 8-bit level, 2.0e-3, by default) in float32, then float64. The a-priori
+# bounds above assume the worst pixel the inputs allow (in Blinn-Phong a condition of 16 on
+# the exponent term); the frame's bound is the largest pixel's own:
 shader.shade(gbuf, materials, lights, precision="auto", **kw)
 print(shader.last_precision, shader.last_error_bound)
+_, bound = shader.shade(gbuf, materials, lights, precision="fast", error_bound=True, **kw)
+print("fast: frame bound", float(bound.max()))
