@@ -10,9 +10,11 @@ A plan is built per call and made in this order, each decision from the ones bef
                       planes of the frame's real type (float32 serves "float32" and "fast")
     inputs            the packed materials and lights (passes/shading.py scene_inputs; the
                       Shader's FrameMemo returns the last frame's while nothing has changed)
-    precision, error_bound   "auto" resolved: the cheapest mode whose a-priori bound
-                      (pyphongcl/precision.py) is at most the tolerance; explicit modes run
-                      as asked, with their bound (None where it cannot be formed)
+    precision, error_bound   "auto" resolved: fast, its tiles escalated by `run` (below);
+                      where tiles cannot be re-shaded in place, the cheapest mode whose
+                      a-priori bound (pyphongcl/precision.py) is at most the tolerance;
+                      explicit modes run as asked, with their a-priori bound (None where it
+                      cannot be formed), or with error_bound=True the frame's own
     tile, tiled, variant     the tile shape, whether the ranged lights are culled per tile,
                       the canonical shading Variant (one work-group per tile where it fits)
     parts             the launches: more lights than one launch may loop over are split
@@ -24,14 +26,23 @@ A plan is built per call and made in this order, each decision from the ones bef
 `run` then enqueues the passes on the plan's queue, each waiting for the one before: per part
 its tile lists (passes/culling.py; the cull) and its shading (the shading kernel reads the
 shadow maps of shadowed light sets, made beforehand by Shader.shadow_maps), then the encoding.
+With the bound (error_bound=True, or "auto"): its reduction to tile and frame maxima
+(passes/bound.py), and for "auto" the tiles above the tolerance shaded again in float32, then
+float64, in place; `run` then waits for the frame's bound.
 
 Parameters (Shader.enqueue_shade, Shader.shade):
 
-precision: "float64", "float32", "fast" (pyphongcl.variants.PRECISIONS) or "auto": the
-cheapest mode whose a-priori error bound for this scene (pyphongcl/precision.py: its exponents,
-lights, intensities and materials) is at most `tolerance`, the largest absolute error allowed
-in any channel, in linear units (default precision.DEFAULT_TOLERANCE, half an 8-bit level); a
-ValueError naming `tolerance` when no mode reaches it. "auto" that picks float64 for a
+precision: "float64", "float32", "fast" (pyphongcl.variants.PRECISIONS) or "auto": every
+pixel within `tolerance`, the largest absolute error allowed in any channel, in linear units
+(default precision.DEFAULT_TOLERANCE, half an 8-bit level), at the least cost: fast with the
+bound computed with the frame, the tiles above it re-shaded (passes/bound.py; precision then
+reads e.g. "fast+float64 on 3% of tiles"). Tolerances below precision.TILE_MIN_TOLERANCE,
+frames of several launches, encoded outputs and `out=` take the cheapest mode whose a-priori
+bound for this scene (pyphongcl/precision.py) is at most `tolerance`. A ValueError naming
+`tolerance` when no mode reaches it.
+
+error_bound: True computes each pixel's bound of |image - float64 reference| with the frame
+(output "float", not with `out=`): the image's `bound` (passes/bound.BoundPlanes). "auto" that picks float64 for a
 G-buffer uploaded in float32 makes its float64 planes once (from the host GBuffer, which holds
 the float64 data; a rasterised G-buffer widens its float32 planes on the device).
 
