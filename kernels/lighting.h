@@ -61,7 +61,7 @@ typedef struct {
 typedef struct {
     realv dr, dg, db, sr, sg, sb;
 #if defined(ERROR_BOUND)
-    realv eb, kmax;     /* the exponent term's sum, the largest kappa (kernels/bound.h) */
+    realv ebr, ebg, ebb, kmax;   /* the exponent term's sums, the largest kappa (bound.h) */
 #endif
 } sums;
 
@@ -69,7 +69,7 @@ static inline sums sums_zero(void) {
     sums s;
     s.dr = R(0); s.dg = R(0); s.db = R(0); s.sr = R(0); s.sg = R(0); s.sb = R(0);
 #if defined(ERROR_BOUND)
-    s.eb = R(0); s.kmax = R(1);
+    s.ebr = R(0); s.ebg = R(0); s.ebb = R(0); s.kmax = R(1);
 #endif
     return s;
 }
@@ -77,7 +77,7 @@ static inline void sums_add(sums *total, const sums *b) {
     total->dr += b->dr; total->dg += b->dg; total->db += b->db;
     total->sr += b->sr; total->sg += b->sg; total->sb += b->sb;
 #if defined(ERROR_BOUND)
-    total->eb += b->eb;
+    total->ebr += b->ebr; total->ebg += b->ebg; total->ebb += b->ebb;
     total->kmax = WHERE(total->kmax > b->kmax, total->kmax, b->kmax);
 #endif
 }
@@ -85,7 +85,7 @@ static inline void sums_add(sums *total, const sums *b) {
 #if defined(ERROR_BOUND)
 #include "bound.h"
 #else
-#define EB_LIGHT(b, q, imax, s, peak, sdot)
+#define EB_LIGHT(b, q, ir, ig, ib, s, peak, sdot)
 #endif
 #if defined(ERROR_BOUND) && defined(HIGH_N)
 #define EB_PEAK(lit, w) WHERE((lit), (w), R(0))   /* the weight S = 1 would give */
@@ -220,7 +220,7 @@ static inline void add_light(sums *b, const pixels *q, real ir, real ig, real ib
 #if defined(HAS_SPECULAR)
     const realv s = WHERE(ndl > R(0), SPEC_WEIGHT(spec_s(q, ndl, sdot, lx, ly, lz), dif), R(0));
     b->sr += ir * s; b->sg += ig * s; b->sb += ib * s;
-    EB_LIGHT(b, q, eb_max3(ir, ig, ib), s, EB_PEAK(ndl > R(0), SPEC_WEIGHT(R(1), dif)), sdot);
+    EB_LIGHT(b, q, ir, ig, ib, s, EB_PEAK(ndl > R(0), SPEC_WEIGHT(R(1), dif)), sdot);
 #endif
 }
 
@@ -245,7 +245,7 @@ static inline void add_light_att_dot(sums *b, const pixels *q, __global const re
 #if defined(HAS_SPECULAR)
     const realv s = WHERE(lit, SPEC_WEIGHT(spec_s(q, ndl, sdot, lx, ly, lz), cl) * atr, R(0));
     b->sr += in[0] * s; b->sg += in[stride] * s; b->sb += in[2 * stride] * s;
-    EB_LIGHT(b, q, eb_max3(in[0], in[stride], in[2 * stride]), s,
+    EB_LIGHT(b, q, in[0], in[stride], in[2 * stride], s,
              EB_PEAK(lit, SPEC_WEIGHT(R(1), cl) * atr), sdot);
 #endif
 }

@@ -411,16 +411,15 @@ PART realv pixel_bound(const shade_uniforms *u, const materials *mat, const sums
     const realv ksg = field(mat, KS_SRC, MAT_KS + 1, OFF_KS + 1);
     const realv ksb = field(mat, KS_SRC, MAT_KS + 2, OFF_KS + 2);
 #if defined(MODEL_PHONG) && !defined(HIGH_N)
-    /* kappa = 1: the exponent term's sum is ks times the specular sums, per channel */
-    const realv sr = ksr * total->sr, sg = ksg * total->sg, sb = ksb * total->sb;
-    realv se = WHERE(sr > sg, sr, sg);
-    se = WHERE(se > sb, se, sb);
-    const realv kmax = (realv)(R(1));
+    /* kappa = 1: the exponent term's sums are the specular sums times n_rtol */
+    const realv er = ksr * total->sr, eg = ksg * total->sg, eb = ksb * total->sb;
+    const realv rel = EB_N_RTOL;   /* S_k's relative error per unit of n */
 #else
-    realv ks = WHERE(ksr > ksg, ksr, ksg);
-    ks = WHERE(ks > ksb, ks, ksb);
-    const realv se = ks * total->eb, kmax = total->kmax;
+    const realv er = ksr * total->ebr, eg = ksg * total->ebg, eb = ksb * total->ebb;
+    const realv rel = total->kmax * (EB_N_RTOL + EB_KAPPA2 * total->kmax) - EB_KAPPA2;
 #endif
+    realv se = WHERE(er > eg, er, eg);
+    se = WHERE(se > eb, se, eb);
 #if defined(SHININESS_INT)
     const realv n = (realv)(R(SHININESS_INT));
 #else
@@ -429,10 +428,13 @@ PART realv pixel_bound(const shade_uniforms *u, const materials *mat, const sums
 #if defined(HIGH_N)
     const realv term = sqrt(n) * EB_SQRT_N_RTOL;
     const realv inflate = (realv)(R(1) + R(2) * EB_RTOL);
+#elif defined(MODEL_PHONG)
+    const realv term = n;
+    /* S_k computed stands for the true one: its relative error is n rel */
+    const realv inflate = (R(1) + R(2) * EB_RTOL) * (R(1) + R(2) * n * rel) * EB_N_RTOL;
 #else
-    const realv term = n * EB_N_RTOL;
-    /* S_k computed stands for the true one: its relative error is n n_rtol kappa_k */
-    const realv inflate = (R(1) + R(2) * EB_RTOL) * (R(1) + R(2) * term * kmax);
+    const realv term = n;
+    const realv inflate = (R(1) + R(2) * EB_RTOL) * (R(1) + R(2) * n * rel);
 #endif
     e += term * inflate * spec_scale(mat, q) * se;
 #endif

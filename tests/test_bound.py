@@ -28,7 +28,7 @@ def demo():
 def test_kernel_figures_are_precision_py_figures():
     text = (ROOT / "kernels" / "bound.h").read_text()
     got = [(k, float(v)) for k, v in re.findall(r"#define EB_(\w+) RC\(([-0-9.e]+)\)", text)
-           if k != "U"]
+           if k not in ("U", "KAPPA2")]
     e64, e32, fast = (pp.precision.MODE_ERRORS[m] for m in ("float64", "float32", "fast"))
     acc = pp.precision.FAST_ACCURATE_RSQRT
     want = [("ATOL", e64.atol), ("RTOL", e64.rtol), ("N_RTOL", e64.n_rtol),

@@ -95,9 +95,12 @@ def test_half_an_8bit_level_picks_fast_up_to_n_100(shader, model, n):
 
 def test_tight_tolerances_need_float32_then_float64(shader):
     g, mat, lights = _typical(np.random.default_rng(2), 32.0)
+    # the frame's own bound: fast meets 1e-4 here; below fast's atol (1e-5) every tile is
+    # shaded again in float32
     shader.shade(g, mat, lights, precision="auto", tolerance=1e-4)
-    assert shader.last_precision.startswith("fast+float32 on ")   # only the tiles above it
-    assert "float64" not in shader.last_precision
+    assert shader.last_precision.startswith("fast") and "float64" not in shader.last_precision
+    shader.shade(g, mat, lights, precision="auto", tolerance=5e-6)
+    assert shader.last_precision.startswith("fast+float32 on 100% of tiles")
     if not shader.has_fp64:
         with pytest.raises(ValueError, match="tolerance"):
             shader.shade(g, mat, lights, precision="auto", tolerance=1e-8)
