@@ -25,7 +25,7 @@ import pyphongcl as pp
 from .table import format_table
 
 WIDTH, HEIGHT, LIGHTS = 480, 300, 32
-REPEATS = 3
+REPEATS = 9
 
 
 def scenes():
