@@ -323,9 +323,10 @@ class FramePlan:
             waits = [event]
         if self.bound is not None:
             event = self.bound.reduce(q, waits)
-            if self.auto_tiles:
+            if self.auto_tiles:   # the frame's bound from its tiles' (one read a pass)
                 event = self._escalate(event, keep)
-            self.error_bound = self.bound.frame_max(q)   # the frame's own (blocking)
+            else:
+                self.error_bound = self.bound.frame_max(q)   # the frame's own (blocking)
             waits = [event]
         if self.encoded is not None:
             event = shading.enqueue_encode(context, q, dev, self.encoded, self.shade_buf,
@@ -343,8 +344,9 @@ class FramePlan:
         ValueError naming `tolerance` where float64 leaves a tile above it."""
         s, q, dev, bp, part = self.shader, self.queue, self.dev, self.bound, self.parts[0]
         passes, n_tiles = [], bp.tiles_x * bp.tiles_y
+        tiles = bp.tile_maxima(q).ravel()
         for mode in bound_mod.next_modes(self.precision, s):
-            bad = np.flatnonzero(bp.tile_maxima(q).ravel() > self.tolerance)
+            bad = np.flatnonzero(tiles > self.tolerance)
             if not bad.size:
                 break
             planes = dev.planes(real_type(mode), q, [event])
@@ -361,7 +363,8 @@ class FramePlan:
             keep += part_keep + ([lists] if lists is not None else [])
             event = bp.reduce(q, [event])
             passes.append((mode, bad.size / n_tiles))
-        worst = bp.frame_max(q)
+            tiles = bp.tile_maxima(q).ravel()
+        self.error_bound = worst = float(tiles.max(initial=0.0))
         if worst > self.tolerance:
             raise ValueError(f"tolerance: {self.tolerance:.3g} is below this frame's error "
                              f"bound in the most accurate mode ({worst:.3g}); raise it, or "
