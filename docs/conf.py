@@ -37,6 +37,8 @@ nitpick_ignore_regex = [
     ("py:class", r"(numpy|np|pyopencl|cl|trimesh|OpenImageIO|dask|distributed)(\..*)?"),
     ("py:class", r"(numpy\.)?typing\..*|ArrayLike|NDArray|npt\..*"),
     ("py:class", r"pyphongcl(\.\w+)*\._\w+"),
+    # the standard library's types (no intersphinx) and the typed modules' local aliases
+    ("py:class", r"(os|pathlib|collections\.abc|typing)\.\w+|Path|Array"),
 ]
 
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
