@@ -38,7 +38,8 @@ nitpick_ignore_regex = [
     ("py:class", r"(numpy\.)?typing\..*|ArrayLike|NDArray|npt\..*"),
     ("py:class", r"pyphongcl(\.\w+)*\._\w+"),
     # the standard library's types (no intersphinx) and the typed modules' local aliases
-    ("py:class", r"(os|pathlib|collections\.abc|typing)\.\w+|Path|Array"),
+    ("py:class", r"(os|pathlib|collections\.abc|typing)\.\w+|Path|Array|Self"),
+    ("py:class", r"ShadowMaps"),   # pyphongcl.lights' alias of a set's shadow_maps argument
 ]
 
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]

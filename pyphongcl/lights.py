@@ -50,10 +50,21 @@ spot = t^2 (3 - 2 t) (smooth, C1 at both cone edges); inner == outer is a hard e
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ._validate import as_float_array, require_finite, require_nonnegative
+
+if TYPE_CHECKING:   # names for the annotations only; the shadows import stays lazy (_shadow_maps)
+    from typing_extensions import Self
+
+    from .shadows import ShadowMap
+
+#: shadow_maps of a light set: None (no shadows), one ShadowMap (one light) or one per light
+ShadowMaps = Union["ShadowMap", Sequence["ShadowMap"], None]
 
 FALLOFFS = ("none", "linear", "inverse-square")
 #: default inverse-square guard distance, as a fraction of the range
@@ -176,14 +187,17 @@ def _shadow_maps(kind, maps, count):
 class _ShadowCasting:
     """What every light set shares: optional shadow maps, one per light (pyphongcl.shadows)."""
 
-    shadow_maps = None
+    shadow_maps: tuple[ShadowMap, ...] | None = None
+
+    if TYPE_CHECKING:   # every light set defines it (with_shadow_maps needs it)
+        def __len__(self) -> int: ...
 
     @property
-    def shadowed(self):
+    def shadowed(self) -> bool:
         """True if the set has shadow maps (its lights are shaded in the shadowed loop)."""
         return self.shadow_maps is not None
 
-    def with_shadow_maps(self, maps):
+    def with_shadow_maps(self, maps: ShadowMaps) -> Self:
         """A copy of this set with `maps` (one ShadowMap per light; None: no shadows)."""
         out = object.__new__(type(self))
         out.__dict__.update(self.__dict__)
@@ -194,11 +208,14 @@ class _ShadowCasting:
 class _PositionedLights(_ShadowCasting):
     """What point and spot lights share: K positions, an optional range."""
 
+    position: np.ndarray
+    range: np.ndarray | None
+
     @property
-    def ranged(self):
+    def ranged(self) -> bool:
         return self.range is not None
 
-    def __len__(self):
+    def __len__(self) -> int:
         return self.position.shape[0]
 
 
@@ -212,15 +229,17 @@ class PointLights(_PositionedLights):
     d_min = PHYSICAL_MIN_DISTANCE); shadow_maps: None, or one ShadowMap per light
     (pyphongcl.shadows: six faces each, as shader.shadow_maps makes them)."""
 
-    def __init__(self, position, intensity, range=None, falloff="none", falloff_start=None,
-                 min_distance=None, shadow_maps=None):
+    def __init__(self, position: ArrayLike, intensity: ArrayLike, range: ArrayLike | None = None,
+                 falloff: str = "none", falloff_start: ArrayLike | None = None,
+                 min_distance: ArrayLike | None = None,
+                 shadow_maps: ShadowMaps = None) -> None:
         self.position, self.intensity = _light_arrays("PointLights", "position", position,
                                                       intensity)
         self.range, self.falloff, self.falloff_start, self.min_distance = _range_falloff(
             "PointLights", len(self.position), range, falloff, falloff_start, min_distance)
         self.shadow_maps = _shadow_maps("PointLights", shadow_maps, len(self.position))
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         extra = f", range, falloff={self.falloff!r}" if self.ranged else ""
         return f"PointLights({len(self)} lights{extra})"
 
@@ -232,8 +251,11 @@ class SpotLights(_PositionedLights):
     min_distance as for PointLights (range=None: unbounded, never culled); shadow_maps: None,
     or one ShadowMap per light (pyphongcl.shadows)."""
 
-    def __init__(self, position, direction, intensity, inner_angle, outer_angle, range=None,
-                 falloff="none", falloff_start=None, min_distance=None, shadow_maps=None):
+    def __init__(self, position: ArrayLike, direction: ArrayLike, intensity: ArrayLike,
+                 inner_angle: ArrayLike, outer_angle: ArrayLike, range: ArrayLike | None = None,
+                 falloff: str = "none", falloff_start: ArrayLike | None = None,
+                 min_distance: ArrayLike | None = None,
+                 shadow_maps: ShadowMaps = None) -> None:
         self.position, self.intensity = _light_arrays("SpotLights", "position", position,
                                                       intensity)
         k = len(self.position)
@@ -257,7 +279,7 @@ class SpotLights(_PositionedLights):
             "SpotLights", k, range, falloff, falloff_start, min_distance)
         self.shadow_maps = _shadow_maps("SpotLights", shadow_maps, k)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"SpotLights({len(self)} lights)"
 
 
@@ -265,20 +287,21 @@ class DirectionalLights(_ShadowCasting):
     """J directional lights: `direction` (J, 3) the light travels (normalised here), `intensity`;
     shadow_maps: None, or one ShadowMap per light (pyphongcl.shadows)."""
 
-    def __init__(self, direction, intensity, shadow_maps=None):
+    def __init__(self, direction: ArrayLike, intensity: ArrayLike,
+                 shadow_maps: ShadowMaps = None) -> None:
         d, self.intensity = _light_arrays("DirectionalLights", "direction", direction, intensity)
         self.direction = _unit("DirectionalLights", d)
         self.shadow_maps = _shadow_maps("DirectionalLights", shadow_maps, len(d))
 
-    def __len__(self):
+    def __len__(self) -> int:
         return self.direction.shape[0]
 
     @property
-    def to_light(self):
+    def to_light(self) -> np.ndarray:
         """Unit vectors from the surface toward each light (the L of the model)."""
         return -self.direction
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"DirectionalLights({len(self)} lights)"
 
 
