@@ -76,12 +76,12 @@ class Shader:
         #: the last frame's packed inputs, reused while unchanged (pyphongcl/passes/memo.py)
         self._memo = FrameMemo()
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"Shader({self.device.name.strip()!r} on {self.device.platform.name.strip()!r}, "
                 f"target={self.target!r})")
 
     @property
-    def fast_rsqrt_kind(self):
+    def fast_rsqrt_kind(self) -> int:
         """kernels/common.h RSQRT_KIND of this device's fast kernels (a probe, once): which
         reciprocal square root their light loop uses; the error bounds depend on it."""
         if self._fast_rsqrt_kind is None:
@@ -89,7 +89,7 @@ class Shader:
         return self._fast_rsqrt_kind
 
     @property
-    def has_fp64(self):
+    def has_fp64(self) -> bool:
         return "cl_khr_fp64" in self.device.extensions
 
     # -- G-buffer pass ------------------------------------------------------------------------
@@ -155,7 +155,7 @@ class Shader:
                              use_culling(culling, inputs.ranged))
 
     @property
-    def last_culling_stats(self):
+    def last_culling_stats(self) -> culling_mod.CullingStats | None:
         """pyphongcl.culling.CullingStats of the last culled frame (reads the per-tile counts
         back, blocking), or None if the last frame was not culled."""
         if not self._frame_tile_lists:
