@@ -40,6 +40,8 @@ nitpick_ignore_regex = [
     # the standard library's types (no intersphinx) and the typed modules' local aliases
     ("py:class", r"(os|pathlib|collections\.abc|typing)\.\w+|Path|Array|Self"),
     ("py:class", r"ShadowMaps"),   # pyphongcl.lights' alias of a set's shadow_maps argument
+    # pyphongcl/passes/ internals (not in the API reference) named by pyphongcl.precision's hints
+    ("py:class", r"DevicePlanes|ShadingInputs"),
 ]
 
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]

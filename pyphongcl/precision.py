@@ -40,13 +40,22 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Collection
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .layout import MATERIAL
 from .lights import FALLOFFS
 from .materials import specular_normalisation
 from .variants import HIGH_N_MIN
+
+if TYPE_CHECKING:   # names for the annotations only (passes/ imports this module)
+    import pyopencl as cl
+
+    from .passes.shading import ShadingInputs
+    from .passes.upload import DeviceGBuffer, DevicePlanes
 
 #: default tolerance of precision="auto": half an 8-bit level, in linear units
 DEFAULT_TOLERANCE = 0.5 / 255
@@ -70,7 +79,7 @@ class ModeError:
     n_rtol: float
     sqrt_n_rtol: float
 
-    def exponent_term(self, n, high_n):
+    def exponent_term(self, n: float, high_n: bool) -> float:
         """The exponent's factor on kappa * spec (classic) or kappa * peak (HIGH_N)."""
         return math.sqrt(n) * self.sqrt_n_rtol if high_n else n * self.n_rtol
 
@@ -88,7 +97,7 @@ FAST_ACCURATE_RSQRT = ModeError(atol=1e-5, rtol=1e-4, n_rtol=2e-6, sqrt_n_rtol=1
 ACCURATE_RSQRT_KINDS = (1, 4, 5)
 
 
-def mode_error(precision, rsqrt_kind=None):
+def mode_error(precision: str, rsqrt_kind: int | None = None) -> ModeError:
     """The ModeError of `precision` on a device whose fast kernels use RSQRT_KIND
     `rsqrt_kind` (None: the portable figure)."""
     if precision == "fast" and rsqrt_kind in ACCURATE_RSQRT_KINDS:
@@ -98,7 +107,7 @@ def mode_error(precision, rsqrt_kind=None):
 
 
 
-def rsqrt_kind(context, precision, target="cpu"):
+def rsqrt_kind(context: cl.Context, precision: str, target: str = "cpu") -> int:
     """kernels/common.h's RSQRT_KIND for `precision` and `target` on the device of `context`
     (a probe kernel, run once per context, mode and target): which reciprocal square root
     the light loop uses there."""
@@ -106,7 +115,7 @@ def rsqrt_kind(context, precision, target="cpu"):
 
     from . import _cl, spec
 
-    def probe():
+    def probe() -> int:
         k = _cl.kernel(context, spec.rsqrt_probe(precision, target), "kind")
         queue = cl.CommandQueue(context)
         buf = cl.Buffer(context, cl.mem_flags.WRITE_ONLY, 4)
@@ -118,7 +127,7 @@ def rsqrt_kind(context, precision, target="cpu"):
     return _cl.context_cache(context).memo(("rsqrt_kind", precision, target), probe)
 
 
-def uses_high_n(precision, n_max):
+def uses_high_n(precision: str, n_max: float) -> bool:
     """Whether the variant for exponents up to `n_max` computes the complement (HIGH_N)."""
     return n_max > HIGH_N_MIN[precision]
 
@@ -134,7 +143,7 @@ class SceneMaxima:
     n_max: float
     background: np.ndarray
 
-    def bound(self, precision, model, rsqrt_kind=None):
+    def bound(self, precision: str, model: str, rsqrt_kind: int | None = None) -> float:
         """The a-priori bound of the largest absolute error in any channel (rsqrt_kind: see
         mode_error)."""
         e = mode_error(precision, rsqrt_kind)
@@ -145,7 +154,9 @@ class SceneMaxima:
         return float(max(np.max(per, initial=0.0), np.max(bg, initial=0.0)))
 
 
-def scene_maxima(dev, planes, inputs, model, ambient, background, energy_conserving):
+def scene_maxima(dev: DeviceGBuffer, planes: DevicePlanes, inputs: ShadingInputs, model: str,
+                 ambient: ArrayLike, background: ArrayLike,
+                 energy_conserving: bool) -> SceneMaxima:
     """SceneMaxima of a frame: `inputs` a passes.shading.ShadingInputs (its table and lights),
     `dev`/`planes` the G-buffer and its checks (the per-pixel planes' maxima)."""
     table = inputs.table
@@ -183,7 +194,8 @@ def scene_maxima(dev, planes, inputs, model, ambient, background, energy_conserv
     return SceneMaxima(value, peak, n_max, np.abs(np.asarray(background, np.float64)))
 
 
-def choose(maxima, model, tolerance, available, rsqrt_kind=None):
+def choose(maxima: SceneMaxima, model: str, tolerance: float, available: Collection[str],
+           rsqrt_kind: int | None = None) -> tuple[str, float]:
     """(mode, bound): the cheapest of `available` (in BY_COST order) whose scene bound is at
     most `tolerance`; a ValueError naming `tolerance` when none is. rsqrt_kind: the fast
     kernels' RSQRT_KIND on this device (mode_error)."""
@@ -194,7 +206,7 @@ def choose(maxima, model, tolerance, available, rsqrt_kind=None):
         bounds[mode] = maxima.bound(mode, model, rsqrt_kind)
         if bounds[mode] <= tolerance:
             return mode, bounds[mode]
-    best = min(bounds, key=bounds.get)
+    best = min(bounds, key=bounds.get)  # type: ignore[arg-type]  # every key is present
     raise ValueError(f"tolerance: {float(tolerance):.3g} is below every available mode's "
                      f"error bound for this scene (the tightest: {best} {bounds[best]:.3g}; "
                      + ", ".join(f"{m} {b:.3g}" for m, b in bounds.items())

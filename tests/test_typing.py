@@ -20,5 +20,6 @@ def test_mypy_clean_on_the_typed_modules():
     out, err, status = api.run(["--config-file", str(ROOT / "pyproject.toml"),
                                 "--no-incremental"] + [str(ROOT / p) for p in (
         "pyphongcl/io", "pyphongcl/meshes", "pyphongcl/config.py", "pyphongcl/materials.py",
-        "pyphongcl/gbuffer.py", "pyphongcl/lights.py", "pyphongcl/shader.py")])
+        "pyphongcl/gbuffer.py", "pyphongcl/lights.py", "pyphongcl/shader.py",
+        "pyphongcl/precision.py")])
     assert status == 0, out + err
