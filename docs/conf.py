@@ -35,13 +35,13 @@ default_role = "literal"  # `name` in docstrings is code, as in Markdown
 nitpicky = True
 nitpick_ignore_regex = [
     ("py:class", r"(numpy|np|pyopencl|cl|trimesh|OpenImageIO|dask|distributed)(\..*)?"),
-    ("py:class", r"(numpy\.)?typing\..*|ArrayLike|NDArray|npt\..*"),
+    ("py:class", r"(numpy\.)?typing\..*|ArrayLike|DTypeLike|NDArray|npt\..*"),
     ("py:class", r"pyphongcl(\.\w+)*\._\w+"),
     # the standard library's types (no intersphinx) and the typed modules' local aliases
     ("py:class", r"(os|pathlib|collections\.abc|typing)\.\w+|Path|Array|Self"),
     ("py:class", r"ShadowMaps"),   # pyphongcl.lights' alias of a set's shadow_maps argument
-    # pyphongcl/passes/ internals (not in the API reference) named by pyphongcl.precision's hints
-    ("py:class", r"DevicePlanes|ShadingInputs"),
+    # internals (not in the API reference) named by pyphongcl.precision's and culling's hints
+    ("py:class", r"DevicePlanes|ShadingInputs|RangedLights"),
 ]
 
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]

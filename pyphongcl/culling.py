@@ -35,11 +35,19 @@ float rounding in the device test never rejects a light the kernel's exact d^2 <
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyopencl as cl
+from numpy.typing import ArrayLike, DTypeLike
 
 from ._validate import plain
+
+if TYPE_CHECKING:   # names for the annotations only
+    from typing_extensions import TypeGuard
+
+    from .lights import RangedLights
 
 #: fine-tile list capacity (lights per tile) when Shader(tile_capacity=None)
 DEFAULT_CAPACITY = 1024
@@ -57,9 +65,9 @@ RADIUS_REL_MARGIN = 2e-4
 RADIUS_ABS_MARGIN = 4e-6
 
 
-def tile_shape(tile):
+def tile_shape(tile: int | Sequence[int]) -> tuple[int, int]:
     """tile: an int or (width, height) -> (tile_w, tile_h), validated."""
-    def integer(v):
+    def integer(v: object) -> TypeGuard[int]:
         return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
 
     if integer(tile):
@@ -74,7 +82,7 @@ def tile_shape(tile):
     return tw, th
 
 
-def bounding_spheres(ranged, origin):
+def bounding_spheres(ranged: RangedLights, origin: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """(centre (K, 3) camera-relative, radius (K,)) of each ranged light's reach, float64."""
     c = ranged.position - np.asarray(origin, np.float64)
     r = ranged.range.astype(np.float64).copy()
@@ -89,7 +97,8 @@ def bounding_spheres(ranged, origin):
     return c, r
 
 
-def sphere_planes(ranged, origin, dtype, scale=1.0):
+def sphere_planes(ranged: RangedLights, origin: ArrayLike, dtype: DTypeLike,
+                  scale: float = 1.0) -> tuple[np.ndarray, np.ndarray, int]:
     """The 4 planes (cx, cy, cz, r^2 inflated) padded to a multiple of 16 with r^2 = -1, and
     the light indices; in the device frame (x - origin) * scale (scale: a power of two, see
     pyphongcl/passes/upload.py DeviceGBuffer.scale)."""
@@ -128,30 +137,30 @@ class CullingStats:
     coarse_overflow_tiles: int
     n_ranged: int
     n_unranged: int
-    shaded: np.ndarray = None
+    shaded: np.ndarray = None   # type: ignore[assignment]  # __post_init__ fills it
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.shaded is None:
             self.shaded = np.where(self.counts > self.capacity, self.n_ranged, self.counts)
 
     @property
-    def mean_lights_per_tile(self):
+    def mean_lights_per_tile(self) -> float:
         """Mean over the tiles that hold at least one valid pixel."""
         occupied = self.valid > 0
         return float(self.counts[occupied].mean()) if occupied.any() else 0.0
 
     @property
-    def max_lights_per_tile(self):
+    def max_lights_per_tile(self) -> int:
         return int(self.counts.max(initial=0))
 
     @property
-    def evaluations(self):
+    def evaluations(self) -> int:
         """Light-pixel evaluations of ranged lights over valid pixels (overflowed tiles count
         every ranged light), plus the unranged lights at every valid pixel."""
         return int((self.shaded.astype(np.int64) * self.valid).sum()
                    + self.n_unranged * int(self.valid.sum()))
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         """One line: the per-tile arrays summarised, not printed."""
         ty, tx = self.counts.shape
         tw, th = self.tile
@@ -164,7 +173,7 @@ class CullingStats:
                 f"{self.evaluations:,} light-pixel evaluations)")
 
 
-def merge_stats(parts, n_unranged=None):
+def merge_stats(parts: Sequence[CullingStats], n_unranged: int | None = None) -> CullingStats:
     """One CullingStats for a frame culled in several launches (its ranged lights split):
     counts and shaded summed per tile, overflow_tiles the tiles that overflowed in any launch;
     n_unranged: the frame's unranged lights (default: summed over the parts)."""
@@ -174,15 +183,17 @@ def merge_stats(parts, n_unranged=None):
     over = np.zeros(first.counts.shape, bool)
     for p in parts:
         over |= p.counts > p.capacity
-    return CullingStats(first.tile, sum(p.counts for p in parts), first.valid, first.capacity,
+    return CullingStats(first.tile, sum(p.counts for p in parts),  # type: ignore[arg-type]
+                        first.valid, first.capacity,
                         int(np.count_nonzero(over)),
                         sum(p.coarse_overflow_tiles for p in parts),
                         sum(p.n_ranged for p in parts),
                         sum(p.n_unranged for p in parts) if n_unranged is None else n_unranged,
-                        sum(p.shaded for p in parts))
+                        sum(p.shaded for p in parts))  # type: ignore[arg-type]
 
 
-def heatmap(counts, tile, height, width, vmax=None):
+def heatmap(counts: ArrayLike, tile: int | Sequence[int], height: int, width: int,
+            vmax: float | None = None) -> np.ndarray:
     """An (height, width, 3) float32 RGB image of per-tile light counts: black (0 lights)
     through blue, green and yellow to white at vmax (default: the largest count). Linear RGB
     in [0, 1], ready for pp.io.write_image."""
@@ -206,15 +217,21 @@ class TileLists:
     """Device buffers of one frame's culling: per-tile counts and index lists (and the
     intermediate bounds), with the events of the passes."""
 
-    def __init__(self, tile, tiles_x, tiles_y, capacity, counts, lists, valid, events,
-                 coarse=None, n_ranged=0, n_unranged=0, queue=None, keep=()):
+    queue: cl.CommandQueue   # every caller passes one (stats reads the counts back with it)
+
+    def __init__(self, tile: tuple[int, int], tiles_x: int, tiles_y: int, capacity: int,
+                 counts: cl.Buffer, lists: cl.Buffer, valid: cl.Buffer,
+                 events: Sequence[cl.Event], coarse: tuple[cl.Buffer, int, int] | None = None,
+                 n_ranged: int = 0, n_unranged: int = 0, queue: cl.CommandQueue | None = None,
+                 keep: Iterable[Any] = ()) -> None:
         self.tile, self.tiles_x, self.tiles_y = tile, tiles_x, tiles_y
         self.keep = list(keep)   # pooled intermediates, alive as long as the lists
         self.capacity, self.counts, self.lists, self.valid = capacity, counts, lists, valid
         self.events, self.coarse = events, coarse
-        self.n_ranged, self.n_unranged, self.queue = n_ranged, n_unranged, queue
+        self.n_ranged, self.n_unranged = n_ranged, n_unranged
+        self.queue = queue   # type: ignore[assignment]  # the class's `queue` says why
 
-    def stats(self):
+    def stats(self) -> CullingStats:
         """Read the counts back (blocking) as CullingStats."""
         n = self.tiles_x * self.tiles_y
         counts = np.empty(n, np.int32)
