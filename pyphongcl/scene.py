@@ -7,6 +7,7 @@ rasteriser: `demo_gbuffer` is also the benchmark's structured scene.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ._validate import as_float_array, require_finite
 from .gbuffer import GBuffer
@@ -18,8 +19,8 @@ class Camera:
     """Pinhole camera: position, look_at, up, vertical field of view in degrees, image size.
     Pixel centres are at +0.5; row 0 is the top of the image."""
 
-    def __init__(self, position, look_at, up=(0.0, 1.0, 0.0), fov_y=45.0, width=640,
-                 height=480):
+    def __init__(self, position: ArrayLike, look_at: ArrayLike, up: ArrayLike = (0.0, 1.0, 0.0),
+                 fov_y: float = 45.0, width: int = 640, height: int = 480) -> None:
         self.position = as_float_array("Camera.position", position, ndim=1)
         self.look_at = as_float_array("Camera.look_at", look_at, ndim=1)
         self.up = as_float_array("Camera.up", up, ndim=1)
@@ -44,7 +45,7 @@ class Camera:
         self.right = right / np.linalg.norm(right)
         self.true_up = np.cross(self.right, self.forward)
 
-    def ray_directions(self):
+    def ray_directions(self) -> np.ndarray:
         """(H, W, 3) unit ray directions through the pixel centres."""
         t = np.tan(np.radians(self.fov_y) / 2.0)
         aspect = self.width / self.height
