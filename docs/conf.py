@@ -39,7 +39,7 @@ nitpick_ignore_regex = [
     ("py:class", r"pyphongcl(\.\w+)*\._\w+"),
     # the standard library's types (no intersphinx) and the typed modules' local aliases
     ("py:class", r"(os|pathlib|collections\.abc|typing)\.\w+|Path|Array|Self"),
-    ("py:class", r"ShadowMaps"),   # pyphongcl.lights' alias of a set's shadow_maps argument
+    ("py:class", r"ShadowMaps|LightSets"),   # lights.py and reference.py aliases of arguments
     # internals (not in the API reference) named by pyphongcl.precision's and culling's hints
     ("py:class", r"DevicePlanes|ShadingInputs|RangedLights"),
 ]

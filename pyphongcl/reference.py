@@ -34,12 +34,23 @@ difference instead of being mirrored in both.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, Union
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .gbuffer import GBuffer
 from .lights import FALLOFFS, DirectionalLights, PointLights, SpotLights, light_sets
 from .materials import Material, collect_materials, specular_normalisation
 from ._validate import rgb
+
+if TYPE_CHECKING:   # a name for the annotations only
+    from .shadows import ShadowMap
+
+_LightSet = Union[PointLights, SpotLights, DirectionalLights]
+#: what `lights` takes (as Shader.shade): None, one light set, or a list or tuple of them
+LightSets = Union[_LightSet, list[_LightSet], tuple[_LightSet, ...], None]
 
 #: lights evaluated together: bounds memory to pixels * LIGHT_BATCH float64 temporaries
 LIGHT_BATCH = 32
@@ -92,7 +103,9 @@ def _pixel_materials(gbuf, materials, model):
     return ka, kd, ks, n, specular_normalisation(n, model)
 
 
-def attenuation(d, range, falloff="none", falloff_start=0.0, min_distance=None):
+def attenuation(d: ArrayLike, range: ArrayLike, falloff: str = "none",
+                falloff_start: ArrayLike = 0.0,
+                min_distance: ArrayLike | None = None) -> np.ndarray:
     """Distance attenuation att(d) of one falloff model (float64, broadcasting); 0 where
     d > range. See pyphongcl.lights for the formulas."""
     d = np.asarray(d, np.float64)
@@ -112,7 +125,7 @@ def attenuation(d, range, falloff="none", falloff_start=0.0, min_distance=None):
     return np.where(inside, att, 0.0)
 
 
-def spot_factor(cos_t, cos_inner, cos_outer):
+def spot_factor(cos_t: ArrayLike, cos_inner: ArrayLike, cos_outer: ArrayLike) -> np.ndarray:
     """Smooth cone falloff: t = saturate((cos_t - cos_outer) / (cos_inner - cos_outer)),
     t^2 (3 - 2t); a hard edge (cos_inner == cos_outer) gives 1 where cos_t > cos_outer."""
     cos_t, ci, co = (np.asarray(x, np.float64) for x in (cos_t, cos_inner, cos_outer))
@@ -123,7 +136,8 @@ def spot_factor(cos_t, cos_inner, cos_outer):
     return t * t * (3.0 - 2.0 * t)
 
 
-def shadow_visibility(shadow_map, points, normals, to_light):
+def shadow_visibility(shadow_map: ShadowMap, points: ArrayLike, normals: ArrayLike,
+                      to_light: ArrayLike) -> np.ndarray:
     """(P,) visibility in [0, 1] of world `points` (P, 3) with unit `normals` for a light
     whose unit vectors toward it are `to_light` (P, 3), from `shadow_map` (a ShadowMap): the
     test of pyphongcl.shadows (face farthest inside, normal offset, bias, n x n PCF), float64."""
@@ -184,15 +198,20 @@ def _visibility(ls, k, P, N, L):
     return np.stack([shadow_visibility(mp, P, N, L[:, j]) for j, mp in enumerate(maps)], axis=1)
 
 
-def shade(gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0), model="phong",
-          background=(0.0, 0.0, 0.0), energy_conserving=False):
+def shade(gbuffer: GBuffer, materials: Material | Sequence[Material] | None = None,
+          lights: LightSets = None, ambient_light: ArrayLike = (0.0, 0.0, 0.0),
+          model: str = "phong", background: ArrayLike = (0.0, 0.0, 0.0),
+          energy_conserving: bool = False) -> np.ndarray:
     """Float64 reference image (H, W, 3) for the same arguments as Shader.shade."""
     return shade_with_condition(gbuffer, materials, lights, ambient_light, model, background,
                                 energy_conserving)[0]
 
 
-def shade_with_condition(gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
-                         model="phong", background=(0.0, 0.0, 0.0), energy_conserving=False):
+def shade_with_condition(gbuffer: GBuffer,
+                         materials: Material | Sequence[Material] | None = None,
+                         lights: LightSets = None, ambient_light: ArrayLike = (0.0, 0.0, 0.0),
+                         model: str = "phong", background: ArrayLike = (0.0, 0.0, 0.0),
+                         energy_conserving: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(image, weighted): the reference image and the same sum with every specular term
     multiplied by its base's condition number kappa >= 1, for error bounds in float32.
 
@@ -223,6 +242,7 @@ def shade_with_condition(gbuffer, materials=None, lights=None, ambient_light=(0.
           else np.asarray(gbuf.ambient_light, np.float64).reshape(npx, 3))
 
     sets = light_sets(lights)
+    ls: Any   # the three loops below go over sets of different types under this one name
     # the kernel's three loops, in its order: unranged point lights, ranged point lights and
     # spot lights (in the order given), directional lights
     point_sets = [s for s in sets if isinstance(s, PointLights) and s.range is None]

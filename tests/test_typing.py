@@ -22,5 +22,5 @@ def test_mypy_clean_on_the_typed_modules():
         "pyphongcl/io", "pyphongcl/meshes", "pyphongcl/config.py", "pyphongcl/materials.py",
         "pyphongcl/gbuffer.py", "pyphongcl/lights.py", "pyphongcl/shader.py",
         "pyphongcl/precision.py", "pyphongcl/culling.py",
-        "pyphongcl/scene.py")])
+        "pyphongcl/scene.py", "pyphongcl/reference.py")])
     assert status == 0, out + err
