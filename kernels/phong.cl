@@ -130,9 +130,12 @@ static inline float from_ordered_int(int i) { return as_float(i ^ ((i >> 31) & 0
  * line once it holds a call). */
 #define PART static inline __attribute__((always_inline))
 
-/* Load and normalise a work-item's position, normal and view (pixels q, all but n). */
-PART pixels load_pixels(__global const shade_uniforms *u, int g, __global const real *position,
-                        __global const real *normal, __global const real *view) {
+/* Load and normalise a work-item's position, normal and view (pixels q, all but n). Filled
+ * through a pointer, not returned: an inlined struct return (sret) leaves
+ * llvm.experimental.noalias.scope.decl calls that Oclgrind cannot run. */
+PART void load_pixels(pixels *qp, __global const shade_uniforms *u, int g,
+                      __global const real *position, __global const real *normal,
+                      __global const real *view) {
     const int plane = u->plane;
     pixels q;
     q.px = VLOAD(position, g);
@@ -182,7 +185,7 @@ PART pixels load_pixels(__global const shade_uniforms *u, int g, __global const 
 #if defined(MODEL_PHONG)
     q.rx = R(2) * q.ndv * nx - vx; q.ry = R(2) * q.ndv * ny - vy; q.rz = R(2) * q.ndv * nz - vz;
 #endif
-    return q;
+    *qp = q;
 }
 
 #if defined(HAS_RANGED) && defined(TILED) && LANES == 1
@@ -522,7 +525,8 @@ __kernel void shade(__global const shade_uniforms *uniforms,
     __global const real *shadow_lights = ranged_lights + RL_ROWS * u->n_ranged;
     __global const real *shadow_faces = shadow_lights + SL_ROWS * u->n_shadow;
 
-    pixels q = load_pixels(u, g, position, normal, view);
+    pixels q;
+    load_pixels(&q, u, g, position, normal, view);
 #if defined(NEEDS_ID)
     const idv id = ID_LOAD(material_id, g);
 #endif
