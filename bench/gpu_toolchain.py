@@ -42,6 +42,15 @@ class ToolMissing(Exception):
     """clang-19, a libclc bitcode or ptxas cannot be had; the message says what to do."""
 
 
+
+def _publish(unpacked, root):
+    """Move a finished unpack into place; another process may have put it there first."""
+    try:
+        os.rename(unpacked, root)
+    except OSError:
+        if not root.is_dir():
+            raise
+
 def is_nvidia(gpu: str) -> bool:
     return gpu.startswith("sm_")
 
@@ -94,11 +103,7 @@ def _download_libclc(root: Path) -> None:
                             capture_output=True, text=True, timeout=600)
         if ex.returncode != 0:
             raise ToolMissing(f"`dpkg -x {debs[0].name}` failed: {ex.stderr.strip()}")
-        try:
-            os.rename(unpacked, root)
-        except OSError:
-            if not root.is_dir():
-                raise
+        _publish(unpacked, root)
     except subprocess.TimeoutExpired as exc:
         raise ToolMissing(f"fetching {LIBCLC_PACKAGE} timed out: {exc}") from None
     finally:
@@ -168,11 +173,7 @@ def _download_ptxas(root: Path) -> None:
         with zipfile.ZipFile(wheels[-1]) as wheel:
             wheel.extract(PTXAS_MEMBER, unpacked)
         (unpacked / PTXAS_MEMBER).chmod(0o755)
-        try:
-            os.rename(unpacked, root)
-        except OSError:
-            if not root.is_dir():
-                raise
+        _publish(unpacked, root)
     except subprocess.TimeoutExpired as exc:
         raise ToolMissing(f"fetching {PTXAS_WHEEL} timed out: {exc}") from None
     except (KeyError, zipfile.BadZipFile) as exc:

@@ -287,12 +287,7 @@ def kernel_cache(device):
         return None
     if os.environ.get("POCL_KERNEL_CACHE", "1").strip().lower() in ("0", "false", "no", "off"):
         return None
-    d = pocl_dir()
-    with _LOCK:
-        kc = _KERNEL_CACHES.get(d)
-        if kc is None:
-            kc = _KERNEL_CACHES[d] = KernelCache(d)
-        return kc
+    return _cache_for(pocl_dir())
 
 
 def pyopencl_guard(context, device, options, text):
@@ -312,12 +307,16 @@ def pyopencl_guard(context, device, options, text):
         entry = get_cache_key(device, options_bytes, text)
     except (ImportError, AttributeError, TypeError):   # another pyopencl: left unguarded
         return None
-    d = pyopencl_dir()
+    return _cache_for(pyopencl_dir()), entry
+
+
+def _cache_for(directory):
+    """The one KernelCache (manifest) of a cache directory in this process."""
     with _LOCK:
-        kc = _KERNEL_CACHES.get(d)
+        kc = _KERNEL_CACHES.get(directory)
         if kc is None:
-            kc = _KERNEL_CACHES[d] = KernelCache(d)
-    return kc, entry
+            kc = _KERNEL_CACHES[directory] = KernelCache(directory)
+        return kc
 
 
 @atexit.register
