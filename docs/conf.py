@@ -39,9 +39,11 @@ nitpick_ignore_regex = [
     ("py:class", r"pyphongcl(\.\w+)*\._\w+"),
     # the standard library's types (no intersphinx) and the typed modules' local aliases
     ("py:class", r"(os|pathlib|collections\.abc|typing)\.\w+|Path|Array|Self"),
-    ("py:class", r"ShadowMaps|LightSets"),   # lights.py and reference.py aliases of arguments
-    # internals (not in the API reference) named by pyphongcl.precision's and culling's hints
+    ("py:class", r"ShadowMaps|LightSets|DeviceSpec"),   # lights, reference, device aliases
+    # internals (not in the API reference) named by the hints of pyphongcl.precision, culling
+    # and Shader.rasterize (RasterGBuffer: a DeviceGBuffer, its docstring says more)
     ("py:class", r"DevicePlanes|ShadingInputs|RangedLights"),
+    ("py:class", r"(pyphongcl\.passes\.raster_gbuffer\.)?RasterGBuffer"),
 ]
 
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]

@@ -4,24 +4,25 @@ linear."""
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ._validate import UNORM_SCALE, host_array
 
 
-def to_rgb8(image):
+def to_rgb8(image: ArrayLike) -> NDArray[np.uint8]:
     """Clamp to [0, 1], then round(x * 255), as uint8. NaN maps to 0. Linear: no sRGB curve."""
     img = np.asarray(image, dtype=np.float64)
     img = np.where(np.isnan(img), 0.0, img)
     return np.rint(np.clip(img, 0.0, 1.0) * 255.0).astype(np.uint8)
 
 
-def linear_to_srgb(image):
+def linear_to_srgb(image: ArrayLike) -> NDArray[np.float64]:
     """The sRGB transfer function (IEC 61966-2-1) on linear values clamped to [0, 1]."""
     x = np.clip(np.asarray(image, dtype=np.float64), 0.0, 1.0)
     return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
 
 
-def srgb_to_linear(x):
+def srgb_to_linear(x: ArrayLike) -> NDArray[np.float64]:
     """sRGB-encoded values -> linear, float64: the inverse sRGB transfer function of
     IEC 61966-2-1:1999 (section 5.2), exactly: c / 12.92 for c <= 0.04045, else
     ((c + 0.055) / 1.055) ** 2.4.

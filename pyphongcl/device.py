@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
+from typing import Union
 
 import pyopencl as cl
 
@@ -58,6 +59,9 @@ class DeviceEntry:
 
 
 TARGETS = ("cpu", "gpu")
+#: what Shader(device=...) takes: None (the default choice), a PYPHONGCL_DEVICE selection
+#: string, or a pyopencl Device, Context or CommandQueue
+DeviceSpec = Union[None, str, cl.Device, cl.Context, cl.CommandQueue]
 
 
 def target_for(device, target="auto"):

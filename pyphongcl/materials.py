@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Union
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -64,7 +65,11 @@ class Material:
                 f"specular={rgb3(self.specular)}, shininess={float(self.shininess)!r})")
 
 
-def collect_materials(materials: Material | Sequence[Material] | None) -> list[Material]:
+#: what `materials` takes (Shader.shade, pp.reference.shade): None, one Material or a list of them
+Materials = Union[Material, Sequence[Material], None]
+
+
+def collect_materials(materials: Materials) -> list[Material]:
     """`materials` (None, one Material or a sequence) as a list of Material (possibly empty)."""
     if materials is None:
         return []

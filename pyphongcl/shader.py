@@ -14,23 +14,32 @@ per-frame inputs (lights, material table, uniforms) into pooled buffers.
 
 from __future__ import annotations
 
-import warnings
+from typing import Any
 
 import numpy as np
 import pyopencl as cl
+from numpy.typing import ArrayLike, DTypeLike, NDArray
 
 from . import culling as culling_mod
 from . import device as device_mod
 from . import precision as precision_mod
+from .device import DeviceSpec
 from .gbuffer import GBuffer
+from .materials import Materials
+from .meshes import MeshScene
 from .passes import shading
-from .passes.tile_lists import build_tile_lists
 from .passes.memo import FrameMemo
-from .passes.plan import (FramePlan, check_host_dtype, check_precision, frame_variant,
-                          real_type, use_culling)
+from .passes.plan import (FramePlan, check_host_dtype, check_precision, light_counts,
+                          real_type, shader_variant)
 from .passes.raster import rasterize
-from .passes.shading import DeviceImage
+from .passes.raster_gbuffer import RasterGBuffer
+from .passes.shading import DeviceImage, checked_image
 from .passes.upload import DeviceGBuffer, upload
+from .reference import LightSets
+from .scene import Camera
+from .shadows import ShadowMap
+from .variants import Variant
+from ._types import Events, GBufferArg, Queue, Tile
 from ._validate import count as _checked_count
 
 __all__ = ["DeviceGBuffer", "DeviceImage", "Shader"]
@@ -48,8 +57,9 @@ class Shader:
     Not thread-safe: use one Shader per thread.
     """
 
-    def __init__(self, device=None, light_block=256, tile_capacity=None, target="auto",
-                 max_lights_per_launch=shading.MAX_LIGHTS_PER_LAUNCH):
+    def __init__(self, device: DeviceSpec = None, light_block: int = 256,
+                 tile_capacity: int | None = None, target: str = "auto",
+                 max_lights_per_launch: int = shading.MAX_LIGHTS_PER_LAUNCH) -> None:
         self.context, self.queue = device_mod.queue_for(device)
         self.device = self.queue.device
         #: "cpu" or "gpu" (pyphongcl.device.target_for)
@@ -67,12 +77,14 @@ class Shader:
                               else _checked_count("tile_capacity", tile_capacity, 1))
         #: pyphongcl.culling.TileLists of the last culled frame (None: not culled), of its
         #: first launch if split across launches (last_culling_stats covers them all)
-        self.last_tile_lists = None
-        self._frame_tile_lists, self._frame_unranged = [], 0
-        #: the mode the last shade ran in ("auto" resolved) and its a-priori bound of the
-        #: largest absolute error in any channel (pyphongcl/precision.py); None: none ran
-        self.last_precision = self.last_error_bound = None
-        self._fast_rsqrt_kind = None
+        self.last_tile_lists: culling_mod.TileLists | None = None
+        self._frame_tile_lists: list[culling_mod.TileLists] = []
+        self._frame_unranged = 0
+        #: the mode the last shade ran in ("auto" resolved); None: none ran
+        self.last_precision: str | None = None
+        #: its a-priori bound of the largest absolute error in any channel (pyphongcl/precision.py)
+        self.last_error_bound: float | None = None
+        self._fast_rsqrt_kind: int | None = None
         #: the last frame's packed inputs, reused while unchanged (pyphongcl/passes/memo.py)
         self._memo = FrameMemo()
 
@@ -93,7 +105,9 @@ class Shader:
         return "cl_khr_fp64" in self.device.extensions
 
     # -- G-buffer pass ------------------------------------------------------------------------
-    def rasterize(self, scene, camera, near=None, atomics="auto", queue=None, wait_for=None):
+    def rasterize(self, scene: MeshScene, camera: Camera, near: float | None = None,
+                  atomics: str = "auto", queue: Queue = None, wait_for: Events = None
+                  ) -> RasterGBuffer:
         """Rasterise a MeshScene (pp.load_scene) for a pp.Camera into a RasterGBuffer (a
         DeviceGBuffer: shade it directly; material ids index scene.materials, -1 = background;
         camera-relative, origin = the camera position; `.depth`, `.triangle_id`, `.to_host()`
@@ -102,8 +116,10 @@ class Shader:
         return rasterize(self, scene, camera, near=near, atomics=atomics, queue=queue,
                          wait_for=wait_for)
 
-    def shadow_maps(self, scene, lights, size=2048, pcf=3, bias=None, normal_offset=None,
-                    bounds=None, queue=None, wait_for=None):
+    def shadow_maps(self, scene: MeshScene, lights: LightSets, size: int = 2048, pcf: int = 3,
+                    bias: float | None = None, normal_offset: float | None = None,
+                    bounds: tuple[ArrayLike, ArrayLike] | None = None, queue: Queue = None,
+                    wait_for: Events = None) -> list[ShadowMap] | list[list[ShadowMap]]:
         """Shadow maps of a MeshScene for `lights` (a light set: a list of one ShadowMap per
         light; a list of sets: one such list per set), rasterised depth-only into one device
         buffer (pyphongcl/passes/shadow_depth.py; conventions in pyphongcl/shadows.py): directional
@@ -119,7 +135,9 @@ class Shader:
                          wait_for=wait_for)
 
     # -- upload --------------------------------------------------------------------------------
-    def upload(self, gbuffer, precision="float32", origin=None, queue=None, wait_for=None):
+    def upload(self, gbuffer: GBufferArg, precision: str = "float32",
+               origin: ArrayLike | None = None, queue: Queue = None,
+               wait_for: Events = None) -> DeviceGBuffer:
         """Copy `gbuffer` to the device once; the result can be shaded frame after frame.
         precision chooses which planes are made now (float32 serves "float32" and "fast");
         the other type is made on first use. origin: the point subtracted (in float64, on the
@@ -143,16 +161,13 @@ class Shader:
         self.upload_count += 1
 
     # -- shading -------------------------------------------------------------------------------
-    def variant(self, dev, materials, lights, model="phong", precision="float32",
-                energy_conserving=False, culling="auto"):
+    def variant(self, dev: GBufferArg, materials: Materials, lights: LightSets,
+                model: str = "phong", precision: str = "float32",
+                energy_conserving: bool = False, culling: bool | str = "auto") -> Variant:
         """The canonical Variant that shading `dev` (a GBuffer or DeviceGBuffer) with these
         inputs compiles. A host GBuffer is uploaded first (its checks decide the variant)."""
-        check_precision(self, precision)
-        dev = self.upload(dev, precision=precision)
-        planes = dev.planes(real_type(precision))
-        inputs = shading.scene_inputs(dev, planes, materials, lights, model)
-        return frame_variant(self, dev, planes, inputs, model, precision, energy_conserving,
-                             use_culling(culling, inputs.ranged))
+        return shader_variant(self, dev, materials, lights, model, precision,
+                              energy_conserving, culling)
 
     @property
     def last_culling_stats(self) -> culling_mod.CullingStats | None:
@@ -163,23 +178,21 @@ class Shader:
         return culling_mod.merge_stats([t.stats() for t in self._frame_tile_lists],
                                        self._frame_unranged)
 
-    def light_counts(self, gbuffer, lights, tile=16, precision="float32"):
+    def light_counts(self, gbuffer: GBufferArg, lights: LightSets, tile: Tile = 16,
+                     precision: str = "float32") -> NDArray[np.int32]:
         """(tiles_y, tiles_x) int array: ranged lights (point with range, spot) whose reach can
         touch each tile's valid pixels; 0 for background-only tiles. Runs the culling passes
         on the device only (no shading)."""
-        check_precision(self, precision)
-        dev = self.upload(gbuffer, precision=precision)
-        planes = dev.planes(real_type(precision))
-        inputs = shading.scene_inputs(dev, planes, None, lights, "phong", need_table=False)
-        lists = build_tile_lists(self.context, self.queue, dev, planes, inputs.ranged,
-                                 culling_mod.tile_shape(tile), self.tile_capacity,
-                                 n_unranged=inputs.n_unranged)
-        return lists.stats().counts
+        return light_counts(self, gbuffer, lights, tile, precision)
 
-    def enqueue_shade(self, gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
-                      model="phong", precision="float32", background=(0.0, 0.0, 0.0),
-                      energy_conserving=False, queue=None, wait_for=None, out=None,
-                      culling="auto", tile=16, tolerance=None, output="float", error_bound=False):
+    def enqueue_shade(self, gbuffer: GBufferArg, materials: Materials = None,
+                      lights: LightSets = None, ambient_light: ArrayLike = (0.0, 0.0, 0.0),
+                      model: str = "phong", precision: str = "float32",
+                      background: ArrayLike = (0.0, 0.0, 0.0), energy_conserving: bool = False,
+                      queue: Queue = None, wait_for: Events = None,
+                      out: DeviceImage | None = None, culling: bool | str = "auto",
+                      tile: Tile = 16, tolerance: float | None = None, output: str = "float",
+                      error_bound: bool = False) -> tuple[cl.Event, DeviceImage]:
         """Enqueue shading; returns (event, DeviceImage). Nothing here waits for its kernel (the
         small per-frame uploads are blocking writes: on an in-order queue they wait for what
         was enqueued before them). The parameters (precision, tolerance, output, out, culling,
@@ -201,10 +214,13 @@ class Shader:
         self.last_tile_lists = plan.tile_lists[0] if plan.tile_lists else None
         return event, image
 
-    def shade(self, gbuffer, materials=None, lights=None, ambient_light=(0.0, 0.0, 0.0),
-              model="phong", precision="float32", background=(0.0, 0.0, 0.0),
-              energy_conserving=False, queue=None, wait_for=None, culling="auto", tile=16,
-              out_dtype=None, tolerance=None, output="float", error_bound=False):
+    def shade(self, gbuffer: GBufferArg, materials: Materials = None, lights: LightSets = None,
+              ambient_light: ArrayLike = (0.0, 0.0, 0.0), model: str = "phong",
+              precision: str = "float32", background: ArrayLike = (0.0, 0.0, 0.0),
+              energy_conserving: bool = False, queue: Queue = None, wait_for: Events = None,
+              culling: bool | str = "auto", tile: Tile = 16, out_dtype: DTypeLike | None = None,
+              tolerance: float | None = None, output: str = "float", error_bound: bool = False
+              ) -> NDArray[Any] | tuple[NDArray[Any], NDArray[np.float32]]:
         """Shade and return the (H, W, 3) image (blocking; see enqueue_shade): float64 for
         precision="float64" (computed and returned in doubles end to end), float32 for
         "float32" and "fast"; out_dtype (np.float32 or np.float64) asks for another type.
@@ -225,19 +241,8 @@ class Shader:
         with np.errstate(over="ignore"):
             img = image.get(out_dtype=out_dtype)
         if error_bound:
-            return self._checked(img), image.bound.get(image.queue)
+            assert image.bound is not None   # the frame's (error_bound=True)
+            return checked_image(img), image.bound.get(image.queue)
         if img.dtype.kind != "f":   # 8-bit: clamped on the device, nothing can overflow
             return img
-        return self._checked(img)
-
-    @staticmethod
-    def _checked(img):
-        """`img`, with a RuntimeWarning where a value overflowed to inf."""
-        # one max() pass (no NaN can occur; an overflow is +inf): counted only if present
-        overflow = 0 if np.isfinite(img.max(initial=0.0)) else np.count_nonzero(~np.isfinite(img))
-        if overflow:
-            limit = np.finfo(img.dtype).max
-            warnings.warn(f"{overflow} image value(s) overflowed {img.dtype.name} "
-                          f"(> {limit:.3g}): the light intensities sum beyond its range; "
-                          "scale them down", RuntimeWarning, stacklevel=3)
-        return img
+        return checked_image(img)

@@ -25,6 +25,7 @@ from __future__ import annotations
 import numbers
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ._validate import plain as _plain
 
@@ -33,7 +34,7 @@ MAX_EXPOSURE = 32.0  # stops either way: 2**32 is a factor of 4e9, beyond any se
 ACES_COEFFICIENTS = (2.51, 0.03, 2.43, 0.59, 0.14)  # a, b, c, d, e of Narkowicz's fit
 
 
-def check_exposure(exposure):
+def check_exposure(exposure: float) -> float:
     """exposure as a float: a finite real number of stops in [-32, 32]; TypeError for
     anything that is not a real number (bools included), ValueError out of range."""
     if isinstance(exposure, (bool, np.bool_)) or not isinstance(exposure, numbers.Real):
@@ -46,7 +47,7 @@ def check_exposure(exposure):
     return value
 
 
-def check_tonemap(tonemap):
+def check_tonemap(tonemap: str) -> str:
     """tonemap, checked to be one of TONEMAPS (ValueError naming it otherwise)."""
     if not isinstance(tonemap, str) or tonemap not in TONEMAPS:
         raise ValueError(f"tonemap: expected one of {', '.join(map(repr, TONEMAPS))}, got "
@@ -54,7 +55,7 @@ def check_tonemap(tonemap):
     return str(tonemap)
 
 
-def reinhard(x):
+def reinhard(x: ArrayLike) -> NDArray[np.float64]:
     """x / (1 + x) per value (Reinhard et al. 2002, eq. 3), float64; x < 0 -> 0, +inf -> 1,
     NaN stays NaN."""
     x = np.maximum(np.asarray(x, dtype=np.float64), 0.0)  # NaN propagates through maximum
@@ -63,7 +64,7 @@ def reinhard(x):
     return np.where(np.isposinf(x), 1.0, y)
 
 
-def aces(x):
+def aces(x: ArrayLike) -> NDArray[np.float64]:
     """Narkowicz's ACES fit, clip(x (a x + b) / (x (c x + d) + e), 0, 1) per value with
     (a, b, c, d, e) = (2.51, 0.03, 2.43, 0.59, 0.14), float64; x < 0 -> 0, +inf -> 1, NaN stays
     NaN."""
@@ -74,7 +75,8 @@ def aces(x):
     return np.where(x > 1e150, 1.0, y)  # inf / inf, and x*x overflowing: the limit a/c > 1
 
 
-def tone_map(colour, tonemap="clamp", exposure=0.0):
+def tone_map(colour: ArrayLike, tonemap: str = "clamp",
+             exposure: float = 0.0) -> NDArray[np.float64]:
     """Linear colour (any shape) times 2**exposure, then the curve `tonemap` ("clamp": none,
     "reinhard", "aces"; see the module docstring). Returns float64. Give colour only, not
     alpha."""

@@ -21,6 +21,7 @@ def test_mypy_clean_on_the_typed_modules():
                                 "--no-incremental"] + [str(ROOT / p) for p in (
         "pyphongcl/io", "pyphongcl/meshes", "pyphongcl/config.py", "pyphongcl/materials.py",
         "pyphongcl/gbuffer.py", "pyphongcl/lights.py", "pyphongcl/shader.py",
-        "pyphongcl/precision.py", "pyphongcl/culling.py",
-        "pyphongcl/scene.py", "pyphongcl/reference.py")])
+        "pyphongcl/_types.py", "pyphongcl/precision.py", "pyphongcl/culling.py",
+        "pyphongcl/scene.py", "pyphongcl/reference.py", "pyphongcl/color.py",
+        "pyphongcl/tonemap.py")])
     assert status == 0, out + err

@@ -107,7 +107,7 @@ def write_image(path: str | os.PathLike, image: ArrayLike, *, encoding: str = "s
     oiio = _oiio()
     if ext == ".exr":
         fmt = "half" if half else "float"
-        planes = [colour] if a is None else [colour, a[..., None]]
+        planes: list[np.ndarray] = [colour] if a is None else [colour, a[..., None]]
         pixels = np.concatenate(planes, axis=-1).astype(np.float32)
         if half:
             pixels = _clamp_half(pixels, path)

@@ -127,6 +127,31 @@ def frame_variant(shader, dev, planes, inputs, model, precision, energy_conservi
     return v
 
 
+def shader_variant(shader, gbuffer, materials, lights, model, precision, energy_conserving,
+                   culling):
+    """Shader.variant: the canonical Variant a frame of these inputs on `shader` compiles
+    (decided as FramePlan decides it, nothing enqueued but a host GBuffer's upload)."""
+    check_precision(shader, precision)
+    dev = shader.upload(gbuffer, precision=precision)
+    planes = dev.planes(real_type(precision))
+    inputs = shading.scene_inputs(dev, planes, materials, lights, model)
+    return frame_variant(shader, dev, planes, inputs, model, precision, energy_conserving,
+                         use_culling(culling, inputs.ranged))
+
+
+def light_counts(shader, gbuffer, lights, tile, precision):
+    """Shader.light_counts: a frame's cull passes alone (no shading), their per-tile counts
+    of ranged lights."""
+    check_precision(shader, precision)
+    dev = shader.upload(gbuffer, precision=precision)
+    planes = dev.planes(real_type(precision))
+    inputs = shading.scene_inputs(dev, planes, None, lights, "phong", need_table=False)
+    lists = build_tile_lists(shader.context, shader.queue, dev, planes, inputs.ranged,
+                             culling_mod.tile_shape(tile), shader.tile_capacity,
+                             n_unranged=inputs.n_unranged)
+    return lists.stats().counts
+
+
 def _check_tolerance(precision, tolerance):
     """The tolerance "auto" works to (checked); None for an explicit mode."""
     if precision != "auto":

@@ -21,9 +21,12 @@ those of the frame before.
 from __future__ import annotations
 
 import dataclasses
+import warnings
+from typing import Protocol
 
 import numpy as np
 import pyopencl as cl
+from numpy.typing import NDArray
 
 from .. import _cl
 from ..layout import (DIR_LIGHTS, MATERIAL, PIXEL_BITS, POINT_LIGHTS, RANGED_LIGHTS,
@@ -402,6 +405,13 @@ def local_tiles_fit(context, variant, tile):
     return tile[0] * tile[1] <= kernel.max_local_size
 
 
+class _BoundReader(Protocol):
+    """DeviceImage.bound as its readers use it: passes/bound.py BoundPlanes (not imported here:
+    bound imports precision, which imports this module)."""
+
+    def get(self, queue: cl.CommandQueue) -> NDArray[np.float32]: ...
+
+
 class DeviceImage:
     """A shaded image in device memory: (H, W, 3) interleaved, in format `output` ("float":
     dtype float32 or float64; "half": float16; "srgb8", "linear8": uint8); `dtype` is the
@@ -410,6 +420,10 @@ class DeviceImage:
     Holds the frame's pooled input buffers (lights, table, uniforms) until it is dropped; on
     an in-order queue (the default) their reuse by a later frame is ordered after this
     frame's kernel. With several queues, keep the image until its event has completed."""
+
+    #: the frame's per-pixel error bound planes (error_bound=True or "auto"), else None:
+    #: `bound.get(queue)` reads the (H, W) float32 bound (passes/plan.py attaches it)
+    bound: _BoundReader | None = None
 
     def __init__(self, queue, buffer, height, width, dtype, event, keep=(), output="float"):
         self.queue, self.buffer, self.height, self.width = queue, buffer, height, width
@@ -431,6 +445,19 @@ class DeviceImage:
         waits = [self.event] + list(wait_for or [])
         cl.enqueue_copy(q, host, self.buffer, wait_for=waits, is_blocking=True)
         return host.reshape(self.height, self.width, 3).astype(dt, copy=False)
+
+
+def checked_image(img):
+    """`img` (Shader.shade's host image), with a RuntimeWarning where a value overflowed to
+    inf; the warning points at shade's caller."""
+    # one max() pass (no NaN can occur; an overflow is +inf): counted only if present
+    overflow = 0 if np.isfinite(img.max(initial=0.0)) else np.count_nonzero(~np.isfinite(img))
+    if overflow:
+        limit = np.finfo(img.dtype).max
+        warnings.warn(f"{overflow} image value(s) overflowed {img.dtype.name} "
+                      f"(> {limit:.3g}): the light intensities sum beyond its range; "
+                      "scale them down", RuntimeWarning, stacklevel=3)
+    return img
 
 
 def check_out_dtype(out_dtype):
