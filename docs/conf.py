@@ -40,10 +40,11 @@ nitpick_ignore_regex = [
     # the standard library's types (no intersphinx) and the typed modules' local aliases
     ("py:class", r"(os|pathlib|collections\.abc|typing)\.\w+|Path|Array|Self"),
     ("py:class", r"ShadowMaps|LightSets|DeviceSpec"),   # lights, reference, device aliases
-    # internals (not in the API reference) named by the hints of pyphongcl.precision, culling
-    # and Shader.rasterize (RasterGBuffer: a DeviceGBuffer, its docstring says more)
+    # internals (not in the API reference) named by the hints of pyphongcl.precision, culling,
+    # Shader.rasterize (RasterGBuffer: a DeviceGBuffer, its docstring says more), list_devices
     ("py:class", r"DevicePlanes|ShadingInputs|RangedLights"),
     ("py:class", r"(pyphongcl\.passes\.raster_gbuffer\.)?RasterGBuffer"),
+    ("py:class", r"(pyphongcl\.device\.)?DeviceEntry"),
 ]
 
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]

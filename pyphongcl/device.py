@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
+from collections.abc import Sequence
 from typing import Union
 
 import pyopencl as cl
@@ -38,16 +39,16 @@ TARGET_ENV_VAR = "PYPHONGCL_TARGET"
 class DeviceEntry:
     platform_index: int
     device_index: int
-    platform: object
-    device: object
+    platform: cl.Platform
+    device: cl.Device
 
     @property
-    def description(self):
+    def description(self) -> str:
         p, d = self.platform, self.device
         return f"{p.name.strip()} | {p.version.strip()} | {d.name.strip()}"
 
     @property
-    def kind(self):
+    def kind(self) -> str:
         t = self.device.type
         if t & cl.device_type.GPU:
             return "gpu"
@@ -64,7 +65,7 @@ TARGETS = ("cpu", "gpu")
 DeviceSpec = Union[None, str, cl.Device, cl.Context, cl.CommandQueue]
 
 
-def target_for(device, target="auto"):
+def target_for(device: cl.Device, target: str = "auto") -> str:
     """The kernel target ("cpu" or "gpu") for `device`: `target` itself, or with "auto"
     PYPHONGCL_TARGET if set, else "gpu" for GPU and accelerator device types and "cpu"."""
     if target == "auto" and os.environ.get(TARGET_ENV_VAR, "").strip():
@@ -78,23 +79,23 @@ def target_for(device, target="auto"):
     return target
 
 
-def _version_key(text):
+def _version_key(text: str) -> tuple[int, ...]:
     """Natural sort key of a version string, newest first ('3.10' > '3.9')."""
     return tuple(-int(x) for x in re.findall(r"\d+", text))
 
 
-def platform_sort_key(name, version):
+def platform_sort_key(name: str, version: str) -> tuple[str, tuple[int, ...], str]:
     return (name.strip().lower(), _version_key(version), version)
 
 
-def list_devices():
+def list_devices() -> list[DeviceEntry]:
     """Every OpenCL device, as DeviceEntry, in pyphongcl's deterministic order."""
     try:
         platforms = cl.get_platforms()
     except cl.Error:  # e.g. no ICD at all (PLATFORM_NOT_FOUND_KHR)
         platforms = []
     platforms = sorted(platforms, key=lambda p: platform_sort_key(p.name, p.version))
-    entries = []
+    entries: list[DeviceEntry] = []
     for pi, p in enumerate(platforms):
         try:
             devices = p.get_devices()
@@ -104,7 +105,7 @@ def list_devices():
     return entries
 
 
-def select(entries, spec):
+def select(entries: Sequence[DeviceEntry], spec: str | None) -> DeviceEntry:
     """The entry `spec` (PYPHONGCL_DEVICE syntax, or None for the default rule) selects."""
     if not entries:
         raise RuntimeError("no OpenCL device found: install a driver, e.g. "
@@ -137,14 +138,14 @@ def select(entries, spec):
     raise RuntimeError(f"{ENV_VAR}={spec!r} matches no OpenCL device; devices are:\n{listing}")
 
 
-def choose_device(spec=None):
+def choose_device(spec: str | None = None) -> cl.Device:
     """The pyopencl Device for `spec`; None reads PYPHONGCL_DEVICE, then the default rule."""
     if spec is None:
         spec = os.environ.get(ENV_VAR)
     return select(list_devices(), spec).device
 
 
-def describe_devices(spec=None):
+def describe_devices(spec: str | None = None) -> str:
     """Text for `pyphongcl devices`: every device, the chosen one marked with '*'."""
     if spec is None:
         spec = os.environ.get(ENV_VAR)
@@ -167,7 +168,7 @@ def describe_devices(spec=None):
     return "\n".join(lines)
 
 
-def queue_for(device):
+def queue_for(device: DeviceSpec) -> tuple[cl.Context, cl.CommandQueue]:
     """(context, queue) of Shader(device=...)."""
     if isinstance(device, cl.CommandQueue):
         return device.context, device
