@@ -201,7 +201,7 @@ class Shader:
         last_error_bound its bound of the largest absolute error in any channel (None: not
         formed): a-priori (pp.precision), or with error_bound=True and "auto" the frame's own.
         error_bound=True (output "float"): the kernel also computes each pixel's bound of
-        |image - float64 reference| (pyphongcl/passes/bound.py), image.bound.get() the (H, W)
+        |image - float64 reference| (pyphongcl/passes/bound.py), image.bound.get(queue) the (H, W)
         float32 plane; the call then waits for the frame's bound, as "auto" always does."""
         self.last_precision = self.last_error_bound = None
         self.last_tile_lists, self._frame_tile_lists = None, []
