@@ -39,7 +39,7 @@ def test_passes():
 MODULE_SKIPPED = 'import pytest\npytest.importorskip("no_such_module_here")\n'
 
 
-def run_suite(tmp_path, **env):
+def run_suite(tmp_path, *args, **env):
     for name in ("conftest.py", "skips.txt"):
         shutil.copy(HERE / name, tmp_path / name)
     (tmp_path / "test_suite.py").write_text(SUITE)
@@ -47,7 +47,7 @@ def run_suite(tmp_path, **env):
     environ = {k: v for k, v in os.environ.items()
                if k not in ("CI", conftest.STRICT_SKIPS_ENV_VAR)}
     environ.update(env)
-    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args,
                         str(tmp_path)], cwd=tmp_path, env=environ, capture_output=True,
                        text=True, timeout=300)
     head, _, unlisted = r.stdout.partition("skipped for a reason tests/skips.txt does not allow")
@@ -67,6 +67,16 @@ def test_ci_run_fails_on_unlisted_skips_local_run_warns(tmp_path):
     assert "UNLISTED SKIP test_suite.py::test_unlisted" in unlisted
     assert "test_local_only" not in unlisted and "test_listed" not in unlisted, out
     assert "a warning here" in unlisted
+
+
+def test_unlisted_skips_fail_a_ci_run_in_worker_processes_too(tmp_path):
+    # .ci/run runs the suite with pytest-xdist (-n 2): the workers' reports reach the
+    # controller, whose check must see each skip (a module skipped at import included)
+    rc, unlisted, out = run_suite(tmp_path, "-n", "2", CI="true")
+    assert rc == 1, out
+    assert "UNLISTED SKIP test_suite.py::test_unlisted" in unlisted, out
+    assert "UNLISTED SKIP test_module.py" in unlisted, out
+    assert "test_listed" not in unlisted and "this fails the run" in unlisted
 
 
 def test_strictness_follows_ci_unless_set(monkeypatch):
