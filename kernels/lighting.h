@@ -109,14 +109,17 @@ static inline int block_end(int k0, int count) {
 }
 
 /* The blocked light sum, the one loop of every light kind: `stmt` adds light k into the block
- * sums `b`, for k in [0, count); each block's b is then added to *total. */
-#define SUM_LIGHTS(total, count, k, stmt)                                                  \
-    for (int k0_ = 0; k0_ < (count); k0_ += BLOCK_LEN) {                                   \
-        const int k1_ = block_end(k0_, (count));                                           \
+ * sums `b`, for k in [0, count); each block's b is then added to *total. SUM_BLOCKS is the
+ * same loop with `stmt` given a whole block [k0, k1). */
+#define SUM_BLOCKS(total, count, k0, k1, stmt)                                             \
+    for (int k0 = 0; k0 < (count); k0 += BLOCK_LEN) {                                      \
+        const int k1 = block_end(k0, (count));                                             \
         sums b = sums_zero();                                                              \
-        for (int k = k0_; k < k1_; ++k) { stmt; }                                          \
+        stmt;                                                                              \
         sums_add((total), &b);                                                             \
     }
+#define SUM_LIGHTS(total, count, k, stmt)                                                  \
+    SUM_BLOCKS(total, count, k0_, k1_, for (int k = k0_; k < k1_; ++k) { stmt; })
 
 /* The specular dot product of a light direction (x, y, z), what spec_base reads: Phong
  * (x, y, z).Rv with Rv = 2 (N.V) N - V (pixels.rx, ry, rz), since for unit L
@@ -366,6 +369,33 @@ static inline void ranged_light(sums *b, const pixels *q, __global const real *r
     const realv att = ranged_att(rl, count, k, ux, uy, uz, d2, inv);
     add_light_att_dot(b, q, rl + RL_INTENSITY * count + k, count, ndl, sdot, ux * inv,
                       uy * inv, uz * inv, inr, att);
+}
+
+/* The first ranged light in [k, k1) that some lane has in range and in front (ranged_light's
+ * skip test, unmasked), k1 if none. A loop of this test alone keeps its few values in
+ * registers; in ranged_light's own loop the compiler reloads the lit path's values on every
+ * skipped light too. Brute force over many ranged lights skips most of them (ISPC's scene:
+ * 97% of light-pixel pairs). */
+static inline int next_reaching(const pixels *q, __global const real *rl, int count, int k,
+                                int k1) {
+    for (; k < k1; ++k) {
+        const realv ux = LROW(rl, count, RL_POS, k) - q->px;
+        const realv uy = LROW(rl, count, RL_POS + 1, k) - q->py;
+        const realv uz = LROW(rl, count, RL_POS + 2, k) - q->pz;
+        const realv d2 = ux * ux + uy * uy + uz * uz;
+        const realv nu = q->nx * ux + q->ny * uy + q->nz * uz;
+        if (ANY(WHERE(d2 <= LROW(rl, count, RL_R2, k), nu, R(-1)) > R(0)))
+            break;
+    }
+    return k;
+}
+
+/* ranged lights [k0, k1), unmasked (the untiled loop): only those next_reaching finds */
+static inline void ranged_span(sums *b, const pixels *q, __global const real *rl, int count,
+                               int k0, int k1) {
+    for (int k = next_reaching(q, rl, count, k0, k1); k < k1;
+         k = next_reaching(q, rl, count, k + 1, k1))
+        ranged_light(b, q, rl, count, k, 0, (realv)(R(0)));
 }
 
 /* ---- the tile lists (TILED) ----------------------------------------------------------------

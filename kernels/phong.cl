@@ -573,8 +573,7 @@ __kernel void shade(__global const shade_uniforms *uniforms,
         sum_ranged_tiled(&total, &q, u, g, ranged_lights, tile_count, tile_list);
 #else
     const int n_ranged = any_shaded ? u->n_ranged : 0;
-    SUM_LIGHTS(&total, n_ranged, k, ranged_light(&b, &q, ranged_lights, u->n_ranged, k, 0,
-                                                 (realv)(R(0))))
+    SUM_BLOCKS(&total, n_ranged, k0, k1, ranged_span(&b, &q, ranged_lights, u->n_ranged, k0, k1))
 #endif
 #endif
 #if defined(HAS_DIRECTIONAL)
