@@ -16,6 +16,9 @@ culling passes), `frame` (a full shade() to an 8-bit image in host memory). Case
 variant; `--culled K` adds the culled scene of bench/culling.py (1280x720 room, K ranged lights,
 Blinn-Phong, 16x16 tiles): its shading kernel and its list build times; `--ispc-npz NPZ` ISPC's
 scene (bench.culling --ispc) culled, and with `--ispc-brute` also brute force.
+`--a-lanes / --b-lanes N`: the host launches that tree's cpu float32/fast kernels with N pixels
+per work-item (an experiment's tree, e.g. `python -m bench.lanes8 DIR` for N = 8); each tree's
+LANES is checked against it before anything runs (a mismatch would read past the planes).
 
 The switch between trees is pyphongcl._cl's kernel folder (and its by-name memo, cleared); the
 programs stay memoised by source text, so nothing is rebuilt between rounds.
@@ -31,6 +34,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import pyopencl as cl
 
 import pyphongcl as pp
@@ -72,6 +76,36 @@ def use_tree(path, float_lanes=None):
         variants.Variant.lanes = _LANES
 
 
+_LANES_PROBE = """
+__kernel void lanes_probe(__global int *out) {
+    out[0] = LANES;
+    out[1] = (int)(sizeof(realv) / sizeof(real));
+}
+"""
+
+
+def check_lanes(ctx, path, float_lanes):
+    """Refuse a tree whose float kernels hold another pixel count per work-item than the host
+    will launch them with (--a-lanes / --b-lanes, else Variant.lanes): a mismatch reads and
+    writes past the G-buffer's planes (a segfault on PoCL), it does not fail cleanly."""
+    want = float_lanes or variants.Variant(precision="float32").lanes
+    text = (Path(path) / "real.h").read_text() + _LANES_PROBE
+    got = []
+    for prec in ("PRECISION_FLOAT32", "PRECISION_FAST"):
+        prg = cl.Program(ctx, text).build(options=[f"-D{prec}"])
+        q = cl.CommandQueue(ctx)
+        out = np.zeros(2, np.int32)
+        buf = cl.Buffer(ctx, cl.mem_flags.WRITE_ONLY, out.nbytes)
+        prg.lanes_probe(q, (1,), None, buf)
+        cl.enqueue_copy(q, out, buf)
+        got.append(tuple(int(x) for x in out))
+    if any(g != (want, want) for g in got):
+        raise SystemExit(f"{path}: its float kernels have LANES {got[0][0]} (realv of "
+                         f"{got[0][1]} reals), the host would launch {want} pixels per "
+                         f"work-item: pass --a-lanes/--b-lanes {got[0][0]}, or a tree whose "
+                         f"real.h makes float LANES {want}")
+
+
 def seconds(evt):
     return (evt.profile.end - evt.profile.start) * 1e-9
 
@@ -104,7 +138,11 @@ def main(argv=None):
     agg = min if args.min else statistics.median
     trees = {"A": kernel_tree(args.a), "B": kernel_tree(args.b)}
     lanes = {"A": args.a_lanes, "B": args.b_lanes}
-    ctx = pp.Shader().context
+    first = pp.Shader()
+    ctx = first.context
+    if first.target == "cpu":   # (--a-lanes / --b-lanes change the cpu target's lanes only)
+        for t in "AB":
+            check_lanes(ctx, trees[t], lanes[t])
     q = cl.CommandQueue(ctx, properties=cl.command_queue_properties.PROFILING_ENABLE)
     shader = pp.Shader(q)
     w, h = scenes.parse_size(args.size)
