@@ -17,7 +17,10 @@
   (shown on stderr even where logging is not configured). A build that fails raises
   RuntimeError carrying the compiler's log (its errors: `-w` silences warnings only).
 - On-disk caches (PoCL's kernel cache, pyopencl's) are checked before the driver reads them
-  and a damaged entry is rebuilt: pyphongcl/cache.py, and `pyphongcl cache [--clear]`.
+  and a damaged entry is rebuilt: pyphongcl/cache.py, and `pyphongcl cache [--clear]`. On
+  PoCL a program whose entry checks out is created from its saved binary, not its source (the
+  source costs PoCL a preprocessing before it finds the entry); build listeners can tell which
+  (`add_build_listener(..., how=True)`).
 - One ContextCache per context holds its programs, kernels, buffer pool, dummy buffer and the
   passes' memos (`memo`). It is keyed weakly by the context and holds nothing that keeps the
   context alive, so it is released with the context (the last Shader using it).
@@ -247,17 +250,34 @@ class ContextCache:
 _BUILD_LISTENERS = []
 
 
-def add_build_listener(callback):
+def add_build_listener(callback, *, how=False):
     """Call `callback(label, cold)` before each program build from now on: label is
     "kernels/NAME"; cold is True when no checked on-disk build exists (the driver compiles:
     seconds on PoCL), False when the build loads one, None when unknown (a driver whose cache
-    pyphongcl does not see). For a front end that says it is compiling kernels."""
-    _BUILD_LISTENERS.append(callback)
+    pyphongcl does not see). For a front end that says it is compiling kernels.
+    how=True: `callback(label, cold, how)`, how "binary" when the program is created from its
+    saved binary (pyphongcl/cache_entries.py: nothing is compiled or preprocessed), "source"
+    when the driver is given the source (PoCL then preprocesses it before it finds its cache
+    entry; where pyopencl keeps binaries itself, its cache may load one). A saved binary the
+    driver refuses is heard again, as "source"."""
+    _BUILD_LISTENERS.append((callback, how))
 
 
 def remove_build_listener(callback):
     """Stop calling a callback given to add_build_listener."""
-    _BUILD_LISTENERS.remove(callback)
+    for i, (cb, _) in enumerate(_BUILD_LISTENERS):
+        if cb == callback:
+            del _BUILD_LISTENERS[i]
+            return
+    raise ValueError("callback: not a build listener")
+
+
+def _tell_listeners(label, cold, how):
+    for callback, detailed in tuple(_BUILD_LISTENERS):
+        if detailed:
+            callback(label, cold, how)
+        else:
+            callback(label, cold)
 
 
 def compiler_output_wanted():
@@ -267,43 +287,66 @@ def compiler_output_wanted():
 
 def build(context, device, spec, text):
     """The pyopencl Program of ProgramSpec `spec` (source `text`) built for `device`: quiet
-    unless compiler output is wanted, its on-disk cache entry checked first (pyphongcl/cache.py).
-    A failed build raises RuntimeError with the compiler's log."""
+    unless compiler output is wanted, its on-disk cache entry checked first (pyphongcl/cache.py)
+    and, where that entry is sound and its binary was saved, created from that binary. A failed
+    build raises RuntimeError with the compiler's log."""
     options = spec.build_options()
     quiet = not compiler_output_wanted()
     build_options = spec.build_options(quiet=quiet)
     guard = cache.kernel_cache(device)
-    label, cold = f"kernels/{spec.source}", None
+    label, cold, binary = f"kernels/{spec.source}", None, None
     if guard is not None:
         key = cache.build_key(device, build_options, text)
         tag, cold = guard.prepare(key, label)
         build_options = spec.build_options(quiet=quiet, cache_tag=tag)
         # PoCL's mtimes come from the same clock; the slack covers coarse file-system stamps
         since = time.time_ns() - 10_000_000
+    # where pyopencl caches the build itself, its cache is the binary load
     binaries = cache.pyopencl_guard(context, device, build_options, text)
+    if guard is not None and not cold and binaries is None:
+        binary = guard.binary(key, label)
+    if binary is not None:
+        _tell_listeners(label, False, "binary")
+        try:
+            prg = _quiet_build(cl.Program(context, [device], [binary]), build_options)
+        except cl.Error as exc:   # another driver build than the one that saved it
+            guard.drop_binary(key, label, str(exc).strip().splitlines()[0] if str(exc) else
+                              type(exc).__name__)
+        else:
+            _log_build(prg, device, spec, options, quiet)
+            return prg
     if binaries is not None:
         loads = binaries[0].check_entry(binaries[1], label)
         cold = not loads if cold is None else cold and not loads
-    for callback in tuple(_BUILD_LISTENERS):
-        callback(label, cold)
+    _tell_listeners(label, cold, "source")
     try:
-        with warnings.catch_warnings():
-            # pyopencl's "Non-empty compiler output encountered": the log goes to _log instead
-            warnings.simplefilter("ignore", cl.CompilerWarning)
-            prg = cl.Program(context, text).build(options=list(build_options),
-                                                  cache_dir=str(cache.pyopencl_dir()))
+        prg = _quiet_build(cl.Program(context, text), build_options,
+                           cache_dir=str(cache.pyopencl_dir()))
     except cl.RuntimeError as exc:
         raise RuntimeError(f"building kernels/{spec.source} with "
                            f"{' '.join(options)} failed:\n{exc}") from exc
-    build_log = prg.get_build_info(device, cl.program_build_info.LOG).strip()
-    if build_log:
-        _log.log(logging.DEBUG if quiet else logging.WARNING, "kernels/%s (%s):\n%s",
-                 spec.source, " ".join(options), build_log)
+    _log_build(prg, device, spec, options, quiet)
     if binaries is not None:
         binaries[0].record_entry(binaries[1], label)
     if guard is not None:
         guard.built(key, tag, since, label, tuple(signatures(text)))
+        if binaries is None and guard.wants_binary(key, tag):
+            guard.save_binary(key, tag, prg.get_info(cl.program_info.BINARIES)[0])
     return prg
+
+
+def _quiet_build(prg, build_options, **kw):
+    with warnings.catch_warnings():
+        # pyopencl's "Non-empty compiler output encountered": the log goes to _log instead
+        warnings.simplefilter("ignore", cl.CompilerWarning)
+        return prg.build(options=list(build_options), **kw)
+
+
+def _log_build(prg, device, spec, options, quiet):
+    build_log = prg.get_build_info(device, cl.program_build_info.LOG).strip()
+    if build_log:
+        _log.log(logging.DEBUG if quiet else logging.WARNING, "kernels/%s (%s):\n%s",
+                 spec.source, " ".join(options), build_log)
 
 
 _CACHES = weakref.WeakKeyDictionary()

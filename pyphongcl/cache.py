@@ -37,7 +37,14 @@ first launch. Detection must therefore come before PoCL reads a file, and it doe
   is known in advance (pyopencl's cache key), so a folder whose files differ from the record,
   or that no record names, is removed before pyopencl reads it;
 - the invoker sqlite file is checked (`PRAGMA quick_check`) before pyopencl opens it, and
-  removed when damaged (pyopencl makes a new one).
+  removed when damaged (pyopencl makes a new one);
+- on PoCL, each recorded program's binary (clGetProgramInfo BINARIES, saved at its build in
+  root/binaries/) is what a later process creates the program from: given the source, PoCL
+  preprocesses it before it looks in its cache (tens of ms a program), given the binary it
+  finds the same entry, kernel .so files included. The binary's size and SHA-1 are in the
+  entry's record and checked before the driver reads it; it is used only with its entry
+  checked as above, and a damaged or refused one is removed and the program built from
+  source (which saves it again). Where pyopencl keeps binaries itself, its cache does this.
 
 Each repair is logged once per process through the `logging` logger "pyphongcl.cache": one
 WARNING line naming what was rebuilt (later repairs in the same process at INFO).
@@ -110,7 +117,8 @@ def locations():
     pocl = pocl_dir()
     return [("pyphongcl root", root()),
             ("PoCL kernels" + ("" if pocl == root() / "pocl" else " (POCL_CACHE_DIR)"), pocl),
-            ("pyopencl binaries", pyopencl_dir())] + \
+            ("pyopencl binaries", pyopencl_dir()),
+            ("program binaries", root() / "binaries")] + \
         [("pyopencl invoker (pytools)", p) for p in _invoker_files()]
 
 
@@ -129,7 +137,8 @@ def _size(path):
 
 def clear():
     """Delete the compiler caches pyphongcl uses: PoCL's entries (the XX/ build-hash folders and
-    temporary files: a POCL_CACHE_DIR folder itself stays), pyopencl's binaries, the manifests,
+    temporary files: a POCL_CACHE_DIR folder itself stays), pyopencl's binaries, the saved
+    program binaries, the manifests,
     the invoker sqlite file. Other things under the root (bench.registers' libclc download)
     stay. Returns the paths removed."""
     removed = []
@@ -139,9 +148,10 @@ def clear():
             if (len(e.name) == 2 and e.is_dir()) or e.name.startswith("tempfile"):
                 shutil.rmtree(e, ignore_errors=True) if e.is_dir() else e.unlink()
                 removed.append(e)
-    if pyopencl_dir().is_dir():
-        shutil.rmtree(pyopencl_dir(), ignore_errors=True)
-        removed.append(pyopencl_dir())
+    for d in (pyopencl_dir(), root() / "binaries"):
+        if d.is_dir():
+            shutil.rmtree(d, ignore_errors=True)
+            removed.append(d)
     for p in list(root().glob("manifest-*")) + _invoker_files():
         _remove_sqlite(p) if p.suffix == ".sqlite" else p.unlink()
         removed.append(p)

@@ -68,8 +68,12 @@ class KernelCache:
         self.dir = Path(directory)
         tag = hashlib.sha1(str(self.dir.resolve()).encode()).hexdigest()[:12]
         self.path = root() / f"manifest-{tag}.json"
+        #: the program binaries of this directory's recorded builds (`binary`)
+        self.binaries = root() / "binaries" / tag
         self.lock = threading.Lock()
-        self.records = None      # key -> {"tag", "entry", "label", "files": {rel: [size, sha1]}}
+        # key -> {"tag", "entry", "label", "files": {rel: [size, sha1]}, optional "binary":
+        # [size, sha1] of the program binary saved for that entry}
+        self.records = None
         self.used = {}           # key -> record, the programs this process built
 
     # the manifest file: {"version", "sha1" of the body, "body": {"pocl_dir", "records"}}
@@ -135,16 +139,98 @@ class KernelCache:
                 # (the name's shape is checked: it is a path removed when damaged)
                 if not _ENTRY.fullmatch(rec["entry"]) or not entry.is_dir():
                     # removed by hand (or by `pyphongcl cache --clear`): just build it anew
-                    self._write({key: None})
+                    self._forget(key, rec)
                     return secrets.token_hex(8), True
                 bad = self._damaged(entry, rec["files"])
                 if bad is None:
                     return rec["tag"], False
                 shutil.rmtree(entry, ignore_errors=True)
-                self._write({key: None})
+                self._forget(key, rec)
                 repaired(f"the cached build of {label} in {entry} was damaged ({bad}); "
                          "removed it and rebuilt")
             return secrets.token_hex(8), True
+
+    def _forget(self, key, rec):
+        """Drop the record of `key` and the binary saved with it (it refers to that entry)."""
+        self._binary_path(key, rec["tag"]).unlink(missing_ok=True)
+        self._write({key: None})
+
+    # -- program binaries ------------------------------------------------------------------
+    # A build from source costs PoCL a clang preprocessing of the program (its cache key is
+    # the preprocessed text) before it finds its entry: ~60 ms a program on a 2-core Zen 3,
+    # most of a warm first frame's program loading. The program's binary (clGetProgramInfo
+    # BINARIES: PoCL's serialised entry, carrying the entry's build hash) loads in ~7 ms and
+    # finds the same entry, its kernel .so files included. It is saved beside the manifest and
+    # checked like an entry's files (size and SHA-1 in the record) before the driver reads it.
+    def _binary_path(self, key, tag):
+        return self.binaries / f"{key}-{tag}.bin"
+
+    def binary(self, key, label):
+        """The saved program binary of `key` (bytes) when its file matches its record, else
+        None (a damaged file is removed: the program builds from source and saves a new one).
+        Call after `prepare` found the entry sound: the binary is only valid with it."""
+        with self.lock:
+            rec = self.records.get(key)
+            if rec is None or "binary" not in rec:
+                return None
+            path = self._binary_path(key, rec["tag"])
+            try:
+                data = path.read_bytes()
+            except OSError:
+                data = None
+            size, sha1 = rec["binary"]
+            if data is not None and len(data) == size and hashlib.sha1(data).hexdigest() == sha1:
+                return data
+            path.unlink(missing_ok=True)
+            rec = {k: v for k, v in rec.items() if k != "binary"}
+            self._write({key: rec})
+            if key in self.used:
+                self.used[key] = rec
+            if data is not None:
+                repaired(f"the saved binary of {label} in {path} was damaged; removed it "
+                         "and rebuilt")
+            return None
+
+    def drop_binary(self, key, label, why):
+        """The driver refused the saved binary of `key` (`why`): remove it, say so once."""
+        with self.lock:
+            rec = self.records.get(key)
+            if rec is None or "binary" not in rec:
+                return
+            path = self._binary_path(key, rec["tag"])
+            path.unlink(missing_ok=True)
+            rec = {k: v for k, v in rec.items() if k != "binary"}
+            self._write({key: rec})
+            if key in self.used:
+                self.used[key] = rec
+            repaired(f"the driver refused the saved binary of {label} ({why}); removed it "
+                     "and rebuilt")
+
+    def wants_binary(self, key, tag):
+        """Whether a build of `key` with `tag` just recorded its entry and has no binary yet."""
+        with self.lock:
+            rec = self.used.get(key)
+            return rec is not None and rec["tag"] == tag and "binary" not in rec
+
+    def save_binary(self, key, tag, data):
+        """Save the program binary `data` of the entry recorded for `key` with `tag` (written
+        to a temporary name and renamed; a root that cannot be written only loses it)."""
+        with self.lock:
+            rec = self.used.get(key)
+            if rec is None or rec["tag"] != tag or not data:
+                return
+            path = self._binary_path(key, tag)
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                tmp = path.with_suffix(f".{os.getpid()}.tmp")
+                tmp.write_bytes(data)
+                os.replace(tmp, path)
+            except OSError as exc:
+                log.debug("pyphongcl: cannot write %s: %s", path, exc)
+                return
+            rec = dict(rec, binary=[len(data), hashlib.sha1(data).hexdigest()])
+            self._write({key: rec})
+            self.used[key] = rec
 
     @staticmethod
     def _damaged(entry, recorded):

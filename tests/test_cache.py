@@ -256,3 +256,45 @@ def test_pocl_dir_is_moved_only_before_pyopencl_is_imported(tmp_path):
                              timeout=120, cwd=ROOT, check=False)
         assert run.returncode == 0, run.stderr
         assert run.stdout.strip() == expected
+
+
+#: a render run in-process that prints how each program was made (build listeners, how=True)
+HEARD = ["-c", ("import json, sys; from pyphongcl import _cl; heard = [];"
+                " _cl.add_build_listener(lambda *a: heard.append(a), how=True);"
+                " from pyphongcl.cli import main; status = main(sys.argv[1:]);"
+                " print('HEARD', json.dumps(heard)); sys.exit(status)"), *RENDER[2:]]
+
+
+def _heard(xdg, out):
+    run = subprocess.run([sys.executable, *HEARD, "-o", str(out)], env=_env(xdg), cwd=ROOT,
+                         capture_output=True, text=True, timeout=300, check=False)
+    assert run.returncode == 0, run.stderr
+    line = next(s for s in run.stdout.splitlines() if s.startswith("HEARD "))
+    return run, json.loads(line[len("HEARD "):])
+
+
+def test_a_warm_process_builds_nothing_from_source(good, tmp_path):
+    """Issue 20: a second process on a warm cache creates every program from its saved binary
+    (PoCL is given no source to preprocess), with the same image and manifest."""
+    xdg = _restore(good)
+    before = _manifest(xdg)
+    assert all("binary" in r for r in before.values()), before
+    run, heard = _heard(xdg, tmp_path / "x.png")
+    assert run.stderr == "", run.stderr
+    assert (tmp_path / "x.png").read_bytes() == good[2]
+    assert heard and all(how == "binary" and cold is False for _, cold, how in heard), heard
+    assert {label for label, _, _ in heard} >= {"kernels/gbuffer.cl", "kernels/phong.cl"}
+    assert _manifest(xdg) == before
+
+
+@pytest.mark.parametrize("how", ["half", "random", "empty"])
+def test_a_damaged_saved_binary_is_rebuilt(good, tmp_path, how):
+    xdg = _restore(good)
+    bins = sorted((xdg / "pyphongcl" / "binaries").rglob("*.bin"))
+    assert bins
+    for p in bins:
+        _damage(p, how)
+    _check(good, xdg, tmp_path, names=["saved binary", "rebuilt"])
+    # built from the source (PoCL's entries load), the binaries saved again: the next is warm
+    run, heard = _heard(xdg, tmp_path / "y.png")
+    assert run.stderr == "" and all(h == "binary" for _, _, h in heard), (run.stderr, heard)
