@@ -479,3 +479,42 @@ def test_cache_command_shows_and_clears(tmp_path, monkeypatch, capsys):
     assert cli.main(["cache", "--clear"]) == 0
     assert "removed" in capsys.readouterr().out
     assert not (pocl / "ab").exists()
+
+
+@pytest.mark.parametrize("extra, suffix, encoded", [([], ".png", "srgb8"),
+                                                    (["--linear"], ".png", "linear8"),
+                                                    ([], ".jpg", "srgb8")])
+def test_an_8bit_file_is_encoded_on_the_device(tmp_path, monkeypatch, extra, suffix, encoded):
+    """An 8-bit file with no exposure, tone curve or alpha is shaded with the device's 8-bit
+    output (issue 20: no sRGB curve on the host): the same file, byte for byte, as the float
+    image written by write_image."""
+    from pyphongcl.cli import one_frame
+
+    args = ["render", "-q", "--width", "48", "--height", "32", "--lights", "3"] + extra
+    outputs = []
+    real = one_frame._shade
+
+    def spy(*a):
+        outputs.append(a[-1])
+        return real(*a)
+
+    monkeypatch.setattr(one_frame, "_shade", spy)
+    assert cli.main(args + ["-o", str(tmp_path / f"device{suffix}")]) == 0
+    monkeypatch.setattr(one_frame, "_device_encoding", lambda args, options: "float")
+    assert cli.main(args + ["-o", str(tmp_path / f"host{suffix}")]) == 0
+    assert outputs == [encoded, "float"]
+    assert (tmp_path / f"device{suffix}").read_bytes() == (tmp_path / f"host{suffix}").read_bytes()
+
+
+@pytest.mark.parametrize("extra", [["--exposure", "1"], ["--tonemap", "aces"], ["--alpha"],
+                                   ["--precision", "auto"], ["-o", "x.exr"]])
+def test_the_host_encodes_what_the_device_does_not(extra):
+    from pyphongcl import frame
+    from pyphongcl.cli import one_frame
+
+    parser = cli.build_parser()
+    args = parser.parse_args(["render", "-o", "x.png"] + extra)
+    options = one_frame._options(args, frame.load_settings(None, shadows=True))
+    assert one_frame._device_encoding(args, options) == "float"
+    plain = parser.parse_args(["render", "-o", "x.png"])
+    assert one_frame._device_encoding(plain, one_frame._options(plain, {})) == "srgb8"
