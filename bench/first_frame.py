@@ -6,12 +6,15 @@ cache, against that process's import time plus its shading time (issue 20's targ
                                 [-- RENDER OPTIONS...]
 
 One warm-up render first (it fills the cache when it is cold, and writes the .pyc files an
-installed package has), then --repeats rounds, each of three fresh processes run one after the
-other (so that the three figures of a round share the machine's load):
+installed package has), then --repeats rounds, each of four fresh processes run one after the
+other (so that the figures of a round share the machine's load):
   total    wall clock of `python -m pyphongcl render -o TMP/demo.png [RENDER OPTIONS]`
            around the whole process, interpreter start and exit included
   import   `import pyphongcl.cli` (what the command imports before it parses its options),
-           timed inside a fresh interpreter
+           timed inside a fresh interpreter; and, a fourth process, every import of a render
+           (`python -X importtime -m pyphongcl render ...`, top-level modules' cumulative
+           times summed: the modules the command imports on the way too, OpenImageIO's
+           among them), with the ratio against that as well
   shade    the render's own shade call run again in the same process, warm: the command runs
            in-process with its shade call (pyphongcl/cli/one_frame.py's _shade) wrapped, so
            that the call it makes, with its arguments, is repeated right after it (median of
@@ -20,8 +23,9 @@ other (so that the three figures of a round share the machine's load):
            last frame (so the Shader's frame memo keeps the packed lights, as in a second
            frame)
 That third process also reports where the rest of its render went (in-process, ms): Shader()
-(device discovery and context), the demo G-buffer (the NumPy ray cast), the first shade call
-(program loading on top of the warm call), the image write; and how each program was made
+(device discovery and context), the demo G-buffer (the NumPy ray cast), the shadow maps
+(--shadows), the first shade call (program loading on top of the warm call), the image write,
+the render in all (without the benchmark's repeated calls); and how each program was made
 (`binary`: from its saved binary, `source`: the driver given the source; cold: compiled).
 
 Prints the medians and the ranges over the rounds, the ratio total / (import + shade) of the
@@ -92,6 +96,7 @@ def shade_twice(*a, **k):
 setattr(owner, name, shade_twice)
 frame.demo_gbuffer = timed("demo G-buffer", frame.demo_gbuffer)
 frame.write = timed("write", frame.write)
+frame.attach_shadows = timed("shadow maps", frame.attach_shadows)
 if hasattr(one_frame, "_write_encoded"):
     one_frame._write_encoded = timed("write", one_frame._write_encoded)
 render._shader = timed("Shader()", render._shader)
@@ -113,16 +118,27 @@ def _env(cache_dir, tree):
     return env
 
 
-def _run(args, env):
+def _run(args, env, stderr=False):
     t = time.perf_counter()
     run = subprocess.run([sys.executable, *args], env=env, cwd=env["PYTHONPATH"].split(
-        os.pathsep)[0], capture_output=True,
-                         text=True, check=False)
+        os.pathsep)[0], capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t
     if run.returncode != 0:
         raise RuntimeError(f"{' '.join(args[:3])} ... failed ({run.returncode}):\n"
                            f"{run.stderr}")
-    return wall, run.stdout
+    return wall, (run.stderr if stderr else run.stdout)
+
+
+def _all_imports(text):
+    """Seconds of every top-level import in `python -X importtime` output (each module's
+    cumulative time once: the nested ones are inside their importer's)."""
+    total = 0
+    for line in text.splitlines():
+        if line.startswith("import time:") and line.count("|") == 2:
+            _, cumulative, name = line.split("|")
+            if name.startswith(" ") and not name.startswith("  ") and cumulative.strip().isdigit():
+                total += int(cumulative)
+    return total / 1e6
 
 
 def cpu_name():
@@ -148,7 +164,8 @@ def measure(render_args, repeats=5, cache_dir=None, out_dir=None, tree=ROOT):
     out_dir = Path(out_dir or tempfile.mkdtemp(prefix="first-frame-"))
     target = ["-o", str(out_dir / "demo.png")] + list(render_args)
     _run(["-m", "pyphongcl", "render"] + target, env)          # warm-up
-    rounds = {"total": [], "import": [], "shade": [], "ratio": []}
+    rounds = {"total": [], "import": [], "shade": [], "ratio": [], "all imports": [],
+              "ratio (all imports)": []}
     details = []
     for _ in range(repeats):
         total, _ = _run(["-m", "pyphongcl", "render"] + target, env)
@@ -162,6 +179,11 @@ def measure(render_args, repeats=5, cache_dir=None, out_dir=None, tree=ROOT):
                             ("shade", detail["shade_s"])):
             rounds[name].append(value)
         rounds["ratio"].append(total / (imported + detail["shade_s"]))
+        _, text = _run(["-X", "importtime", "-m", "pyphongcl", "render"] + target, env,
+                       stderr=True)
+        everything = _all_imports(text)
+        rounds["all imports"].append(everything)
+        rounds["ratio (all imports)"].append(total / (everything + detail["shade_s"]))
     return rounds, details
 
 
@@ -181,10 +203,14 @@ def report(rounds, details, load_before, load_after):
              f"  ratio   total / (import + shade) of the medians: "
              f"{med['total'] / (med['import'] + med['shade']):.2f}; per round "
              f"{_span(rounds['ratio'], 1.0, '{:.2f}')} (target <= 1.5)",
+             f"  all imports of a render (python -X importtime: the lazy ones too) "
+             f"{_span(rounds['all imports'])}; ratio total / (all imports + shade) per round "
+             f"{_span(rounds['ratio (all imports)'], 1.0, '{:.2f}')}",
              "  in the render's process (median ms):"]
     steps = sorted({k for d in details for k in d["steps"]})
     for name in steps:
-        lines.append(f"    {name:16s} {statistics.median(d['steps'].get(name, 0.0) for d in details) * 1000:.0f}")
+        ms = statistics.median(d["steps"].get(name, 0.0) for d in details) * 1000
+        lines.append(f"    {name:16s} {ms:.0f}")
     lines.append(f"    {'render (all)':16s} "
                  f"{statistics.median(d['render_s'] for d in details) * 1000:.0f}")
     made = {}
