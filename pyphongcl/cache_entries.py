@@ -156,11 +156,11 @@ class KernelCache:
         self._write({key: None})
 
     # -- program binaries ------------------------------------------------------------------
-    # A build from source costs PoCL a clang preprocessing of the program (its cache key is
-    # the preprocessed text) before it finds its entry: ~60 ms a program on a 2-core Zen 3,
-    # most of a warm first frame's program loading. The program's binary (clGetProgramInfo
-    # BINARIES: PoCL's serialised entry, carrying the entry's build hash) loads in ~7 ms and
-    # finds the same entry, its kernel .so files included. It is saved beside the manifest and
+    # Given the source, PoCL preprocesses it with clang (its cache key is the preprocessed
+    # text) before it finds the entry: tens of ms a program, most of a warm first frame's
+    # program loading. Given the program's binary (clGetProgramInfo BINARIES: PoCL's
+    # serialised entry, carrying the entry's build hash) it loads in a few ms and finds the
+    # same entry, its kernel .so files included. The binary is saved beside the manifest and
     # checked like an entry's files (size and SHA-1 in the record) before the driver reads it.
     def _binary_path(self, key, tag):
         return self.binaries / f"{key}-{tag}.bin"
@@ -176,16 +176,12 @@ class KernelCache:
             path = self._binary_path(key, rec["tag"])
             try:
                 data = path.read_bytes()
-            except OSError:
+            except OSError:   # removed with its folder: only built from source again
                 data = None
             size, sha1 = rec["binary"]
             if data is not None and len(data) == size and hashlib.sha1(data).hexdigest() == sha1:
                 return data
-            path.unlink(missing_ok=True)
-            rec = {k: v for k, v in rec.items() if k != "binary"}
-            self._write({key: rec})
-            if key in self.used:
-                self.used[key] = rec
+            self._drop_binary(key, rec)
             if data is not None:
                 repaired(f"the saved binary of {label} in {path} was damaged; removed it "
                          "and rebuilt")
@@ -195,16 +191,17 @@ class KernelCache:
         """The driver refused the saved binary of `key` (`why`): remove it, say so once."""
         with self.lock:
             rec = self.records.get(key)
-            if rec is None or "binary" not in rec:
-                return
-            path = self._binary_path(key, rec["tag"])
-            path.unlink(missing_ok=True)
-            rec = {k: v for k, v in rec.items() if k != "binary"}
-            self._write({key: rec})
-            if key in self.used:
-                self.used[key] = rec
-            repaired(f"the driver refused the saved binary of {label} ({why}); removed it "
-                     "and rebuilt")
+            if rec is not None and "binary" in rec:
+                self._drop_binary(key, rec)
+                repaired(f"the driver refused the saved binary of {label} ({why}); removed "
+                         "it and rebuilt")
+
+    def _drop_binary(self, key, rec):
+        self._binary_path(key, rec["tag"]).unlink(missing_ok=True)
+        rec = {k: v for k, v in rec.items() if k != "binary"}
+        self._write({key: rec})
+        if key in self.used:
+            self.used[key] = rec
 
     def wants_binary(self, key, tag):
         """Whether a build of `key` with `tag` just recorded its entry and has no binary yet."""
