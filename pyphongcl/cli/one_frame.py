@@ -82,62 +82,14 @@ def _options(args, cfg):
                          half=args.half)
 
 
-def _device_encoding(args, options):
-    """The 8-bit output the device encodes for this frame ("srgb8" or "linear8"), or "float"
-    when the host must: a float file, exposure or a tone curve, alpha, or precision "auto"
-    (its per-tile re-shading needs the float image). output="srgb8" holds the bytes
-    write_image makes of the float image (tests/test_output.py), and encoding on the device
-    saves the host's sRGB curve over the frame and 3/4 of the readback."""
-    from pathlib import Path
-
-    from ..io.images import EIGHT_BIT_SUFFIXES
-
-    if (Path(args.output).suffix.lower() not in EIGHT_BIT_SUFFIXES or args.exposure != 0
-            or args.tonemap != "clamp" or args.alpha or options.precision == "auto"):
-        return "float"
-    return "srgb8" if options.encoding == "srgb" else "linear8"
-
-
-def _shade(shader, gbuf, materials, lights, options, tolerance, output):
-    """The frame's shade call: frame.shade_with_options, or the same call with `output` an
-    encoding made on the device."""
-    if output == "float":
-        return frame.shade_with_options(shader, gbuf, materials, lights, options, tolerance)
-    check = getattr(gbuf, "check_materials", None)
-    if check is not None:
-        check(materials)
-    return shader.shade(gbuf, materials, lights, ambient_light=options.ambient_light,
-                        model=options.model, precision=options.precision,
-                        background=options.background,
-                        energy_conserving=options.energy_conserving, output=output)
-
-
-def _write_encoded(path, pixels, output):
-    """An (H, W, 3) uint8 image the device encoded, written as write_image writes its 8-bit
-    files (the same spec, the same temporary name and rename)."""
-    from pathlib import Path
-
-    from ..io.oiio_files import _oiio, _write_atomic
-
-    oiio = _oiio()
-    spec = oiio.ImageSpec(pixels.shape[1], pixels.shape[0], 3, "uint8")
-    if output == "srgb8":
-        spec.attribute("oiio:ColorSpace", "sRGB")
-    _write_atomic(oiio, Path(path), spec, pixels)
-
-
 def _shade_and_write(args, shader, gbuf, materials, lights, options, steps, t0, what):
     """`what`: the scene, its materials and lights as the summary line says them."""
     steps.step("shade")
     tolerance = frame.check_tolerance(args.precision, args.tolerance)
-    output = _device_encoding(args, options)
-    img = _shade(shader, gbuf, materials, lights, options, tolerance, output)
+    img = frame.shade_with_options(shader, gbuf, materials, lights, options, tolerance)
     steps.step("write")
-    if output == "float":
-        frame.write(args.output, img, options, exposure=args.exposure, tonemap=args.tonemap,
-                    alpha=frame.coverage(gbuf) if args.alpha else None)
-    else:
-        _write_encoded(args.output, img, output)
+    frame.write(args.output, img, options, exposure=args.exposure, tonemap=args.tonemap,
+                alpha=frame.coverage(gbuf) if args.alpha else None)
     steps.close()
     if not args.quiet:
         tone = "" if args.exposure == 0 and args.tonemap == "clamp" else (
