@@ -16,7 +16,7 @@ other (so that the figures of a round share the machine's load):
            times summed: the modules the command imports on the way too, OpenImageIO's
            among them), with the ratio against that as well
   shade    the render's own shade call run again in the same process, warm: the command runs
-           in-process with its shade call (pyphongcl/cli/one_frame.py's _shade) wrapped, so
+           in-process with its shade call (pyphongcl.frame.shade_with_options) wrapped, so
            that the call it makes, with its arguments, is repeated right after it (median of
            3): the kernels, the G-buffer upload and planarising, the host packing and the
            readback of a frame whose programs are built and whose inputs are those of the
@@ -74,12 +74,7 @@ def timed(name, fn):
         return value
     return call
 
-from pyphongcl.cli import one_frame
-# the command's shade call: one_frame._shade, or frame.shade_with_options in a pyphongcl
-# before the device encoding of 8-bit files (bench.first_frame --tree)
-owner, name = (one_frame, "_shade") if hasattr(one_frame, "_shade") else \
-    (frame, "shade_with_options")
-shade = getattr(owner, name)
+shade = frame.shade_with_options   # the command's shade call
 def shade_twice(*a, **k):
     t = time.perf_counter()
     img = shade(*a, **k)
@@ -93,12 +88,10 @@ def shade_twice(*a, **k):
     out["repeats_s"] = sum(warm)
     return img
 
-setattr(owner, name, shade_twice)
+frame.shade_with_options = shade_twice
 frame.demo_gbuffer = timed("demo G-buffer", frame.demo_gbuffer)
 frame.write = timed("write", frame.write)
 frame.attach_shadows = timed("shadow maps", frame.attach_shadows)
-if hasattr(one_frame, "_write_encoded"):
-    one_frame._write_encoded = timed("write", one_frame._write_encoded)
 render._shader = timed("Shader()", render._shader)
 status = main(["render"] + sys.argv[1:])
 # the render alone: the repeated shade calls are the benchmark's, not the command's
