@@ -20,7 +20,7 @@ and the phases of rasterize() (OpenCL profiling, queue with PROFILING_ENABLE):
   setup_small raster_setup: per-triangle setup + rasterising the small triangles
   big         raster_big: the tiled kernel for triangles with > SMALL_AREA pixels in their box
   visibility  setup_small + big (the kernel time of the visibility buffer)
-  resolve     raster_resolve_planar: the planes the shading kernel reads
+  resolve     raster_resolve_planar + raster_resolve_counts: the planes the shading kernel reads
   readback    the resolve's four counters
 With a pyphongcl whose rasterize returns a host GBuffer (before the device-resident pass) the
 same harness times that path: rasterize = host GBuffer, upload = Shader.upload of it.

@@ -55,6 +55,8 @@ TARGETS = ("cpu", "gpu")
 #: larger ones are binned into RASTER_TILE x RASTER_TILE pixel tiles.
 RASTER_SMALL_AREA = 256
 RASTER_TILE = 8
+#: pixels per work-item of the rasteriser's planar resolve (a divisor of layout.PLANE_PAD)
+RASTER_RESOLVE_BLOCK = 16
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,7 +152,8 @@ def raster(key64=True, coverage=False, pass_=None):
     if not key64 and pass_ not in (1, 2):
         raise ValueError(f"pass_: expected 1 or 2 with key64=False, got {pass_!r}")
     defines = (("KEY64", int(bool(key64))), ("COUNT_COVERAGE", int(bool(coverage))),
-               ("SMALL_AREA", RASTER_SMALL_AREA), ("TILE", RASTER_TILE))
+               ("SMALL_AREA", RASTER_SMALL_AREA), ("TILE", RASTER_TILE),
+               ("RESOLVE_BLOCK", RASTER_RESOLVE_BLOCK))
     if pass_ is not None:
         defines += (("PASS", int(pass_)),)
     return ProgramSpec("raster/visibility.cl", defines)

@@ -999,3 +999,24 @@ def test_host_arrays_of_a_raster_gbuffer_name_to_host(shader, sphere):
     with pytest.raises(AttributeError, match="no attribute 'nonsense'"):
         dev.nonsense
     assert getattr(dev, "material_id", None) is None   # getattr with a default still works
+
+
+def test_row_divisor_is_exact_division():
+    """raster_resolve_planar's row of pixel p, (p * magic) >> shift, is p // width for every
+    width and every p below 2^31 (checked at the edges of rows and of the range)."""
+    from pyphongcl.passes.raster import row_divisor
+
+    rng = np.random.default_rng(3)
+    widths = list(range(1, 300)) + [1920, 2 ** 23 - 1, 2 ** 23, 2 ** 27 - 64] + \
+        [int(w) for w in rng.integers(1, 2 ** 23, 200)]
+    for w in widths:
+        magic, shift = row_divisor(w)
+        assert 0 < magic < 2 ** 32
+        top = (2 ** 31 - 1) // w * w
+        ps = [0, 1, w - 1, w, w + 1, top - 1, top, 2 ** 31 - 1] + \
+            [int(p) for p in rng.integers(0, 2 ** 31, 20)]
+        for p in ps:
+            if p >= 0:
+                assert (p * magic) >> shift == p // w, (w, p)
+    with pytest.raises(ValueError, match="width"):
+        row_divisor(0)

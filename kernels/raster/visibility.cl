@@ -7,13 +7,17 @@
  *                   to a list of big triangles (record below).
  *   raster_big      `slots` work-items per big triangle, each taking every slots-th TILE x TILE
  *                   tile of the triangle's box: a full-screen triangle does not serialise.
- *   raster_resolve_planar  one work-item per pixel (+ padding): key -> triangle -> ray/triangle
- *                   barycentrics -> the planar G-buffer the shading kernels read (position,
- *                   normal, material ids); the keys stay on the device (depth, triangle id).
- *   raster_resolve_textured  the same, and also the per-pixel diffuse planes: each material's
- *                   kd times its base-colour texture's bilinear sample at the interpolated texture
- *                   coordinates (kernels/texture.h), kd alone where untextured. Only scenes with
- *                   a texture run it; raster_resolve_planar is the same code without that part.
+ *   raster_resolve_planar  RESOLVE_BLOCK pixels per work-item, in 8-lane vectors on AVX CPUs:
+ *                   key -> triangle -> ray/triangle barycentrics -> the planar G-buffer the
+ *                   shading kernels read (position, normal, material ids); the keys stay on
+ *                   the device (depth, triangle id). Straight-line per lane; the rare cases
+ *                   are left as codes in the ids for:
+ *   raster_resolve_counts  one work-item per row: those codes resolved, the check counters,
+ *                   the slack after the planes.
+ *   raster_resolve_textured  a textured scene's per-pixel diffuse planes, after those two:
+ *                   each material's kd times its base-colour texture's bilinear sample at the
+ *                   interpolated texture coordinates (kernels/texture.h), kd alone where
+ *                   untextured. Only scenes with a texture run it.
  *   raster_resolve  the same per pixel, interleaved host arrays (rasterize_arrays, to_host).
  *
  * Inputs: `tri`, camera-relative world corners (the host subtracts the camera position in
@@ -279,41 +283,55 @@ __kernel void raster_big(__global const float *rec_f, __global const int *rec_i,
 
 /* per pixel: the winning triangle's attributes. Barycentrics by Moller & Trumbore (1997) in
  * camera-relative float32 (the eye is the origin, so T = -v0 carries no cancellation); the
- * position is the pixel ray at the depth that won the depth test, z d(q). Returns 0 on
- * background; else the triangle id in *t, the view depth (world units) in *zw, the
- * camera-relative position, the interpolated (un-normalised) normal and the barycentric weights
- * of the three corners. */
+ * position is the pixel ray at the depth that won the depth test, z d(q). Pixel p is at column
+ * x, row y. Returns 0 on background; else 1, the triangle id in *t, the view depth (world units)
+ * in *zw, the camera-relative position, the interpolated (un-normalised) normal and the
+ * barycentric weights of the three corners. Straight-line code: on background it computes the
+ * same for triangle 0 and the caller discards it, so that PoCL vectorises the per-pixel
+ * kernels across work-items (a branch on the key kept them scalar). */
 static int resolve_pixel(__global const key_t *keys, __global const float *tri,
                          __global const float *nrm, __constant const float *cam,
-                         const int width, const int npix, const int p, uint *t_out,
-                         float *zw_out, float3 *pos_out, float3 *n_out, float3 *bary_out)
+                         const int npix, const int p, const int x, const int y, uint *t_out,
+                         float *zw_out, float *pos, float *n, float *bary)
 {
 #if KEY64
     const ulong key = keys[p];
     const int hit = key != (ulong)(-1);
-    const uint t = (uint)key;
+    const uint t = hit ? (uint)key : 0u;
     const float z = as_float((uint)(key >> 32));
 #else
-    const uint t = keys[npix + p];
-    const int hit = t != (uint)(-1);
+    const uint tk = keys[npix + p];
+    const int hit = tk != (uint)(-1);
+    const uint t = hit ? tk : 0u;
     const float z = as_float(keys[p]);
 #endif
-    if (!hit) return 0;
-    const int y = p / width, x = p - y * width;
+    /* scalar arithmetic, no loops (no float3, no small arrays): LLVM's loop vectoriser, which
+     * PoCL applies across work-items, gives up on a loop holding vector-typed values, and
+     * vectorises a 3-iteration inner loop instead of the work-item loop */
     const float px = (float)x + 0.5f, py = (float)y + 0.5f;
-    const float3 d = cam_vec(cam, CAM_DX) * px + cam_vec(cam, CAM_DY) * py
-                     + cam_vec(cam, CAM_D0);
-    const float3 v0 = corner(tri, t, 0);
-    const float3 e1 = corner(tri, t, 1) - v0, e2 = corner(tri, t, 2) - v0;
-    const float3 pv = cross3(d, e2);
-    const float det = dot3(e1, pv);
-    const float3 tv = -v0;
-    const float3 qv = cross3(tv, e1);
-    float u = dot3(tv, pv) / det, v = dot3(d, qv) / det;
+    const float d0 = cam[CAM_DX] * px + cam[CAM_DY] * py + cam[CAM_D0];
+    const float d1 = cam[CAM_DX + 1] * px + cam[CAM_DY + 1] * py + cam[CAM_D0 + 1];
+    const float d2 = cam[CAM_DX + 2] * px + cam[CAM_DY + 2] * py + cam[CAM_D0 + 2];
+    __global const float *c = tri + 9 * t;
+    const float v00 = c[0], v01 = c[1], v02 = c[2];
+    const float e10 = c[3] - v00, e11 = c[4] - v01, e12 = c[5] - v02;
+    const float e20 = c[6] - v00, e21 = c[7] - v01, e22 = c[8] - v02;
+    /* pv = d x e2, det = e1 . pv, tv = -v0, qv = tv x e1 (raster/triangle.h cross3, dot3) */
+    const float pv0 = d1 * e22 - d2 * e21, pv1 = d2 * e20 - d0 * e22;
+    const float pv2 = d0 * e21 - d1 * e20;
+    const float det = e10 * pv0 + e11 * pv1 + e12 * pv2;
+    const float tv0 = -v00, tv1 = -v01, tv2 = -v02;
+    const float qv0 = tv1 * e12 - tv2 * e11, qv1 = tv2 * e10 - tv0 * e12;
+    const float qv2 = tv0 * e11 - tv1 * e10;
+    float u = (tv0 * pv0 + tv1 * pv1 + tv2 * pv2) / det;
+    float v = (d0 * qv0 + d1 * qv1 + d2 * qv2) / det;
     float w = 1.0f - u - v;
     /* a covered pixel within rounding of an edge may give a barycentric of -1e-7: clamp to the
      * triangle; det = 0 (edge-on, covered only through rounding): the centroid */
-    if (!(isfinite(u) && isfinite(v))) u = v = w = 1.0f / 3.0f;
+    const int degenerate = !(is_finite_bits(u) & is_finite_bits(v));
+    u = degenerate ? 1.0f / 3.0f : u;
+    v = degenerate ? 1.0f / 3.0f : v;
+    w = degenerate ? 1.0f / 3.0f : w;
     u = u < 0.0f ? 0.0f : u;
     v = v < 0.0f ? 0.0f : v;
     w = w < 0.0f ? 0.0f : w;
@@ -322,15 +340,19 @@ static int resolve_pixel(__global const key_t *keys, __global const float *tri,
     const float zw = z * cam[CAM_SCALE];   /* exact: a power of two */
     /* camera-relative: a float32 world position far from the origin would lose what the
      * camera-relative frame keeps */
-    *pos_out = zw * d;
-    float n[3];
-    for (int c = 0; c < 3; ++c)
-        n[c] = w * nrm[9 * t + c] + u * nrm[9 * t + 3 + c] + v * nrm[9 * t + 6 + c];
-    *n_out = (float3)(n[0], n[1], n[2]);
-    *bary_out = (float3)(w, u, v);   /* the weights of corners 0, 1, 2 */
+    pos[0] = zw * d0;
+    pos[1] = zw * d1;
+    pos[2] = zw * d2;
+    __global const float *m = nrm + 9 * t;
+    n[0] = w * m[0] + u * m[3] + v * m[6];
+    n[1] = w * m[1] + u * m[4] + v * m[7];
+    n[2] = w * m[2] + u * m[5] + v * m[8];
+    bary[0] = w;   /* the weights of corners 0, 1, 2 */
+    bary[1] = u;
+    bary[2] = v;
     *t_out = t;
     *zw_out = zw;
-    return 1;
+    return hit;
 }
 
 /* interleaved host arrays (rasterize_arrays, DeviceGBuffer.to_host): (npix, 3) position
@@ -345,165 +367,331 @@ __kernel void raster_resolve(__global const key_t *keys, __global const float *t
     const int p = get_global_id(0);
     if (p >= npix) return;
     uint t;
-    float zw;
-    float3 wp, n, bary;
-    if (!resolve_pixel(keys, tri, nrm, cam, width, npix, p, &t, &zw, &wp, &n, &bary)) {
+    float zw, wp[3], n[3], bary[3];
+    const int y = p / width;
+    if (!resolve_pixel(keys, tri, nrm, cam, npix, p, p - y * width, y, &t, &zw, wp, n, bary)) {
         for (int c = 0; c < 3; ++c) position[3 * p + c] = normal[3 * p + c] = 0.0f;
         depth[p] = INFINITY;
         tri_id[p] = -1;
         material_id[p] = -1;
         return;
     }
-    position[3 * p + 0] = wp.x;
-    position[3 * p + 1] = wp.y;
-    position[3 * p + 2] = wp.z;
-    normal[3 * p + 0] = n.x;
-    normal[3 * p + 1] = n.y;
-    normal[3 * p + 2] = n.z;
+    for (int c = 0; c < 3; ++c) {
+        position[3 * p + c] = wp[c];
+        normal[3 * p + c] = n[c];
+    }
     depth[p] = zw;
     tri_id[p] = (int)t;
     material_id[p] = material[t];
 }
 
-static int key_material(__global const key_t *keys, __global const int *material,
-                        const int npix, const int p)
-{
-#if KEY64
-    const uint t = (uint)keys[p];
-#else
-    const uint t = keys[npix + p];
+/* The planar resolve works on RESOLVE_BLOCK pixels per work-item, RESOLVE_LANES at a time in
+ * vectors: on an AVX CPU (PoCL) 8 lanes, so that the per-pixel arithmetic runs in 256-bit
+ * registers (PoCL's own vectorisation across work-items gives up on this code: by then the
+ * SLP pass has paired its scalar operations into 2-wide vectors); elsewhere (GPUs, Oclgrind,
+ * rusticl) scalars. Each lane does resolve_pixel's operations in the same order (FP_CONTRACT
+ * OFF), so its bits are those of resolve_pixel (tests/test_raster.py compares them). */
+#ifndef RESOLVE_BLOCK
+#define RESOLVE_BLOCK 16   /* spec.py RASTER_RESOLVE_BLOCK */
 #endif
-    return t == (uint)(-1) ? -1 : material[t];
+#if defined(__AVX__)
+#define RESOLVE_LANES 8
+typedef float8 fv;
+typedef int8 iv;
+typedef uint8 uv;
+#if KEY64
+typedef ulong8 key_t_v;
+#endif
+#define convert_fv convert_float8
+#define AS_FV(x) as_float8(x)
+#define AS_UV(x) as_uint8(x)
+#define LOAD_U(p) vload8(0, p)
+#define STORE_F(v, p) vstore8(v, 0, p)
+#define STORE_I(v, p) vstore8(v, 0, p)
+#define LANE_INDEX ((iv)(0, 1, 2, 3, 4, 5, 6, 7))
+/* a[i] per lane; uniform (a constant at each call): every lane's i is i.s0, one load */
+static inline fv gather_f(__global const float *a, const uv i, const int uniform)
+{
+    return uniform ? (fv)(a[i.s0])
+                   : (fv)(a[i.s0], a[i.s1], a[i.s2], a[i.s3], a[i.s4], a[i.s5], a[i.s6], a[i.s7]);
+}
+static inline iv gather_i(__global const int *a, const uv i, const int uniform)
+{
+    return uniform ? (iv)(a[i.s0])
+                   : (iv)(a[i.s0], a[i.s1], a[i.s2], a[i.s3], a[i.s4], a[i.s5], a[i.s6], a[i.s7]);
+}
+#define LANES_ANY(m) (((m).s0 | (m).s1 | (m).s2 | (m).s3 | (m).s4 | (m).s5 | (m).s6 | (m).s7) != 0)
+#define LANES_SAME(t) (((t) == (uv)((t).s0)).s0 & ((t) == (uv)((t).s0)).s1 \
+                       & ((t) == (uv)((t).s0)).s2 & ((t) == (uv)((t).s0)).s3 \
+                       & ((t) == (uv)((t).s0)).s4 & ((t) == (uv)((t).s0)).s5 \
+                       & ((t) == (uv)((t).s0)).s6 & ((t) == (uv)((t).s0)).s7)
+/* p / width per lane: (p * row_magic) >> row_shift in 64 bits */
+static iv row_of(const iv q, const uint row_magic, const int row_shift)
+{
+    return convert_int8((convert_ulong8(as_uint8(q)) * (ulong)row_magic)
+                        >> (ulong8)(row_shift));
+}
+#if KEY64
+#define LOAD_KEY(p) vload8(0, p)
+#define KEY_HIT(k) convert_int8((k) != (ulong8)(~0ul))   /* long8 masks -> int8 */
+#define KEY_TRI(k) convert_uint8(k)
+#define KEY_Z(k) as_float8(convert_uint8((k) >> (ulong8)(32)))
+#endif
+#else
+#define RESOLVE_LANES 1
+typedef float fv;
+typedef int iv;
+typedef uint uv;
+typedef key_t key_t_v;
+#define convert_fv convert_float
+#define AS_FV(x) as_float(x)
+#define AS_UV(x) as_uint(x)
+#define LOAD_U(p) (*(p))
+#define STORE_F(v, p) (*(p) = (v))
+#define STORE_I(v, p) (*(p) = (v))
+#define LANE_INDEX 0
+#define gather_f(a, i, uniform) ((a)[i])
+#define gather_i(a, i, uniform) ((a)[i])
+#define LANES_ANY(m) (m)
+#define LANES_SAME(t) 1
+static iv row_of(const iv q, const uint row_magic, const int row_shift)
+{
+    return (int)(((ulong)(uint)q * row_magic) >> row_shift);
+}
+#if KEY64
+#define LOAD_KEY(p) (*(p))
+#define KEY_HIT(k) ((k) != ~0ul)
+#define KEY_TRI(k) ((uint)(k))
+#define KEY_Z(k) as_float((uint)((k) >> 32))
+#endif
+#endif
+
+/* finite (not inf, not NaN) from the bits, per lane (raster/triangle.h is_finite_bits) */
+static iv finite_v(const fv x) { return (AS_UV(x) & 0x7fffffffu) < 0x7f800000u; }
+
+/* the arithmetic of resolve_lanes for its lanes' triangles t (uniform: all lanes' t is t.s0,
+ * a constant at each call) and the planar outputs */
+static inline void resolve_math(__global const float *tri, __global const float *nrm,
+                                __global const int *material, __constant const float *cam,
+                                const int width, const int plane, const uint row_magic,
+                                const int row_shift, const int p0, const iv p, const iv inside,
+                                const iv hit, const uv t, const fv z, __global float *position,
+                                __global float *normal, __global int *ids, const int uniform)
+{
+    const iv q = inside ? p : 0;
+    const iv y = row_of(q, row_magic, row_shift), x = q - y * width;
+    const fv px = convert_fv(x) + 0.5f, py = convert_fv(y) + 0.5f;
+    const fv d0 = cam[CAM_DX] * px + cam[CAM_DY] * py + cam[CAM_D0];
+    const fv d1 = cam[CAM_DX + 1] * px + cam[CAM_DY + 1] * py + cam[CAM_D0 + 1];
+    const fv d2 = cam[CAM_DX + 2] * px + cam[CAM_DY + 2] * py + cam[CAM_D0 + 2];
+    const uv t9 = 9u * t;
+    const fv v00 = gather_f(tri, t9, uniform), v01 = gather_f(tri, t9 + 1u, uniform);
+    const fv v02 = gather_f(tri, t9 + 2u, uniform);
+    const fv e10 = gather_f(tri, t9 + 3u, uniform) - v00;
+    const fv e11 = gather_f(tri, t9 + 4u, uniform) - v01;
+    const fv e12 = gather_f(tri, t9 + 5u, uniform) - v02;
+    const fv e20 = gather_f(tri, t9 + 6u, uniform) - v00;
+    const fv e21 = gather_f(tri, t9 + 7u, uniform) - v01;
+    const fv e22 = gather_f(tri, t9 + 8u, uniform) - v02;
+    const fv pv0 = d1 * e22 - d2 * e21, pv1 = d2 * e20 - d0 * e22;
+    const fv pv2 = d0 * e21 - d1 * e20;
+    const fv det = e10 * pv0 + e11 * pv1 + e12 * pv2;
+    const fv tv0 = -v00, tv1 = -v01, tv2 = -v02;
+    const fv qv0 = tv1 * e12 - tv2 * e11, qv1 = tv2 * e10 - tv0 * e12;
+    const fv qv2 = tv0 * e11 - tv1 * e10;
+    fv u = (tv0 * pv0 + tv1 * pv1 + tv2 * pv2) / det;
+    fv v = (d0 * qv0 + d1 * qv1 + d2 * qv2) / det;
+    fv w = 1.0f - u - v;
+    const iv degenerate = !(finite_v(u) & finite_v(v));
+    u = degenerate ? 1.0f / 3.0f : u;
+    v = degenerate ? 1.0f / 3.0f : v;
+    w = degenerate ? 1.0f / 3.0f : w;
+    u = u < 0.0f ? 0.0f : u;
+    v = v < 0.0f ? 0.0f : v;
+    w = w < 0.0f ? 0.0f : w;
+    const fv sum = u + v + w;
+    u /= sum; v /= sum; w /= sum;
+    const fv zw = z * cam[CAM_SCALE];
+    const fv wp0 = zw * d0, wp1 = zw * d1, wp2 = zw * d2;
+    const fv n0 = w * gather_f(nrm, t9, uniform) + u * gather_f(nrm, t9 + 3u, uniform)
+                  + v * gather_f(nrm, t9 + 6u, uniform);
+    const fv n1 = w * gather_f(nrm, t9 + 1u, uniform) + u * gather_f(nrm, t9 + 4u, uniform)
+                  + v * gather_f(nrm, t9 + 7u, uniform);
+    const fv n2 = w * gather_f(nrm, t9 + 2u, uniform) + u * gather_f(nrm, t9 + 5u, uniform)
+                  + v * gather_f(nrm, t9 + 8u, uniform);
+    /* the normal divided by 2^ilogb(max |n_c|), exactly as planarize's ldexp (its largest
+     * component then in [1, 2)): the usual case (a normal maximum in [2^-126, 2^127)) takes the
+     * product with 2^-e, made from the bits; the rare one is left to raster_resolve_counts. */
+    const uv ax = AS_UV(n0) & 0x7fffffffu, ay = AS_UV(n1) & 0x7fffffffu;
+    const uv az = AS_UV(n2) & 0x7fffffffu;
+    const uv mxy = ax > ay ? ax : ay;
+    const uv mb = mxy > az ? mxy : az;   /* the bits of max |n_c|; NaN above inf */
+    const iv finite = hit & (mb < 0x7f800000u) & finite_v(wp0) & finite_v(wp1) & finite_v(wp2);
+    const iv usual = (mb >= 0x00800000u) & (mb < 0x7f000000u);
+    const fv scale = usual ? AS_FV((254u - (mb >> 23)) << 23) : 1.0f;
+    const iv id = gather_i(material, t, uniform);
+    const iv rare = finite & !usual & (mb != 0u);
+    STORE_I(finite ? (rare ? -3 - id : id) : (hit ? -2 : -1), ids + p0);
+    STORE_F(finite ? wp0 : 0.0f, position + p0);
+    STORE_F(finite ? wp1 : 0.0f, position + plane + p0);
+    STORE_F(finite ? wp2 : 0.0f, position + 2 * plane + p0);
+    STORE_F(finite ? n0 * scale : 0.0f, normal + p0);
+    STORE_F(finite ? n1 * scale : 0.0f, normal + plane + p0);
+    STORE_F(finite ? n2 * scale : 0.0f, normal + 2 * plane + p0);
+}
+
+/* pixels p0 .. p0 + RESOLVE_LANES - 1 of the planar resolve (see raster_resolve_planar).
+ * The keys are read at every lane, padding included: the host pads the key buffer by
+ * RESOLVE_BLOCK entries (filled like the rest), and padding lanes discard what they read. */
+static void resolve_lanes(__global const key_t *keys, __global const float *tri,
+                          __global const float *nrm, __global const int *material,
+                          __constant const float *cam, const int width, const int npix,
+                          const int plane, const uint row_magic, const int row_shift,
+                          const int p0, __global float *position, __global float *normal,
+                          __global int *ids)
+{
+    const iv p = p0 + LANE_INDEX;
+    const iv inside = p < npix;
+#if KEY64
+    const key_t_v key = LOAD_KEY(keys + p0);
+    const iv hit = KEY_HIT(key) & inside;
+    const uv tk = KEY_TRI(key);
+    const fv z = KEY_Z(key);
+#else
+    const uv tk = LOAD_U(keys + npix + p0);
+    const iv hit = (tk != 0xffffffffu) & inside;
+    const fv z = AS_FV(LOAD_U(keys + p0));
+#endif
+    if (!LANES_ANY(hit)) {   /* all background (or padding): no triangle to read */
+        STORE_I((iv)(-1), ids + p0);
+        for (int c = 0; c < 3; ++c) {
+            STORE_F((fv)(0.0f), position + c * plane + p0);
+            STORE_F((fv)(0.0f), normal + c * plane + p0);
+        }
+        return;
+    }
+    const uv t = hit ? tk : 0u;   /* background lanes: triangle 0's values, discarded */
+    /* one triangle for every lane (the usual case inside a triangle): its attributes are
+     * loaded once, not per lane; the arithmetic is the same */
+    if (LANES_SAME(t))
+        resolve_math(tri, nrm, material, cam, width, plane, row_magic, row_shift, p0, p,
+                     inside, hit, t, z, position, normal, ids, 1);
+    else
+        resolve_math(tri, nrm, material, cam, width, plane, row_magic, row_shift, p0, p,
+                     inside, hit, t, z, position, normal, ids, 0);
 }
 
 /* the planar G-buffer the shading kernels read (pyphongcl/passes/upload.py's layout), written
- * directly: one work-item per entry of [0, plane + PLANE_PAD).
+ * directly: work-item g resolves pixels [RESOLVE_BLOCK g, RESOLVE_BLOCK (g + 1)) (the host
+ * launches exactly plane / RESOLVE_BLOCK; the slack after the planes is
+ * raster_resolve_counts' job).
  *   position  3 planes of `plane` floats, camera-relative, + PLANE_PAD floats of slack (0)
  *   normal    3 planes; each pixel's normal divided by a power of two so that its largest
  *             component is in [1, 2) (kernels/gbuffer.cl planarize, bit for bit)
  *   ids       material id, -1 on background and on [npix, plane + PLANE_PAD)
- * Background and padding pixels hold position = normal = 0. counters (UPLOAD_COUNTERS, zeroed
- * by the host; nothing here reads them): CNT_NONFINITE non-finite values on covered pixels,
- * CNT_ANY 1 if any pixel is background, CNT_MAX_ID the largest material id on a covered
- * pixel. This is the body of both planar resolves; `textured` (a constant in each kernel, so
- * raster_resolve_planar compiles without the texture code; it passes its pointers as 0): also
- * the diffuse planes (raster_resolve_textured). */
-static inline void resolve_planar(__global const key_t *keys, __global const float *tri,
-                                  __global const float *nrm, __global const int *material,
-                                  __constant const float *cam, const int width,
-                                  const int npix, const int plane,
-                                  __global float *position, __global float *normal,
-                                  __global int *ids, __global int *counters, const int textured,
-                                  __global const float *uv, __global const float *tex_f,
-                                  __global const int *tex_i, const int n_materials,
-                                  __global const float *texels, __global float *diffuse)
-{
-    const int p = get_global_id(0);
-    int nonfinite = 0, id = -1;
-    if (p >= plane) {   /* the slack after the planes */
-        if (p < plane + PLANE_PAD) {
-            ids[p] = -1;
-            position[3 * plane + (p - plane)] = 0.0f;
-        }
-    } else {
-        uint t;
-        float zw;
-        float3 wp, n, bary;
-        int finite = 0;
-        if (p < npix && resolve_pixel(keys, tri, nrm, cam, width, npix, p, &t, &zw, &wp, &n,
-                                      &bary)) {
-            /* the normal divided by 2^ilogb(max |n_c|), exactly as planarize's ldexp (its
-             * largest component then in [1, 2)). PoCL compiles this kernel to scalar code, its
-             * builtins (fmax, fabs, ilogb, ldexp) to calls: the usual case (a normal maximum
-             * below 2^127) takes the product with 2^-e, made from the bits, the rare one the
-             * builtins. */
-            const uint ax = as_uint(n.x) & 0x7fffffffu, ay = as_uint(n.y) & 0x7fffffffu;
-            const uint az = as_uint(n.z) & 0x7fffffffu;
-            const uint mxy = ax > ay ? ax : ay;
-            const uint mb = mxy > az ? mxy : az;   /* the bits of max |n_c|; NaN above inf */
-            finite = mb < 0x7f800000u && is_finite_bits(wp.x) && is_finite_bits(wp.y)
-                     && is_finite_bits(wp.z);
-            if (mb >= 0x00800000u && mb < 0x7f000000u) {
-                n *= as_float((254u - (mb >> 23)) << 23);
-            } else if (finite && mb != 0u) {
-                const int e = ilogb(as_float(mb));
-                n = (float3)(ldexp(n.x, -e), ldexp(n.y, -e), ldexp(n.z, -e));
-            }
-            nonfinite = !finite;   /* counted; the host raises */
-        }
-        if (finite) {
-            id = material[t];
-            position[p] = wp.x;
-            position[plane + p] = wp.y;
-            position[2 * plane + p] = wp.z;
-            normal[p] = n.x;
-            normal[plane + p] = n.y;
-            normal[2 * plane + p] = n.z;
-            if (textured) {
-                /* the texture coordinates: 6 floats per triangle, (s, t) per corner */
-                const float s = bary.x * uv[6 * t] + bary.y * uv[6 * t + 2]
-                                + bary.z * uv[6 * t + 4];
-                const float tc = bary.x * uv[6 * t + 1] + bary.y * uv[6 * t + 3]
-                                 + bary.z * uv[6 * t + 5];
-                const float3 kd = tex_diffuse(tex_f, tex_i, n_materials, texels, id, s, tc);
-                diffuse[p] = kd.x;
-                diffuse[plane + p] = kd.y;
-                diffuse[2 * plane + p] = kd.z;
-            }
-        } else {   /* background, padding, or non-finite */
-            for (int c = 0; c < 3; ++c) position[c * plane + p] = normal[c * plane + p] = 0.0f;
-            if (textured)
-                for (int c = 0; c < 3; ++c) diffuse[c * plane + p] = 0.0f;
-        }
-        ids[p] = id;
-    }
-    /* The counters, with atomics only where the answer can change, decided from read-only
-     * data (the keys, the material ids), never from a counter: a pixel adds its material id
-     * (-1: background) to the maximum where it exceeds its left neighbour's in linear order
-     * (pixel 0: always), so the first pixel of every run of the largest id adds it; a
-     * background pixel sets CNT_ANY where its left neighbour is not background. A handful of
-     * atomics per row, no data race (a plain read of a counter being updated would be one;
-     * Oclgrind reports it), and straight-line code that PoCL compiles well. A non-finite
-     * pixel uses its material id here: the host raises on any. */
-    if (nonfinite) atomic_inc(&counters[CNT_NONFINITE]);
-    if (p < npix) {
-        const int here = key_material(keys, material, npix, p);
-        const int left = p > 0 ? key_material(keys, material, npix, p - 1) : -2;
-        if (here > left) {
-            if (here > 0) atomic_max(&counters[CNT_MAX_ID], here);
-            else if (here < 0) atomic_or(&counters[CNT_ANY], 1);
-        } else if (here < 0 && left >= 0) {
-            atomic_or(&counters[CNT_ANY], 1);
-        }
-    }
-}
-
+ * Background and padding pixels hold position = normal = 0. The pixel's row is
+ * (p * row_magic) >> row_shift (p / width exactly, Granlund & Montgomery 1994; the host makes
+ * the pair): no integer division. Straight-line code (selects, no branch on a pixel, no
+ * atomics); what needs a branch is left to raster_resolve_counts through codes in `ids`:
+ *   -2       a covered pixel with a non-finite position or normal (the host raises on any)
+ *   -3 - id  a normal whose largest component is subnormal or >= 2^127, written unscaled (the
+ *            bit trick of the usual case does not reach it; the counts kernel scales it with
+ *            ilogb / ldexp and writes the id) */
 __kernel void raster_resolve_planar(__global const key_t *keys, __global const float *tri,
                                     __global const float *nrm, __global const int *material,
                                     __constant const float *cam, const int width,
-                                    const int npix, const int plane,
+                                    const int npix, const int plane, const uint row_magic,
+                                    const int row_shift, __global float *position,
+                                    __global float *normal, __global int *ids)
+{
+    const int p0 = (int)get_global_id(0) * RESOLVE_BLOCK;
+    for (int i = 0; i < RESOLVE_BLOCK; i += RESOLVE_LANES)
+        resolve_lanes(keys, tri, nrm, material, cam, width, npix, plane, row_magic, row_shift,
+                      p0 + i, position, normal, ids);
+}
+
+/* a textured scene's diffuse planes (3 of `plane` floats; 0 on background and padding), after
+ * raster_resolve_planar and raster_resolve_counts (the ids are final: >= 0 exactly on the
+ * finite covered pixels): material m's kd times its texture sampled at the pixel's
+ * interpolated texture coordinates (kernels/texture.h), kd alone where m has no texture or
+ * the triangle no coordinates (NaN). One work-item per pixel of [0, plane). uv: (s, t) of
+ * corners 0, 1, 2 per triangle; tex_f, tex_i: layout.h TEXTURE_F, TEXTURE_I, n_materials
+ * columns; texels: the packed linear RGB texels. */
+__kernel void raster_resolve_textured(__global const key_t *keys, __global const float *tri,
+                                      __global const float *nrm, __constant const float *cam,
+                                      const int width, const int npix, const int plane,
+                                      __global const int *ids, __global const float *uv,
+                                      __global const float *tex_f, __global const int *tex_i,
+                                      const int n_materials, __global const float *texels,
+                                      __global float *diffuse)
+{
+    const int p = get_global_id(0);
+    if (p >= plane) return;
+    const int id = ids[p];
+    float3 kd = (float3)(0.0f, 0.0f, 0.0f);
+    if (id >= 0) {
+        uint t;
+        float zw, wp[3], n[3], bary[3];
+        const int y = p / width;
+        resolve_pixel(keys, tri, nrm, cam, npix, p, p - y * width, y, &t, &zw, wp, n, bary);
+        /* the texture coordinates: 6 floats per triangle, (s, t) per corner */
+        const float s = bary[0] * uv[6 * t] + bary[1] * uv[6 * t + 2] + bary[2] * uv[6 * t + 4];
+        const float tc = bary[0] * uv[6 * t + 1] + bary[1] * uv[6 * t + 3]
+                         + bary[2] * uv[6 * t + 5];
+        kd = tex_diffuse(tex_f, tex_i, n_materials, texels, id, s, tc);
+    }
+    diffuse[p] = kd.x;
+    diffuse[plane + p] = kd.y;
+    diffuse[2 * plane + p] = kd.z;
+}
+
+/* after a planar resolve, one work-item per row: the codes it left in `ids` resolved (a rare
+ * normal scaled by ilogb / ldexp, its id written) and the counters (UPLOAD_COUNTERS, zeroed by
+ * the host): CNT_NONFINITE non-finite covered pixels, CNT_ANY 1 if any pixel is background,
+ * CNT_MAX_ID the largest material id. Per row a loop that vectorises (reductions of the ids),
+ * the fix-up loop only in rows that need it, and at most three atomics: no per-pixel atomic
+ * (they kept the resolve scalar and bounce a cache line between cores) and no plain read of a
+ * counter (a data race; Oclgrind reports it). Work-item 0 also writes the slack after the
+ * planes (ids -1, position 0). */
+__kernel void raster_resolve_counts(const int width, const int height, const int plane,
                                     __global float *position, __global float *normal,
                                     __global int *ids, __global int *counters)
 {
-    resolve_planar(keys, tri, nrm, material, cam, width, npix, plane, position, normal, ids,
-                   counters, 0, 0, 0, 0, 0, 0, 0);
-}
-
-/* raster_resolve_planar, and the diffuse planes (3 of `plane` floats; 0 on background and
- * padding): material m's kd times its texture sampled at the pixel's interpolated texture
- * coordinates (kernels/texture.h), kd alone where m has no texture or the triangle no
- * coordinates (NaN). uv: (s, t) of corners 0, 1, 2 per triangle; tex_f, tex_i: layout.h
- * TEXTURE_F, TEXTURE_I, n_materials columns; texels: the packed linear RGB texels. */
-__kernel void raster_resolve_textured(__global const key_t *keys, __global const float *tri,
-                                      __global const float *nrm, __global const int *material,
-                                      __constant const float *cam, const int width,
-                                      const int npix, const int plane,
-                                      __global float *position, __global float *normal,
-                                      __global int *ids, __global int *counters,
-                                      __global const float *uv, __global const float *tex_f,
-                                      __global const int *tex_i, const int n_materials,
-                                      __global const float *texels, __global float *diffuse)
-{
-    resolve_planar(keys, tri, nrm, material, cam, width, npix, plane, position, normal, ids,
-                   counters, 1, uv, tex_f, tex_i, n_materials, texels, diffuse);
+    const int y = get_global_id(0);
+    if (y == 0) {
+        for (int i = 0; i < PLANE_PAD; ++i) {
+            ids[plane + i] = -1;
+            position[3 * plane + i] = 0.0f;
+        }
+    }
+    if (y >= height) return;
+    __global int *row = ids + y * width;
+    int max_id = 0, any = 0, nonfinite = 0, rare = 0;
+    for (int x = 0; x < width; ++x) {
+        const int id = row[x];
+        max_id = id > max_id ? id : max_id;   /* not max(): PoCL calls its builtins */
+        any |= id == -1;
+        nonfinite += id == -2;
+        rare |= id <= -3;
+    }
+    if (rare) {
+        for (int x = 0; x < width; ++x) {
+            const int code = row[x];
+            if (code > -3) continue;
+            const int p = y * width + x;
+            const float3 n = (float3)(normal[p], normal[plane + p], normal[2 * plane + p]);
+            const uint ax = as_uint(n.x) & 0x7fffffffu, ay = as_uint(n.y) & 0x7fffffffu;
+            const uint az = as_uint(n.z) & 0x7fffffffu;
+            const uint mxy = ax > ay ? ax : ay;
+            const int e = ilogb(as_float(mxy > az ? mxy : az));
+            normal[p] = ldexp(n.x, -e);
+            normal[plane + p] = ldexp(n.y, -e);
+            normal[2 * plane + p] = ldexp(n.z, -e);
+            row[x] = -3 - code;
+            max_id = -3 - code > max_id ? -3 - code : max_id;
+        }
+    }
+    if (nonfinite) atomic_add(&counters[CNT_NONFINITE], nonfinite);
+    if (any) atomic_or(&counters[CNT_ANY], 1);
+    if (max_id > 0) atomic_max(&counters[CNT_MAX_ID], max_id);
 }

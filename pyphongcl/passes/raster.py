@@ -23,19 +23,20 @@ raster_gbuffer.py (RasterGBuffer, the result).
 `rasterize` leaves everything on the device: raster_resolve_planar writes the float32 planes of
 kernels/phong.cl directly (camera-relative positions, origin = the camera position; normals
 scaled per pixel by a power of two; material ids, -1 on background and padding), and the key
-buffer stays behind for the depth and triangle ids. Nothing comes back to the host but four
-counters (largest material id, background present, non-finite values) and, for the big-triangle
-launch, two more. The float64 planes are widened from the float32 ones on first use
-(kernels/raster/convert.cl).
+buffer stays behind for the depth and triangle ids. Its code is straight-line (8-lane vectors
+on AVX CPUs); raster_resolve_counts then resolves the rare cases it leaves as codes in the ids
+and fills four counters (largest material id, background present, non-finite values), the only
+thing that comes back to the host with, for the big-triangle launch, two more. The float64
+planes are widened from the float32 ones on first use (kernels/raster/convert.cl).
 
 Per call, every buffer comes from the context's pool (pyphongcl._cl.buffers): a call after the
 first allocates nothing once the previous result is dropped.
 
-Textures (a MeshScene with scene.has_textures): raster_resolve_textured replaces
-raster_resolve_planar and also writes the per-pixel diffuse planes ("pixel_material", the
-upload pass's layout with the diffuse channel alone, so the G-buffer has pixel_channels
-("diffuse",)): per pixel the material's diffuse colour (from scene.materials at the call) times
-its base-colour texture, bilinear with repeat wrap (kernels/texture.h) at the interpolated
+Textures (a MeshScene with scene.has_textures): raster_resolve_textured, after those two, also
+writes the per-pixel diffuse planes ("pixel_material", the upload pass's layout with the
+diffuse channel alone, so the G-buffer has pixel_channels ("diffuse",)): per pixel the
+material's diffuse colour (from scene.materials at the call) times its base-colour texture,
+bilinear with repeat wrap (kernels/texture.h) at the interpolated
 texture coordinates, or that colour alone for untextured materials and triangles without
 coordinates. The coordinates, the texels (linear RGB float32, all textures in one buffer) and
 their TEXTURE_I table are uploaded once per scene; the TEXTURE_F table of diffuse colours per
@@ -65,7 +66,8 @@ from .raster_scene import (scenes, CONVERT_SOURCE, NEAR_RELATIVE,  # noqa: F401
 from .raster_scene import has_fp64 as _has_fp64
 from .raster_scene import scene_data as _scene_data  # noqa: F401  (the name tests knew)
 from .raster_visibility import (ATOMICS, MAX_PIXELS, MAX_SIDE,  # noqa: F401
-                                MAX_TRIANGLES, SMALL_AREA, TILE, VISIBILITY_SOURCE,
+                                MAX_TRIANGLES, RESOLVE_BLOCK, SMALL_AREA, TILE,
+                                VISIBILITY_SOURCE,
                                 check_args, profiled, resolve_arrays, timings, visibility,
                                 visibility_options)
 from .upload import MAX_PIXELS as MAX_DEVICE_PIXELS
@@ -121,6 +123,16 @@ def rasterize_arrays(shader, scene, camera, *, near=None, atomics="auto", covera
 
 
 
+def row_divisor(width):
+    """(magic, shift) with (p * magic) >> shift == p // width for every 0 <= p < 2^31: the
+    planar resolve's row of pixel p without an integer division (Granlund & Montgomery 1994,
+    Theorem 4.2 with N = 31: l = ceil(log2 width), magic = ceil(2^(31 + l) / width) < 2^32)."""
+    if not 1 <= width < 2 ** 31:
+        raise ValueError(f"width: expected 1 <= width < 2^31, got {width}")
+    shift = 31 + (width - 1).bit_length()
+    return -(-(1 << shift) // width), shift
+
+
 def _check_textured(scene):
     """The textured resolve indexes its per-material tables by material id: the scene's
     materials and textures (either may have been replaced since it was made) must cover them."""
@@ -155,30 +167,37 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
     normal = pool.empty(3 * plane * 4)
     ids = pool.empty((plane + PLANE_PAD) * 4)
     counters = pool.empty(UPLOAD_COUNTERS.size * 4)
-    e_zero = cl.enqueue_fill_buffer(q, counters, np.int32(0), 0, UPLOAD_COUNTERS.size * 4,
-                                    wait_for=f.events)
-    args = dict(keys=f.keys, tri=f.tri, nrm=sd.nrm, material=sd.mat, cam=f.cam,
-                width=f.width, npix=npix, plane=plane, position=position, normal=normal,
-                ids=ids, counters=counters)
-    waits, pixel_channels, extra, kd_positive, kd_max = f.events + [e_zero], (), {}, None, None
+    e_zero = cl.enqueue_fill_buffer(q, counters, np.int32(0), 0, UPLOAD_COUNTERS.size * 4)
+    magic, shift = row_divisor(f.width)
+    k_res = _cl.kernel(ctx, f.options, "raster_resolve_planar")
+    # exactly plane / RESOLVE_BLOCK work-items (the kernel has no bounds test: straight-line
+    # code), in work-groups of a size that divides them
+    blocks = plane // RESOLVE_BLOCK
+    e_pix = k_res(q, blocks, wait_for=f.events, local=min(k_res.local_size, blocks & -blocks),
+                  keys=f.keys, tri=f.tri, nrm=sd.nrm, material=sd.mat, cam=f.cam,
+                  width=f.width, npix=npix, plane=plane, row_magic=magic, row_shift=shift,
+                  position=position, normal=normal, ids=ids)
+    e_res = _cl.kernel(ctx, f.options, "raster_resolve_counts")(
+        q, f.height, wait_for=[e_pix, e_zero], width=f.width, height=f.height, plane=plane,
+        position=position, normal=normal, ids=ids, counters=counters)
+    pixel_channels, extra, kd_positive, kd_max = (), {}, None, None
     if sd.textured:
         # the diffuse colours per call (scene.materials may have been replaced), the texels
         # once per scene (_SceneData)
         kd = np.array([m.diffuse for m in scene.materials], np.float64)
         tex_f, e_tex = pool.upload(q, TEXTURE_F.pack(len(kd), kd=kd).astype(np.float32))
-        waits.append(e_tex)
         pixel_material = pool.empty(3 * plane * 4)
-        args.update(uv=sd.uv, tex_f=tex_f, tex_i=sd.tex_i, n_materials=len(kd),
-                    texels=sd.texels, diffuse=pixel_material)
+        e_res = _cl.kernel(ctx, f.options, "raster_resolve_textured")(
+            q, plane, wait_for=[e_res] + ([e_tex] if e_tex is not None else []), keys=f.keys,
+            tri=f.tri, nrm=sd.nrm, cam=f.cam, width=f.width, npix=npix, plane=plane, ids=ids,
+            uv=sd.uv, tex_f=tex_f, tex_i=sd.tex_i, n_materials=len(kd), texels=sd.texels,
+            diffuse=pixel_material)
         pixel_channels, extra = ("diffuse",), {"pixel_material": pixel_material}
         kd_positive = bool(np.any(kd > 0))
         # an upper bound of the diffuse plane (pyphongcl/precision.py): kd times its texels'
         # largest value (bilinear weights are convex), 1 where untextured
         tex_top = [1.0 if t is None else float(np.max(t.image)) for t in scene.textures]
         kd_max = float(np.max(kd * np.array(tex_top)[:, None], initial=0.0)) * (1 + 2.0 ** -20)
-    e_res = _cl.kernel(ctx, f.options, "raster_resolve_textured" if sd.textured
-                       else "raster_resolve_planar")(q, plane + PLANE_PAD, wait_for=waits,
-                                                     **args)
     c = np.empty(UPLOAD_COUNTERS.size, np.int32)
     e_read = cl.enqueue_copy(q, c, counters, wait_for=[e_res], is_blocking=True)
     f.events, f.temps = [e_res], None
@@ -213,5 +232,5 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
 
     dev = RasterGBuffer(f, planes32, widen, pixel_channels)
     if profiled(q):
-        dev.timings = timings(f, [e_res], [e_read])
+        dev.timings = timings(f, [e_pix, e_res], [e_read])
     return dev

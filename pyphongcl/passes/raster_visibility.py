@@ -35,6 +35,9 @@ VISIBILITY_SOURCE = "raster/visibility.cl"
 SMALL_AREA = spec.RASTER_SMALL_AREA
 #: big-triangle tile edge, in pixels
 TILE = spec.RASTER_TILE
+#: pixels per work-item of raster_resolve_planar (kernels/raster/visibility.cl): the key
+#: buffer holds this many entries beyond the image, as the kernel reads whole blocks
+RESOLVE_BLOCK = spec.RASTER_RESOLVE_BLOCK
 #: most work-items per big triangle (each takes every slots-th tile), by device type
 MAX_SLOTS_CPU = 256
 MAX_SLOTS_GPU = 4096
@@ -138,7 +141,7 @@ def visibility(shader, scene, camera, near, key64, coverage, queue, waits):
     host_ms = (time.perf_counter() - t_host) * 1e3
 
     key_dtype = np.uint64 if key64 else np.uint32
-    key_words = npix if key64 else 2 * npix
+    key_words = (npix if key64 else 2 * npix) + RESOLVE_BLOCK
     key_bytes = key_words * np.dtype(key_dtype).itemsize
     keys = pool.empty(key_bytes)
     cov = pool.empty((npix if coverage else 1) * 4)
