@@ -22,6 +22,8 @@ and the phases of rasterize() (OpenCL profiling, queue with PROFILING_ENABLE):
   visibility  setup_small + big (the kernel time of the visibility buffer)
   resolve     raster_resolve_planar + raster_resolve_counts: the planes the shading kernel reads
   readback    the resolve's four counters
+and the in-run write bandwidth: the median time of an enqueue_fill_buffer of the G-buffer's
+bytes (float32 planes), and rasterize's time over it.
 With a pyphongcl whose rasterize returns a host GBuffer (before the device-resident pass) the
 same harness times that path: rasterize = host GBuffer, upload = Shader.upload of it.
 """
@@ -70,6 +72,22 @@ def one_triangle_scene():
     tri = np.array([[[-0.3, 0.5, 0.0], [0.3, 0.5, 0.0], [0.0, 1.0, 0.0]]])
     nrm = np.tile((0.0, 0.0, 1.0), (1, 3, 1))
     return MeshScene(tri, nrm, np.zeros(1, np.int32), [pp.Material(diffuse=(0.5, 0.5, 0.5))])
+
+
+def write_time(shader, queue, npix, repeats):
+    """(bytes, ms): the float32 G-buffer's bytes (position, normal, ids planes with their
+    slack) and the median time to write them once with enqueue_fill_buffer, in this run."""
+    from pyphongcl.layout import PLANE_PAD
+
+    plane = -(-npix // PLANE_PAD) * PLANE_PAD
+    nbytes = ((3 * plane + PLANE_PAD) + 3 * plane + (plane + PLANE_PAD)) * 4
+    buf = cl.Buffer(shader.context, cl.mem_flags.READ_WRITE, nbytes)
+    times = []
+    for _ in range(repeats + 1):
+        e = cl.enqueue_fill_buffer(queue, buf, np.float32(0), 0, nbytes)
+        e.wait()
+        times.append((e.profile.end - e.profile.start) * 1e-6)
+    return nbytes, statistics.median(times[1:])
 
 
 def _median_ms(fn, repeats):
@@ -145,6 +163,9 @@ def main(argv=None):
             print(f"  {k:<12}{statistics.median(phases[k]):9.2f}")
         kern = sum(statistics.median(phases[k]) for k in ("clear", "visibility", "resolve"))
         print(f"  G-buffer kernels (clear + visibility + resolve): {kern:.2f} ms")
+    nbytes, write = write_time(shader, queue, w * h, args.repeats)
+    print(f"write bandwidth: {nbytes / write * 1e-6:.1f} GB/s (fill of the G-buffer's "
+          f"{nbytes / 2 ** 20:.1f} MiB: {write:.2f} ms); rasterize / write: {wall / write:.2f}")
 
 
 if __name__ == "__main__":
