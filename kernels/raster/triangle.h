@@ -18,14 +18,35 @@
 #define RASTER_TRIANGLE_H
 #pragma OPENCL FP_CONTRACT OFF
 
+/* PoCL (x86, AVX) compiles the OpenCL builtins fma, fabs, fmin, fmax, ceil, floor to
+ * out-of-line calls, which the per-triangle setup cannot afford; clang's own builtins are single
+ * instructions with the same IEEE results (fma correctly rounded; fmin/fmax the IEEE minNum /
+ * maxNum of the OpenCL ones). Elsewhere (Oclgrind, which lacks llvm.fma; GPU compilers) the
+ * OpenCL builtins. */
+#if defined(__AVX__)
+#define TRI_FMA(a, b, c) __builtin_fmaf(a, b, c)
+#define TRI_FABS(x) __builtin_fabsf(x)
+#define TRI_FMIN(a, b) __builtin_fminf(a, b)
+#define TRI_FMAX(a, b) __builtin_fmaxf(a, b)
+#define TRI_CEIL(x) __builtin_ceilf(x)
+#define TRI_FLOOR(x) __builtin_floorf(x)
+#else
+#define TRI_FMA(a, b, c) fma(a, b, c)
+#define TRI_FABS(x) fabs(x)
+#define TRI_FMIN(a, b) fmin(a, b)
+#define TRI_FMAX(a, b) fmax(a, b)
+#define TRI_CEIL(x) ceil(x)
+#define TRI_FLOOR(x) floor(x)
+#endif
+
 /* a*d - b*c with one rounding error's worth of accuracy (Kahan's algorithm with fma; Jeannerod,
  * Louvet & Muller 2013): the plain form loses all digits when the products nearly cancel, as
  * they do for a short edge far from the image origin (|h| ~ z W, |h_i x h_j| ~ z^2 W L). */
 static float det2(float a, float b, float c, float d)
 {
     const float w = b * c;
-    const float e = fma(-b, c, w);   /* w - b*c, exactly */
-    const float f = fma(a, d, -w);
+    const float e = TRI_FMA(-b, c, w);   /* w - b*c, exactly */
+    const float f = TRI_FMA(a, d, -w);
     return f + e;
 }
 

@@ -9,12 +9,9 @@
  *                   tile of the triangle's box: a full-screen triangle does not serialise.
  *   raster_resolve_planar  RESOLVE_BLOCK pixels per work-item, in 8-lane vectors on AVX CPUs:
  *                   key -> triangle -> ray/triangle barycentrics -> the planar G-buffer the
- *                   shading kernels read (position, normal, material ids); the keys stay on
- *                   the device (depth, triangle id). Straight-line per lane; the rare cases
- *                   are left as codes in the ids for:
- *   raster_resolve_counts  one work-item per row: those codes resolved, the check counters,
- *                   the slack after the planes.
- *   raster_resolve_textured  a textured scene's per-pixel diffuse planes, after those two:
+ *                   shading kernels read (position, normal, material ids) and its check
+ *                   counters; the keys stay on the device (depth, triangle id).
+ *   raster_resolve_textured  a textured scene's per-pixel diffuse planes, after it:
  *                   each material's kd times its base-colour texture's bilinear sample at the
  *                   interpolated texture coordinates (kernels/texture.h), kd alone where
  *                   untextured. Only scenes with a texture run it.
@@ -58,6 +55,7 @@
 #include "layout.h"
 #include "texture.h"
 #include "raster/triangle.h"
+#include "group_counters.h"
 #if KEY64
 #pragma OPENCL EXTENSION cl_khr_int64_base_atomics : enable
 #pragma OPENCL EXTENSION cl_khr_int64_extended_atomics : enable
@@ -79,9 +77,10 @@ typedef uint key_t;
 static float3 to_pixel(__constant const float *cam, float3 v)
 {
     /* explicit fma: every work-item that holds this corner computes the same bits */
-    return (float3)(fma(cam[CAM_M + 0], v.x, fma(cam[CAM_M + 1], v.y, cam[CAM_M + 2] * v.z)),
-                    fma(cam[CAM_M + 3], v.x, fma(cam[CAM_M + 4], v.y, cam[CAM_M + 5] * v.z)),
-                    fma(cam[CAM_M + 6], v.x, fma(cam[CAM_M + 7], v.y, cam[CAM_M + 8] * v.z)));
+    return (float3)(
+        TRI_FMA(cam[CAM_M + 0], v.x, TRI_FMA(cam[CAM_M + 1], v.y, cam[CAM_M + 2] * v.z)),
+        TRI_FMA(cam[CAM_M + 3], v.x, TRI_FMA(cam[CAM_M + 4], v.y, cam[CAM_M + 5] * v.z)),
+        TRI_FMA(cam[CAM_M + 6], v.x, TRI_FMA(cam[CAM_M + 7], v.y, cam[CAM_M + 8] * v.z)));
 }
 
 static float3 cam_vec(__constant const float *cam, int at)
@@ -89,15 +88,30 @@ static float3 cam_vec(__constant const float *cam, int at)
     return (float3)(cam[at], cam[at + 1], cam[at + 2]);
 }
 
+/* *key = min(*key, v), atomically. On an AVX CPU (PoCL) clang's __atomic builtins, inlined
+ * (PoCL calls its atomic_min / atom_min out of line), after a relaxed atomic load: a fragment
+ * that loses the depth test (most of the overdraw) then costs a load, no locked instruction.
+ * The load is an atomic, so it races with nothing (C11 / OpenCL 2.0 memory model).
+ * Elsewhere the OpenCL atomics (Oclgrind checks them for races). */
+#if defined(__AVX__)
+#define KEY_MIN32(key, v) \
+    do { if ((v) < __atomic_load_n(key, __ATOMIC_RELAXED)) \
+             __atomic_fetch_min(key, v, __ATOMIC_RELAXED); } while (0)
+#else
+#define KEY_MIN32(key, v) atomic_min(key, v)
+#endif
+
 #if KEY64
-/* *key = min(*key, v), atomically, on 64-bit keys. A driver that has the 64-bit atomics
- * declares cl_khr_int64_extended_atomics (PoCL, NVIDIA's, ROCm's): atom_min. clang-19's NVPTX
- * target (bench/registers.py's stand-in for NVIDIA's compiler) declares neither extension, so
- * its OpenCL header has no 64-bit atom_min (only the int and uint overloads: "ambiguous"), and
- * libclc's nvptx bitcode defines none; Clang's builtin lowers there to atom.global.min.u64. */
+/* 64-bit keys. A driver that has the 64-bit atomics declares cl_khr_int64_extended_atomics
+ * (PoCL, NVIDIA's, ROCm's): atom_min. clang-19's NVPTX target (bench/registers.py's stand-in
+ * for NVIDIA's compiler) declares neither extension, so its OpenCL header has no 64-bit
+ * atom_min (only the int and uint overloads: "ambiguous"), and libclc's nvptx bitcode defines
+ * none; Clang's builtin lowers there to atom.global.min.u64. */
 static void key_min(__global ulong *key, const ulong v)
 {
-#ifdef cl_khr_int64_extended_atomics
+#if defined(__AVX__)
+    if (v < __atomic_load_n(key, __ATOMIC_RELAXED)) __atomic_fetch_min(key, v, __ATOMIC_RELAXED);
+#elif defined(cl_khr_int64_extended_atomics)
     atom_min(key, v);
 #else
     __atomic_fetch_min(key, v, __ATOMIC_RELAXED);
@@ -123,10 +137,10 @@ static void emit(__global key_t *keys, __global uint *coverage, int p, float z, 
      * zero: Mesa rusticl (llvmpipe; Mesa 22.3.6, Debian 12) silently drops atomic_min(&keys[p], zb)
      * when zb is computed from the depth, and the G-buffer comes out empty; with the XOR it is
      * kept. pyphongcl/passes/raster.py checks the atomic path once per context. */
-    atomic_min(&keys[p], zb ^ ((uint)npix >> 31));
+    KEY_MIN32(&keys[p], zb ^ ((uint)npix >> 31));
 #else
     /* keys[0 .. npix) are final (PASS=1 ran before): a plain read races with nothing */
-    if (zb == keys[p]) atomic_min(&keys[npix + p], tid);
+    if (zb == keys[p]) KEY_MIN32(&keys[npix + p], tid);
 #endif
 }
 
@@ -178,7 +192,7 @@ __kernel void raster_setup(__global const float *tri, const int ntri,
      * (the eye is at the origin). hp = 0: the plane holds the eye, the triangle is edge-on. */
     float3 n = cross3(v1 - v0, v2 - v0);
     float hp = dot3(n, v0);
-    if (!(fabs(hp) > 0.0f) || !isfinite(hp)) return;
+    if (!(TRI_FABS(hp) > 0.0f) || !is_finite_bits(hp)) return;
     const float s = hp > 0.0f ? 1.0f : -1.0f;
     n *= s;
     hp *= s;
@@ -209,24 +223,27 @@ __kernel void raster_setup(__global const float *tri, const int ntri,
         const float3 a = h[k], b = h[(k + 1) % 3];
         if (front[k]) {
             const float px = a.x / a.z, py = a.y / a.z;
-            xmin = fmin(xmin, px); xmax = fmax(xmax, px);
-            ymin = fmin(ymin, py); ymax = fmax(ymax, py);
+            xmin = TRI_FMIN(xmin, px); xmax = TRI_FMAX(xmax, px);
+            ymin = TRI_FMIN(ymin, py); ymax = TRI_FMAX(ymax, py);
         }
         if (front[k] != front[(k + 1) % 3]) {
             const float u = (near - a.z) / (b.z - a.z);
             const float3 c = a + u * (b - a);
             const float px = c.x / near, py = c.y / near;
-            xmin = fmin(xmin, px); xmax = fmax(xmax, px);
-            ymin = fmin(ymin, py); ymax = fmax(ymax, py);
+            xmin = TRI_FMIN(xmin, px); xmax = TRI_FMAX(xmax, px);
+            ymin = TRI_FMIN(ymin, py); ymax = TRI_FMAX(ymax, py);
         }
     }
     /* pixel centres i + 0.5 in [min, max], padded by one pixel: the box only bounds the loop,
      * the edge functions decide, so rounding in it costs time, never coverage */
     const float W = (float)width, H = (float)height;
-    const int x0 = max((int)ceil(clamp(xmin, -4.0f, W + 4.0f) - 0.5f) - 1, 0);
-    const int x1 = min((int)floor(clamp(xmax, -4.0f, W + 4.0f) - 0.5f) + 1, width - 1);
-    const int y0 = max((int)ceil(clamp(ymin, -4.0f, H + 4.0f) - 0.5f) - 1, 0);
-    const int y1 = min((int)floor(clamp(ymax, -4.0f, H + 4.0f) - 0.5f) + 1, height - 1);
+    /* clamp(x, lo, hi) is fmin(fmax(x, lo), hi) (OpenCL C 6.15.4) */
+    const int bx0 = (int)TRI_CEIL(TRI_FMIN(TRI_FMAX(xmin, -4.0f), W + 4.0f) - 0.5f) - 1;
+    const int bx1 = (int)TRI_FLOOR(TRI_FMIN(TRI_FMAX(xmax, -4.0f), W + 4.0f) - 0.5f) + 1;
+    const int by0 = (int)TRI_CEIL(TRI_FMIN(TRI_FMAX(ymin, -4.0f), H + 4.0f) - 0.5f) - 1;
+    const int by1 = (int)TRI_FLOOR(TRI_FMIN(TRI_FMAX(ymax, -4.0f), H + 4.0f) - 0.5f) + 1;
+    const int x0 = bx0 > 0 ? bx0 : 0, x1 = bx1 < width - 1 ? bx1 : width - 1;
+    const int y0 = by0 > 0 ? by0 : 0, y1 = by1 < height - 1 ? by1 : height - 1;
     if (x0 > x1 || y0 > y1) return;
 
     const int npix = width * height;
@@ -406,6 +423,7 @@ typedef ulong8 key_t_v;
 #define AS_FV(x) as_float8(x)
 #define AS_UV(x) as_uint8(x)
 #define LOAD_U(p) vload8(0, p)
+#define LOAD_F(p) vload8(0, p)
 #define STORE_F(v, p) vstore8(v, 0, p)
 #define STORE_I(v, p) vstore8(v, 0, p)
 #define LANE_INDEX ((iv)(0, 1, 2, 3, 4, 5, 6, 7))
@@ -421,6 +439,14 @@ static inline iv gather_i(__global const int *a, const uv i, const int uniform)
                    : (iv)(a[i.s0], a[i.s1], a[i.s2], a[i.s3], a[i.s4], a[i.s5], a[i.s6], a[i.s7]);
 }
 #define LANES_ANY(m) (((m).s0 | (m).s1 | (m).s2 | (m).s3 | (m).s4 | (m).s5 | (m).s6 | (m).s7) != 0)
+/* how many lanes of mask m (-1 / 0) are set; the largest lane of x */
+#define LANES_COUNT(m) (-((m).s0 + (m).s1 + (m).s2 + (m).s3 + (m).s4 + (m).s5 + (m).s6 + (m).s7))
+static int lanes_max(const iv x)
+{
+    const int4 a = x.lo > x.hi ? x.lo : x.hi;
+    const int2 b = a.lo > a.hi ? a.lo : a.hi;
+    return b.s0 > b.s1 ? b.s0 : b.s1;
+}
 #define LANES_SAME(t) (((t) == (uv)((t).s0)).s0 & ((t) == (uv)((t).s0)).s1 \
                        & ((t) == (uv)((t).s0)).s2 & ((t) == (uv)((t).s0)).s3 \
                        & ((t) == (uv)((t).s0)).s4 & ((t) == (uv)((t).s0)).s5 \
@@ -447,6 +473,7 @@ typedef key_t key_t_v;
 #define AS_FV(x) as_float(x)
 #define AS_UV(x) as_uint(x)
 #define LOAD_U(p) (*(p))
+#define LOAD_F(p) (*(p))
 #define STORE_F(v, p) (*(p) = (v))
 #define STORE_I(v, p) (*(p) = (v))
 #define LANE_INDEX 0
@@ -454,6 +481,8 @@ typedef key_t key_t_v;
 #define gather_i(a, i, uniform) ((a)[i])
 #define LANES_ANY(m) (m)
 #define LANES_SAME(t) 1
+#define LANES_COUNT(m) (m)
+#define lanes_max(x) (x)
 static iv row_of(const iv q, const uint row_magic, const int row_shift)
 {
     return (int)(((ulong)(uint)q * row_magic) >> row_shift);
@@ -476,7 +505,8 @@ static inline void resolve_math(__global const float *tri, __global const float 
                                 const int width, const int plane, const uint row_magic,
                                 const int row_shift, const int p0, const iv p, const iv inside,
                                 const iv hit, const uv t, const fv z, __global float *position,
-                                __global float *normal, __global int *ids, const int uniform)
+                                __global float *normal, __global int *ids, const int uniform,
+                                int *nonfinite, int *max_id)
 {
     const iv q = inside ? p : 0;
     const iv y = row_of(q, row_magic, row_shift), x = q - y * width;
@@ -521,7 +551,8 @@ static inline void resolve_math(__global const float *tri, __global const float 
                   + v * gather_f(nrm, t9 + 8u, uniform);
     /* the normal divided by 2^ilogb(max |n_c|), exactly as planarize's ldexp (its largest
      * component then in [1, 2)): the usual case (a normal maximum in [2^-126, 2^127)) takes the
-     * product with 2^-e, made from the bits; the rare one is left to raster_resolve_counts. */
+     * product with 2^-e, made from the bits; the rare one (subnormal, or >= 2^127) the
+     * builtins, lane by lane (PoCL calls them out of line) */
     const uv ax = AS_UV(n0) & 0x7fffffffu, ay = AS_UV(n1) & 0x7fffffffu;
     const uv az = AS_UV(n2) & 0x7fffffffu;
     const uv mxy = ax > ay ? ax : ay;
@@ -529,15 +560,42 @@ static inline void resolve_math(__global const float *tri, __global const float 
     const iv finite = hit & (mb < 0x7f800000u) & finite_v(wp0) & finite_v(wp1) & finite_v(wp2);
     const iv usual = (mb >= 0x00800000u) & (mb < 0x7f000000u);
     const fv scale = usual ? AS_FV((254u - (mb >> 23)) << 23) : 1.0f;
-    const iv id = gather_i(material, t, uniform);
+    fv m0 = n0 * scale, m1 = n1 * scale, m2 = n2 * scale;
     const iv rare = finite & !usual & (mb != 0u);
-    STORE_I(finite ? (rare ? -3 - id : id) : (hit ? -2 : -1), ids + p0);
+    if (LANES_ANY(rare)) {
+        float a0[RESOLVE_LANES], a1[RESOLVE_LANES], a2[RESOLVE_LANES];
+        int r[RESOLVE_LANES];
+        STORE_F(m0, a0);
+        STORE_F(m1, a1);
+        STORE_F(m2, a2);
+        STORE_I(rare, r);
+        for (int i = 0; i < RESOLVE_LANES; ++i) {
+            if (!r[i]) continue;
+            const uint bx = as_uint(a0[i]) & 0x7fffffffu, by = as_uint(a1[i]) & 0x7fffffffu;
+            const uint bz = as_uint(a2[i]) & 0x7fffffffu;
+            const uint bxy = bx > by ? bx : by;
+            const int e = ilogb(as_float(bxy > bz ? bxy : bz));
+            a0[i] = ldexp(a0[i], -e);
+            a1[i] = ldexp(a1[i], -e);
+            a2[i] = ldexp(a2[i], -e);
+        }
+        m0 = LOAD_F(a0);
+        m1 = LOAD_F(a1);
+        m2 = LOAD_F(a2);
+    }
+    const iv id = gather_i(material, t, uniform);
+    STORE_I(finite ? id : -1, ids + p0);
     STORE_F(finite ? wp0 : 0.0f, position + p0);
     STORE_F(finite ? wp1 : 0.0f, position + plane + p0);
     STORE_F(finite ? wp2 : 0.0f, position + 2 * plane + p0);
-    STORE_F(finite ? n0 * scale : 0.0f, normal + p0);
-    STORE_F(finite ? n1 * scale : 0.0f, normal + plane + p0);
-    STORE_F(finite ? n2 * scale : 0.0f, normal + 2 * plane + p0);
+    STORE_F(finite ? m0 : 0.0f, normal + p0);
+    STORE_F(finite ? m1 : 0.0f, normal + plane + p0);
+    STORE_F(finite ? m2 : 0.0f, normal + 2 * plane + p0);
+    /* the counters' findings: non-finite covered pixels (the host raises on any), the
+     * largest material id of a covered pixel */
+    *nonfinite += LANES_COUNT(hit & !finite);
+    const int m = lanes_max(hit ? id : -1);
+    *max_id = m > *max_id ? m : *max_id;
 }
 
 /* pixels p0 .. p0 + RESOLVE_LANES - 1 of the planar resolve (see raster_resolve_planar).
@@ -548,7 +606,7 @@ static void resolve_lanes(__global const key_t *keys, __global const float *tri,
                           __constant const float *cam, const int width, const int npix,
                           const int plane, const uint row_magic, const int row_shift,
                           const int p0, __global float *position, __global float *normal,
-                          __global int *ids)
+                          __global int *ids, int *nonfinite, int *any, int *max_id)
 {
     const iv p = p0 + LANE_INDEX;
     const iv inside = p < npix;
@@ -562,6 +620,7 @@ static void resolve_lanes(__global const key_t *keys, __global const float *tri,
     const iv hit = (tk != 0xffffffffu) & inside;
     const fv z = AS_FV(LOAD_U(keys + p0));
 #endif
+    *any |= LANES_ANY(inside & !hit);   /* a background pixel */
     if (!LANES_ANY(hit)) {   /* all background (or padding): no triangle to read */
         STORE_I((iv)(-1), ids + p0);
         for (int c = 0; c < 3; ++c) {
@@ -575,44 +634,51 @@ static void resolve_lanes(__global const key_t *keys, __global const float *tri,
      * loaded once, not per lane; the arithmetic is the same */
     if (LANES_SAME(t))
         resolve_math(tri, nrm, material, cam, width, plane, row_magic, row_shift, p0, p,
-                     inside, hit, t, z, position, normal, ids, 1);
+                     inside, hit, t, z, position, normal, ids, 1, nonfinite, max_id);
     else
         resolve_math(tri, nrm, material, cam, width, plane, row_magic, row_shift, p0, p,
-                     inside, hit, t, z, position, normal, ids, 0);
+                     inside, hit, t, z, position, normal, ids, 0, nonfinite, max_id);
 }
 
 /* the planar G-buffer the shading kernels read (pyphongcl/passes/upload.py's layout), written
  * directly: work-item g resolves pixels [RESOLVE_BLOCK g, RESOLVE_BLOCK (g + 1)) (the host
- * launches exactly plane / RESOLVE_BLOCK; the slack after the planes is
- * raster_resolve_counts' job).
+ * launches exactly plane / RESOLVE_BLOCK work-items: no bounds test, every one reaches the
+ * work-group's barrier in group_counters).
  *   position  3 planes of `plane` floats, camera-relative, + PLANE_PAD floats of slack (0)
  *   normal    3 planes; each pixel's normal divided by a power of two so that its largest
  *             component is in [1, 2) (kernels/gbuffer.cl planarize, bit for bit)
  *   ids       material id, -1 on background and on [npix, plane + PLANE_PAD)
  * Background and padding pixels hold position = normal = 0. The pixel's row is
  * (p * row_magic) >> row_shift (p / width exactly, Granlund & Montgomery 1994; the host makes
- * the pair): no integer division. Straight-line code (selects, no branch on a pixel, no
- * atomics); what needs a branch is left to raster_resolve_counts through codes in `ids`:
- *   -2       a covered pixel with a non-finite position or normal (the host raises on any)
- *   -3 - id  a normal whose largest component is subnormal or >= 2^127, written unscaled (the
- *            bit trick of the usual case does not reach it; the counts kernel scales it with
- *            ilogb / ldexp and writes the id) */
+ * the pair): no integer division per lane. counters (UPLOAD_COUNTERS, zeroed by the host;
+ * group_counters.h: one reduction per work-group, atomics only where it has something to
+ * add): CNT_NONFINITE non-finite values on covered pixels (written as background; the host
+ * raises), CNT_ANY 1 if any pixel is background, CNT_MAX_ID the largest material id. */
 __kernel void raster_resolve_planar(__global const key_t *keys, __global const float *tri,
                                     __global const float *nrm, __global const int *material,
                                     __constant const float *cam, const int width,
                                     const int npix, const int plane, const uint row_magic,
                                     const int row_shift, __global float *position,
-                                    __global float *normal, __global int *ids)
+                                    __global float *normal, __global int *ids,
+                                    __global int *counters)
 {
-    const int p0 = (int)get_global_id(0) * RESOLVE_BLOCK;
+    GROUP_COUNTERS_SCRATCH(scratch);
+    const int g = get_global_id(0), p0 = g * RESOLVE_BLOCK;
+    int nonfinite = 0, any = 0, max_id = -1;
     for (int i = 0; i < RESOLVE_BLOCK; i += RESOLVE_LANES)
         resolve_lanes(keys, tri, nrm, material, cam, width, npix, plane, row_magic, row_shift,
-                      p0 + i, position, normal, ids);
+                      p0 + i, position, normal, ids, &nonfinite, &any, &max_id);
+    if (g == 0) {   /* the slack after the planes */
+        for (int i = 0; i < PLANE_PAD; ++i) {
+            ids[plane + i] = -1;
+            position[3 * plane + i] = 0.0f;
+        }
+    }
+    group_counters(scratch, nonfinite, 0, any, max_id, counters);
 }
 
 /* a textured scene's diffuse planes (3 of `plane` floats; 0 on background and padding), after
- * raster_resolve_planar and raster_resolve_counts (the ids are final: >= 0 exactly on the
- * finite covered pixels): material m's kd times its texture sampled at the pixel's
+ * raster_resolve_planar (its ids are >= 0 exactly on the finite covered pixels): material m's kd times its texture sampled at the pixel's
  * interpolated texture coordinates (kernels/texture.h), kd alone where m has no texture or
  * the triangle no coordinates (NaN). One work-item per pixel of [0, plane). uv: (s, t) of
  * corners 0, 1, 2 per triangle; tex_f, tex_i: layout.h TEXTURE_F, TEXTURE_I, n_materials
@@ -643,55 +709,4 @@ __kernel void raster_resolve_textured(__global const key_t *keys, __global const
     diffuse[p] = kd.x;
     diffuse[plane + p] = kd.y;
     diffuse[2 * plane + p] = kd.z;
-}
-
-/* after a planar resolve, one work-item per row: the codes it left in `ids` resolved (a rare
- * normal scaled by ilogb / ldexp, its id written) and the counters (UPLOAD_COUNTERS, zeroed by
- * the host): CNT_NONFINITE non-finite covered pixels, CNT_ANY 1 if any pixel is background,
- * CNT_MAX_ID the largest material id. Per row a loop that vectorises (reductions of the ids),
- * the fix-up loop only in rows that need it, and at most three atomics: no per-pixel atomic
- * (they kept the resolve scalar and bounce a cache line between cores) and no plain read of a
- * counter (a data race; Oclgrind reports it). Work-item 0 also writes the slack after the
- * planes (ids -1, position 0). */
-__kernel void raster_resolve_counts(const int width, const int height, const int plane,
-                                    __global float *position, __global float *normal,
-                                    __global int *ids, __global int *counters)
-{
-    const int y = get_global_id(0);
-    if (y == 0) {
-        for (int i = 0; i < PLANE_PAD; ++i) {
-            ids[plane + i] = -1;
-            position[3 * plane + i] = 0.0f;
-        }
-    }
-    if (y >= height) return;
-    __global int *row = ids + y * width;
-    int max_id = 0, any = 0, nonfinite = 0, rare = 0;
-    for (int x = 0; x < width; ++x) {
-        const int id = row[x];
-        max_id = id > max_id ? id : max_id;   /* not max(): PoCL calls its builtins */
-        any |= id == -1;
-        nonfinite += id == -2;
-        rare |= id <= -3;
-    }
-    if (rare) {
-        for (int x = 0; x < width; ++x) {
-            const int code = row[x];
-            if (code > -3) continue;
-            const int p = y * width + x;
-            const float3 n = (float3)(normal[p], normal[plane + p], normal[2 * plane + p]);
-            const uint ax = as_uint(n.x) & 0x7fffffffu, ay = as_uint(n.y) & 0x7fffffffu;
-            const uint az = as_uint(n.z) & 0x7fffffffu;
-            const uint mxy = ax > ay ? ax : ay;
-            const int e = ilogb(as_float(mxy > az ? mxy : az));
-            normal[p] = ldexp(n.x, -e);
-            normal[plane + p] = ldexp(n.y, -e);
-            normal[2 * plane + p] = ldexp(n.z, -e);
-            row[x] = -3 - code;
-            max_id = -3 - code > max_id ? -3 - code : max_id;
-        }
-    }
-    if (nonfinite) atomic_add(&counters[CNT_NONFINITE], nonfinite);
-    if (any) atomic_or(&counters[CNT_ANY], 1);
-    if (max_id > 0) atomic_max(&counters[CNT_MAX_ID], max_id);
 }
