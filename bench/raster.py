@@ -20,7 +20,7 @@ and the phases of rasterize() (OpenCL profiling, queue with PROFILING_ENABLE):
   setup_small raster_setup: per-triangle setup + rasterising the small triangles
   big         raster_big: the tiled kernel for triangles with > SMALL_AREA pixels in their box
   visibility  setup_small + big (the kernel time of the visibility buffer)
-  resolve     raster_resolve_planar (+ raster_resolve_textured): the planes the shading kernel reads
+  resolve     raster_resolve_planar + raster_resolve_counts: the planes the shading kernel reads
   readback    the resolve's four counters
 and the in-run write bandwidth: the median time of an enqueue_fill_buffer of the G-buffer's
 bytes (float32 planes), and rasterize's time over it.

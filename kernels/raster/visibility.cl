@@ -9,9 +9,12 @@
  *                   tile of the triangle's box: a full-screen triangle does not serialise.
  *   raster_resolve_planar  RESOLVE_BLOCK pixels per work-item, in 8-lane vectors on AVX CPUs:
  *                   key -> triangle -> ray/triangle barycentrics -> the planar G-buffer the
- *                   shading kernels read (position, normal, material ids) and its check
- *                   counters; the keys stay on the device (depth, triangle id).
- *   raster_resolve_textured  a textured scene's per-pixel diffuse planes, after it:
+ *                   shading kernels read (position, normal, material ids); the keys stay on
+ *                   the device (depth, triangle id). Straight-line per lane; the rare cases
+ *                   are left as codes in the ids for:
+ *   raster_resolve_counts  one work-item per row: those codes resolved, the check counters,
+ *                   the slack after the planes.
+ *   raster_resolve_textured  a textured scene's per-pixel diffuse planes, after those two:
  *                   each material's kd times its base-colour texture's bilinear sample at the
  *                   interpolated texture coordinates (kernels/texture.h), kd alone where
  *                   untextured. Only scenes with a texture run it.
@@ -55,7 +58,6 @@
 #include "layout.h"
 #include "texture.h"
 #include "raster/triangle.h"
-#include "group_counters.h"
 #if KEY64
 #pragma OPENCL EXTENSION cl_khr_int64_base_atomics : enable
 #pragma OPENCL EXTENSION cl_khr_int64_extended_atomics : enable
@@ -423,7 +425,6 @@ typedef ulong8 key_t_v;
 #define AS_FV(x) as_float8(x)
 #define AS_UV(x) as_uint8(x)
 #define LOAD_U(p) vload8(0, p)
-#define LOAD_F(p) vload8(0, p)
 #define STORE_F(v, p) vstore8(v, 0, p)
 #define STORE_I(v, p) vstore8(v, 0, p)
 #define LANE_INDEX ((iv)(0, 1, 2, 3, 4, 5, 6, 7))
@@ -439,14 +440,6 @@ static inline iv gather_i(__global const int *a, const uv i, const int uniform)
                    : (iv)(a[i.s0], a[i.s1], a[i.s2], a[i.s3], a[i.s4], a[i.s5], a[i.s6], a[i.s7]);
 }
 #define LANES_ANY(m) (((m).s0 | (m).s1 | (m).s2 | (m).s3 | (m).s4 | (m).s5 | (m).s6 | (m).s7) != 0)
-/* how many lanes of mask m (-1 / 0) are set; the largest lane of x */
-#define LANES_COUNT(m) (-((m).s0 + (m).s1 + (m).s2 + (m).s3 + (m).s4 + (m).s5 + (m).s6 + (m).s7))
-static int lanes_max(const iv x)
-{
-    const int4 a = x.lo > x.hi ? x.lo : x.hi;
-    const int2 b = a.lo > a.hi ? a.lo : a.hi;
-    return b.s0 > b.s1 ? b.s0 : b.s1;
-}
 #define LANES_SAME(t) (((t) == (uv)((t).s0)).s0 & ((t) == (uv)((t).s0)).s1 \
                        & ((t) == (uv)((t).s0)).s2 & ((t) == (uv)((t).s0)).s3 \
                        & ((t) == (uv)((t).s0)).s4 & ((t) == (uv)((t).s0)).s5 \
@@ -473,7 +466,6 @@ typedef key_t key_t_v;
 #define AS_FV(x) as_float(x)
 #define AS_UV(x) as_uint(x)
 #define LOAD_U(p) (*(p))
-#define LOAD_F(p) (*(p))
 #define STORE_F(v, p) (*(p) = (v))
 #define STORE_I(v, p) (*(p) = (v))
 #define LANE_INDEX 0
@@ -481,8 +473,6 @@ typedef key_t key_t_v;
 #define gather_i(a, i, uniform) ((a)[i])
 #define LANES_ANY(m) (m)
 #define LANES_SAME(t) 1
-#define LANES_COUNT(m) (m)
-#define lanes_max(x) (x)
 static iv row_of(const iv q, const uint row_magic, const int row_shift)
 {
     return (int)(((ulong)(uint)q * row_magic) >> row_shift);
@@ -505,8 +495,7 @@ static inline void resolve_math(__global const float *tri, __global const float 
                                 const int width, const int plane, const uint row_magic,
                                 const int row_shift, const int p0, const iv p, const iv inside,
                                 const iv hit, const uv t, const fv z, __global float *position,
-                                __global float *normal, __global int *ids, const int uniform,
-                                int *nonfinite, int *max_id)
+                                __global float *normal, __global int *ids, const int uniform)
 {
     const iv q = inside ? p : 0;
     const iv y = row_of(q, row_magic, row_shift), x = q - y * width;
@@ -551,8 +540,7 @@ static inline void resolve_math(__global const float *tri, __global const float 
                   + v * gather_f(nrm, t9 + 8u, uniform);
     /* the normal divided by 2^ilogb(max |n_c|), exactly as planarize's ldexp (its largest
      * component then in [1, 2)): the usual case (a normal maximum in [2^-126, 2^127)) takes the
-     * product with 2^-e, made from the bits; the rare one (subnormal, or >= 2^127) the
-     * builtins, lane by lane (PoCL calls them out of line) */
+     * product with 2^-e, made from the bits; the rare one is left to raster_resolve_counts. */
     const uv ax = AS_UV(n0) & 0x7fffffffu, ay = AS_UV(n1) & 0x7fffffffu;
     const uv az = AS_UV(n2) & 0x7fffffffu;
     const uv mxy = ax > ay ? ax : ay;
@@ -560,42 +548,15 @@ static inline void resolve_math(__global const float *tri, __global const float 
     const iv finite = hit & (mb < 0x7f800000u) & finite_v(wp0) & finite_v(wp1) & finite_v(wp2);
     const iv usual = (mb >= 0x00800000u) & (mb < 0x7f000000u);
     const fv scale = usual ? AS_FV((254u - (mb >> 23)) << 23) : 1.0f;
-    fv m0 = n0 * scale, m1 = n1 * scale, m2 = n2 * scale;
-    const iv rare = finite & !usual & (mb != 0u);
-    if (LANES_ANY(rare)) {
-        float a0[RESOLVE_LANES], a1[RESOLVE_LANES], a2[RESOLVE_LANES];
-        int r[RESOLVE_LANES];
-        STORE_F(m0, a0);
-        STORE_F(m1, a1);
-        STORE_F(m2, a2);
-        STORE_I(rare, r);
-        for (int i = 0; i < RESOLVE_LANES; ++i) {
-            if (!r[i]) continue;
-            const uint bx = as_uint(a0[i]) & 0x7fffffffu, by = as_uint(a1[i]) & 0x7fffffffu;
-            const uint bz = as_uint(a2[i]) & 0x7fffffffu;
-            const uint bxy = bx > by ? bx : by;
-            const int e = ilogb(as_float(bxy > bz ? bxy : bz));
-            a0[i] = ldexp(a0[i], -e);
-            a1[i] = ldexp(a1[i], -e);
-            a2[i] = ldexp(a2[i], -e);
-        }
-        m0 = LOAD_F(a0);
-        m1 = LOAD_F(a1);
-        m2 = LOAD_F(a2);
-    }
     const iv id = gather_i(material, t, uniform);
-    STORE_I(finite ? id : -1, ids + p0);
+    const iv rare = finite & !usual & (mb != 0u);
+    STORE_I(finite ? (rare ? -3 - id : id) : (hit ? -2 : -1), ids + p0);
     STORE_F(finite ? wp0 : 0.0f, position + p0);
     STORE_F(finite ? wp1 : 0.0f, position + plane + p0);
     STORE_F(finite ? wp2 : 0.0f, position + 2 * plane + p0);
-    STORE_F(finite ? m0 : 0.0f, normal + p0);
-    STORE_F(finite ? m1 : 0.0f, normal + plane + p0);
-    STORE_F(finite ? m2 : 0.0f, normal + 2 * plane + p0);
-    /* the counters' findings: non-finite covered pixels (the host raises on any), the
-     * largest material id of a covered pixel */
-    *nonfinite += LANES_COUNT(hit & !finite);
-    const int m = lanes_max(hit ? id : -1);
-    *max_id = m > *max_id ? m : *max_id;
+    STORE_F(finite ? n0 * scale : 0.0f, normal + p0);
+    STORE_F(finite ? n1 * scale : 0.0f, normal + plane + p0);
+    STORE_F(finite ? n2 * scale : 0.0f, normal + 2 * plane + p0);
 }
 
 /* pixels p0 .. p0 + RESOLVE_LANES - 1 of the planar resolve (see raster_resolve_planar).
@@ -606,7 +567,7 @@ static void resolve_lanes(__global const key_t *keys, __global const float *tri,
                           __constant const float *cam, const int width, const int npix,
                           const int plane, const uint row_magic, const int row_shift,
                           const int p0, __global float *position, __global float *normal,
-                          __global int *ids, int *nonfinite, int *any, int *max_id)
+                          __global int *ids)
 {
     const iv p = p0 + LANE_INDEX;
     const iv inside = p < npix;
@@ -620,7 +581,6 @@ static void resolve_lanes(__global const key_t *keys, __global const float *tri,
     const iv hit = (tk != 0xffffffffu) & inside;
     const fv z = AS_FV(LOAD_U(keys + p0));
 #endif
-    *any |= LANES_ANY(inside & !hit);   /* a background pixel */
     if (!LANES_ANY(hit)) {   /* all background (or padding): no triangle to read */
         STORE_I((iv)(-1), ids + p0);
         for (int c = 0; c < 3; ++c) {
@@ -634,51 +594,44 @@ static void resolve_lanes(__global const key_t *keys, __global const float *tri,
      * loaded once, not per lane; the arithmetic is the same */
     if (LANES_SAME(t))
         resolve_math(tri, nrm, material, cam, width, plane, row_magic, row_shift, p0, p,
-                     inside, hit, t, z, position, normal, ids, 1, nonfinite, max_id);
+                     inside, hit, t, z, position, normal, ids, 1);
     else
         resolve_math(tri, nrm, material, cam, width, plane, row_magic, row_shift, p0, p,
-                     inside, hit, t, z, position, normal, ids, 0, nonfinite, max_id);
+                     inside, hit, t, z, position, normal, ids, 0);
 }
 
 /* the planar G-buffer the shading kernels read (pyphongcl/passes/upload.py's layout), written
  * directly: work-item g resolves pixels [RESOLVE_BLOCK g, RESOLVE_BLOCK (g + 1)) (the host
- * launches exactly plane / RESOLVE_BLOCK work-items: no bounds test, every one reaches the
- * work-group's barrier in group_counters).
+ * launches exactly plane / RESOLVE_BLOCK; the slack after the planes is
+ * raster_resolve_counts' job).
  *   position  3 planes of `plane` floats, camera-relative, + PLANE_PAD floats of slack (0)
  *   normal    3 planes; each pixel's normal divided by a power of two so that its largest
  *             component is in [1, 2) (kernels/gbuffer.cl planarize, bit for bit)
  *   ids       material id, -1 on background and on [npix, plane + PLANE_PAD)
  * Background and padding pixels hold position = normal = 0. The pixel's row is
  * (p * row_magic) >> row_shift (p / width exactly, Granlund & Montgomery 1994; the host makes
- * the pair): no integer division per lane. counters (UPLOAD_COUNTERS, zeroed by the host;
- * group_counters.h: one reduction per work-group, atomics only where it has something to
- * add): CNT_NONFINITE non-finite values on covered pixels (written as background; the host
- * raises), CNT_ANY 1 if any pixel is background, CNT_MAX_ID the largest material id. */
+ * the pair): no integer division. Straight-line code (selects, no branch on a pixel, no
+ * atomics); what needs a branch is left to raster_resolve_counts through codes in `ids`:
+ *   -2       a covered pixel with a non-finite position or normal (the host raises on any)
+ *   -3 - id  a normal whose largest component is subnormal or >= 2^127, written unscaled (the
+ *            bit trick of the usual case does not reach it; the counts kernel scales it with
+ *            ilogb / ldexp and writes the id) */
 __kernel void raster_resolve_planar(__global const key_t *keys, __global const float *tri,
                                     __global const float *nrm, __global const int *material,
                                     __constant const float *cam, const int width,
                                     const int npix, const int plane, const uint row_magic,
                                     const int row_shift, __global float *position,
-                                    __global float *normal, __global int *ids,
-                                    __global int *counters)
+                                    __global float *normal, __global int *ids)
 {
-    GROUP_COUNTERS_SCRATCH(scratch);
-    const int g = get_global_id(0), p0 = g * RESOLVE_BLOCK;
-    int nonfinite = 0, any = 0, max_id = -1;
+    const int p0 = (int)get_global_id(0) * RESOLVE_BLOCK;
     for (int i = 0; i < RESOLVE_BLOCK; i += RESOLVE_LANES)
         resolve_lanes(keys, tri, nrm, material, cam, width, npix, plane, row_magic, row_shift,
-                      p0 + i, position, normal, ids, &nonfinite, &any, &max_id);
-    if (g == 0) {   /* the slack after the planes */
-        for (int i = 0; i < PLANE_PAD; ++i) {
-            ids[plane + i] = -1;
-            position[3 * plane + i] = 0.0f;
-        }
-    }
-    group_counters(scratch, nonfinite, 0, any, max_id, counters);
+                      p0 + i, position, normal, ids);
 }
 
 /* a textured scene's diffuse planes (3 of `plane` floats; 0 on background and padding), after
- * raster_resolve_planar (its ids are >= 0 exactly on the finite covered pixels): material m's kd times its texture sampled at the pixel's
+ * raster_resolve_planar and raster_resolve_counts (the ids are final: >= 0 exactly on the
+ * finite covered pixels): material m's kd times its texture sampled at the pixel's
  * interpolated texture coordinates (kernels/texture.h), kd alone where m has no texture or
  * the triangle no coordinates (NaN). One work-item per pixel of [0, plane). uv: (s, t) of
  * corners 0, 1, 2 per triangle; tex_f, tex_i: layout.h TEXTURE_F, TEXTURE_I, n_materials
@@ -709,4 +662,55 @@ __kernel void raster_resolve_textured(__global const key_t *keys, __global const
     diffuse[p] = kd.x;
     diffuse[plane + p] = kd.y;
     diffuse[2 * plane + p] = kd.z;
+}
+
+/* after a planar resolve, one work-item per row: the codes it left in `ids` resolved (a rare
+ * normal scaled by ilogb / ldexp, its id written) and the counters (UPLOAD_COUNTERS, zeroed by
+ * the host): CNT_NONFINITE non-finite covered pixels, CNT_ANY 1 if any pixel is background,
+ * CNT_MAX_ID the largest material id. Per row a loop that vectorises (reductions of the ids),
+ * the fix-up loop only in rows that need it, and at most three atomics: no per-pixel atomic
+ * (they kept the resolve scalar and bounce a cache line between cores) and no plain read of a
+ * counter (a data race; Oclgrind reports it). Work-item 0 also writes the slack after the
+ * planes (ids -1, position 0). */
+__kernel void raster_resolve_counts(const int width, const int height, const int plane,
+                                    __global float *position, __global float *normal,
+                                    __global int *ids, __global int *counters)
+{
+    const int y = get_global_id(0);
+    if (y == 0) {
+        for (int i = 0; i < PLANE_PAD; ++i) {
+            ids[plane + i] = -1;
+            position[3 * plane + i] = 0.0f;
+        }
+    }
+    if (y >= height) return;
+    __global int *row = ids + y * width;
+    int max_id = 0, any = 0, nonfinite = 0, rare = 0;
+    for (int x = 0; x < width; ++x) {
+        const int id = row[x];
+        max_id = id > max_id ? id : max_id;   /* not max(): PoCL calls its builtins */
+        any |= id == -1;
+        nonfinite += id == -2;
+        rare |= id <= -3;
+    }
+    if (rare) {
+        for (int x = 0; x < width; ++x) {
+            const int code = row[x];
+            if (code > -3) continue;
+            const int p = y * width + x;
+            const float3 n = (float3)(normal[p], normal[plane + p], normal[2 * plane + p]);
+            const uint ax = as_uint(n.x) & 0x7fffffffu, ay = as_uint(n.y) & 0x7fffffffu;
+            const uint az = as_uint(n.z) & 0x7fffffffu;
+            const uint mxy = ax > ay ? ax : ay;
+            const int e = ilogb(as_float(mxy > az ? mxy : az));
+            normal[p] = ldexp(n.x, -e);
+            normal[plane + p] = ldexp(n.y, -e);
+            normal[2 * plane + p] = ldexp(n.z, -e);
+            row[x] = -3 - code;
+            max_id = -3 - code > max_id ? -3 - code : max_id;
+        }
+    }
+    if (nonfinite) atomic_add(&counters[CNT_NONFINITE], nonfinite);
+    if (any) atomic_or(&counters[CNT_ANY], 1);
+    if (max_id > 0) atomic_max(&counters[CNT_MAX_ID], max_id);
 }

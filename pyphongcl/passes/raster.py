@@ -23,15 +23,16 @@ raster_gbuffer.py (RasterGBuffer, the result).
 `rasterize` leaves everything on the device: raster_resolve_planar writes the float32 planes of
 kernels/phong.cl directly (camera-relative positions, origin = the camera position; normals
 scaled per pixel by a power of two; material ids, -1 on background and padding), and the key
-buffer stays behind for the depth and triangle ids (8-lane vectors on AVX CPUs). Nothing comes
-back to the host but four counters (largest material id, background present, non-finite
-values) and, for the big-triangle launch, two more. The float64
+buffer stays behind for the depth and triangle ids. Its code is straight-line (8-lane vectors
+on AVX CPUs); raster_resolve_counts then resolves the rare cases it leaves as codes in the ids
+and fills four counters (largest material id, background present, non-finite values), the only
+thing that comes back to the host with, for the big-triangle launch, two more. The float64
 planes are widened from the float32 ones on first use (kernels/raster/convert.cl).
 
 Per call, every buffer comes from the context's pool (pyphongcl._cl.buffers): a call after the
 first allocates nothing once the previous result is dropped.
 
-Textures (a MeshScene with scene.has_textures): raster_resolve_textured, after it, also
+Textures (a MeshScene with scene.has_textures): raster_resolve_textured, after those two, also
 writes the per-pixel diffuse planes ("pixel_material", the upload pass's layout with the
 diffuse channel alone, so the G-buffer has pixel_channels ("diffuse",)): per pixel the
 material's diffuse colour (from scene.materials at the call) times its base-colour texture,
@@ -172,11 +173,13 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
     # exactly plane / RESOLVE_BLOCK work-items (the kernel has no bounds test: straight-line
     # code), in work-groups of a size that divides them
     blocks = plane // RESOLVE_BLOCK
-    e_res = k_res(q, blocks, wait_for=f.events + [e_zero],
-                  local=min(k_res.local_size, blocks & -blocks), keys=f.keys, tri=f.tri,
-                  nrm=sd.nrm, material=sd.mat, cam=f.cam, width=f.width, npix=npix,
-                  plane=plane, row_magic=magic, row_shift=shift, position=position,
-                  normal=normal, ids=ids, counters=counters)
+    e_pix = k_res(q, blocks, wait_for=f.events, local=min(k_res.local_size, blocks & -blocks),
+                  keys=f.keys, tri=f.tri, nrm=sd.nrm, material=sd.mat, cam=f.cam,
+                  width=f.width, npix=npix, plane=plane, row_magic=magic, row_shift=shift,
+                  position=position, normal=normal, ids=ids)
+    e_res = _cl.kernel(ctx, f.options, "raster_resolve_counts")(
+        q, f.height, wait_for=[e_pix, e_zero], width=f.width, height=f.height, plane=plane,
+        position=position, normal=normal, ids=ids, counters=counters)
     pixel_channels, extra, kd_positive, kd_max = (), {}, None, None
     if sd.textured:
         # the diffuse colours per call (scene.materials may have been replaced), the texels
@@ -229,5 +232,5 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
 
     dev = RasterGBuffer(f, planes32, widen, pixel_channels)
     if profiled(q):
-        dev.timings = timings(f, [e_res], [e_read])
+        dev.timings = timings(f, [e_pix, e_res], [e_read])
     return dev
