@@ -22,8 +22,8 @@ and the phases of rasterize() (OpenCL profiling, queue with PROFILING_ENABLE):
   visibility  setup_small + big (the kernel time of the visibility buffer)
   resolve     raster_resolve_planar + raster_resolve_counts: the planes the shading kernel reads
   readback    the resolve's four counters
-and the in-run write bandwidth: the median time of an enqueue_fill_buffer of the G-buffer's
-bytes (float32 planes), and rasterize's time over it.
+and the in-run write bandwidth: an enqueue_fill_buffer of the G-buffer's bytes (float32
+planes) after each of --repeats more rasterize calls, and the paired ratios rasterize / write.
 With a pyphongcl whose rasterize returns a host GBuffer (before the device-resident pass) the
 same harness times that path: rasterize = host GBuffer, upload = Shader.upload of it.
 """
@@ -74,20 +74,29 @@ def one_triangle_scene():
     return MeshScene(tri, nrm, np.zeros(1, np.int32), [pp.Material(diffuse=(0.5, 0.5, 0.5))])
 
 
-def write_time(shader, queue, npix, repeats):
-    """(bytes, ms): the float32 G-buffer's bytes (position, normal, ids planes with their
-    slack) and the median time to write them once with enqueue_fill_buffer, in this run."""
+def gbuffer_bytes(npix):
+    """The float32 G-buffer's bytes: position, normal and ids planes with their slack."""
     from pyphongcl.layout import PLANE_PAD
 
     plane = -(-npix // PLANE_PAD) * PLANE_PAD
-    nbytes = ((3 * plane + PLANE_PAD) + 3 * plane + (plane + PLANE_PAD)) * 4
+    return ((3 * plane + PLANE_PAD) + 3 * plane + (plane + PLANE_PAD)) * 4
+
+
+def write_paired(shader, queue, nbytes, call, repeats):
+    """[(write ms, call ms)]: per repeat, the time of an enqueue_fill_buffer of nbytes (OpenCL
+    profiling) right after the wall time of call(); pairs taken close together, since the
+    machine's load drifts."""
     buf = cl.Buffer(shader.context, cl.mem_flags.READ_WRITE, nbytes)
-    times = []
-    for _ in range(repeats + 1):
+    cl.enqueue_fill_buffer(queue, buf, np.float32(0), 0, nbytes).wait()
+    pairs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        call()
+        wall = (time.perf_counter() - t0) * 1e3
         e = cl.enqueue_fill_buffer(queue, buf, np.float32(0), 0, nbytes)
         e.wait()
-        times.append((e.profile.end - e.profile.start) * 1e-6)
-    return nbytes, statistics.median(times[1:])
+        pairs.append(((e.profile.end - e.profile.start) * 1e-6, wall))
+    return pairs
 
 
 def _median_ms(fn, repeats):
@@ -163,9 +172,13 @@ def main(argv=None):
             print(f"  {k:<12}{statistics.median(phases[k]):9.2f}")
         kern = sum(statistics.median(phases[k]) for k in ("clear", "visibility", "resolve"))
         print(f"  G-buffer kernels (clear + visibility + resolve): {kern:.2f} ms")
-    nbytes, write = write_time(shader, queue, w * h, args.repeats)
+    nbytes = gbuffer_bytes(w * h)
+    pairs = write_paired(shader, queue, nbytes, device_call, args.repeats)
+    write = statistics.median(p[0] for p in pairs)
+    ratios = sorted(c / wr for wr, c in pairs)
     print(f"write bandwidth: {nbytes / write * 1e-6:.1f} GB/s (fill of the G-buffer's "
-          f"{nbytes / 2 ** 20:.1f} MiB: {write:.2f} ms); rasterize / write: {wall / write:.2f}")
+          f"{nbytes / 2 ** 20:.1f} MiB: {write:.2f} ms); rasterize / write, paired: median "
+          f"{statistics.median(ratios):.2f} (range {ratios[0]:.2f}-{ratios[-1]:.2f})")
 
 
 if __name__ == "__main__":
