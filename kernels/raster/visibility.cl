@@ -176,6 +176,48 @@ static void raster_box(const float *e, int own, float pa, float pb, float pc, fl
     }
 }
 
+#if defined(__AVX__)
+/* raster_box on an AVX CPU: each row's pixel centres 8 at a time in float8, with raster_box's
+ * operations in its order (FP_CONTRACT OFF: every E, den and z has raster_box's bits, so the
+ * fill rule and the depths are unchanged), then the fragments that pass, one by one. */
+static void raster_box8(const float *e, int own, float pa, float pb, float pc, float hp,
+                        float near, int x0, int y0, int x1, int y1, int width, uint tid,
+                        __global key_t *keys, __global uint *coverage, int npix)
+{
+    const int8 o0 = (int8)(-(own & 1)), o1 = (int8)(-((own >> 1) & 1));
+    const int8 o2 = (int8)(-((own >> 2) & 1));
+    for (int cx = x0; cx <= x1; cx += 8) {
+        const int8 x = (int8)(cx) + (int8)(0, 1, 2, 3, 4, 5, 6, 7);
+        const float8 px = convert_float8(x) + 0.5f;   /* exact below 2^23 */
+        const int8 cols = x <= (int8)(x1);
+        const float8 a0 = e[0] * px, a1 = e[3] * px, a2 = e[6] * px, ad = pa * px;
+        for (int y = y0; y <= y1; ++y) {
+            const float py = (float)y + 0.5f;
+            const float r0 = e[1] * py + e[2], r1 = e[4] * py + e[5], r2 = e[7] * py + e[8];
+            const float rd = pb * py + pc;
+            const float8 E0 = a0 + r0, E1 = a1 + r1, E2 = a2 + r2;
+            const int8 in = ((E0 > 0.0f) | ((E0 == 0.0f) & o0))
+                            & ((E1 > 0.0f) | ((E1 == 0.0f) & o1))
+                            & ((E2 > 0.0f) | ((E2 == 0.0f) & o2)) & cols;
+            const float8 den = ad + rd;
+            const float8 z = hp / den;
+            const int8 ok = in & (den > 0.0f) & (z >= near) & (z < INFINITY);
+            if (!((ok.s0 | ok.s1 | ok.s2 | ok.s3 | ok.s4 | ok.s5 | ok.s6 | ok.s7) != 0))
+                continue;
+            float zs[8];
+            int oks[8];
+            vstore8(z, 0, zs);
+            vstore8(ok, 0, oks);
+            for (int i = 0; i < 8; ++i)
+                if (oks[i]) emit(keys, coverage, y * width + cx + i, zs[i], tid, npix);
+        }
+    }
+}
+#define RASTER_BOX raster_box8
+#else
+#define RASTER_BOX raster_box
+#endif
+
 __kernel void raster_setup(__global const float *tri, const int ntri,
                            __constant const float *cam, const int width, const int height,
                            __global key_t *keys, __global uint *coverage,
@@ -250,7 +292,7 @@ __kernel void raster_setup(__global const float *tri, const int ntri,
 
     const int npix = width * height;
     if ((x1 - x0 + 1) * (y1 - y0 + 1) <= SMALL_AREA) {
-        raster_box(e, own, pa, pb, pc, hp, near, x0, y0, x1, y1, width, (uint)t, keys,
+        RASTER_BOX(e, own, pa, pb, pc, hp, near, x0, y0, x1, y1, width, (uint)t, keys,
                    coverage, npix);
         return;
     }
@@ -272,41 +314,6 @@ __kernel void raster_setup(__global const float *tri, const int ntri,
     ri[BTI_OWN] = own;
 }
 
-#if defined(__AVX__) && TILE == 8
-/* raster_box for one tile of a big triangle (bx .. x1 within 8 columns), a row of 8 pixel
- * centres at a time in float8: the same operations per lane, in the same order, as raster_box
- * (FP_CONTRACT OFF: every E, den and z has raster_box's bits, so the fill rule and the depths
- * are unchanged), then the fragments that pass, one by one. */
-static void raster_tile8(const float *e, int own, float pa, float pb, float pc, float hp,
-                         float near, int bx, int y0, int x1, int y1, int width, uint tid,
-                         __global key_t *keys, __global uint *coverage, int npix)
-{
-    const int8 o0 = (int8)(-(own & 1)), o1 = (int8)(-((own >> 1) & 1));
-    const int8 o2 = (int8)(-((own >> 2) & 1));
-    const int8 x = (int8)(bx) + (int8)(0, 1, 2, 3, 4, 5, 6, 7);
-    const float8 px = convert_float8(x) + 0.5f;   /* exact below 2^23 */
-    const int8 cols = x <= (int8)(x1);
-    const float8 a0 = e[0] * px, a1 = e[3] * px, a2 = e[6] * px, ad = pa * px;
-    for (int y = y0; y <= y1; ++y) {
-        const float py = (float)y + 0.5f;
-        const float r0 = e[1] * py + e[2], r1 = e[4] * py + e[5], r2 = e[7] * py + e[8];
-        const float rd = pb * py + pc;
-        const float8 E0 = a0 + r0, E1 = a1 + r1, E2 = a2 + r2;
-        const int8 in = ((E0 > 0.0f) | ((E0 == 0.0f) & o0)) & ((E1 > 0.0f) | ((E1 == 0.0f) & o1))
-                        & ((E2 > 0.0f) | ((E2 == 0.0f) & o2)) & cols;
-        const float8 den = ad + rd;
-        const float8 z = hp / den;
-        const int8 ok = in & (den > 0.0f) & (z >= near) & (z < INFINITY);
-        if (!((ok.s0 | ok.s1 | ok.s2 | ok.s3 | ok.s4 | ok.s5 | ok.s6 | ok.s7) != 0)) continue;
-        float zs[8];
-        int oks[8];
-        vstore8(z, 0, zs);
-        vstore8(ok, 0, oks);
-        for (int i = 0; i < 8; ++i)
-            if (oks[i]) emit(keys, coverage, y * width + bx + i, zs[i], tid, npix);
-    }
-}
-#endif
 
 __kernel void raster_big(__global const float *rec_f, __global const int *rec_i,
                          __global const int *counters, const int slots,
@@ -331,13 +338,8 @@ __kernel void raster_big(__global const float *rec_f, __global const int *rec_i,
     for (int tile = slot; tile < tiles; tile += slots) {
         const int ty = tile / tiles_x, tx = tile - ty * tiles_x;
         const int bx = x0 + tx * TILE, by = y0 + ty * TILE;
-#if defined(__AVX__) && TILE == 8
-        raster_tile8(e, own, pa, pb, pc, hp, near, bx, by, min(bx + TILE - 1, x1),
-                     min(by + TILE - 1, y1), width, tid, keys, coverage, width * height);
-#else
-        raster_box(e, own, pa, pb, pc, hp, near, bx, by, min(bx + TILE - 1, x1),
+        RASTER_BOX(e, own, pa, pb, pc, hp, near, bx, by, min(bx + TILE - 1, x1),
                    min(by + TILE - 1, y1), width, tid, keys, coverage, width * height);
-#endif
     }
 }
 
