@@ -136,8 +136,11 @@ def visibility(shader, scene, camera, near, key64, coverage, queue, waits):
     tri_buf = pool.empty(ntri * 36)
     upload_events = [sd.upload_corners(ctx, q, fp64, camera.position, scale_exp, tri_buf,
                                        waits)]
-    cam_buf, e_cam = pool.upload(q, cam, wait_for=waits)
-    upload_events.append(e_cam)
+    # not pool.upload (blocking): a wait the call does not need, and on a loaded machine each
+    # blocking wait adds the time to get the thread scheduled again; pyopencl keeps `cam`
+    # alive until the copy completes
+    cam_buf = pool.empty(cam.nbytes)
+    upload_events.append(cl.enqueue_copy(q, cam_buf, cam, is_blocking=False, wait_for=waits))
     host_ms = (time.perf_counter() - t_host) * 1e3
 
     key_dtype = np.uint64 if key64 else np.uint32
