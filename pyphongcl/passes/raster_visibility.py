@@ -35,6 +35,9 @@ VISIBILITY_SOURCE = "raster/visibility.cl"
 SMALL_AREA = spec.RASTER_SMALL_AREA
 #: big-triangle tile edge, in pixels
 TILE = spec.RASTER_TILE
+#: pixels per work-item of raster_resolve_planar (kernels/raster/visibility.cl): the key
+#: buffer holds this many entries beyond the image, as the kernel reads whole blocks
+RESOLVE_BLOCK = spec.RASTER_RESOLVE_BLOCK
 #: most work-items per big triangle (each takes every slots-th tile), by device type
 MAX_SLOTS_CPU = 256
 MAX_SLOTS_GPU = 4096
@@ -133,12 +136,15 @@ def visibility(shader, scene, camera, near, key64, coverage, queue, waits):
     tri_buf = pool.empty(ntri * 36)
     upload_events = [sd.upload_corners(ctx, q, fp64, camera.position, scale_exp, tri_buf,
                                        waits)]
-    cam_buf, e_cam = pool.upload(q, cam, wait_for=waits)
-    upload_events.append(e_cam)
+    # not pool.upload (blocking): a wait the call does not need, and on a loaded machine each
+    # blocking wait adds the time to get the thread scheduled again; pyopencl keeps `cam`
+    # alive until the copy completes
+    cam_buf = pool.empty(cam.nbytes)
+    upload_events.append(cl.enqueue_copy(q, cam_buf, cam, is_blocking=False, wait_for=waits))
     host_ms = (time.perf_counter() - t_host) * 1e3
 
     key_dtype = np.uint64 if key64 else np.uint32
-    key_words = npix if key64 else 2 * npix
+    key_words = (npix if key64 else 2 * npix) + RESOLVE_BLOCK
     key_bytes = key_words * np.dtype(key_dtype).itemsize
     keys = pool.empty(key_bytes)
     cov = pool.empty((npix if coverage else 1) * 4)
