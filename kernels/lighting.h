@@ -44,6 +44,12 @@ static inline realv spec_pow(realv x, realv n) { return pow_poly(x, n); }
 /* row `row` (layout.h PL_*, DL_*, RL_*) of light k in planar light arrays of `count` lights */
 #define LROW(lights, count, row, k) ((lights)[(row) * (count) + (k)])
 
+/* bound builds whose attenuation has a ramp (kernels/bound.h eb_spot, eb_linear; shadowed
+ * lights have every falloff term) add its error per light */
+#if defined(ERROR_BOUND) && (defined(HAS_SPOT) || defined(RANGE_LINEAR) || defined(HAS_SHADOWS))
+#define EB_ATT
+#endif
+
 /* one work-item's LANES pixels, as the light loops read them */
 typedef struct {
     realv px, py, pz;   /* position (camera-relative) */
@@ -54,6 +60,9 @@ typedef struct {
     realv rx, ry, rz;   /* V reflected about N, 2 (N.V) N - V (spec_dot) */
 #endif
     realv n;            /* exponent (unused with SHININESS_INT) */
+#if defined(EB_ATT)
+    realv pn;           /* |P|, camera-relative (bound.h: the positions' rounding) */
+#endif
 } pixels;
 
 /* sums over lights: diffuse sum Ik * max(N.L, 0), specular sum Ik * S_k (times N.L if
@@ -63,6 +72,9 @@ typedef struct {
 #if defined(ERROR_BOUND)
     realv ebr, ebg, ebb, kmax;   /* the exponent term's sums, the largest kappa (bound.h) */
 #endif
+#if defined(EB_ATT)
+    realv ear, eag, eab;         /* the attenuation's error times the light at att 1 */
+#endif
 } sums;
 
 static inline sums sums_zero(void) {
@@ -70,6 +82,9 @@ static inline sums sums_zero(void) {
     s.dr = R(0); s.dg = R(0); s.db = R(0); s.sr = R(0); s.sg = R(0); s.sb = R(0);
 #if defined(ERROR_BOUND)
     s.ebr = R(0); s.ebg = R(0); s.ebb = R(0); s.kmax = R(1);
+#endif
+#if defined(EB_ATT)
+    s.ear = R(0); s.eag = R(0); s.eab = R(0);
 #endif
     return s;
 }
@@ -79,6 +94,9 @@ static inline void sums_add(sums *total, const sums *b) {
 #if defined(ERROR_BOUND)
     total->ebr += b->ebr; total->ebg += b->ebg; total->ebb += b->ebb;
     total->kmax = WHERE(total->kmax > b->kmax, total->kmax, b->kmax);
+#endif
+#if defined(EB_ATT)
+    total->ear += b->ear; total->eag += b->eag; total->eab += b->eab;
 #endif
 }
 
@@ -226,13 +244,14 @@ static inline void add_light(sums *b, const pixels *q, real ir, real ig, real ib
 
 /* The same with an attenuation att (distance falloff x spot cone) and a range mask inr; the
  * intensity rgb at in[0], in[stride], in[2 * stride] (a pointer: 5 fewer instructions per
- * light in PoCL 3.0's tiled loop than three values).
+ * light in PoCL 3.0's tiled loop than three values). att_err: att's error (light_att; EB_ATT
+ * only, else unused).
  * att multiplies inside the lit select, so a NaN att (d = 0 * inf at a light exactly on the
  * point, where N.L is NaN and lit is false anyway) never reaches the sums. In energy-
  * conserving mode the specular weight is the unattenuated N.L times att. */
 static inline void add_light_att_dot(sums *b, const pixels *q, __global const real *in,
                                      int stride, realv ndl, realv sdot, realv lx, realv ly,
-                                     realv lz, intv inr, realv att) {
+                                     realv lz, intv inr, realv att, realv att_err) {
     /* the range mask as a select on att, not an AND of two masks: for a mask AND of float16
      * compares AVX2 packs both to bytes and back (11 instructions a light in the tiled loop) */
     const realv atr = WHERE(inr, att, R(0));
@@ -248,18 +267,33 @@ static inline void add_light_att_dot(sums *b, const pixels *q, __global const re
     EB_LIGHT(b, q, in[0], in[stride], in[2 * stride], s,
              EB_PEAK(lit, SPEC_WEIGHT(R(1), cl) * atr), sdot);
 #endif
+#if defined(EB_ATT)
+    /* the light at att 1 as computed, N.L + S (HIGH_N: S <= 1, since the complement's error
+     * is absolute), times att's error; masked after the product (att_err is NaN where L = 0) */
+    realv w1 = R(0);
+#if defined(HAS_DIFFUSE)
+    w1 += cl;
+#endif
+#if defined(HAS_SPECULAR) && defined(HIGH_N)
+    w1 += SPEC_WEIGHT(R(1), cl);
+#elif defined(HAS_SPECULAR)
+    w1 += SPEC_WEIGHT(spec_s(q, ndl, sdot, lx, ly, lz), cl);
+#endif
+    const realv ew = WHERE(lit, WHERE(inr, w1 * att_err, R(0)), R(0));
+    b->ear += in[0] * ew; b->eag += in[stride] * ew; b->eab += in[2 * stride] * ew;
+#endif
 }
 
 /* add_light_att_dot given L.V = ldv instead of spec_dot(L) (kernels/shadow.h) */
 static inline void add_light_att(sums *b, const pixels *q, __global const real *in, int stride,
                                  realv ndl, realv ldv, realv lx, realv ly, realv lz, intv inr,
-                                 realv att) {
+                                 realv att, realv att_err) {
 #if defined(MODEL_PHONG)
     const realv sdot = R(2) * ndl * q->ndv - ldv;
 #else
     const realv sdot = ldv;
 #endif
-    add_light_att_dot(b, q, in, stride, ndl, sdot, lx, ly, lz, inr, att);
+    add_light_att_dot(b, q, in, stride, ndl, sdot, lx, ly, lz, inr, att, att_err);
 }
 
 /* unranged point light k */
@@ -294,30 +328,55 @@ static inline void dir_light(sums *b, const pixels *q, LIGHT_MEM const real *dl,
  *                    (precision: rsqrt(d^2)^2 carries twice the rsqrt error, fast: 5e-6)
  *   spot:  t = clamp((cos_t - cos_o) * scale, 0, 1), t^2 (3 - 2t)
  * linear, invsq, spot: compile-time constants, which terms are computed (ranged_att: those the
- * variant compiles in, RANGE_LINEAR, RANGE_INVSQ, HAS_SPOT; kernels/shadow.h: all three). */
-static inline realv light_att(__global const real *rl, int count, int k, realv ux, realv uy,
-                              realv uz, realv d2, realv inv, const int linear, const int invsq,
-                              const int spot) {
+ * variant compiles in, RANGE_LINEAR, RANGE_INVSQ, HAS_SPOT; kernels/shadow.h: all three).
+ * EB_ATT: *att_err gets att's absolute error (kernels/bound.h; the ramps' errors, the rest of
+ * att relative); otherwise it is left as it is. */
+static inline realv light_att(const pixels *q, __global const real *rl, int count, int k,
+                              realv ux, realv uy, realv uz, realv d2, realv inv,
+                              const int linear, const int invsq, const int spot,
+                              realv *att_err) {
     realv att = (realv)(R(1));
+#if defined(EB_ATT)
+    realv ea = R(0);
+#endif
     if (linear) {
         realv t = LROW(rl, count, RL_LIN_B, k) - (d2 * inv) * LROW(rl, count, RL_LIN_A, k);
+#if defined(EB_ATT)
+        ea = eb_linear(t, d2 * inv, LROW(rl, count, RL_LIN_A, k), LROW(rl, count, RL_LIN_B, k),
+                       q->pn);
+#endif
         t = WHERE(t < R(1), t, R(1));
         att = POS(t);
     }
     if (invsq) {
         const realv w = POS(R(1) - d2 * (d2 * LROW(rl, count, RL_INV_R4, k)));
-        realv q = WHERE(d2 > LROW(rl, count, RL_DMIN2, k), inv * inv,
-                        (realv)(LROW(rl, count, RL_INV_DMIN2, k)));
-        q = (LROW(rl, count, RL_INVSQ, k) != R(0)) ? q : (realv)(R(1));
-        att *= w * w * q;
+        realv iq = WHERE(d2 > LROW(rl, count, RL_DMIN2, k), inv * inv,
+                         (realv)(LROW(rl, count, RL_INV_DMIN2, k)));
+        iq = (LROW(rl, count, RL_INVSQ, k) != R(0)) ? iq : (realv)(R(1));
+        att *= w * w * iq;
+#if defined(EB_ATT)
+        ea *= w * w * iq;
+#endif
     }
     if (spot) {
         const realv ct = -(ux * LROW(rl, count, RL_AXIS, k) + uy * LROW(rl, count, RL_AXIS + 1, k)
                            + uz * LROW(rl, count, RL_AXIS + 2, k)) * inv;
         realv t = (ct - LROW(rl, count, RL_COS_OUTER, k)) * LROW(rl, count, RL_SPOT_SCALE, k);
         t = POS(WHERE(t < R(1), t, R(1)));
-        att *= t * t * (R(3) - R(2) * t);
+        const realv sp = t * t * (R(3) - R(2) * t);
+#if defined(EB_ATT)
+        /* (att + ea)(sp + es) - att sp: the product of the two ramps' errors */
+        const realv es = eb_spot(ct, LROW(rl, count, RL_COS_OUTER, k),
+                                 LROW(rl, count, RL_SPOT_SCALE, k), q->pn, inv);
+        ea = ea * (sp + es) + att * es;
+#endif
+        att *= sp;
     }
+#if defined(EB_ATT)
+    *att_err = ea;
+#else
+    (void)q; (void)att_err;
+#endif
     return att;
 }
 #if defined(RANGE_LINEAR)
@@ -336,9 +395,11 @@ static inline realv light_att(__global const real *rl, int count, int k, realv u
 #define ATT_SPOT 0
 #endif
 /* the terms this variant compiles in */
-static inline realv ranged_att(__global const real *rl, int count, int k, realv ux, realv uy,
-                               realv uz, realv d2, realv inv) {
-    return light_att(rl, count, k, ux, uy, uz, d2, inv, ATT_LINEAR, ATT_INVSQ, ATT_SPOT);
+static inline realv ranged_att(const pixels *q, __global const real *rl, int count, int k,
+                               realv ux, realv uy, realv uz, realv d2, realv inv,
+                               realv *att_err) {
+    return light_att(q, rl, count, k, ux, uy, uz, d2, inv, ATT_LINEAR, ATT_INVSQ, ATT_SPOT,
+                     att_err);
 }
 
 /* One ranged light k. The range test d^2 <= r^2 is on d^2 itself (no rsqrt error): beyond the
@@ -363,9 +424,10 @@ static inline void ranged_light(sums *b, const pixels *q, __global const real *r
     const realv inv = RSQRT(d2);
     const realv ndl = nu * inv;
     const realv sdot = spec_dot(q, ux, uy, uz) * inv;
-    const realv att = ranged_att(rl, count, k, ux, uy, uz, d2, inv);
+    realv att_err = R(0);   /* EB_ATT only */
+    const realv att = ranged_att(q, rl, count, k, ux, uy, uz, d2, inv, &att_err);
     add_light_att_dot(b, q, rl + RL_INTENSITY * count + k, count, ndl, sdot, ux * inv,
-                      uy * inv, uz * inv, inr, att);
+                      uy * inv, uz * inv, inr, att, att_err);
 }
 
 /* ---- the tile lists (TILED) ----------------------------------------------------------------

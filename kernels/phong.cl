@@ -141,6 +141,9 @@ PART void load_pixels(pixels *qp, __global const shade_uniforms *u, int g,
     q.px = VLOAD(position, g);
     q.py = VLOAD(position + plane, g);
     q.pz = VLOAD(position + 2 * plane, g);
+#if defined(EB_ATT)
+    q.pn = sqrt(q.px * q.px + q.py * q.py + q.pz * q.pz);   /* once a pixel: a built-in */
+#endif
 
     /* N: robust normalise. The host pre-scales normals by a power of two so that |N|^2 neither
      * under- nor overflows; a zero normal stays zero (no light reaches it). */
@@ -440,6 +443,39 @@ PART realv pixel_bound(__global const shade_uniforms *u, const materials *mat, c
     const realv inflate = (R(1) + R(2) * EB_RTOL) * (R(1) + R(2) * n * rel);
 #endif
     e += term * inflate * spec_scale(mat, q) * se;
+#endif
+#if defined(EB_ATT)
+    /* the attenuation's error (kernels/bound.h): kd N.L + c(n) ks S <= max(kd, c(n) ks)
+     * (N.L + S) per channel; the exponent term was summed with the computed att, so S's own
+     * error on att's error is added as its relative figure (classic: n rel, HIGH_N: the
+     * complement's sqrt(n) term on S <= 1) */
+#if defined(HAS_DIFFUSE) && defined(ENERGY_CONSERVING)
+    const real ascale = RC(0.318309886183790671538);
+#else
+    const real ascale = R(1);
+#endif
+    realv ar = R(0), ag = R(0), ab = R(0);
+#if defined(HAS_DIFFUSE)
+    ar = ascale * field(mat, KD_SRC, MAT_KD + 0, OFF_KD);
+    ag = ascale * field(mat, KD_SRC, MAT_KD + 1, OFF_KD + 1);
+    ab = ascale * field(mat, KD_SRC, MAT_KD + 2, OFF_KD + 2);
+#endif
+    realv ainf = (realv)(R(1) + R(2) * EB_RTOL);
+#if defined(HAS_SPECULAR)
+    const realv sc = spec_scale(mat, q);
+    ar = WHERE(ar > sc * ksr, ar, sc * ksr);
+    ag = WHERE(ag > sc * ksg, ag, sc * ksg);
+    ab = WHERE(ab > sc * ksb, ab, sc * ksb);
+#if defined(HIGH_N)
+    ainf *= R(1) + sqrt(n) * EB_SQRT_N_RTOL * total->kmax;
+#else
+    ainf *= R(1) + R(2) * n * rel;
+#endif
+#endif
+    ar *= total->ear; ag *= total->eag; ab *= total->eab;
+    realv ae = WHERE(ar > ag, ar, ag);
+    ae = WHERE(ae > ab, ae, ab);
+    e += ainf * ae;
 #endif
     return e;
 }

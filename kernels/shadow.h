@@ -173,13 +173,17 @@ static inline void shadow_light(sums *b, const pixels *q, __global const real *s
     const realv ndl = (q->nx * ux + q->ny * uy + q->nz * uz) * inv;
     const realv ldv = (ux * q->vx + uy * q->vy + uz * q->vz) * inv;
     const intv inr = d2 <= LROW(rl, count, RL_R2, k);
-    realv att = light_att(rl, count, k, ux, uy, uz, d2, inv, 1, 1, 1);
+    realv att_err = R(0);   /* EB_ATT only (kernels/bound.h) */
+    realv att = light_att(q, rl, count, k, ux, uy, uz, d2, inv, 1, 1, 1, &att_err);
     /* the map only where the light reaches (lit, in range, inside the cone: most pixels
      * are outside a spot light's cone) */
-    if (ANY((ndl > R(0)) & inr & (att > R(0))))
-        att *= shadow_visibility(q, ndl, sl, count, k, sf, n_faces, sfi, depth);
+    if (ANY((ndl > R(0)) & inr & (att > R(0)))) {
+        const realv vis = shadow_visibility(q, ndl, sl, count, k, sf, n_faces, sfi, depth);
+        att *= vis;
+        att_err *= vis;
+    }
     add_light_att(b, q, rl + RL_INTENSITY * count + k, count, ndl, ldv, ux * inv, uy * inv,
-                  uz * inv, inr, att);
+                  uz * inv, inr, att, att_err);
 }
 
 #endif

@@ -28,6 +28,7 @@ ATOL absorbs float32 rounding of results near 0 (denormals flushed) and of backg
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import os
 import re
@@ -144,6 +145,27 @@ def pytest_sessionfinish(session):
 @pytest.fixture(scope="session")
 def shader():
     return pp.Shader()
+
+
+@pytest.fixture
+def portable_kernels(monkeypatch):
+    """The shading kernels as built for devices without AVX or AVX-512 (GPUs, other CPUs,
+    Mesa's llvmpipe): kernels/common.h PYPHONGCL_PORTABLE (tests only), i.e. the bit-trick
+    rsqrt in fast mode (RSQRT_KIND 3) and IEEE 1/sqrt in float32 (0). Variant.spec is
+    memoised: cleared on the way in and out."""
+    from pyphongcl import variants
+
+    spec = variants.Variant._spec
+
+    def portable(self):
+        s = spec(self)
+        return dataclasses.replace(s, defines=s.defines + (("PYPHONGCL_PORTABLE", None),))
+
+    monkeypatch.setattr(variants.Variant, "_spec", portable)
+    variants._spec.cache_clear()
+    assert "-DPYPHONGCL_PORTABLE" in variants.Variant(has_point=True).spec().build_options()
+    yield
+    variants._spec.cache_clear()
 
 
 @pytest.fixture(autouse=True)

@@ -28,7 +28,7 @@ def demo():
 def test_kernel_figures_are_precision_py_figures():
     text = (ROOT / "kernels" / "bound.h").read_text()
     got = [(k, float(v)) for k, v in re.findall(r"#define EB_(\w+) RC\(([-0-9.e]+)\)", text)
-           if k not in ("U", "KAPPA2")]
+           if k not in ("U", "KAPPA2", "RSQRT")]
     e64, e32, fast = (pp.precision.MODE_ERRORS[m] for m in ("float64", "float32", "fast"))
     acc = pp.precision.FAST_ACCURATE_RSQRT
     want = [("ATOL", e64.atol), ("RTOL", e64.rtol), ("N_RTOL", e64.n_rtol),
@@ -40,6 +40,20 @@ def test_kernel_figures_are_precision_py_figures():
     assert got == want
     assert pp.precision.ACCURATE_RSQRT_KINDS == (1, 4, 5)
     assert "RSQRT_KIND == 1 || RSQRT_KIND == 4 || RSQRT_KIND == 5" in text
+
+
+def test_kernel_rsqrt_figures_cover_the_measured_ones():
+    """kernels/bound.h EB_RSQRT per RSQRT_KIND (the spot cone's and the linear falloff's
+    input error) is at least the error tests/test_pow_poly.py asserts on the device"""
+    from test_pow_poly import RSQRT_BOUNDS
+
+    text = (ROOT / "kernels" / "bound.h").read_text()
+    got = {int(k): float(v) for k, v in
+           re.findall(r"RSQRT_KIND == (\d)\n#define EB_RSQRT RC\(([-0-9.e]+)\)", text)}
+    assert sorted(got) == [0, 1, 2, 3, 4, 5, 6]
+    for kind, (name, measured) in RSQRT_BOUNDS.items():
+        assert got[kind] >= measured, name
+    assert got[4] >= 2 * 2.0 ** -23   # the gpu target's built-in: OpenCL's 2 ulp
 
 
 def test_bound_off_is_the_plain_program():
@@ -124,3 +138,38 @@ def test_auto_escalates_culled_frames(shader, model):
         assert shader.last_culling_stats is not None
         assert np.abs(np.asarray(img, np.float64) - ref).max() <= shader.last_error_bound <= tol
     assert "float64" in shader.last_precision or not shader.has_fp64
+
+
+@pytest.mark.parametrize("portable", [False, True])
+@pytest.mark.parametrize("precision", ["fast", "float32"])
+def test_bound_holds_on_attenuation_ramps(shader, request, precision, portable):
+    """Spot cones with narrow soft rims (inner 20, outer 20.5 to 22 degrees: spot_scale up to
+    330) and linear falloffs ending within 1% of the range, lights close to the surface: the
+    ramps multiply the absolute error of cos_t and d (the light loop's rsqrt, the positions'
+    rounding), which no relative figure covers at a rim's outer end (kernels/bound.h
+    eb_spot, eb_linear). portable: the kernels of devices without AVX (RSQRT_KIND 3 in fast
+    mode: Mesa's llvmpipe exceeded the bound by 1.6x before the ramps had a term)."""
+    if portable:
+        request.getfixturevalue("portable_kernels")
+    from conftest import assert_within_bound
+
+    g, _ = pp.scene.demo_gbuffer(90, 52, spheres=9, seed=0)
+    rng = np.random.default_rng(12)
+    valid = np.argwhere(g.material_id >= 0)
+    pick = valid[rng.integers(0, len(valid), 60)]
+    pos = g.position[pick[:, 0], pick[:, 1]] + g.normal[pick[:, 0], pick[:, 1]] * \
+        rng.uniform(0.05, 1.0, (60, 1))
+    down = -g.normal[pick[:, 0], pick[:, 1]] + rng.normal(0, 0.3, (60, 3))
+    inner = np.full(60, 20.0)
+    outer = inner + rng.uniform(0.5, 2.0, 60)
+    inten = rng.uniform(0.1, 1.0, (60, 3))
+    r = rng.uniform(0.5, 2.0, 60)
+    lights = [pp.SpotLights(pos[:30], down[:30], inten[:30], inner[:30], outer[:30]),
+              pp.SpotLights(pos[30:], down[30:], inten[30:], inner[30:], outer[30:],
+                            range=r[30:], falloff="linear", falloff_start=0.99 * r[30:])]
+    mats = pp.scene.demo_materials()
+    for model in ("phong", "blinn-phong"):
+        ref = pp.reference.shade(g, mats, lights, model=model)
+        plain = shader.shade(g, mats, lights, model=model, precision=precision)
+        assert_within_bound(shader, g, mats, lights, ref, plain, what=model, model=model,
+                            precision=precision)

@@ -162,12 +162,9 @@ def test_integer_and_general_exponent_variants_agree(shader):
 
 @pytest.mark.parametrize("precision", ["float32", "fast"])
 @pytest.mark.parametrize("model", ["phong", "blinn-phong"])
-def test_portable_rsqrt_paths(shader, precision, model, monkeypatch):
+def test_portable_rsqrt_paths(shader, precision, model, portable_kernels):
     """The kernels as built for devices without AVX-512 (GPUs, other CPUs): the same
     tolerance against the reference (kernels/common.h PYPHONGCL_PORTABLE, tests only)."""
-    build = pp.Variant.build_options
-    monkeypatch.setattr(pp.Variant, "build_options",
-                        lambda self: build(self) + ("-DPYPHONGCL_PORTABLE",))
     rng = np.random.default_rng(21)
     gbuf = random_gbuffer(rng, n_materials=2)
     mats = random_materials(rng, 2, integer_n=False)
