@@ -178,6 +178,13 @@ def _float64_needs_doubles(request):
             pytest.skip("precision float64: the device has no cl_khr_fp64")
 
 
+# Under pytest-xdist (.ci/portability runs a worker per core) each worker gets its own
+# Oclgrind log, so the diagnostics a test provokes are read by the worker that ran it.
+# Oclgrind reads OCLGRIND_LOG when it creates a context, after this module is imported.
+if os.environ.get("OCLGRIND_LOG") and os.environ.get("PYTEST_XDIST_WORKER"):
+    os.environ["OCLGRIND_LOG"] += "." + os.environ["PYTEST_XDIST_WORKER"]
+
+
 @functools.lru_cache(maxsize=None)
 def _on_oclgrind():
     """True when the tests run on the Oclgrind simulator (.ci/portability)."""
