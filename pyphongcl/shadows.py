@@ -42,7 +42,10 @@ cone (plus the same padding) from the light, near = far * NEAR_RATIO, far the fa
 
 from __future__ import annotations
 
+from typing import Any, Optional, Union
+
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from ._validate import as_float_array
 from .layout import SHADOW_BLOCK, shadow_face_texels
@@ -68,8 +71,9 @@ class ShadowMap:
     kernel size n: n x n taps; 1 is a hard shadow). The arrays are copied (depth to float32,
     matrix to float64) and read-only."""
 
-    def __init__(self, depth, matrix, bias=DEFAULT_BIAS, normal_offset=DEFAULT_NORMAL_OFFSET,
-                 pcf=DEFAULT_PCF):
+    def __init__(self, depth: Union[ArrayLike, DeviceDepth], matrix: ArrayLike,
+                 bias: float = DEFAULT_BIAS, normal_offset: float = DEFAULT_NORMAL_OFFSET,
+                 pcf: int = DEFAULT_PCF) -> None:
         m = as_float_array("ShadowMap.matrix", matrix)
         if m.shape == (4, 4):
             m = m[None]
@@ -78,9 +82,12 @@ class ShadowMap:
                              f"{m.shape}")
         if not np.all(np.isfinite(m)):
             raise ValueError("ShadowMap.matrix: NaN or Inf")
-        self.matrix = np.array(m, np.float64)
+        self.matrix: NDArray[np.float64] = np.array(m, np.float64)
         self.matrix.setflags(write=False)
-        self._device = None
+        self._device: Optional[DeviceDepth] = None
+        self._depth: Optional[NDArray[np.float32]]
+        self.height: int
+        self.width: int
         if isinstance(depth, DeviceDepth):
             if depth.faces != len(m):
                 raise ValueError(f"ShadowMap: {depth.faces} depth faces for {len(m)} matrices")
@@ -101,33 +108,37 @@ class ShadowMap:
         if not (1 <= self.height <= MAX_SIDE and 1 <= self.width <= MAX_SIDE):
             raise ValueError(f"ShadowMap.depth: {self.width}x{self.height} texels per face; "
                              f"1 to {MAX_SIDE} per side")
-        self.faces = len(m)
+        self.faces: int = len(m)
         if isinstance(pcf, bool) or int(pcf) != pcf or not 1 <= pcf <= MAX_PCF:
             raise ValueError(f"ShadowMap.pcf: expected an integer kernel size 1..{MAX_PCF}, "
                              f"got {pcf!r}")
-        self.pcf = int(pcf)
+        self.pcf: int = int(pcf)
         for name, v in (("bias", bias), ("normal_offset", normal_offset)):
             if isinstance(v, bool) or not np.isfinite(float(v)):
                 raise ValueError(f"ShadowMap.{name}: expected a finite number, got {v!r}")
         if not normal_offset >= 0:
             raise ValueError(f"ShadowMap.normal_offset: expected >= 0 texels, got "
                              f"{normal_offset!r}")
-        self.bias, self.normal_offset = float(bias), float(normal_offset)
+        self.bias: float = float(bias)
+        self.normal_offset: float = float(normal_offset)
 
     @property
-    def depth(self):
+    def depth(self) -> NDArray[np.float32]:
         """(F, H, W) float32 depths (read back from the device on first use; read-only)."""
         if self._depth is None:
+            # no host depth means a device one (__init__ sets one of the two)
+            assert self._device is not None
             self._depth = self._device.read()
         return self._depth
 
     @property
-    def texel_size(self):
+    def texel_size(self) -> NDArray[np.float64]:
         """(F,) world size of one texel at clip w = 1 per face: max(2 / (W |M[0, :3]|),
         2 / (H |M[1, :3]|)); at a point, times its clip w (1 for orthographic faces)."""
         return texel_sizes(self.matrix, self.width, self.height)
 
-    def with_filter(self, bias=None, normal_offset=None, pcf=None):
+    def with_filter(self, bias: Optional[float] = None, normal_offset: Optional[float] = None,
+                    pcf: Optional[int] = None) -> ShadowMap:
         """A ShadowMap over the same depth (not copied) with other filter settings."""
         out = object.__new__(ShadowMap)
         out.__dict__.update(self.__dict__)
@@ -147,7 +158,7 @@ class ShadowMap:
             out.normal_offset = float(normal_offset)
         return out
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         where = "device" if self._device is not None and self._depth is None else "host"
         return (f"ShadowMap({self.faces} face(s) of {self.width}x{self.height}, pcf={self.pcf}, "
                 f"bias={self.bias:g}, normal_offset={self.normal_offset:g}, {where})")
@@ -196,7 +207,7 @@ class DeviceDepth:
             if all(e.command_execution_status == done for e in self.events):
                 self.keep = None
 
-    def read(self):
+    def read(self) -> NDArray[np.float32]:
         import pyopencl as cl
 
         flat = np.empty(self.faces * shadow_face_texels(self.width, self.height), np.float32)
@@ -208,7 +219,7 @@ class DeviceDepth:
         return out
 
 
-def texel_sizes(matrix, width, height):
+def texel_sizes(matrix: ArrayLike, width: int, height: int) -> NDArray[np.float64]:
     """(F,) world size of a texel at clip w = 1 for each face of `matrix` (F, 4, 4)."""
     m = np.asarray(matrix, np.float64).reshape(-1, 4, 4)
     with np.errstate(divide="ignore"):
@@ -237,7 +248,8 @@ def check_maps(kind, maps, count):
 
 
 # -- matrices (float64, clip = M @ (x, y, z, 1)) --------------------------------------------------
-def look_at(eye, target, up=(0.0, 1.0, 0.0)):
+def look_at(eye: ArrayLike, target: ArrayLike,
+            up: ArrayLike = (0.0, 1.0, 0.0)) -> NDArray[np.float64]:
     """World-to-view (4, 4): the view looks down -z, y up (right-handed, as OpenGL)."""
     eye, target, up = (np.asarray(v, np.float64) for v in (eye, target, up))
     f = target - eye
@@ -270,7 +282,8 @@ def _view(eye, forward, up):
     return v
 
 
-def orthographic(left, right, bottom, top, near, far):
+def orthographic(left: float, right: float, bottom: float, top: float, near: float,
+                 far: float) -> NDArray[np.float64]:
     """View-to-clip (4, 4), depth [0, 1] (near at view z = -near, far at -far)."""
     p = np.zeros((4, 4))
     p[0, 0], p[0, 3] = 2.0 / (right - left), -(right + left) / (right - left)
@@ -280,7 +293,7 @@ def orthographic(left, right, bottom, top, near, far):
     return p
 
 
-def perspective(fov_y, aspect, near, far):
+def perspective(fov_y: float, aspect: float, near: float, far: float) -> NDArray[np.float64]:
     """View-to-clip (4, 4): vertical field of view fov_y degrees, depth [0, 1]
     (z_ndc = far (d - near) / (d (far - near)) at view depth d)."""
     t = np.tan(np.radians(fov_y) / 2.0)
@@ -291,7 +304,7 @@ def perspective(fov_y, aspect, near, far):
     return p
 
 
-def from_opengl(matrix):
+def from_opengl(matrix: ArrayLike) -> NDArray[np.float64]:
     """An OpenGL world-to-clip matrix (NDC z in [-1, 1]) remapped to this module's depth
     range [0, 1], the depth an OpenGL depth texture holds ((z + 1) / 2)."""
     remap = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 0.5, 0.5], [0, 0, 0, 1.0]])
@@ -311,7 +324,8 @@ def _pad_factor(size, pcf):
     return size / max(size - 2.0 * pad, 1.0)
 
 
-def fit_directional(direction, points, size, pcf=DEFAULT_PCF):
+def fit_directional(direction: ArrayLike, points: ArrayLike, size: int,
+                    pcf: int = DEFAULT_PCF) -> NDArray[np.float64]:
     """(4, 4) orthographic world-to-clip of a directional light travelling along `direction`
     that holds every point of `points` (N, 3), padded for the filter."""
     r, u, f = _basis(direction)
@@ -340,7 +354,9 @@ def _far(position, points, range_=None):
     return max(far, 1e-30)
 
 
-def fit_spot(position, direction, outer_angle, points, size, pcf=DEFAULT_PCF, range_=None):
+def fit_spot(position: ArrayLike, direction: ArrayLike, outer_angle: float, points: ArrayLike,
+             size: int, pcf: int = DEFAULT_PCF,
+             range_: Optional[float] = None) -> NDArray[np.float64]:
     """(4, 4) perspective world-to-clip of a spot light: its cone (outer half-angle in degrees)
     padded for the filter, far at the farthest point (or the range), near = far * NEAR_RATIO."""
     far = _far(position, points, range_)
@@ -349,7 +365,8 @@ def fit_spot(position, direction, outer_angle, points, size, pcf=DEFAULT_PCF, ra
     return perspective(fov, 1.0, far * NEAR_RATIO, far) @ _view(position, direction, None)
 
 
-def fit_point(position, points, size, pcf=DEFAULT_PCF, range_=None):
+def fit_point(position: ArrayLike, points: ArrayLike, size: int, pcf: int = DEFAULT_PCF,
+              range_: Optional[float] = None) -> NDArray[np.float64]:
     """(6, 4, 4): the cube faces (CUBE_FACES order) of a point light, each a perspective map a
     little wider than 90 degrees (the filter's padding), near = far * NEAR_RATIO."""
     far = _far(position, points, range_)
@@ -359,7 +376,8 @@ def fit_point(position, points, size, pcf=DEFAULT_PCF, range_=None):
     return np.stack([proj @ _view(position, f, u) for f, u in CUBE_FACES])
 
 
-def light_matrices(lights, points, size, pcf=DEFAULT_PCF):
+def light_matrices(lights: Any, points: ArrayLike, size: int,
+                   pcf: int = DEFAULT_PCF) -> list[NDArray[np.float64]]:
     """One (F, 4, 4) array per light of the set `lights` (point, spot or directional; told
     apart by their attributes: pyphongcl.lights imports this module), fitted to `points`."""
     out = []
@@ -379,7 +397,8 @@ def light_matrices(lights, points, size, pcf=DEFAULT_PCF):
 
 
 # -- ray casting (the check of the maps; NumPy) ---------------------------------------------------
-def ray_hits(origins, directions, triangles, t_max, chunk=1 << 22, eps=1e-12):
+def ray_hits(origins: ArrayLike, directions: ArrayLike, triangles: ArrayLike, t_max: ArrayLike,
+             chunk: int = 1 << 22, eps: float = 1e-12) -> NDArray[np.bool_]:
     """(R,) bool: does ray i (origin, direction, not necessarily unit) meet any triangle at a
     parameter t in (0, t_max[i])? Moller & Trumbore (1997), vectorised over rays x triangles in
     chunks of about `chunk` pairs; triangles whose box misses a chunk's rays' box are skipped."""
@@ -416,7 +435,9 @@ def ray_hits(origins, directions, triangles, t_max, chunk=1 << 22, eps=1e-12):
     return hit
 
 
-def ray_cast_visibility(triangles, points, normals, light, index=0, offset=1e-4):
+def ray_cast_visibility(triangles: ArrayLike, points: ArrayLike, normals: ArrayLike,
+                        light: Any, index: int = 0,
+                        offset: float = 1e-4) -> NDArray[np.float64]:
     """(P,) 1.0 where nothing of `triangles` lies between point i and light `index` of the set
     `light`, else 0.0: rays from points + offset * normals (offset in world units) toward the
     light (to its position for point and spot lights, along -direction for directional ones)."""

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from typing import Any, Optional
 
 from .layout import SRC_CONST, SRC_PIXEL, SRC_TABLE  # where a material channel comes from
 from . import spec as spec_mod
@@ -90,12 +91,12 @@ class Variant:
     #: shade only the work-groups of a list (precision="auto" re-shading tiles in place)
     group_list: bool = False
 
-    def canonical(self):
+    def canonical(self) -> Variant:
         """The equivalent variant with every flag that cannot change the result normalised
         (memoised: a frame asks for its variant's canonical form and build options)."""
         return _canonical(self)
 
-    def _canonical(self):
+    def _canonical(self) -> Variant:
         if self.precision not in PRECISIONS:
             raise ValueError(f"precision: expected one of {PRECISIONS}, got {self.precision!r}")
         if self.model not in MODELS:
@@ -134,19 +135,19 @@ class Variant:
         return v
 
     @property
-    def needs_id(self):
+    def needs_id(self) -> bool:
         return self.has_background or SRC_TABLE in (self.ka_src, self.kd_src, self.ks_src,
                                                     self.n_src)
 
-    def spec(self):
+    def spec(self) -> ProgramSpec:
         """The ProgramSpec of kernels/phong.cl for this variant (canonicalised; memoised)."""
         return _spec(self)
 
-    def build_options(self):
+    def build_options(self) -> tuple[str, ...]:
         """OpenCL build options: the precision mode's pinned options, then the defines."""
         return self.spec().build_options()
 
-    def _spec(self):
+    def _spec(self) -> ProgramSpec:
         v = self.canonical()
         defines = []
         for name in (TARGET_DEFINES[v.target], OUTPUT_DEFINES[v.output]):
@@ -168,7 +169,7 @@ class Variant:
                          ("GROUP_LIST", v.group_list)):
             if on:
                 defines.append(flag)
-        pairs = [(d, None) for d in defines]
+        pairs: list[tuple[str, Optional[int]]] = [(d, None) for d in defines]
         pairs += [("KA_SRC", int(v.ka_src)), ("KD_SRC", int(v.kd_src)),
                   ("KS_SRC", int(v.ks_src)), ("N_SRC", int(v.n_src))]
         if v.shininess_int is not None:
@@ -180,7 +181,7 @@ class Variant:
         return ProgramSpec("phong.cl", tuple(pairs), v.precision, flags)
 
     @property
-    def lanes(self):
+    def lanes(self) -> int:
         """Pixels per work-item (kernels/common.h LANES)."""
         if self.target == "gpu":
             return 1
@@ -188,17 +189,17 @@ class Variant:
 
 
 @functools.lru_cache(maxsize=1024)
-def _canonical(v):
+def _canonical(v: Variant) -> Variant:
     return v._canonical()
 
 
 @functools.lru_cache(maxsize=1024)
-def _spec(v):
+def _spec(v: Variant) -> ProgramSpec:
     return v._spec()
 
 
 #: representative material set-ups (Variant fields) of the enumerable list
-MATERIALS = {
+MATERIALS: dict[str, dict[str, Any]] = {
     "constant": dict(shininess_int=32),
     "table": dict(ka_src=SRC_TABLE, kd_src=SRC_TABLE, ks_src=SRC_TABLE, n_src=SRC_TABLE,
                   has_background=True, energy_conserving=True),
@@ -209,7 +210,7 @@ MATERIALS = {
     "highn": dict(n_src=SRC_PIXEL, pixel_planes=8, high_n=True, view_zero=True),
 }
 #: representative light set-ups (Variant fields)
-LIGHTS = {
+LIGHTS: dict[str, dict[str, Any]] = {
     "point": dict(has_point=True),
     "directional": dict(has_directional=True),
     "ranged": dict(has_ranged=True, range_linear=True, range_invsq=True),
@@ -219,7 +220,7 @@ LIGHTS = {
 }
 
 
-def representative_variants(target="cpu"):
+def representative_variants(target: str = "cpu") -> dict[str, Variant]:
     """{name: canonical Variant} of kernels/phong.cl for `target`: every model x precision x
     MATERIALS x LIGHTS, named `shade_<model>_<precision>_<materials>_<lights>` (model
     blinn-phong written blinn_phong)."""
@@ -237,14 +238,14 @@ def representative_variants(target="cpu"):
     return out
 
 
-def encode_spec(precision, target, output):
+def encode_spec(precision: str, target: str, output: str) -> ProgramSpec:
     """The ProgramSpec of kernels/encode.cl: a float image of `precision`'s real type into
     `output` (it shares phong.cl's precision, target and output defines)."""
     return dataclasses.replace(
         Variant(precision=precision, target=target, output=output).spec(), source="encode.cl")
 
 
-def all_specs(target="cpu"):
+def all_specs(target: str = "cpu") -> list[tuple[str, ProgramSpec]]:
     """[(name, ProgramSpec)] of the representative programs of kernel shape `target`: every
     representative shading variant, the output encoder per mode and format, culling (cpu: the
     gpu target culls inside its tiled shading kernel), the G-buffer upload per input/output

@@ -23,5 +23,7 @@ def test_mypy_clean_on_the_typed_modules():
         "pyphongcl/gbuffer.py", "pyphongcl/lights.py", "pyphongcl/shader.py",
         "pyphongcl/_types.py", "pyphongcl/precision.py", "pyphongcl/culling.py",
         "pyphongcl/scene.py", "pyphongcl/reference.py", "pyphongcl/color.py",
-        "pyphongcl/tonemap.py", "pyphongcl/device.py")])
+        "pyphongcl/tonemap.py", "pyphongcl/device.py", "pyphongcl/shadows.py",
+        "pyphongcl/variants.py", "pyphongcl/passes/upload.py", "pyphongcl/passes/shading.py",
+        "pyphongcl/passes/raster_gbuffer.py")])
     assert status == 0, out + err

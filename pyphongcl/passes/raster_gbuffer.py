@@ -7,11 +7,15 @@
 
 from __future__ import annotations
 
+from typing import NoReturn, Optional
+
 import numpy as np
 import pyopencl as cl
+from numpy.typing import NDArray
 
 from ..gbuffer import GBuffer
 from ..layout import PIXEL_BITS, pixel_plane_offsets
+from ..scene import Camera
 from .raster_visibility import resolve_arrays
 from .upload import DeviceGBuffer
 
@@ -38,18 +42,18 @@ class RasterGBuffer(DeviceGBuffer):
                          frame.camera.position, pixel_channels, False, False, True,
                          make_planes, planes={np.dtype(np.float32): planes32})
         self._frame = frame
-        self.camera = frame.camera
-        self.near = frame.near
-        self.big_triangles = frame.big_triangles
-        self.atomics = "int64" if frame.key64 else "int32"
-        self.timings = None
-        self._host_keys = None
+        self.camera: Camera = frame.camera
+        self.near: float = frame.near
+        self.big_triangles: int = frame.big_triangles
+        self.atomics: str = "int64" if frame.key64 else "int32"
+        self.timings: Optional[dict[str, float]] = None
+        self._host_keys: Optional[tuple[NDArray[np.float32], NDArray[np.int32]]] = None
 
     #: the host GBuffer's array fields: a RasterGBuffer holds them on the device
     _HOST_FIELDS = ("position", "normal", "view", "material_id", "ambient", "diffuse",
                     "specular", "shininess", "ambient_light")
 
-    def __getattr__(self, name):
+    def __getattr__(self, name: str) -> NoReturn:
         # called only for names the object does not have: code written for the host GBuffer
         # rasterize returned before gets a pointer to what replaced it
         if name in RasterGBuffer._HOST_FIELDS:
@@ -58,7 +62,7 @@ class RasterGBuffer(DeviceGBuffer):
                 f"directly); gbuf.to_host().{name} reads it back (a host GBuffer)")
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
-    def _keys(self):
+    def _keys(self) -> tuple[NDArray[np.float32], NDArray[np.int32]]:
         if self._host_keys is None:
             f = self._frame
             host = np.empty(f.npix if f.key64 else 2 * f.npix,
@@ -81,16 +85,16 @@ class RasterGBuffer(DeviceGBuffer):
         return self._host_keys
 
     @property
-    def depth(self):
+    def depth(self) -> NDArray[np.float32]:
         """(H, W) float32 view depth along camera.forward, +inf on background (read-only)."""
         return self._keys()[0]
 
     @property
-    def triangle_id(self):
+    def triangle_id(self) -> NDArray[np.int32]:
         """(H, W) int32 index into scene.triangles, -1 on background (read-only)."""
         return self._keys()[1]
 
-    def to_host(self):
+    def to_host(self) -> GBuffer:
         """The host GBuffer of this frame (position float64 world: the camera + the float32
         camera-relative position; interpolated normal, un-normalised; material_id, -1
         background; camera_position; for a textured scene the per-pixel diffuse, float32, 0 on
@@ -109,10 +113,11 @@ class RasterGBuffer(DeviceGBuffer):
         gbuf = GBuffer(position=out["position"], normal=out["normal"],
                        camera_position=self.camera.position, material_id=out["material_id"],
                        diffuse=diffuse)
-        gbuf.depth = out["depth"]
-        gbuf.triangle_id = out["triangle_id"]
+        # extra attributes on the host GBuffer, which declares no such fields
+        gbuf.depth = out["depth"]   # type: ignore[attr-defined]
+        gbuf.triangle_id = out["triangle_id"]   # type: ignore[attr-defined]
         return gbuf
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"RasterGBuffer({self.height}x{self.width}, background={self.has_background}, "
                 f"max_id={self.max_id})")

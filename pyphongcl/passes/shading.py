@@ -22,11 +22,12 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from typing import Protocol
+from collections.abc import Iterable, Sequence
+from typing import Any, Optional, Protocol, cast
 
 import numpy as np
 import pyopencl as cl
-from numpy.typing import NDArray
+from numpy.typing import DTypeLike, NDArray
 
 from .. import _cl
 from ..layout import (DIR_LIGHTS, MATERIAL, PIXEL_BITS, POINT_LIGHTS, RANGED_LIGHTS,
@@ -97,7 +98,9 @@ def scene_inputs(dev, planes, materials, lights, model, need_table=True):
         dl = np.concatenate([dl, rel[far] / dist[far, None]])
         di = np.concatenate([di, pi[far]])
         pp, pi = pp[~far], pi[~far]
-    return ShadingInputs(table, pp, pi, dl, di, rl, tuple(shadowed))
+    # table is None only with need_table=False, whose callers read no table (the field stays
+    # typed as the array the readers of a table get)
+    return ShadingInputs(cast(np.ndarray, table), pp, pi, dl, di, rl, tuple(shadowed))
 
 
 def choose_variant(dev, planes, inputs, model, precision, energy_conserving, light_block,
@@ -425,13 +428,21 @@ class DeviceImage:
     #: `bound.get(queue)` reads the (H, W) float32 bound (passes/plan.py attaches it)
     bound: _BoundReader | None = None
 
-    def __init__(self, queue, buffer, height, width, dtype, event, keep=(), output="float"):
-        self.queue, self.buffer, self.height, self.width = queue, buffer, height, width
-        self.dtype, self.event = np.dtype(dtype), event
-        self.output = check_output(output)
+    def __init__(self, queue: cl.CommandQueue, buffer: cl.Buffer, height: int, width: int,
+                 dtype: DTypeLike, event: cl.Event, keep: Iterable[Any] = (),
+                 output: str = "float") -> None:
+        self.queue: cl.CommandQueue = queue
+        self.buffer: cl.Buffer = buffer
+        self.height: int = height
+        self.width: int = width
+        self.dtype: np.dtype[Any] = np.dtype(dtype)
+        self.event: cl.Event = event
+        self.output: str = check_output(output)
         self._keep = list(keep)
 
-    def get(self, queue=None, wait_for=None, out_dtype=None):
+    def get(self, queue: Optional[cl.CommandQueue] = None,
+            wait_for: Optional[Sequence[cl.Event]] = None,
+            out_dtype: Optional[DTypeLike] = None) -> NDArray[Any]:
         """Copy to the host (blocking) as an (H, W, 3) array of the image's own type (float64
         for precision "float64", else float32; float16 for output "half", uint8 for "srgb8"
         and "linear8"), or, for output "float" only, of `out_dtype` (float32 or float64)."""

@@ -19,9 +19,11 @@ padding; per-pixel material channels are packed in layout.PIXEL_CHANNELS order.
 from __future__ import annotations
 
 import types
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, Optional, cast
 
 import numpy as np
+import numpy.typing as npt
 import pyopencl as cl
 
 from .. import _cl, spec
@@ -88,28 +90,31 @@ class DeviceGBuffer:
     def __init__(self, context, height, width, origin, camera_position, pixel_channels,
                  view_per_pixel, ambient_per_pixel, has_ids, make_planes, planes=None,
                  scale=1.0):
-        self.context = context
+        self.context: cl.Context = context
         #: material ids index a table (else every valid pixel is material 0)
-        self.has_ids = bool(has_ids)
-        self.height, self.width = int(height), int(width)
-        self.npix = self.height * self.width
-        self.plane = _cl.round_up(self.npix, PLANE_PAD)
-        self.origin = np.array(origin, np.float64)
+        self.has_ids: bool = bool(has_ids)
+        self.height: int = int(height)
+        self.width: int = int(width)
+        self.npix: int = self.height * self.width
+        self.plane: int = _cl.round_up(self.npix, PLANE_PAD)
+        self.origin: npt.NDArray[np.float64] = np.array(origin, np.float64)
         self.origin.setflags(write=False)
         #: None until the first planes are made (upload: frame_scale of their extent)
-        self.scale = None if scale is None else float(scale)
+        self.scale: Optional[float] = None if scale is None else float(scale)
         if self.scale is not None and (self.scale <= 0 or np.frexp(self.scale)[0] != 0.5):
             raise ValueError(f"scale: expected a power of two, got {float(scale)!r}")
-        self.camera_position = (None if camera_position is None
-                                else np.array(camera_position, np.float64))
-        self.pixel_channels = tuple(pixel_channels)
-        self.view_per_pixel, self.ambient_per_pixel = bool(view_per_pixel), bool(ambient_per_pixel)
-        self.source = None
-        self._make_planes = make_planes
-        self._planes = dict(planes or {})
-        self._first = next(iter(self._planes.values()), None)
+        self.camera_position: Optional[npt.NDArray[np.float64]] = (
+            None if camera_position is None else np.array(camera_position, np.float64))
+        self.pixel_channels: tuple[str, ...] = tuple(pixel_channels)
+        self.view_per_pixel: bool = bool(view_per_pixel)
+        self.ambient_per_pixel: bool = bool(ambient_per_pixel)
+        self.source: Optional[GBuffer] = None
+        self._make_planes: Callable[..., DevicePlanes] = make_planes
+        self._planes: dict[np.dtype[Any], DevicePlanes] = dict(planes or {})
+        self._first: Optional[DevicePlanes] = next(iter(self._planes.values()), None)
 
-    def planes(self, dtype, queue=None, wait_for=None):
+    def planes(self, dtype: npt.DTypeLike, queue: Optional[cl.CommandQueue] = None,
+               wait_for: Optional[Sequence[cl.Event]] = None) -> DevicePlanes:
         """The DevicePlanes of real type `dtype` (float32 or float64), made on first use."""
         dtype = np.dtype(dtype)
         if dtype not in self._planes:
@@ -118,25 +123,42 @@ class DeviceGBuffer:
                 self._first = self._planes[dtype]
         return self._planes[dtype]
 
+    def _found(self) -> DevicePlanes:
+        # the planes made first; None only before any planes are made (upload makes its
+        # planes at once), where reading a finding fails as before, on None
+        return cast(DevicePlanes, self._first)
+
     # the checks' findings, of the planes made first
-    has_background = property(lambda self: self._first.has_background)
-    max_id = property(lambda self: self._first.max_id)
-    nonfinite_count = property(lambda self: self._first.nonfinite_count)
-    positive = property(lambda self: self._first.positive)
+    @property
+    def has_background(self) -> bool:
+        return self._found().has_background
 
     @property
-    def camera_relative(self):
+    def max_id(self) -> int:
+        return self._found().max_id
+
+    @property
+    def nonfinite_count(self) -> int:
+        return self._found().nonfinite_count
+
+    @property
+    def positive(self) -> Mapping[str, bool]:
+        return self._found().positive
+
+    @property
+    def camera_relative(self) -> npt.NDArray[np.float64]:
         """The camera position in the device frame (zeros with per-pixel view)."""
         if self.camera_position is None:
             return np.zeros(3)
         return self.to_frame(self.camera_position)
 
-    def to_frame(self, points):
+    def to_frame(self, points: npt.ArrayLike) -> npt.NDArray[np.float64]:
         """World points (..., 3) in the device frame (points - origin) * scale, float64: exact
         scaling (a power of two) of the float64 difference."""
-        return (np.asarray(points, np.float64) - self.origin) * self.scale
+        # scale is None only until the first planes fix it (upload makes them at once)
+        return (np.asarray(points, np.float64) - self.origin) * cast(float, self.scale)
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"DeviceGBuffer({self.height}x{self.width}, per-pixel={self.pixel_channels}, "
                 f"background={self.has_background})")
 
@@ -213,7 +235,7 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
     device = ctx.devices[0]
     has_fp64 = "cl_khr_fp64" in device.extensions
     waits = list(wait_for or [])
-    kept = []  # host arrays read in place: alive until the kernels have run (the end, or make)
+    kept: list[cl.Buffer] = []  # host arrays read in place: alive until the kernels have run (the end, or make)
 
     def src_buffer(arr, host_dtype):
         if is_device_array(arr):
@@ -243,7 +265,9 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
         q, plane, wait_for=waits, src=id_src, has_src=int(gbuf.material_id is not None),
         npix=npix, plane=plane, ids=ids, counters=new_counters("ids"))]
     bad = cl.Buffer(ctx, mf.READ_WRITE, plane)
-    events.append(cl.enqueue_fill_buffer(q, bad, np.uint8(0), 0, plane, wait_for=waits))
+    # a numpy scalar is a one-element buffer to pyopencl; its stubs name arrays only
+    events.append(cl.enqueue_fill_buffer(q, bad, np.uint8(0), 0, plane,  # type: ignore[arg-type]
+                                         wait_for=waits))
 
     def planarize(name, arr, channels, dst, dst_offset=0, scale_pow2=False, count_zero=False):
         origin = (0.0, 0.0, 0.0)
