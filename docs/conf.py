@@ -42,7 +42,8 @@ nitpick_ignore_regex = [
     ("py:class", r"ShadowMaps|LightSets|DeviceSpec"),   # lights, reference, device aliases
     # internals (not in the API reference) named by the hints of pyphongcl.precision, culling,
     # Shader.rasterize (RasterGBuffer: a DeviceGBuffer, its docstring says more), list_devices
-    ("py:class", r"DevicePlanes|ShadingInputs|RangedLights"),
+    ("py:class", r"(pyphongcl\.passes\.upload\.)?DevicePlanes|ShadingInputs|RangedLights"),
+    ("py:class", r"(pyphongcl\.shadows\.)?DeviceDepth|(pyphongcl\.spec\.)?ProgramSpec"),
     ("py:class", r"(pyphongcl\.passes\.raster_gbuffer\.)?RasterGBuffer"),
     ("py:class", r"(pyphongcl\.device\.)?DeviceEntry"),
 ]
