@@ -50,15 +50,6 @@
 #define EB_U RC(5.9604645e-8)
 #endif
 
-/* the Blinn-Phong condition max(1, 1/|L + V|) from sdot = L.V (the same rsqrt as spec_base:
- * the compiler shares it), capped at 2^60 (L = -V: 1/0; the bound is then ~2^60 times the
- * term, nothing is promised, and 0 * kappa stays 0) */
-static inline realv eb_kappa(realv sdot) {
-    const realv k = RSQRT(POS(R(2) + R(2) * sdot));
-    const realv c = WHERE(k > R(1), k, R(1));
-    return WHERE(c < RC(1.152921504606846976e18), c, RC(1.152921504606846976e18));
-}
-
 /* Blinn-Phong's classic base: the relative error of N.H is n_rtol * kappa (the test figures,
  * measured over random geometry up to kappa 5) plus EB_KAPPA2 * (kappa^2 - 1): |L + V|^2 = 2 + 2 L.V cancels, so L.V's absolute error (its roundings,
  * ~4u, and the light loop's rsqrt error r in L) is 2 (4u + r) kappa^2 relative in |L + V|^2,
@@ -142,32 +133,31 @@ static inline realv eb_linear(realv t, realv d, real a, real b, realv pn) {
     return eb_clamp01(t + dt) - eb_clamp01(t - dt);
 }
 
-#if defined(MODEL_PHONG) && !defined(HIGH_N)
-/* Phong's classic base: kappa = 1, so the exponent term's sum is the specular sums
- * themselves (pixel_bound reads them): nothing per light */
-#define EB_LIGHT(b, q, ir, ig, ib, s, peak, sdot)
-#else
-/* What light k of intensity (ir, ig, ib) adds to the exponent term's sums, per channel: its
- * specular weight s as summed (attenuation included) times the relative error per unit of n,
- * n_rtol kappa + EB_KAPPA2 (kappa^2 - 1) (Blinn-Phong; Phong: n_rtol); HIGH_N: the weight S = 1
- * would give where it is lit (peak) times kappa (before sqrt(n) * sqrt_n_rtol). sdot =
- * spec_dot(L); kmax keeps the largest kappa (S_k's inflation, pixel_bound). */
-#if defined(HIGH_N)
-#define EB_W(s, peak, kappa) ((peak) * (kappa))
-#else
-#define EB_W(s, peak, kappa) ((s) * ((kappa) * (EB_N_RTOL + EB_KAPPA2 * (kappa)) - EB_KAPPA2))
-#endif
+/* What light k adds to the exponent term. Its error per unit of n is the light's specular
+ * weight s_k (attenuation included) times f(kappa_k) = n_rtol kappa_k + EB_KAPPA2 (kappa_k^2 - 1)
+ * (Blinn-Phong; Phong: kappa = 1, f = n_rtol). f increases with kappa, so the sum over lights
+ * is at most f(kmax) times the specular sums themselves, kmax the largest kappa of a light that
+ * adds a specular term (s > 0): pixel_bound reads sr, sg, sb, and per light only kmax is kept
+ * (one max: the rsqrt is spec_base's, the compiler shares it). Unmasked, the lights behind the
+ * surface (L near -V, kappa large, s = 0) would inflate every pixel's bound for nothing.
+ * HIGH_N: the complement's error is sqrt(n) sqrt_n_rtol kappa_k on the weight S = 1 would give
+ * where it is lit (peak), summed per channel; kmax masked by peak > 0.
+ * kappa is capped at 2^60 in pixel_bound (L = -V: 1/0; nothing is promised there). */
 #if defined(MODEL_PHONG)
-#define EB_KAPPA(sdot) ((realv)(R(1)))
+#define EB_KMAX(b, mask, sdot)
 #else
-#define EB_KAPPA(sdot) eb_kappa(sdot)
-#endif
-#define EB_LIGHT(b, q, ir, ig, ib, s, peak, sdot) do {                              \
-        const realv kappa_ = EB_KAPPA(sdot);                                        \
-        const realv w_ = EB_W((s), (peak), kappa_);                                 \
-        (b)->ebr += (ir) * w_; (b)->ebg += (ig) * w_; (b)->ebb += (ib) * w_;        \
-        (b)->kmax = WHERE((b)->kmax > kappa_, (b)->kmax, kappa_);                   \
+#define EB_KMAX(b, mask, sdot) do {                                                 \
+        const realv kappa_ = WHERE((mask) > R(0), RSQRT(POS(R(2) + R(2) * (sdot))), R(0)); \
+        (b)->kmax = WHERE(kappa_ > (b)->kmax, kappa_, (b)->kmax);                   \
     } while (0)
+#endif
+#if defined(HIGH_N)
+#define EB_LIGHT(b, q, ir, ig, ib, s, peak, sdot) do {                              \
+        (b)->ebr += (ir) * (peak); (b)->ebg += (ig) * (peak); (b)->ebb += (ib) * (peak); \
+        EB_KMAX(b, peak, sdot);                                                     \
+    } while (0)
+#else
+#define EB_LIGHT(b, q, ir, ig, ib, s, peak, sdot) EB_KMAX(b, s, sdot)
 #endif
 
 #endif /* PYPHONGCL_BOUND_H */

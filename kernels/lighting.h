@@ -70,7 +70,10 @@ typedef struct {
 typedef struct {
     realv dr, dg, db, sr, sg, sb;
 #if defined(ERROR_BOUND)
-    realv ebr, ebg, ebb, kmax;   /* the exponent term's sums, the largest kappa (bound.h) */
+    realv kmax;                  /* the largest kappa of a light with a specular term (bound.h) */
+#endif
+#if defined(ERROR_BOUND) && defined(HIGH_N)
+    realv ebr, ebg, ebb;         /* the complement's error sums (bound.h) */
 #endif
 #if defined(EB_ATT)
     realv ear, eag, eab;         /* the attenuation's error times the light at att 1 */
@@ -81,7 +84,10 @@ static inline sums sums_zero(void) {
     sums s;
     s.dr = R(0); s.dg = R(0); s.db = R(0); s.sr = R(0); s.sg = R(0); s.sb = R(0);
 #if defined(ERROR_BOUND)
-    s.ebr = R(0); s.ebg = R(0); s.ebb = R(0); s.kmax = R(1);
+    s.kmax = R(1);
+#endif
+#if defined(ERROR_BOUND) && defined(HIGH_N)
+    s.ebr = R(0); s.ebg = R(0); s.ebb = R(0);
 #endif
 #if defined(EB_ATT)
     s.ear = R(0); s.eag = R(0); s.eab = R(0);
@@ -92,8 +98,10 @@ static inline void sums_add(sums *total, const sums *b) {
     total->dr += b->dr; total->dg += b->dg; total->db += b->db;
     total->sr += b->sr; total->sg += b->sg; total->sb += b->sb;
 #if defined(ERROR_BOUND)
-    total->ebr += b->ebr; total->ebg += b->ebg; total->ebb += b->ebb;
     total->kmax = WHERE(total->kmax > b->kmax, total->kmax, b->kmax);
+#endif
+#if defined(ERROR_BOUND) && defined(HIGH_N)
+    total->ebr += b->ebr; total->ebg += b->ebg; total->ebb += b->ebb;
 #endif
 #if defined(EB_ATT)
     total->ear += b->ear; total->eag += b->eag; total->eab += b->eab;

@@ -416,13 +416,19 @@ PART realv pixel_bound(__global const shade_uniforms *u, const materials *mat, c
     const realv ksr = field(mat, KS_SRC, MAT_KS + 0, OFF_KS);
     const realv ksg = field(mat, KS_SRC, MAT_KS + 1, OFF_KS + 1);
     const realv ksb = field(mat, KS_SRC, MAT_KS + 2, OFF_KS + 2);
-#if defined(MODEL_PHONG) && !defined(HIGH_N)
-    /* kappa = 1: the exponent term's sums are the specular sums times n_rtol */
-    const realv er = ksr * total->sr, eg = ksg * total->sg, eb = ksb * total->sb;
-    const realv rel = EB_N_RTOL;   /* S_k's relative error per unit of n */
-#else
+    /* kappa's cap (bound.h) */
+    const realv kmax = WHERE(total->kmax < RC(1.152921504606846976e18), total->kmax,
+                             RC(1.152921504606846976e18));
+#if defined(HIGH_N)
     const realv er = ksr * total->ebr, eg = ksg * total->ebg, eb = ksb * total->ebb;
-    const realv rel = total->kmax * (EB_N_RTOL + EB_KAPPA2 * total->kmax) - EB_KAPPA2;
+#else
+    /* the exponent term's sums are at most the specular sums times f(kmax) (bound.h) */
+    const realv er = ksr * total->sr, eg = ksg * total->sg, eb = ksb * total->sb;
+#endif
+#if defined(MODEL_PHONG)
+    const realv rel = EB_N_RTOL;   /* kappa = 1 */
+#else
+    const realv rel = kmax * (EB_N_RTOL + EB_KAPPA2 * kmax) - EB_KAPPA2;   /* f(kmax) */
 #endif
     realv se = WHERE(er > eg, er, eg);
     se = WHERE(se > eb, se, eb);
@@ -433,14 +439,11 @@ PART realv pixel_bound(__global const shade_uniforms *u, const materials *mat, c
 #endif
 #if defined(HIGH_N)
     const realv term = sqrt(n) * EB_SQRT_N_RTOL;
-    const realv inflate = (realv)(R(1) + R(2) * EB_RTOL);
-#elif defined(MODEL_PHONG)
-    const realv term = n;
-    /* S_k computed stands for the true one: its relative error is n rel */
-    const realv inflate = (R(1) + R(2) * EB_RTOL) * (R(1) + R(2) * n * rel) * EB_N_RTOL;
+    const realv inflate = (R(1) + R(2) * EB_RTOL) * kmax;
 #else
     const realv term = n;
-    const realv inflate = (R(1) + R(2) * EB_RTOL) * (R(1) + R(2) * n * rel);
+    /* S_k computed stands for the true one: its relative error is n rel */
+    const realv inflate = (R(1) + R(2) * EB_RTOL) * (R(1) + R(2) * n * rel) * rel;
 #endif
     e += term * inflate * spec_scale(mat, q) * se;
 #endif
@@ -467,7 +470,7 @@ PART realv pixel_bound(__global const shade_uniforms *u, const materials *mat, c
     ag = WHERE(ag > sc * ksg, ag, sc * ksg);
     ab = WHERE(ab > sc * ksb, ab, sc * ksb);
 #if defined(HIGH_N)
-    ainf *= R(1) + sqrt(n) * EB_SQRT_N_RTOL * total->kmax;
+    ainf *= R(1) + sqrt(n) * EB_SQRT_N_RTOL * kmax;
 #else
     ainf *= R(1) + R(2) * n * rel;
 #endif
