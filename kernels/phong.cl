@@ -35,7 +35,8 @@
  *   shadow_faces_i, shadow_depth   (HAS_SHADOWS) kernels/shadow.h
  * Output: out, interleaved rgb per pixel: real, or the OUTPUT_* format (kernels/output.h);
  * with accumulate, added to what it holds. ERROR_BOUND: after the image, the float32 plane of
- * the pixels' error bounds (kernels/bound.h). GROUP_LIST: only the work-groups (TILE_LOCAL:
+ * the pixels' error bounds (kernels/bound.h), then the tiles' maxima of it as int bits
+ * (raise_tile_maxima; tiles_x set in every build). GROUP_LIST: only the work-groups (TILE_LOCAL:
  * tiles) listed after the uniform record in its buffer are shaded. Unused buffers are bound to a 1-element dummy: the
  * signature never changes between variants.
  *
@@ -325,7 +326,7 @@ PART realv spec_scale(const materials *mat, const pixels *q) {
  * accumulating), diffuse, specular. */
 PART void combine(__global const shade_uniforms *u, const materials *mat, const sums *total,
                   const pixels *q, int g, __global const real *ambient_light,
-                  realv *cr_out, realv *cg_out, realv *cb_out) {
+                  realv *cr_out, realv *cg_out, realv *cb_out, realv *spec_max) {
     const realv dr = total->dr, dg = total->dg, db = total->db;
     const realv sr = total->sr, sg = total->sg, sb = total->sb;
     const int accumulate = u->accumulate;
@@ -358,9 +359,16 @@ PART void combine(__global const shade_uniforms *u, const materials *mat, const 
 #endif
 #if defined(HAS_SPECULAR)
     const realv sscale = spec_scale(mat, q);
-    cr += sscale * field(mat, KS_SRC, MAT_KS + 0, OFF_KS) * sr;
-    cg += sscale * field(mat, KS_SRC, MAT_KS + 1, OFF_KS + 1) * sg;
-    cb += sscale * field(mat, KS_SRC, MAT_KS + 2, OFF_KS + 2) * sb;
+    const realv spr = sscale * field(mat, KS_SRC, MAT_KS + 0, OFF_KS) * sr;
+    const realv spg = sscale * field(mat, KS_SRC, MAT_KS + 1, OFF_KS + 1) * sg;
+    const realv spb = sscale * field(mat, KS_SRC, MAT_KS + 2, OFF_KS + 2) * sb;
+    cr += spr; cg += spg; cb += spb;
+    /* pixel_bound's exponent term is this times f(kmax): handed over, since a second
+     * gather of ks (a table lookup) is ~50 instructions a channel on AVX2 */
+    realv sm = WHERE(spr > spg, spr, spg);
+    *spec_max = WHERE(sm > spb, sm, spb);
+#else
+    *spec_max = R(0);
 #endif
     *cr_out = cr; *cg_out = cg; *cb_out = cb;
 }
@@ -399,7 +407,7 @@ PART void store(__global real *out, int g, int accumulate, realv cr, realv cg, r
 /* The pixels' error bound (kernels/bound.h) from their colour (cr, cg, cb: ambient included),
  * the exponent term's sum and the lights looped over */
 PART realv pixel_bound(__global const shade_uniforms *u, const materials *mat, const sums *total,
-                       const pixels *q, realv cr, realv cg, realv cb) {
+                       const pixels *q, realv cr, realv cg, realv cb, realv spec_max) {
     realv v = WHERE(cr > cg, cr, cg);
     v = WHERE(v > cb, v, cb);
     v = v * (R(1) + R(2) * EB_RTOL);   /* the true value from the computed one */
@@ -413,25 +421,28 @@ PART realv pixel_bound(__global const shade_uniforms *u, const materials *mat, c
 #endif
     realv e = EB_ATOL + (EB_RTOL + sum_ulps * EB_U) * v;
 #if defined(HAS_SPECULAR)
+#if defined(HIGH_N) || defined(EB_ATT)
     const realv ksr = field(mat, KS_SRC, MAT_KS + 0, OFF_KS);
     const realv ksg = field(mat, KS_SRC, MAT_KS + 1, OFF_KS + 1);
     const realv ksb = field(mat, KS_SRC, MAT_KS + 2, OFF_KS + 2);
+#endif
     /* kappa's cap (bound.h) */
     const realv kmax = WHERE(total->kmax < RC(1.152921504606846976e18), total->kmax,
                              RC(1.152921504606846976e18));
 #if defined(HIGH_N)
     const realv er = ksr * total->ebr, eg = ksg * total->ebg, eb = ksb * total->ebb;
+    realv se = WHERE(er > eg, er, eg);
+    se = spec_scale(mat, q) * WHERE(se > eb, se, eb);
 #else
-    /* the exponent term's sums are at most the specular sums times f(kmax) (bound.h) */
-    const realv er = ksr * total->sr, eg = ksg * total->sg, eb = ksb * total->sb;
+    /* the exponent term's sums are at most the specular sums times f(kmax) (bound.h): per
+     * channel c(n) ks times them is combine's specular term */
+    const realv se = spec_max;
 #endif
 #if defined(MODEL_PHONG)
     const realv rel = EB_N_RTOL;   /* kappa = 1 */
 #else
     const realv rel = kmax * (EB_N_RTOL + EB_KAPPA2 * kmax) - EB_KAPPA2;   /* f(kmax) */
 #endif
-    realv se = WHERE(er > eg, er, eg);
-    se = WHERE(se > eb, se, eb);
 #if defined(SHININESS_INT)
     const realv n = (realv)(R(SHININESS_INT));
 #else
@@ -445,7 +456,7 @@ PART realv pixel_bound(__global const shade_uniforms *u, const materials *mat, c
     /* S_k computed stands for the true one: its relative error is n rel */
     const realv inflate = (R(1) + R(2) * EB_RTOL) * (R(1) + R(2) * n * rel) * rel;
 #endif
-    e += term * inflate * spec_scale(mat, q) * se;
+    e += term * inflate * se;
 #endif
 #if defined(EB_ATT)
     /* the attenuation's error (kernels/bound.h): kd N.L + c(n) ks S <= max(kd, c(n) ks)
@@ -490,8 +501,16 @@ PART realv pixel_bound(__global const shade_uniforms *u, const materials *mat, c
 #define BOUND_PLANE(out, plane) ((__global float *)(out) + 3 * (plane))
 #endif
 
-/* Store the bound of LANES pixels (float32 planar, rounded up from a double bound) */
-PART void store_bound(__global float *bound, int g, int accumulate, realv e) {
+/* Store the bound of LANES pixels (float32 planar, rounded up from a double bound); returns
+ * what it stored (with accumulate, the sum) */
+#if LANES == 1
+#define BOUNDV float
+#elif LANES == 8
+#define BOUNDV float8
+#else
+#define BOUNDV float16
+#endif
+PART BOUNDV store_bound(__global float *bound, int g, int accumulate, realv e) {
 #if defined(PRECISION_FLOAT64)
     e *= RC(1.0000002);
 #endif
@@ -508,6 +527,60 @@ PART void store_bound(__global float *bound, int g, int accumulate, realv e) {
     if (accumulate) f += vload16(g, bound);
     vstore16(f, g, bound);
 #endif
+    return f;
+}
+
+/* The bound's tile maxima (pyphongcl/passes/bound.py), tiles_x a row of tile_w x tile_h
+ * pixels, after the plane: each work-item raises those of the tiles its pixels lie in to its
+ * largest stored bound there, one atomic_max per run of its lanes in one tile (16 lanes
+ * span one tile, or two at a tile's or the row's end; the index divisions happen only
+ * there). Non-negative floats order as their bits do; NaN (never expected) counts as
+ * unbounded: inf. The host zeroes the maxima before the frame's first launch; a split
+ * frame's later launches raise them with the sums so far (bounds only grow), so the last
+ * leaves the frame's. Done here, not in a pass of its own: that pass cost 0.3-0.45 ms a frame
+ * on PoCL (its launch, fill and wait), 6-8% of a 480x300 frame. */
+PART void raise_tile_maxima(__global const float *bound, __global const shade_uniforms *u,
+                            int g, BOUNDV f) {
+    __global int *tile_max = (__global int *)(bound + u->plane);
+    const int width = u->width, tw = u->tile_w, p0 = g * LANES;
+    const int p1 = p0 + LANES < u->npix ? p0 + LANES : u->npix;   /* padding lanes: none */
+    int y = p0 / width, x = p0 - y * width;
+    int t = (y / u->tile_h) * u->tiles_x + x / tw;
+    int x_end = (x / tw + 1) * tw < width ? (x / tw + 1) * tw : width;
+#if LANES > 1
+    if (x + LANES <= x_end && p1 - p0 == LANES) {
+        /* the common case, every lane in one tile: a vector max (NaN as inf) */
+        f = WHERE(f == f, f, INFINITY);
+#if LANES == 16
+        const float8 m8 = WHERE(f.lo > f.hi, f.lo, f.hi);
+#else
+        const float8 m8 = f;
+#endif
+        const float4 m4 = WHERE(m8.lo > m8.hi, m8.lo, m8.hi);
+        const float2 m2 = WHERE(m4.lo > m4.hi, m4.lo, m4.hi);
+        const float m = m2.x > m2.y ? m2.x : m2.y;
+        /* `^ (npix >> 31)`: an XOR with 0 the compiler cannot prove zero, as in
+         * kernels/raster/visibility.cl (Mesa rusticl drops an atomic_min of a computed
+         * value without it) */
+        atomic_max(&tile_max[t], as_int(m) ^ (u->npix >> 31));
+        return;
+    }
+#endif
+    (void)f;
+    float m = 0.0f;
+    for (int p = p0; p < p1; ++p, ++x) {
+        if (x == x_end) {   /* the next tile of this row, or of the next row */
+            atomic_max(&tile_max[t], as_int(m) ^ (u->npix >> 31));
+            m = 0.0f;
+            if (x == width) { x = 0; ++y; }
+            t = (y / u->tile_h) * u->tiles_x + x / tw;
+            x_end = (x / tw + 1) * tw < width ? (x / tw + 1) * tw : width;
+        }
+        const float b = bound[p];
+        m = (b > m) ? b : ((b == b) ? m : INFINITY);
+    }
+    if (p1 > p0)
+        atomic_max(&tile_max[t], as_int(m) ^ (u->npix >> 31));
 }
 #endif
 
@@ -627,7 +700,8 @@ __kernel void shade(__global const shade_uniforms *uniforms,
 #endif
 
     realv cr, cg, cb;
-    combine(u, &mat, &total, &q, g, ambient_light, &cr, &cg, &cb);
+    realv spec_max;   /* pixel_bound's (ERROR_BOUND) */
+    combine(u, &mat, &total, &q, g, ambient_light, &cr, &cg, &cb, &spec_max);
 #if defined(HAS_BACKGROUND)
     const intv shaded = INT_MASK(id >= 0);
     const real bgr = u->accumulate ? R(0) : u->background[0];
@@ -638,7 +712,7 @@ __kernel void shade(__global const shade_uniforms *uniforms,
     cb = WHERE(shaded, cb, (realv)(bgb));
 #endif
 #if defined(ERROR_BOUND)
-    realv e = pixel_bound(u, &mat, &total, &q, cr, cg, cb);
+    realv e = pixel_bound(u, &mat, &total, &q, cr, cg, cb, spec_max);
 #if defined(HAS_BACKGROUND)
     e = WHERE(shaded, e, EB_ATOL + EB_RTOL * (realv)(fmax(fmax(bgr, bgg), bgb)));
 #endif
@@ -648,6 +722,7 @@ __kernel void shade(__global const shade_uniforms *uniforms,
 #endif
     store(out, g, u->accumulate, cr, cg, cb);
 #if defined(ERROR_BOUND)
-    store_bound(BOUND_PLANE(out, u->plane), g, u->accumulate, e);
+    raise_tile_maxima(BOUND_PLANE(out, u->plane), u, g,
+                      store_bound(BOUND_PLANE(out, u->plane), g, u->accumulate, e));
 #endif
 }

@@ -28,6 +28,7 @@ from .gbuffer import GBuffer
 from .materials import Materials
 from .meshes import MeshScene
 from .passes import shading
+from .passes.bound import BoundPlanes
 from .passes.memo import FrameMemo
 from .passes.plan import (FramePlan, check_host_dtype, check_precision, light_counts,
                           real_type, shader_variant)
@@ -238,11 +239,12 @@ class Shader:
                                       wait_for, culling=culling, tile=tile,
                                       tolerance=tolerance, output=output,
                                       error_bound=error_bound)
+        if error_bound:   # image and bound in one read (passes/bound.py)
+            assert isinstance(image.bound, BoundPlanes)   # the frame's (error_bound=True)
+            img, bound = image.bound.get_with_image(image, out_dtype)
+            return checked_image(img), bound
         with np.errstate(over="ignore"):
             img = image.get(out_dtype=out_dtype)
-        if error_bound:
-            assert image.bound is not None   # the frame's (error_bound=True)
-            return checked_image(img), image.bound.get(image.queue)
         if img.dtype.kind != "f":   # 8-bit: clamped on the device, nothing can overflow
             return img
         return checked_image(img)

@@ -171,11 +171,6 @@ def shadow_depth(gpu=False):
     return ProgramSpec("raster/shadow_depth.cl", (("SHADOW_GPU", int(bool(gpu))),))
 
 
-def bound_reduce():
-    """kernels/bound.cl: the per-tile and frame maxima of the error-bound plane."""
-    return ProgramSpec("bound.cl")
-
-
 #: the rsqrt probe's kernel, appended to kernels/common.h (precision.rsqrt_kind)
 _RSQRT_PROBE = "\n__kernel void kind(__global int *out) { out[0] = RSQRT_KIND; }\n"
 

@@ -266,7 +266,6 @@ def all_specs(target: str = "cpu") -> list[tuple[str, ProgramSpec]]:
                             else "float", **MATERIALS["highn"], **LIGHTS["point"])
             rows += [(f"bound_{m}_{precision}", bound.canonical().spec()),
                      (f"bound_{m}_{precision}_tiles", again.canonical().spec())]
-    rows.append(("bound_tile_max", spec_mod.bound_reduce()))
     for precision in PRECISIONS:
         for output in OUTPUTS:
             if output != "float":

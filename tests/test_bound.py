@@ -173,3 +173,49 @@ def test_bound_holds_on_attenuation_ramps(shader, request, precision, portable):
         plain = shader.shade(g, mats, lights, model=model, precision=precision)
         assert_within_bound(shader, g, mats, lights, ref, plain, what=model, model=model,
                             precision=precision)
+
+
+def _tile_max(plane, tile):
+    """(tiles_y, tiles_x) maxima of an (H, W) plane over tiles of (tile_w, tile_h)."""
+    (h, w), (tw, th) = plane.shape, tile
+    ty, tx = -(-h // th), -(-w // tw)
+    pad = np.zeros((ty * th, tx * tw), np.float32)
+    pad[:h, :w] = plane
+    return pad.reshape(ty, th, tx, tw).max(axis=(1, 3))
+
+
+@pytest.mark.parametrize("precision", ["fast", "float32", "float64"])
+def test_tile_maxima_are_the_planes(shader, precision):
+    """The shading launch raises each tile's maximum (kernels/phong.cl raise_tile_maxima):
+    equal to the plane's own maxima per tile, for widths that split a work-item's lanes
+    across rows and tiles, tiles narrower and wider than the lanes, a frame split across
+    launches (the later launches raise the sums), and the frame's bound their largest."""
+    if precision == "float64" and not shader.has_fp64:
+        pytest.skip("no float64 on this device (fp64)")
+    for (w, h, tile, per_launch) in [(100, 37, (8, 4), None), (97, 61, (24, 16), None),
+                                     (53, 29, (16, 16), 3)]:
+        g, mats, lights, _ = pp.scene.demo_scene(w, h, lights=8)
+        s = shader if per_launch is None else pp.Shader(shader.queue,
+                                                        max_lights_per_launch=per_launch)
+        event, image = s.enqueue_shade(g, mats, lights, precision=precision, tile=tile,
+                                       error_bound=True, **DEMO)
+        plane, tiles = image.bound.get(s.queue), image.bound.tile_maxima(s.queue)
+        what = f"{w}x{h} tile {tile}, lights per launch {per_launch}"
+        assert np.array_equal(tiles, _tile_max(plane, tile)), what
+        assert s.last_error_bound == float(plane.max()) > 0, what
+
+
+def test_auto_keeps_the_tiles_it_did_not_reshade(shader, demo):
+    """After a re-shading pass the frame's bound is the largest over the tiles: the re-shaded
+    tiles' new maxima, the others' own (160 pixels a row: no work-item straddles two tiles,
+    so it is the final plane's maximum exactly), and the image meets it."""
+    g, mats, lights, ref = demo
+    event, image = shader.enqueue_shade(g, mats, lights, precision="auto", tolerance=1e-4,
+                                        **DEMO)
+    assert "+" in shader.last_precision   # some tiles were re-shaded
+    plane = image.bound.get(shader.queue)
+    assert shader.last_error_bound == float(plane.max()) <= 1e-4
+    img = np.asarray(image.get(), np.float64)
+    assert (np.abs(img - ref).max(axis=-1) <= plane).all()
+    _, fast = shader.shade(g, mats, lights, precision="fast", error_bound=True, **DEMO)
+    assert fast.max() > 1e-4 and (plane <= fast).sum() > 0.9 * plane.size

@@ -1,14 +1,16 @@
 """The error bound computed with the frame, and precision="auto" re-shading only the tiles that
 need it (issue 22).
 
-    planes = BoundPlanes(context, dev, tile, image_buf, offset)   # the plane after the image
-    shading.enqueue(..., variant=with_bound(v), out=image_buf)    # kernels/bound.h
-    event = planes.reduce(queue, [event])           # kernels/bound.cl: per tile and frame max
-    planes.get(), planes.tile_maxima(), planes.frame_max()             # blocking reads
+    planes = BoundPlanes(dev, tile, image_buf, offset)   # after the image: plane, tile maxima
+    event = planes.zero(queue, waits)                     # before the frame's first launch
+    shading.enqueue(..., variant=with_bound(v), out=image_buf, wait_for=[event])
+    planes.get(), planes.tile_maxima(), planes.frame_max()   # blocking reads
 
 The shading kernel's ERROR_BOUND build (Variant.error_bound) writes every pixel's bound of
 |image - float64 reference| in any channel, from the terms that pixel sums (kernels/bound.h);
-it is a guarantee with the figures every kernel test asserts (pyphongcl/precision.py).
+it is a guarantee with the figures every kernel test asserts (pyphongcl/precision.py). The
+same launch raises the maxima of the tiles (kernels/phong.cl raise_tile_maxima), so reading
+a frame's bound costs a read of one int per tile, no pass of its own.
 
 Auto (`escalate`): the frame is shaded in the cheapest mode with its bound; the tiles whose bound
 exceeds the tolerance are shaded again, in place, in the next mode (float32, then float64): a
@@ -25,43 +27,33 @@ import dataclasses
 import numpy as np
 import pyopencl as cl
 
-from .. import _cl, spec
 from .. import precision as precision_mod
+from . import shading
 
 
 class BoundPlanes:
     """The bound plane of a frame (dev.plane float32 values, pixel y * width + x, at byte
-    `offset` of the image buffer `buffer`, after the image) and its reduction to tiles of
-    `tile` = (tile_w, tile_h) pixels and to the frame."""
+    `offset` of the image buffer `buffer`, after the image), then its maxima over tiles of
+    `tile` = (tile_w, tile_h) pixels (tiles_y x tiles_x int32 bits of non-negative floats,
+    row-major), which the shading kernel raises."""
 
-    def __init__(self, context, dev, tile, buffer, offset):
-        self.context, self.height, self.width = context, dev.height, dev.width
+    def __init__(self, dev, tile, buffer, offset):
+        self.height, self.width = dev.height, dev.width
         self.tile = (int(tile[0]), int(tile[1]))
-        self.tiles_x = -(-dev.width // self.tile[0])
-        self.tiles_y = -(-dev.height // self.tile[1])
-        pool = _cl.buffers(context)
+        self.tiles_x, self.tiles_y = shading.tiles_of(dev, self.tile)
         self.buffer, self.offset = buffer, int(offset)
-        self.tiles = pool.empty(4 * self.tiles_x * self.tiles_y)
-        self.frame = pool.empty(4)
+        self.tiles_offset = self.offset + 4 * dev.plane
         self.event = None
 
-    def reduce(self, queue, wait_for=None):
-        """Enqueue the per-tile and frame maxima of the plane; returns the event."""
-        n = self.tiles_x * self.tiles_y
-        zero = cl.enqueue_fill_buffer(queue, self.frame, np.int32(0), 0, 4, wait_for=wait_for)
-        kernel = _cl.kernel(self.context, spec.bound_reduce(), "tile_max")
-        self.event = kernel(queue, n, wait_for=[zero], image=self.buffer,
-                            offset=self.offset // 4, width=self.width,
-                            height=self.height, tile_w=self.tile[0], tile_h=self.tile[1],
-                            tiles_x=self.tiles_x, n_tiles=n, tile_max=self.tiles,
-                            frame_max=self.frame)
-        return self.event
+    def zero(self, queue, wait_for=None):
+        """Enqueue zeroing the tile maxima (before a shading launch that raises them, the
+        frame's first or a re-shading pass); returns the event."""
+        return cl.enqueue_fill_buffer(queue, self.buffer, np.int32(0), self.tiles_offset,
+                                      4 * self.tiles_x * self.tiles_y, wait_for=wait_for)
 
-    def _read(self, queue, buf, shape):
-        out = np.empty(shape, np.float32)
-        cl.enqueue_copy(queue, out, buf, wait_for=[self.event] if self.event else None,
-                        is_blocking=True)
-        return out
+    def done(self, event):
+        """The event after which the plane and the maxima hold the frame's (its last launch)."""
+        self.event = event
 
     def get(self, queue):
         """The (H, W) float32 per-pixel bound (blocking)."""
@@ -70,13 +62,31 @@ class BoundPlanes:
                         wait_for=[self.event] if self.event else None, is_blocking=True)
         return flat.reshape(self.height, self.width)
 
+    def get_with_image(self, image, out_dtype=None):
+        """(the (H, W, 3) image as image.get(out_dtype=out_dtype) returns it, the (H, W)
+        bound): one blocking read of both (one buffer; two reads cost a second wait, ~1% of a
+        480x300 frame)."""
+        npix = self.height * self.width
+        host = np.empty(self.offset + 4 * npix, np.uint8)
+        waits = [e for e in (image.event, self.event) if e is not None]
+        cl.enqueue_copy(image.queue, host, self.buffer, wait_for=waits, is_blocking=True)
+        img = host[:npix * 3 * image.dtype.itemsize].view(image.dtype)
+        bound = host[self.offset:].view(np.float32)
+        dt = image.dtype if out_dtype is None else shading.check_out_dtype(out_dtype)
+        with np.errstate(over="ignore"):
+            img = img.reshape(self.height, self.width, 3).astype(dt, copy=False)
+        return img, bound.reshape(self.height, self.width)
+
     def tile_maxima(self, queue):
         """(tiles_y, tiles_x) float32: each tile's largest pixel bound (blocking)."""
-        return self._read(queue, self.tiles, (self.tiles_y, self.tiles_x))
+        out = np.empty((self.tiles_y, self.tiles_x), np.float32)
+        cl.enqueue_copy(queue, out, self.buffer, src_offset=self.tiles_offset,
+                        wait_for=[self.event] if self.event else None, is_blocking=True)
+        return out
 
     def frame_max(self, queue):
         """The frame's largest pixel bound (blocking)."""
-        return float(self._read(queue, self.frame, (1,))[0])
+        return float(self.tile_maxima(queue).max(initial=0.0))
 
 
 def with_bound(variant, groups=False, output=None):

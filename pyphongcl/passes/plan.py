@@ -227,9 +227,8 @@ class FramePlan:
         self._plan_encoding()
         self.bound = None
         if self.with_bound:
-            self.bound = bound_mod.BoundPlanes(shader.context, self.dev, self.tile,
-                                               self.out_buf, shading.image_bytes(self.dev,
-                                                                                 self.dtype))
+            self.bound = bound_mod.BoundPlanes(self.dev, self.tile, self.out_buf,
+                                               shading.image_bytes(self.dev, self.dtype))
             self.shade_variant = bound_mod.with_bound(self.shade_variant)
         #: the tile lists `run` builds (pyphongcl.culling.TileLists), one per culled launch
         self.tile_lists = []
@@ -286,7 +285,7 @@ class FramePlan:
         dev, dtype, output = self.dev, self.dtype, self.output
         context = self.shader.context
         if out is None:   # with the bound plane after the image (passes/bound.py)
-            extra = shading.bound_bytes(dev) if self.with_bound else 0
+            extra = shading.bound_bytes(dev, self.tile) if self.with_bound else 0
             return _cl.buffers(context).empty(shading.image_bytes(dev, dtype) + extra)
         if not isinstance(out, DeviceImage):
             raise TypeError(f"out: expected a DeviceImage, got {type(out).__name__}")
@@ -335,6 +334,8 @@ class FramePlan:
         self._ran = True
         context, q, dev = self.shader.context, self.queue, self.dev
         waits, keep = self.wait_for, []
+        if self.bound is not None:   # the tile maxima the launches raise (passes/bound.py)
+            waits = [self.bound.zero(q, waits)]
         for i, part in enumerate(self.parts):
             lists = self._cull(part, waits)
             if lists is not None:
@@ -347,7 +348,7 @@ class FramePlan:
             keep += part_keep
             waits = [event]
         if self.bound is not None:
-            event = self.bound.reduce(q, waits)
+            self.bound.done(event)
             if self.auto_tiles:   # the frame's bound from its tiles' (one read a pass)
                 event = self._escalate(event, keep)
             else:
@@ -384,11 +385,17 @@ class FramePlan:
             lists = self._cull(part, [event], planes, variant)
             event, part_keep = shading.enqueue(
                 s.context, q, dev, planes, part, variant, self.ambient, self.background,
-                self.out_buf, lists, self.tile, [event], memo=self.memo, groups=groups)
+                self.out_buf, lists, self.tile, [bp.zero(q, [event])], memo=self.memo,
+                groups=groups)
             keep += part_keep + ([lists] if lists is not None else [])
-            event = bp.reduce(q, [event])
+            bp.done(event)
             passes.append((mode, bad.size / n_tiles))
-            tiles = bp.tile_maxima(q).ravel()
+            # the re-shaded tiles' maxima are this pass's; a tile left as it was keeps its
+            # own, raised where a work-group of a re-shaded one covered some of its pixels
+            again = bp.tile_maxima(q).ravel()
+            redone = np.zeros(n_tiles, bool)
+            redone[bad] = True
+            tiles = np.where(redone, again, np.maximum(tiles, again))
         self.error_bound = worst = float(tiles.max(initial=0.0))
         if worst > self.tolerance:
             raise ValueError(f"tolerance: {self.tolerance:.3g} is below this frame's error "

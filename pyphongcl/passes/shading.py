@@ -201,9 +201,16 @@ def image_bytes(dev, dtype):
     return dev.plane * 3 * np.dtype(dtype).itemsize
 
 
-def bound_bytes(dev):
-    """Bytes of the float32 bound plane that follows an ERROR_BOUND frame's image."""
-    return 4 * dev.plane
+def tiles_of(dev, tile):
+    """(tiles_x, tiles_y): tiles of `tile` = (tile_w, tile_h) pixels over `dev`'s image."""
+    return -(-dev.width // int(tile[0])), -(-dev.height // int(tile[1]))
+
+
+def bound_bytes(dev, tile):
+    """Bytes that follow an ERROR_BOUND frame's image: the float32 bound plane, then the
+    int32 bits of its tile maxima (kernels/phong.cl raise_tile_maxima)."""
+    tiles_x, tiles_y = tiles_of(dev, tile)
+    return 4 * dev.plane + 4 * tiles_x * tiles_y
 
 
 def split(inputs, max_lights, const_bytes=None, itemsize=4):
@@ -308,7 +315,7 @@ def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, o
         real, n_groups=n_groups, plane=dev.plane, width=dev.width, height=dev.height,
         npix=dev.npix, n_materials=n_materials, n_point=n_point, n_dir=n_dir,
         n_ranged=n_ranged, n_shadow=n_shadow, n_shadow_faces=n_faces, tile_w=tile[0],
-        tile_h=tile[1], tiles_x=tile_lists.tiles_x if tiled else 0,
+        tile_h=tile[1], tiles_x=tiles_of(dev, tile)[0],
         tile_capacity=tile_lists.capacity if tiled else 0,
         n_spheres=tile_lists.n_spheres if local_tiles else 0,
         accumulate=int(bool(accumulate)), ambient=ambient, background=background,
