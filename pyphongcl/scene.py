@@ -103,6 +103,27 @@ def hit_sphere(o, d, c, r, t_hit, normal):
     return hit
 
 
+def _sphere_pixels(camera, c, r):
+    """(row slice, column slice) of the pixels whose centre rays can meet the sphere (c, r):
+    the box of its bounding cube's corners as the camera projects them, a pixel wider each
+    side; the whole frame where a corner is not in front of the camera."""
+    corners = np.asarray(c, np.float64) + r * np.array(
+        [(x, y, z) for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], np.float64)
+    v = corners - camera.position
+    z = v @ camera.forward
+    w, h = camera.width, camera.height
+    if not (z > 0).all():
+        return slice(0, h), slice(0, w)
+    t = np.tan(np.radians(camera.fov_y) / 2.0)
+    xn = (v @ camera.right) / (z * t * (w / h))     # pixel i's centre: (i + 0.5) / w * 2 - 1
+    yn = (v @ camera.true_up) / (z * t)             # row j's: 1 - (j + 0.5) / h * 2
+    i = (xn + 1.0) * 0.5 * w - 0.5
+    j = (1.0 - yn) * 0.5 * h - 0.5
+    i0, i1 = max(int(np.floor(i.min())) - 1, 0), min(int(np.ceil(i.max())) + 2, w)
+    j0, j1 = max(int(np.floor(j.min())) - 1, 0), min(int(np.ceil(j.max())) + 2, h)
+    return slice(j0, max(j1, j0)), slice(i0, max(i1, i0))
+
+
 def demo_camera(spheres=9, seed=0, width=640, height=400, fov_y=50.0):
     """The demo's camera: above and in front of the sphere grid, looking at its middle."""
     centres, _ = _sphere_grid(spheres, seed)
@@ -130,8 +151,11 @@ def demo_gbuffer(width=640, height=400, spheres=9, seed=0, camera=None):
     normal[hit] = (0.0, 1.0, 0.0)
     mat[hit] = 0
     for i, (c, r) in enumerate(zip(centres, radii)):
-        hit = hit_sphere(o, d, c, r, t_hit, normal)
-        mat[hit] = 1 + i % 5
+        # only the pixels whose rays can reach it (the whole frame per sphere was most of a
+        # first render's ray cast): the same hits, in views of the arrays
+        rows, cols = _sphere_pixels(camera, c, r)
+        hit = hit_sphere(o, d[rows, cols], c, r, t_hit[rows, cols], normal[rows, cols])
+        mat[rows, cols][hit] = 1 + i % 5
     position = o + np.where(np.isfinite(t_hit), t_hit, 0.0)[..., None] * d
     return GBuffer(position=position, normal=normal, camera_position=o, material_id=mat), camera
 

@@ -114,9 +114,10 @@ def groups_of_tiles(tiles, tiles_x, tile, width, height, lanes, tile_local):
     first = (rows * width + x0) // lanes
     last = (rows * width + x1 - 1) // lanes
     first, last = first[ok], last[ok]
-    span = int((last - first).max(initial=0)) + 1
-    g = first[:, None] + np.arange(span)[None, :]
-    return np.unique(g[g <= last[:, None]]).astype(np.int32)
+    # the union of the ranges [first, last]: +1 at each start, -1 after each end, summed
+    n = int(last.max(initial=-1)) + 2
+    cover = np.cumsum(np.bincount(first, minlength=n) - np.bincount(last + 1, minlength=n))
+    return np.flatnonzero(cover[:-1] > 0).astype(np.int32)
 
 
 def next_modes(first, shader):

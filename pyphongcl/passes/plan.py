@@ -376,10 +376,14 @@ class FramePlan:
             if not bad.size:
                 break
             planes = dev.planes(real_type(mode), q, [event])
-            variant = bound_mod.with_bound(
-                frame_variant(s, dev, planes, self.inputs, self.model, mode,
-                              self.energy_conserving, self.tiled, self.tile),
-                groups=True, output="float32" if mode == "float64" else "float")
+            # kept with the frame's inputs (0.25 ms a pass to choose again)
+            variant = self.memo.derived(
+                ("reshade_variant", self.inputs, mode, self.model, self.energy_conserving,
+                 self.tiled, tuple(self.tile)),
+                lambda: bound_mod.with_bound(
+                    frame_variant(s, dev, planes, self.inputs, self.model, mode,
+                                  self.energy_conserving, self.tiled, self.tile),
+                    groups=True, output="float32" if mode == "float64" else "float"))
             groups = bound_mod.groups_of_tiles(bad, bp.tiles_x, self.tile, dev.width,
                                                dev.height, variant.lanes, variant.tile_local)
             lists = self._cull(part, [event], planes, variant)
