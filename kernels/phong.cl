@@ -359,14 +359,21 @@ PART void combine(__global const shade_uniforms *u, const materials *mat, const 
 #endif
 #if defined(HAS_SPECULAR)
     const realv sscale = spec_scale(mat, q);
+    cr += sscale * field(mat, KS_SRC, MAT_KS + 0, OFF_KS) * sr;
+    cg += sscale * field(mat, KS_SRC, MAT_KS + 1, OFF_KS + 1) * sg;
+    cb += sscale * field(mat, KS_SRC, MAT_KS + 2, OFF_KS + 2) * sb;
+#if defined(ERROR_BOUND)
+    /* pixel_bound's exponent term is the largest of these times f(kmax): computed here,
+     * where ks is loaded (a table lookup is a gather, ~50 instructions a channel on AVX2).
+     * The sums above stay the plain build's expressions: its image, bit for bit. */
     const realv spr = sscale * field(mat, KS_SRC, MAT_KS + 0, OFF_KS) * sr;
     const realv spg = sscale * field(mat, KS_SRC, MAT_KS + 1, OFF_KS + 1) * sg;
     const realv spb = sscale * field(mat, KS_SRC, MAT_KS + 2, OFF_KS + 2) * sb;
-    cr += spr; cg += spg; cb += spb;
-    /* pixel_bound's exponent term is this times f(kmax): handed over, since a second
-     * gather of ks (a table lookup) is ~50 instructions a channel on AVX2 */
-    realv sm = WHERE(spr > spg, spr, spg);
+    const realv sm = WHERE(spr > spg, spr, spg);
     *spec_max = WHERE(sm > spb, sm, spb);
+#else
+    *spec_max = R(0);
+#endif
 #else
     *spec_max = R(0);
 #endif
