@@ -55,6 +55,9 @@ def _files(entry):
     return out
 
 
+#: the manifest's head, before its body (KernelCache._read)
+_HEAD = re.compile(r'\{"version": (?P<version>\d+), "sha1": "(?P<sha1>[0-9a-f]{40})", "body": ')
+
 #: files PoCL rewrites on every use or that it does not load as code
 _VOLATILE = ("last_accessed", "build.log")
 
@@ -76,10 +79,21 @@ class KernelCache:
         self.records = None
         self.used = {}           # key -> record, the programs this process built
 
-    # the manifest file: {"version", "sha1" of the body, "body": {"pocl_dir", "records"}}
+    # the manifest file: {"version", "sha1" of the body, "body": {"pocl_dir", "records"}}, the
+    # body as json.dumps(body, sort_keys=True) writes it, so its hash is checked on the text as
+    # read: serialising a read body again to check it took 150 ms of a first frame with a
+    # manifest of 8,700 programs (a test machine's; parsing it another 90)
     def _read(self):
         try:
-            data = json.loads(self.path.read_text())
+            text = self.path.read_text()
+            head = _HEAD.match(text)
+            if head is not None and text.endswith("}"):
+                body_text = text[head.end():-1]
+                if int(head["version"]) != _MANIFEST_VERSION or \
+                        hashlib.sha1(body_text.encode()).hexdigest() != head["sha1"]:
+                    raise ValueError("its hash does not match")
+                return dict(json.loads(body_text)["records"])
+            data = json.loads(text)   # written in another key order: checked by re-serialising
             body = json.dumps(data["body"], sort_keys=True)
             if data.get("version") != _MANIFEST_VERSION or \
                     hashlib.sha1(body.encode()).hexdigest() != data["sha1"]:
@@ -117,10 +131,9 @@ class KernelCache:
                     records.pop(k, None)
                 else:
                     records[k] = rec
-            body = {"pocl_dir": str(self.dir), "records": records}
-            text = json.dumps({"version": _MANIFEST_VERSION, "body": body,
-                               "sha1": hashlib.sha1(json.dumps(body, sort_keys=True).encode())
-                               .hexdigest()})
+            body = json.dumps({"pocl_dir": str(self.dir), "records": records}, sort_keys=True)
+            text = (f'{{"version": {_MANIFEST_VERSION}, '
+                    f'"sha1": "{hashlib.sha1(body.encode()).hexdigest()}", "body": {body}}}')
             tmp = self.path.with_suffix(f".{os.getpid()}.tmp")
             tmp.write_text(text)
             os.replace(tmp, self.path)
