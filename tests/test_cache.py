@@ -171,6 +171,24 @@ def test_manifest_checks_its_own_hash(tmp_path, monkeypatch):
     assert kc._read() == {}
 
 
+def test_manifest_in_the_old_key_order_is_read(tmp_path, monkeypatch):
+    """A manifest written with its hash after the body (before the head was fixed) is still
+    read, checked by serialising its body again, and rewritten in the new order."""
+    import hashlib
+    monkeypatch.setenv(cache.ENV_ROOT, str(tmp_path / "root"))
+    kc = cache.KernelCache(tmp_path / "pocl")
+    records = {"k": {"tag": "t", "entry": "AA/B", "label": "x", "files": {}}}
+    body = {"pocl_dir": str(kc.dir), "records": records}
+    digest = hashlib.sha1(json.dumps(body, sort_keys=True).encode()).hexdigest()
+    kc.path.parent.mkdir(parents=True, exist_ok=True)
+    kc.path.write_text(json.dumps({"version": 1, "body": body, "sha1": digest}))
+    assert kc._read() == records
+    kc.path.write_text(kc.path.read_text().replace('"t"', '"u"'))
+    assert kc._read() == {}
+    kc._write(records)
+    assert kc.path.read_text().startswith('{"version": 1, "sha1": "') and kc._read() == records
+
+
 def test_elf_check(tmp_path):
     so = tmp_path / "x.so"
     so.write_bytes(Path(sys.executable).resolve().read_bytes())
