@@ -78,6 +78,7 @@ class KernelCache:
         # [size, sha1] of the program binary saved for that entry}
         self.records = None
         self.used = {}           # key -> record, the programs this process built
+        self._old_order = False  # the file was read in the old key order (_read, _load)
 
     # the manifest file: {"version", "sha1" of the body, "body": {"pocl_dir", "records"}}, the
     # body as json.dumps(body, sort_keys=True) writes it, so its hash is checked on the text as
@@ -98,6 +99,7 @@ class KernelCache:
             if data.get("version") != _MANIFEST_VERSION or \
                     hashlib.sha1(body.encode()).hexdigest() != data["sha1"]:
                 raise ValueError("its hash does not match")
+            self._old_order = True
             return dict(data["body"]["records"])
         except FileNotFoundError:
             return {}
@@ -105,6 +107,14 @@ class KernelCache:
             repaired(f"the kernel-cache manifest {self.path} was damaged ({exc}); "
                      "rebuilding the kernels")
             return {}
+
+    def _load(self):
+        """self.records from the file, once; one in the old key order is rewritten in the new
+        (its check is the slow one)."""
+        if self.records is None:
+            self.records = self._read()
+            if self._old_order:
+                self._write({})
 
     def _write(self, update):
         """Merge `update` (key -> record or None to drop) into the file under a lock. A cache
@@ -144,8 +154,7 @@ class KernelCache:
         checks out (cold False: PoCL loads it), else a fresh one (cold True: PoCL compiles
         anew). A damaged entry is removed."""
         with self.lock:
-            if self.records is None:
-                self.records = self._read()
+            self._load()
             rec = self.records.get(key)
             if rec is not None:
                 entry = self.dir / rec["entry"]
@@ -286,8 +295,7 @@ class KernelCache:
         Such records are keyed by the folder's name. Returns whether a checked folder stays
         (pyopencl then loads it)."""
         with self.lock:
-            if self.records is None:
-                self.records = self._read()
+            self._load()
             path = self.dir / entry
             rec = self.records.get(entry)
             if not path.is_dir():

@@ -187,6 +187,11 @@ def test_manifest_in_the_old_key_order_is_read(tmp_path, monkeypatch):
     assert kc._read() == {}
     kc._write(records)
     assert kc.path.read_text().startswith('{"version": 1, "sha1": "') and kc._read() == records
+    # a process's first look at an old-order file rewrites it (its check is the slow one)
+    kc.path.write_text(json.dumps({"version": 1, "body": body, "sha1": digest}))
+    fresh = cache.KernelCache(tmp_path / "pocl")
+    fresh._load()
+    assert fresh.records == records and fresh.path.read_text().startswith('{"version": 1, "sha1"')
 
 
 def test_elf_check(tmp_path):
