@@ -78,9 +78,7 @@ def run(size=(480, 300), lights=32, pairs=60, tolerances=(None,)):
     try:
         ran = {}
         for name, a, b in cases:   # build and warm
-            timer(**a), timer(**b)
-            ran[name] = shader.last_precision if a["precision"] == "auto" else ""
-            timer(**a)
+            timer(**b), timer(**a)
             ran[name] = shader.last_precision if a["precision"] == "auto" else ""
         ratios = {name: ([], []) for name, _, _ in cases}
         for i in range(pairs):

@@ -372,7 +372,8 @@ class FramePlan:
         passes, n_tiles = [], bp.tiles_x * bp.tiles_y
         tiles = bp.tile_maxima(q).ravel()
         for mode in bound_mod.next_modes(self.precision, s):
-            bad = np.flatnonzero(tiles > self.tolerance)
+            over = tiles > self.tolerance
+            bad = np.flatnonzero(over)
             if not bad.size:
                 break
             planes = dev.planes(real_type(mode), q, [event])
@@ -397,9 +398,7 @@ class FramePlan:
             # the re-shaded tiles' maxima are this pass's; a tile left as it was keeps its
             # own, raised where a work-group of a re-shaded one covered some of its pixels
             again = bp.tile_maxima(q).ravel()
-            redone = np.zeros(n_tiles, bool)
-            redone[bad] = True
-            tiles = np.where(redone, again, np.maximum(tiles, again))
+            tiles = np.where(over, again, np.maximum(tiles, again))
         self.error_bound = worst = float(tiles.max(initial=0.0))
         if worst > self.tolerance:
             raise ValueError(f"tolerance: {self.tolerance:.3g} is below this frame's error "
