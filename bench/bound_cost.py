@@ -12,7 +12,10 @@ their interquartile range, for the shading kernel's time (OpenCL profiling: ever
 readback of the image, and with error_bound=True of the bound plane in the same read):
   fast+bound / fast, float32+bound / float32      shade(..., error_bound=True)
   auto / fast   at each --tolerance (default: the default tolerance), with the share of
-                tiles it re-shaded (shader.last_precision)
+                tiles it re-shaded (shader.last_precision); a Shader a case, in a row of
+                frames (auto enqueues as many re-shading passes at once as its last frame
+                ran), and at the last tolerance "reads first": each frame as a first one
+                (the host reads the bound before each re-shading pass)
 Set OPENBLAS_NUM_THREADS=1 (the scene's NumPy set-up leaves BLAS threads spinning otherwise).
 """
 
@@ -37,12 +40,14 @@ def _quartiles(values):
 class _Timer:
     """shade() calls of one Shader on a profiling queue: (wall s, shading-kernel s)."""
 
-    def __init__(self, shader, dev, mats, lights, kw):
+    def __init__(self, shader, dev, mats, lights, kw, events):
         self.shader, self.dev, self.mats, self.lights, self.kw = shader, dev, mats, lights, kw
-        self.events = []
+        self.events = events   # (kernel name, event) of every launch, filled by the caller
 
-    def __call__(self, **case):
+    def __call__(self, reads_first=False, **case):
         self.events.clear()
+        if reads_first:   # as the first auto frame of a Shader (passes/memo.py)
+            self.shader._memo.auto_passes = 0
         t0 = time.perf_counter()
         self.shader.shade(self.dev, self.mats, self.lights, **self.kw, **case)
         wall = time.perf_counter() - t0
@@ -56,14 +61,21 @@ def run(size=(480, 300), lights=32, pairs=60, tolerances=(None,)):
     g, mats, light_sets, _ = pp.scene.demo_scene(size[0], size[1], lights=lights)
     ctx = pp.Shader().context
     queue = cl.CommandQueue(ctx, properties=cl.command_queue_properties.PROFILING_ENABLE)
-    shader = pp.Shader(queue)
-    timer = _Timer(shader, shader.upload(g), mats, light_sets,
-                   dict(model="blinn-phong", ambient_light=0.2))
+    dev = pp.Shader(queue).upload(g)
+    events = []
+    timers = {}   # a Shader a case: auto enqueues as many passes at once as its last frame ran
+
+    def timer(name):
+        if name not in timers:
+            timers[name] = _Timer(pp.Shader(queue), dev, mats, light_sets,
+                                  dict(model="blinn-phong", ambient_light=0.2), events)
+        return timers[name]
+
     record = _cl.Kernel.__call__
 
     def recording(kernel, *args, **kw):
         event = record(kernel, *args, **kw)
-        timer.events.append((kernel.name, event))
+        events.append((kernel.name, event))
         return event
 
     cases = [("fast+bound / fast", dict(precision="fast", error_bound=True),
@@ -74,19 +86,23 @@ def run(size=(480, 300), lights=32, pairs=60, tolerances=(None,)):
         label = "default" if tol is None else f"{tol:g}"
         cases.append((f"auto (tolerance {label}) / fast", dict(precision="auto", tolerance=tol),
                       dict(precision="fast")))
+    cases.append((f"auto (tolerance {label}, reads first) / fast",
+                  dict(precision="auto", tolerance=tol, reads_first=True), dict(precision="fast")))
     _cl.Kernel.__call__ = recording
     try:
         ran = {}
-        for name, a, b in cases:   # build and warm
-            timer(**b), timer(**a)
-            ran[name] = shader.last_precision if a["precision"] == "auto" else ""
+        for name, a, b in cases:   # build and warm (auto: twice, as in a sequence)
+            t = timer(name)
+            t(**b), t(**a), t(**a)
+            ran[name] = t.shader.last_precision if a["precision"] == "auto" else ""
         ratios = {name: ([], []) for name, _, _ in cases}
         for i in range(pairs):
             for name, a, b in cases:
+                t = timer(name)
                 if i % 2:
-                    x, y = timer(**a), timer(**b)
+                    x, y = t(**a), t(**b)
                 else:
-                    y, x = timer(**b), timer(**a)
+                    y, x = t(**b), t(**a)
                 ratios[name][0].append(x[1] / y[1])
                 ratios[name][1].append(x[0] / y[0])
     finally:

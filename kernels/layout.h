@@ -193,6 +193,10 @@ typedef struct {
     int tile_capacity;
     int n_spheres;
     int accumulate;
+    int tile_region;
+    int select_above;
+    int select_region;
+    int select_first;
     real ambient[3];
     real background[3];
     real camera[3];

@@ -36,8 +36,9 @@
  * Output: out, interleaved rgb per pixel: real, or the OUTPUT_* format (kernels/output.h);
  * with accumulate, added to what it holds. ERROR_BOUND: after the image, the float32 plane of
  * the pixels' error bounds (kernels/bound.h), then the tiles' maxima of it as int bits
- * (raise_tile_maxima; tiles_x set in every build). GROUP_LIST: only the work-groups (TILE_LOCAL:
- * tiles) listed after the uniform record in its buffer are shaded. Unused buffers are bound to a 1-element dummy: the
+ * (raise_tile_maxima; tiles_x set in every build), in the region tile_region says.
+ * SELECT_TILES: only the work-items (TILE_LOCAL: work-groups) in a tile whose maximum in the
+ * region select_region says is above select_above are shaded (tiles_over). Unused buffers are bound to a 1-element dummy: the
  * signature never changes between variants.
  *
  * Feature flags (pyphongcl/variants.py canonicalises them; one #if per choice):
@@ -548,7 +549,7 @@ PART BOUNDV store_bound(__global float *bound, int g, int accumulate, realv e) {
  * on PoCL (its launch, fill and wait), 6-8% of a 480x300 frame. */
 PART void raise_tile_maxima(__global const float *bound, __global const shade_uniforms *u,
                             int g, BOUNDV f) {
-    __global int *tile_max = (__global int *)(bound + u->plane);
+    __global int *tile_max = (__global int *)(bound + u->plane) + u->tile_region;
     const int width = u->width, tw = u->tile_w, p0 = g * LANES;
     const int p1 = p0 + LANES < u->npix ? p0 + LANES : u->npix;   /* padding lanes: none */
     int y = p0 / width, x = p0 - y * width;
@@ -591,6 +592,41 @@ PART void raise_tile_maxima(__global const float *bound, __global const shade_un
 }
 #endif
 
+#if defined(SELECT_TILES)
+/* the first work-item (TILE_LOCAL: tile) of a launch over the rows of the tiles it may
+ * select (where the host knows them) */
+#define FIRST_ITEM (u->select_first)
+
+/* Whether a tile that work-item g's pixels lie in has its maximum in the region the pass
+ * before raised (tile_max: select_region's; that pass has finished, the queue is in order)
+ * above select_above, as int bits (non-negative floats order as their bits; NaN was stored as
+ * inf, above any). One test per tile its lanes span (one, or two at a tile's or the row's end).
+ * A tile the pass before did not re-shade is above in the host's merge (passes/bound.py merge)
+ * exactly where that pass's maximum is (its own was not), so the pass's region alone decides.
+ * Selecting on the device lets auto launch its re-shading passes right after the first,
+ * with no host read between: a read, a work-group list and its upload cost 0.4 ms a pass on
+ * PoCL, 7% of a 480x300 frame. */
+PART int tiles_over(__global const int *tile_max, __global const shade_uniforms *u, int g) {
+    const int width = u->width, tw = u->tile_w, p0 = g * LANES;
+    const int p1 = p0 + LANES < u->npix ? p0 + LANES : u->npix;
+    int y = p0 / width, x = p0 - y * width;
+    for (int p = p0; p < p1;) {
+        if (tile_max[(y / u->tile_h) * u->tiles_x + x / tw] > u->select_above)
+            return 1;
+        const int x_end = (x / tw + 1) * tw < width ? (x / tw + 1) * tw : width;
+        p += x_end - x;   /* the next tile of this row, or the next row's first */
+        x = x_end;
+        if (x == width) { x = 0; ++y; }
+    }
+    return 0;
+}
+/* the maxima a SELECT_TILES launch selects by */
+#define TILE_MAXIMA(out, u) \
+    ((__global const int *)(BOUND_PLANE(out, (u)->plane) + (u)->plane) + (u)->select_region)
+#else
+#define FIRST_ITEM 0
+#endif
+
 __kernel void shade(__global const shade_uniforms *uniforms,
                     __global const real *position, __global const real *normal,
                     __global const real *view, __global const int *material_id,
@@ -604,36 +640,28 @@ __kernel void shade(__global const shade_uniforms *uniforms,
     /* the record is read through its pointer, not copied: a private copy kept its colours
      * live across the light loops (more spills in the loop on AVX2) */
     __global const shade_uniforms *u = uniforms;
-#if defined(GROUP_LIST)
-    /* the work-groups to shade follow the uniform record in its buffer: their count, then
-     * their indices (the launch is rounded up to the local size) */
-    __global const int *group_list = (__global const int *)(uniforms + 1) + 1;
-    const int n_listed = group_list[-1];
-#endif
 #if defined(TILE_LOCAL)
     /* gpu target, tiled: one work-group per tile (tile_w x tile_h work-items, one pixel
      * each); every work-item reaches the barriers of build_local_list, those outside the
      * image too */
     __local int box[6], n_hit, n_valid;      /* the tile's box, list length, valid pixels */
     __local int list[TILE_LIST_LOCAL];       /* the tile's light list */
-#if defined(GROUP_LIST)
-    const int lid = get_local_id(0);
-    const int tile = group_list[get_group_id(0) < n_listed ? get_group_id(0) : 0];   /* listed */
-#else
-    const int lid = get_local_id(0), tile = get_group_id(0);
+    const int lid = get_local_id(0), tile = get_group_id(0) + FIRST_ITEM;
+#if defined(SELECT_TILES)
+    /* the same for every work-item of the group: it leaves before the barriers together */
+    if (TILE_MAXIMA(out, u)[tile] <= u->select_above)
+        return;
 #endif
     const int x = (tile % u->tiles_x) * u->tile_w + lid % u->tile_w;
     const int y = (tile / u->tiles_x) * u->tile_h + lid / u->tile_w;
     const int inside = x < u->width && y < u->height;
     const int g = inside ? y * u->width + x : 0;
 #else
-#if defined(GROUP_LIST)
-    if (get_global_id(0) >= n_listed) return;
-    const int g = group_list[get_global_id(0)];   /* re-shading listed groups (a tile list) */
-#else
-    const int g = get_global_id(0);
-#endif
+    const int g = get_global_id(0) + FIRST_ITEM;
     if (g >= u->n_groups) return;
+#if defined(SELECT_TILES)
+    if (!tiles_over(TILE_MAXIMA(out, u), u, g)) return;
+#endif
 #endif
     /* the tables (layout.py): unranged lights point then directional; the scene's materials,
      * ranged lights, shadowed lights and their faces */

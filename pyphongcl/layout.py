@@ -106,23 +106,28 @@ class Struct:
 
     def __init__(self, name, ctype, fields):
         self.name, self.ctype, self.fields = name, ctype, tuple(fields)
+        self._names = frozenset(f for f, _, _ in self.fields)
+        self._dtypes = {}
 
     def dtype(self, real):
         """The numpy record type for the device type `real` (float32 or float64)."""
-        kinds = {"int": np.int32, "real": np.dtype(real)}
-        return np.dtype([(f, kinds[k], (n,)) if n > 1 else (f, kinds[k])
-                         for f, k, n in self.fields], align=True)
+        real = np.dtype(real)
+        if real not in self._dtypes:   # made once: packing runs for every launch
+            kinds = {"int": np.int32, "real": real}
+            self._dtypes[real] = np.dtype([(f, kinds[k], (n,)) if n > 1 else (f, kinds[k])
+                                           for f, k, n in self.fields], align=True)
+        return self._dtypes[real]
 
     def pack(self, real, **values):
         """A one-record array with every field given by name (a missing or unknown one is an
         error)."""
-        names = {f for f, _, _ in self.fields}
-        if set(values) != names:
-            raise TypeError(f"{self.name}.pack: missing {sorted(names - set(values))}, "
-                            f"unknown {sorted(set(values) - names)}")
+        if values.keys() != self._names:
+            raise TypeError(f"{self.name}.pack: missing {sorted(self._names - set(values))}, "
+                            f"unknown {sorted(set(values) - self._names)}")
+        # one record from one tuple (a field at a time cost 0.1 ms a launch, 22 fields),
+        # into zeros: the padding bytes are part of the memo's key (passes/memo.py)
         out = np.zeros(1, self.dtype(real))
-        for f, _, _ in self.fields:
-            out[f] = values[f]
+        out[0] = tuple(values[f] for f, _, _ in self.fields)
         return out
 
     def declaration(self):
@@ -160,6 +165,14 @@ SHADE_UNIFORMS = Struct("SHADE_UNIFORMS", "shade_uniforms", [
     ("tile_capacity", "int", 1),   # TILED: entries a tile list holds
     ("n_spheres", "int", 1),   # TILE_LOCAL: bounding spheres (a multiple of the lanes)
     ("accumulate", "int", 1),  # 1: add this launch's lights to out (a split frame)
+    # ERROR_BOUND: where the tile maxima this launch raises start, in tiles after the bound
+    # plane: 0, or n_tiles for the second region (passes/bound.py)
+    ("tile_region", "int", 1),
+    # SELECT_TILES: the int bits of the float32 tolerance; a work-item shades only where a
+    # tile it lies in has its maximum above it (bits order as non-negative floats)
+    ("select_above", "int", 1),
+    ("select_region", "int", 1),  # where the maxima it selects by start, as tile_region
+    ("select_first", "int", 1),   # the launch's first work-item (TILE_LOCAL: tile)
     ("ambient", "real", 3),    # Ia rgb (unless AMBIENT_PER_PIXEL)
     ("background", "real", 3),
     ("camera", "real", 3),     # camera position in the device frame (unless VIEW_PER_PIXEL)

@@ -88,8 +88,9 @@ class Variant:
     #: the per-pixel error bound computed with the frame (kernels/bound.h; pyphongcl/passes/
     #: bound.py): a float32 plane beside the image; off, the program is the plain mode's
     error_bound: bool = False
-    #: shade only the work-groups of a list (precision="auto" re-shading tiles in place)
-    group_list: bool = False
+    #: shade only the work-items in a tile whose bound maximum (the tile maxima's region 0)
+    #: is above the tolerance: precision="auto" re-shading tiles in place
+    select_tiles: bool = False
 
     def canonical(self) -> Variant:
         """The equivalent variant with every flag that cannot change the result normalised
@@ -127,6 +128,8 @@ class Variant:
             v = dataclasses.replace(v, energy_conserving=False, light_block=0)
         if SRC_PIXEL not in (v.ka_src, v.kd_src, v.ks_src, v.n_src):
             v = dataclasses.replace(v, pixel_planes=0)   # no plane is read: layout irrelevant
+        if v.select_tiles and not v.error_bound:
+            raise ValueError("select_tiles: needs error_bound (the tile maxima it reads)")
         if v.light_block < 0:
             raise ValueError(f"light_block: must be >= 0, got {v.light_block}")
         if v.shininess_int is not None:
@@ -166,7 +169,7 @@ class Variant:
                          ("TILED", v.tiled), ("TILE_LOCAL", v.tile_local),
                          ("HIGH_N", v.high_n), ("HAS_SHADOWS", v.has_shadows),
                          ("VIEW_ZERO", v.view_zero), ("ERROR_BOUND", v.error_bound),
-                         ("GROUP_LIST", v.group_list)):
+                         ("SELECT_TILES", v.select_tiles)):
             if on:
                 defines.append(flag)
         pairs: list[tuple[str, Optional[int]]] = [(d, None) for d in defines]
@@ -254,18 +257,21 @@ def all_specs(target: str = "cpu") -> list[tuple[str, ProgramSpec]]:
         raise ValueError(f"target: expected one of {TARGETS}, got {target!r}")
     rows = [(name, v.spec()) for name, v in representative_variants(target).items()]
     # the error-bound builds (precision="auto", error_bound=True) and auto's tile re-shading
-    # (a group list; float64 over a float32 image stores float32)
+    # (selecting its tiles; float64 over a float32 image stores float32); fast is never a
+    # re-shading mode
     for model in MODELS:
         for precision in PRECISIONS:
             m = model.replace("-", "_")
             local = target == "gpu"
             bound = Variant(precision=precision, model=model, target=target, tile_local=local,
                             error_bound=True, **MATERIALS["pixel"], **LIGHTS["spot"])
-            again = Variant(precision=precision, model=model, target=target, error_bound=True,
-                            group_list=True, output="float32" if precision == "float64"
-                            else "float", **MATERIALS["highn"], **LIGHTS["point"])
-            rows += [(f"bound_{m}_{precision}", bound.canonical().spec()),
-                     (f"bound_{m}_{precision}_tiles", again.canonical().spec())]
+            rows.append((f"bound_{m}_{precision}", bound.canonical().spec()))
+            if precision != "fast":
+                again = Variant(precision=precision, model=model, target=target,
+                                error_bound=True, select_tiles=True,
+                                output="float32" if precision == "float64" else "float",
+                                **MATERIALS["highn"], **LIGHTS["point"])
+                rows.append((f"bound_{m}_{precision}_tiles", again.canonical().spec()))
     for precision in PRECISIONS:
         for output in OUTPUTS:
             if output != "float":

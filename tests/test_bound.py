@@ -58,7 +58,7 @@ def test_kernel_rsqrt_figures_cover_the_measured_ones():
 
 def test_bound_off_is_the_plain_program():
     v = Variant(precision="fast", model="blinn-phong", has_point=True).canonical()
-    assert "-DERROR_BOUND" not in v.build_options() and "-DGROUP_LIST" not in v.build_options()
+    assert "-DERROR_BOUND" not in v.build_options() and "-DSELECT_TILES" not in v.build_options()
     on = Variant(precision="fast", model="blinn-phong", has_point=True, error_bound=True)
     assert sorted(on.build_options()) == sorted(v.build_options() + ("-DERROR_BOUND",))
 
@@ -103,15 +103,15 @@ def test_auto_escalates_tiles_and_says_so(shader, demo):
     assert re.fullmatch(r"fast(\+float(32|64) on [0-9.]+% of tiles)+", shader.last_precision)
 
 
-def test_groups_of_tiles():
-    from pyphongcl.passes.bound import groups_of_tiles
+def test_select_bits():
+    """SELECT_TILES's threshold: the largest float32 at most the tolerance, as int bits."""
+    from pyphongcl.passes.bound import select_bits
 
-    # 20x5 image, 8x4 tiles (3 x 2), 16-pixel groups: tile 1 is x 8..15, y 0..3
-    g = groups_of_tiles([1], 3, (8, 4), 20, 5, 16, False)
-    want = sorted({(y * 20 + x) // 16 for y in range(4) for x in range(8, 16)})
-    assert g.tolist() == want
-    assert groups_of_tiles([4], 3, (8, 4), 20, 5, 1, False).tolist() == [88 + i for i in range(8)]
-    assert groups_of_tiles([2, 5], 3, (8, 4), 20, 5, 1, True).tolist() == [2, 5]
+    for tol in (1.5e-4, 2e-3, 1e-6, 0.1, 1.0, 2.0 ** -20):
+        t = np.array([select_bits(tol)], np.int32).view(np.float32)[0]
+        assert float(t) <= tol < float(np.nextafter(t, np.float32(np.inf)))
+    with pytest.raises(ValueError, match="select_tiles"):
+        Variant(precision="float32", has_point=True, select_tiles=True).canonical()
 
 
 def test_error_bound_arguments(shader, demo):
@@ -219,3 +219,104 @@ def test_auto_keeps_the_tiles_it_did_not_reshade(shader, demo):
     assert (np.abs(img - ref).max(axis=-1) <= plane).all()
     _, fast = shader.shade(g, mats, lights, precision="fast", error_bound=True, **DEMO)
     assert fast.max() > 1e-4 and (plane <= fast).sum() > 0.9 * plane.size
+
+
+def _selected(tiles_over, w, h, tile, lanes):
+    """(h, w) bool: the pixels of the work-items (`lanes` consecutive pixels) that lie in a
+    tile of `tiles_over` ((tiles_y, tiles_x) bool): those SELECT_TILES re-shades."""
+    tw, th = tile
+    y, x = np.divmod(np.arange(w * h), w)
+    hit = tiles_over[y // th, x // tw]
+    groups = np.zeros(-(-w * h // lanes), bool)
+    np.logical_or.at(groups, np.arange(w * h) // lanes, hit)
+    return groups[np.arange(w * h) // lanes].reshape(h, w)
+
+
+def _auto_twice(shader, dev, mats, lights, tol, kw, monkeypatch):
+    """[(image, bound plane, blocking reads of the tile maxima)] of two "auto" frames of a
+    fresh Shader on `shader`'s queue: the first reads the maxima before each re-shading
+    pass, the second enqueues as many at once as the first ran (passes/plan.py)."""
+    from pyphongcl.passes.bound import BoundPlanes
+
+    s, reads, out = pp.Shader(shader.queue), [], []
+    real = BoundPlanes.tile_maxima
+    monkeypatch.setattr(BoundPlanes, "tile_maxima",
+                        lambda self, *a, **k: reads.append(1) or real(self, *a, **k))
+    for _ in range(2):
+        reads.clear()
+        event, image = s.enqueue_shade(dev, mats, lights, precision="auto", tolerance=tol, **kw)
+        out.append((image.get(), image.bound.get(s.queue), len(reads), s.last_precision,
+                    s.last_error_bound))
+    return out
+
+
+@pytest.mark.parametrize("w,h,tile", [(97, 61, (24, 16)), (100, 37, (8, 4)), (160, 100, (16, 16))])
+def test_auto_first_pass_selects_its_tiles(shader, w, h, tile, monkeypatch):
+    """auto's float32 pass re-shades exactly the work-items in a tile whose fast bound is
+    above the tolerance (kernels/phong.cl tiles_over; widths whose work-items straddle tiles
+    and rows), enqueued after a read (over the rows of those tiles) or at once (over the
+    frame): there the image is float32's, elsewhere fast's, bit for bit; the frame's bound
+    covers the final plane and meets the tolerance."""
+    g, mats, lights, _ = pp.scene.demo_scene(w, h, lights=16)
+    kw = dict(DEMO, tile=tile)
+    fast, fast_b = shader.shade(g, mats, lights, precision="fast", error_bound=True, **kw)
+    f32, f32_b = shader.shade(g, mats, lights, precision="float32", error_bound=True, **kw)
+    over = _tile_max(fast_b, tile)
+    tol = float(f32_b.max()) * 1.01   # float32 meets it everywhere: no float64 pass
+    assert (over > tol).any() and not (over > tol).all()
+    lanes = Variant(precision="float32", target=shader.target).lanes
+    sel = _selected(over > tol, w, h, tile, lanes)
+    assert not np.array_equal(fast[sel], f32[sel])   # the test can tell them apart
+    frames = _auto_twice(shader, shader.upload(g), mats, lights, tol, kw, monkeypatch)
+    for (img, plane, reads, ran, bound), want_reads in zip(frames, (2, 1)):
+        assert ran.startswith("fast+float32 on ") and "float64" not in ran
+        assert reads == want_reads
+        assert np.array_equal(img[sel], f32[sel]) and np.array_equal(img[~sel], fast[~sel])
+        assert np.array_equal(plane[sel], f32_b[sel])
+        assert np.array_equal(plane[~sel], fast_b[~sel])
+        assert float(plane.max()) <= bound <= tol
+
+
+@pytest.mark.parametrize("w,h,tile", [(97, 61, (24, 16)), (100, 37, (8, 4))])
+def test_auto_second_pass_selects_its_tiles(shader, w, h, tile, monkeypatch):
+    """auto's float64 pass re-shades exactly the work-items in the tiles still above the
+    tolerance by the maxima merged after the float32 pass (kernels/phong.cl tiles_over): there
+    the image is float64's (stored as float32), elsewhere what the passes before left, bit for
+    bit; after reads (its planes made then), and at once on the next frame (they exist)."""
+    from pyphongcl.passes.bound import select_bits
+
+    if not shader.has_fp64:
+        pytest.skip("no float64 on this device (fp64)")
+    g, mats, lights, _ = pp.scene.demo_scene(w, h, lights=16)
+    kw = dict(DEMO, tile=tile)
+    img = {m: shader.shade(g, mats, lights, precision=m, error_bound=True, **kw)
+           for m in ("fast", "float32", "float64")}
+    lanes = {m: Variant(precision=m, target=shader.target).lanes for m in img}
+    fast_t = _tile_max(img["fast"][1], tile)
+    f32_t = _tile_max(img["float32"][1], tile)
+    tol = float(np.quantile(f32_t[f32_t > 0], 0.8))   # float32 leaves some tiles above it
+    bits = select_bits(tol)
+    over = fast_t.view(np.int32) > bits
+    sel32 = _selected(over, w, h, tile, lanes["float32"])
+    again = _tile_max(np.where(sel32, img["float32"][1], 0), tile)
+    merged = np.where(over, again, np.maximum(fast_t, again))
+    over64 = merged.view(np.int32) > bits
+    assert over64.any() and not over64.all()
+    sel64 = _selected(over64, w, h, tile, lanes["float64"])
+    want = np.where(sel32[..., None], img["float32"][0], img["fast"][0])
+    want = np.where(sel64[..., None], img["float64"][0].astype(np.float32), want)
+    dev = shader.upload(g)
+    frames = _auto_twice(shader, dev, mats, lights, tol, kw, monkeypatch)
+    for (image, plane, reads, ran, bound), want_reads in zip(frames, (3, 1)):
+        assert "+float64 on " in ran and reads == want_reads
+        assert np.array_equal(image, want)
+        assert float(plane.max()) <= bound <= tol
+
+
+def test_auto_makes_float64_planes_only_where_needed(shader, demo):
+    """At a tolerance float32 meets, auto on a fresh G-buffer launches no float64 pass and
+    makes no float64 planes (they cost more than a frame)."""
+    g, mats, lights, _ = demo
+    dev = shader.upload(g)
+    shader.shade(dev, mats, lights, precision="auto", tolerance=2e-4, **DEMO)
+    assert "float64" not in shader.last_precision and not dev.has_planes(np.float64)

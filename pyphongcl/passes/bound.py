@@ -12,12 +12,21 @@ it is a guarantee with the figures every kernel test asserts (pyphongcl/precisio
 same launch raises the maxima of the tiles (kernels/phong.cl raise_tile_maxima), so reading
 a frame's bound costs a read of one int per tile, no pass of its own.
 
-Auto (`escalate`): the frame is shaded in the cheapest mode with its bound; the tiles whose bound
-exceeds the tolerance are shaded again, in place, in the next mode (float32, then float64): a
-GROUP_LIST build shades only the work-groups that cover those tiles (the gpu target's tiled
-build: those tiles' work-groups), writing the image and the bound there. A float64 pass over a
-float32 image stores float32 (output "float32", kernels/output.h) from the float64 planes
-(DeviceGBuffer.planes(np.float64), made once). The frame's bound is then the max over tiles.
+Auto (passes/plan.py `_escalate`): the frame is shaded in the cheapest mode with its bound; the
+tiles whose bound exceeds the tolerance are shaded again, in place, in the next mode (float32,
+then float64), writing the image and the bound there. A SELECT_TILES build shades only the
+work-items (the gpu target's tiled build: work-groups) in a tile whose maximum is above the
+tolerance (select_bits), so the passes need no host read between them:
+  region 0   the first launch's maxima     float32 pass: the tiles above in 0, raises 1
+  region 1   the float32 pass's            float64 pass: the tiles above in 1, raises 2
+  region 2   the float64 pass's
+(a tile the float32 pass did not re-shade is above in merge(0, 1) exactly where it is in 1).
+Every pass is enqueued at once where its planes are on the device already (the float32 ones
+always; the float64 ones once a frame of this G-buffer needed them: making them costs more than
+a frame); otherwise the host reads the maxima first and makes them only if a tile needs them.
+A float64 pass over a float32 image stores float32 (output "float32", kernels/output.h). The
+host then reads the regions once and merges them (merge); the frame's bound is the max over
+tiles.
 """
 
 from __future__ import annotations
@@ -45,11 +54,16 @@ class BoundPlanes:
         self.tiles_offset = self.offset + 4 * dev.plane
         self.event = None
 
+    @property
+    def n_tiles(self):
+        return self.tiles_x * self.tiles_y
+
     def zero(self, queue, wait_for=None):
-        """Enqueue zeroing the tile maxima (before a shading launch that raises them, the
-        frame's first or a re-shading pass); returns the event."""
+        """Enqueue zeroing every region of tile maxima (shading.TILE_REGIONS, before the
+        frame's first launch); returns the event."""
         return cl.enqueue_fill_buffer(queue, self.buffer, np.int32(0), self.tiles_offset,
-                                      4 * self.tiles_x * self.tiles_y, wait_for=wait_for)
+                                      4 * self.n_tiles * shading.TILE_REGIONS,
+                                      wait_for=wait_for)
 
     def done(self, event):
         """The event after which the plane and the maxima hold the frame's (its last launch)."""
@@ -77,10 +91,15 @@ class BoundPlanes:
             img = img.reshape(self.height, self.width, 3).astype(dt, copy=False)
         return img, bound.reshape(self.height, self.width)
 
-    def tile_maxima(self, queue):
-        """(tiles_y, tiles_x) float32: each tile's largest pixel bound (blocking)."""
-        out = np.empty((self.tiles_y, self.tiles_x), np.float32)
-        cl.enqueue_copy(queue, out, self.buffer, src_offset=self.tiles_offset,
+    def tile_maxima(self, queue, region=0, regions=1):
+        """(tiles_y, tiles_x) float32: each tile's largest pixel bound in region `region` (0:
+        the frame's launches'); regions=k: (k, tiles_y, tiles_x), k regions from there in
+        one read (blocking)."""
+        shape = (self.tiles_y, self.tiles_x) if regions == 1 else (regions, self.tiles_y,
+                                                                   self.tiles_x)
+        out = np.empty(shape, np.float32)
+        cl.enqueue_copy(queue, out, self.buffer,
+                        src_offset=self.tiles_offset + 4 * self.n_tiles * region,
                         wait_for=[self.event] if self.event else None, is_blocking=True)
         return out
 
@@ -89,35 +108,43 @@ class BoundPlanes:
         return float(self.tile_maxima(queue).max(initial=0.0))
 
 
-def with_bound(variant, groups=False, output=None):
-    """`variant` with the ERROR_BOUND build (and, for re-shading, a group list and an output
-    format)."""
-    fields = dict(error_bound=True, group_list=bool(groups))
+def with_bound(variant, select=False, output=None):
+    """`variant` with the ERROR_BOUND build (and, for re-shading, the selection of the tiles
+    above the tolerance and an output format)."""
+    fields = dict(error_bound=True, select_tiles=bool(select))
     if output is not None:
         fields["output"] = output
     return dataclasses.replace(variant, **fields).canonical()
 
 
-def groups_of_tiles(tiles, tiles_x, tile, width, height, lanes, tile_local):
-    """int32 work-group indices that cover the tiles `tiles` (flat indices, row-major over
-    tiles_x columns): the tiles themselves for a one-work-group-per-tile build, else the
-    groups of `lanes` consecutive pixels that hold any of their pixels."""
-    tiles = np.asarray(tiles, np.int64)
+def select_bits(tolerance):
+    """SELECT_TILES's threshold: the int bits of the largest float32 <= `tolerance`, so that
+    the kernel re-shades every tile whose float32 maximum exceeds `tolerance` (and the host,
+    comparing the same bits, knows which it did)."""
+    t = np.float32(tolerance)
+    if float(t) > tolerance:
+        t = np.nextafter(t, np.float32(0))
+    return int(np.array(t, np.float32).view(np.int32))
+
+
+def merge(tiles, again, over):
+    """The tile maxima after a re-shading pass: `again` (the pass's) where `over` (the tiles
+    it re-shaded: those before it, `tiles`, above the tolerance), else the larger of the two
+    (a work-item of a re-shaded tile may have covered some of its pixels)."""
+    return np.where(over, again, np.maximum(tiles, again))
+
+
+def select_range(over, tiles_x, tile, width, height, lanes, tile_local):
+    """(first, count): the work-items of `lanes` pixels (tile_local: the tiles) that cover
+    the rows of tiles holding every tile of `over` (a flat bool per tile, some True): a
+    SELECT_TILES launch over them misses none of its tiles."""
+    hit = np.flatnonzero(over)
+    row0, row1 = int(hit[0]) // tiles_x, int(hit[-1]) // tiles_x + 1   # rows of tiles
     if tile_local:
-        return tiles.astype(np.int32)
-    tw, th = tile
-    tx, ty = tiles % tiles_x, tiles // tiles_x
-    rows = ty[:, None] * th + np.arange(th)[None, :]           # (tiles, th)
-    ok = rows < height
-    x0 = (tx * tw)[:, None]
-    x1 = np.minimum((tx + 1) * tw, width)[:, None]
-    first = (rows * width + x0) // lanes
-    last = (rows * width + x1 - 1) // lanes
-    first, last = first[ok], last[ok]
-    # the union of the ranges [first, last]: +1 at each start, -1 after each end, summed
-    n = int(last.max(initial=-1)) + 2
-    cover = np.cumsum(np.bincount(first, minlength=n) - np.bincount(last + 1, minlength=n))
-    return np.flatnonzero(cover[:-1] > 0).astype(np.int32)
+        return row0 * tiles_x, (row1 - row0) * tiles_x
+    first = row0 * tile[1] * width // lanes
+    end = -(-min(row1 * tile[1], height) * width // lanes)
+    return first, end - first
 
 
 def next_modes(first, shader):

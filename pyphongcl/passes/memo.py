@@ -78,6 +78,9 @@ class FrameMemo:
 
     def __init__(self):
         self.hits = self.misses = 0   # tests and benchmarks read these
+        #: re-shading passes the last "auto" frame ran: the next enqueues that many at once,
+        #: before reading its bound (passes/plan.py _escalate; frames in a row are alike)
+        self.auto_passes = 0
         self._clear()
 
     def _clear(self):

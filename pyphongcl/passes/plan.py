@@ -366,43 +366,70 @@ class FramePlan:
 
     def _escalate(self, event, keep):
         """"auto": the tiles whose bound exceeds the tolerance shaded again in place in the
-        next mode (passes/bound.py), until none does; precision then says what ran. A
-        ValueError naming `tolerance` where float64 leaves a tile above it."""
-        s, q, dev, bp, part = self.shader, self.queue, self.dev, self.bound, self.parts[0]
-        passes, n_tiles = [], bp.tiles_x * bp.tiles_y
-        tiles = bp.tile_maxima(q).ravel()
-        for mode in bound_mod.next_modes(self.precision, s):
-            over = tiles > self.tolerance
-            bad = np.flatnonzero(over)
-            if not bad.size:
+        next mode (passes/bound.py), until none does; precision then says what ran. Each pass
+        selects its tiles itself (SELECT_TILES). As many as the last auto frame ran are
+        enqueued at once, where their planes are on the device already; the others only
+        where the host then finds a tile still above. A ValueError naming `tolerance` where
+        float64 leaves a tile above it."""
+        q, bp, dev = self.queue, self.bound, self.dev
+        modes = bound_mod.next_modes(self.precision, self.shader)
+        assert len(modes) < shading.TILE_REGIONS   # a region each, zeroed with the frame
+        above = bound_mod.select_bits(self.tolerance)
+        at_once = 0
+        for k, mode in enumerate(modes):
+            # a pass enqueued for nothing costs its launch (1-2% of a frame) and its host
+            # work, which competes with the kernel for the cores; a read between passes 7%
+            if k >= self.memo.auto_passes or not dev.has_planes(real_type(mode)):
                 break
-            planes = dev.planes(real_type(mode), q, [event])
-            # kept with the frame's inputs (0.25 ms a pass to choose again)
-            variant = self.memo.derived(
-                ("reshade_variant", self.inputs, mode, self.model, self.energy_conserving,
-                 self.tiled, tuple(self.tile)),
-                lambda: bound_mod.with_bound(
-                    frame_variant(s, dev, planes, self.inputs, self.model, mode,
-                                  self.energy_conserving, self.tiled, self.tile),
-                    groups=True, output="float32" if mode == "float64" else "float"))
-            groups = bound_mod.groups_of_tiles(bad, bp.tiles_x, self.tile, dev.width,
-                                               dev.height, variant.lanes, variant.tile_local)
-            lists = self._cull(part, [event], planes, variant)
-            event, part_keep = shading.enqueue(
-                s.context, q, dev, planes, part, variant, self.ambient, self.background,
-                self.out_buf, lists, self.tile, [bp.zero(q, [event])], memo=self.memo,
-                groups=groups)
-            keep += part_keep + ([lists] if lists is not None else [])
-            bp.done(event)
-            passes.append((mode, bad.size / n_tiles))
-            # the re-shaded tiles' maxima are this pass's; a tile left as it was keeps its
-            # own, raised where a work-group of a re-shaded one covered some of its pixels
-            again = bp.tile_maxima(q).ravel()
-            tiles = np.where(over, again, np.maximum(tiles, again))
+            event = self._reshade(mode, k, event, keep, above)
+            at_once += 1
+        maxima = bp.tile_maxima(q, regions=at_once + 1).reshape(at_once + 1, -1)
+        tiles, passes = maxima[0], []
+        for k, mode in enumerate(modes):
+            over = tiles.view(np.int32) > above   # the tiles this pass re-shades
+            count = np.count_nonzero(over)
+            if not count:   # none: nor does a later pass (its region stays zero)
+                break
+            if k < at_once:
+                again = maxima[k + 1]
+            else:   # its planes made now, where a tile needs them
+                event = self._reshade(mode, k, event, keep, above, over)
+                again = bp.tile_maxima(q, region=k + 1).ravel()
+            passes.append((mode, count / over.size))
+            tiles = bound_mod.merge(tiles, again, over)
         self.error_bound = worst = float(tiles.max(initial=0.0))
         if worst > self.tolerance:
             raise ValueError(f"tolerance: {self.tolerance:.3g} is below this frame's error "
                              f"bound in the most accurate mode ({worst:.3g}); raise it, or "
                              "scale the scene's intensities down")
         self.precision = bound_mod.describe(self.precision, passes)
+        self.memo.auto_passes = len(passes)
+        return event
+
+    def _reshade(self, mode, k, event, keep, above, over=None):
+        """Enqueue auto's re-shading pass `k` (0: the first) in `mode` after `event`: the
+        SELECT_TILES build shading the tiles whose maximum in region k (the pass before's)
+        is above `above` (int bits), raising region k + 1 (zeroed with the frame); launched
+        over the frame, or over the rows of the tiles `over` (the host's flat bools, where it
+        knows them). Its event."""
+        s, q, dev, bp, part = self.shader, self.queue, self.dev, self.bound, self.parts[0]
+        planes = dev.planes(real_type(mode), q, [event])
+        # kept with the frame's inputs (0.25 ms a pass to choose again)
+        variant = self.memo.derived(
+            ("reshade_variant", self.inputs, mode, self.model, self.energy_conserving,
+             self.tiled, tuple(self.tile)),
+            lambda: bound_mod.with_bound(
+                frame_variant(s, dev, planes, self.inputs, self.model, mode,
+                              self.energy_conserving, self.tiled, self.tile),
+                select=True, output="float32" if mode == "float64" else "float"))
+        items = None if over is None else bound_mod.select_range(
+            over, bp.tiles_x, self.tile, dev.width, dev.height, variant.lanes,
+            variant.tile_local)
+        lists = self._cull(part, [event], planes, variant)
+        event, part_keep = shading.enqueue(
+            s.context, q, dev, planes, part, variant, self.ambient, self.background,
+            self.out_buf, lists, self.tile, [event], memo=self.memo, tile_region=k + 1,
+            select=shading.Selection(above, region=k, items=items))
+        keep += part_keep + ([lists] if lists is not None else [])
+        bp.done(event)
         return event

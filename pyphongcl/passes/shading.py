@@ -206,11 +206,28 @@ def tiles_of(dev, tile):
     return -(-dev.width // int(tile[0])), -(-dev.height // int(tile[1]))
 
 
+#: regions of tile maxima after the bound plane, all zeroed before a frame: its launches
+#: raise region 0; "auto"'s re-shading passes (SELECT_TILES) raise regions 1 and 2
+TILE_REGIONS = 3
+
+
+@dataclasses.dataclass(frozen=True)
+class Selection:
+    """A SELECT_TILES launch (kernels/phong.cl tiles_over): `above`, the tolerance as the int
+    bits of a float32 (passes/bound.py select_bits); `region`, the tile maxima it selects by
+    (the region the pass before raised); `items`, the (first, count) work-items (TILE_LOCAL:
+    tiles) launched, None for all."""
+    above: int
+    region: int = 0
+    items: Optional[tuple[int, int]] = None
+
+
 def bound_bytes(dev, tile):
-    """Bytes that follow an ERROR_BOUND frame's image: the float32 bound plane, then the
-    int32 bits of its tile maxima (kernels/phong.cl raise_tile_maxima)."""
+    """Bytes that follow an ERROR_BOUND frame's image: the float32 bound plane, then
+    TILE_REGIONS regions of the int32 bits of its tile maxima (kernels/phong.cl
+    raise_tile_maxima)."""
     tiles_x, tiles_y = tiles_of(dev, tile)
-    return 4 * dev.plane + 4 * tiles_x * tiles_y
+    return 4 * dev.plane + 4 * TILE_REGIONS * tiles_x * tiles_y
 
 
 def split(inputs, max_lights, const_bytes=None, itemsize=4):
@@ -244,15 +261,15 @@ def split(inputs, max_lights, const_bytes=None, itemsize=4):
 
 def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, out,
             tile_lists=None, tile=(16, 16), wait_for=None, accumulate=False, memo=None,
-            groups=None):
+            tile_region=0, select=None):
     """Enqueue kernels/phong.cl into the buffer `out`; returns (event, per-frame buffers that
     must stay alive until the event completes). accumulate: add these lights' light to `out`
     (a later part of a frame split by `split`) instead of writing the whole colour; only for
     variant.output "float" (an encoded store cannot be added to). memo: a FrameMemo
     (passes/memo.py) that keeps the packed lights and table of these inputs across frames.
     With variant.error_bound `out` holds the float32 bound plane after the image
-    (bound_bytes). groups: int32 indices of the work-groups to shade (variant.group_list; the
-    gpu tiled build: tiles), else all."""
+    (bound_bytes). tile_region: the region of tile maxima (0 .. TILE_REGIONS - 1) the
+    ERROR_BOUND build raises; select: the SELECT_TILES build's Selection."""
     if accumulate and variant.output != "float":
         raise ValueError(f"accumulate: a {variant.output!r} image cannot be added to; shade "
                          "split frames in float and encode them (enqueue_encode)")
@@ -311,22 +328,24 @@ def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, o
     tiled = tile_lists is not None
     local_tiles = tiled and variant.tile_local
     n_groups = dev.plane // variant.lanes
+    tiles_x, tiles_y = tiles_of(dev, tile)
     uniforms = SHADE_UNIFORMS.pack(
         real, n_groups=n_groups, plane=dev.plane, width=dev.width, height=dev.height,
         npix=dev.npix, n_materials=n_materials, n_point=n_point, n_dir=n_dir,
         n_ranged=n_ranged, n_shadow=n_shadow, n_shadow_faces=n_faces, tile_w=tile[0],
-        tile_h=tile[1], tiles_x=tiles_of(dev, tile)[0],
+        tile_h=tile[1], tiles_x=tiles_x,
         tile_capacity=tile_lists.capacity if tiled else 0,
         n_spheres=tile_lists.n_spheres if local_tiles else 0,
-        accumulate=int(bool(accumulate)), ambient=ambient, background=background,
+        accumulate=int(bool(accumulate)),
+        tile_region=int(tile_region) * tiles_x * tiles_y,
+        select_above=select.above if select else 0,
+        select_region=select.region * tiles_x * tiles_y if select else 0,
+        select_first=select.items[0] if select and select.items else 0,
+        ambient=ambient, background=background,
         camera=dev.camera_relative)
     # kept by value: with the memo, a frame like the last one uploads nothing (a blocking
     # upload would also wait here for the culling passes enqueued before)
-    if groups is not None:   # the group list after the record (kernels/phong.cl GROUP_LIST)
-        listed = np.concatenate([[len(groups)], groups]).astype(np.int32)
-        uniforms = np.concatenate([uniforms.view(np.uint8), listed.view(np.uint8)])
-        uniform_buf, evt = pool.upload(queue, uniforms)
-    elif memo is None:
+    if memo is None:
         uniform_buf, evt = pool.upload(queue, uniforms)
     else:
         uniform_buf, evt = memo.upload(
@@ -343,20 +362,19 @@ def enqueue(context, queue, dev, planes, inputs, variant, ambient, background, o
         tile_count=dummy, tile_list=dummy, spheres=dummy, tile_valid=dummy,
         shadow_faces_i=faces_i, shadow_depth=depth)
     kernel = _cl.kernel(context, variant.spec(), "shade")
-    work_items, local = n_groups, None
+    items = select.items if select else None
+    work_items, local = n_groups if items is None else items[1], None
     if local_tiles:
         # one work-group per tile, one work-item per pixel of the tile
         local = tile[0] * tile[1]
-        work_items = (tile_lists.tiles_x * tile_lists.tiles_y if groups is None
-                      else len(groups)) * local
+        work_items = (tile_lists.tiles_x * tile_lists.tiles_y if items is None
+                      else items[1]) * local
         args.update(tile_count=tile_lists.counts, spheres=tile_lists.spheres,
                     tile_valid=tile_lists.valid)
         waits += tile_lists.events
     elif tiled:
         args.update(tile_count=tile_lists.counts, tile_list=tile_lists.lists)
         waits += tile_lists.events[-1:]
-    if groups is not None and not local_tiles:
-        work_items = len(groups)
     event = kernel(queue, work_items, wait_for=[w for w in waits if w is not None],
                    local=local, **args)
     if tile_lists is not None and variant.tile_local:

@@ -123,6 +123,10 @@ class DeviceGBuffer:
                 self._first = self._planes[dtype]
         return self._planes[dtype]
 
+    def has_planes(self, dtype: npt.DTypeLike) -> bool:
+        """Whether the planes of real type `dtype` are made already (planes() is then free)."""
+        return np.dtype(dtype) in self._planes
+
     def _found(self) -> DevicePlanes:
         # the planes made first; None only before any planes are made (upload makes its
         # planes at once), where reading a finding fails as before, on None
