@@ -56,6 +56,7 @@ import pyopencl as cl
 import pyopencl.tools as cl_tools
 
 from . import cache
+from . import device as device_mod
 
 _log = logging.getLogger("pyphongcl.build")
 #: set to 1 to see the compiler's warnings and every non-empty build log (module docstring)
@@ -323,8 +324,10 @@ def build(context, device, spec, text):
         prg = _quiet_build(cl.Program(context, text), build_options,
                            cache_dir=str(cache.pyopencl_dir()))
     except cl.RuntimeError as exc:
+        fix = (f"\n(the driver's LLVM does not know this CPU: {device_mod.UNKNOWN_CPU_FIX})"
+               if "unknown target CPU" in str(exc) else "")
         raise RuntimeError(f"building kernels/{spec.source} with "
-                           f"{' '.join(options)} failed:\n{exc}") from exc
+                           f"{' '.join(options)} failed:\n{exc}{fix}") from exc
     _log_build(prg, device, spec, options, quiet)
     if binaries is not None:
         binaries[0].record_entry(binaries[1], label)

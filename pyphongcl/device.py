@@ -11,7 +11,8 @@ their platform's order. `PYPHONGCL_DEVICE` selects one:
                                 device name" contains the text (case-insensitive), else the
                                 first that contains each of its words
 
-Unset, the first GPU is taken, else the first CPU, else the first device.
+Unset, the first GPU is taken, else the first CPU, else the first device, skipping a device
+that cannot compile (`cannot_compile`: a PoCL whose LLVM does not know the host CPU).
 
 Target: the kernels come in two shapes (pyphongcl/variants.py). "cpu": 16 pixels per
 work-item in explicit vector registers, for PoCL-like CPU devices whose vectoriser skips
@@ -88,6 +89,45 @@ def platform_sort_key(name: str, version: str) -> tuple[str, tuple[int, ...], st
     return (name.strip().lower(), _version_key(version), version)
 
 
+#: The one failure known to stop every build on a device that lists itself: PoCL's CPU device
+#: passes LLVM's name of the host CPU to clang as -target-cpu, and where its LLVM predates the
+#: CPU (PoCL 3.0 from PyPI has LLVM 14: AMD Zen 4 and 5, family 25 model 0x10+ and 26) the
+#: name is "generic", which clang rejects ("unknown target CPU 'generic'"). Its version
+#: string shows the name ("HSTR: pthread-x86_64-unknown-linux-gnu-generic"); Debian's PoCL
+#: packages tie the target to the kernel library's CPU instead, so they build there.
+UNKNOWN_CPU_FIX = ("install a PoCL whose LLVM knows this CPU, or one that falls back to a "
+                   "known one, e.g. Debian's or Ubuntu's `apt install pocl-opencl-icd` "
+                   "(pyphongcl then picks it), or choose another device with " + ENV_VAR)
+_BUILDS: dict[tuple[str, str, str], bool] = {}
+
+
+def cannot_compile(entry: DeviceEntry) -> str | None:
+    """Why `entry`'s device cannot build pyphongcl's kernels, or None. Checked (by building an
+    empty kernel, once a process) only for a PoCL device whose version names its CPU
+    "generic": see UNKNOWN_CPU_FIX."""
+    version = str(getattr(entry.device, "version", "")).strip()
+    if "pocl" not in entry.platform.version.lower() or not version.endswith("-generic"):
+        return None
+    key = (entry.platform.version, entry.device.name, version)
+    if key not in _BUILDS:
+        _BUILDS[key] = _builds(entry.device)
+    if _BUILDS[key]:
+        return None
+    pocl = re.search(r"PoCL \S+", entry.platform.version, re.IGNORECASE)
+    llvm = re.search(r"LLVM [\d.]+", entry.platform.version)
+    return (f"{pocl.group(0) if pocl else 'this PoCL'}{f' ({llvm.group(0)})' if llvm else ''}"
+            f" does not know this CPU (it names it 'generic') and cannot compile for it: "
+            f"{UNKNOWN_CPU_FIX}")
+
+
+def _builds(device: cl.Device) -> bool:
+    try:
+        cl.Program(cl.Context([device]), "__kernel void probe(void) {}").build()
+    except cl.Error:
+        return False
+    return True
+
+
 def list_devices() -> list[DeviceEntry]:
     """Every OpenCL device, as DeviceEntry, in pyphongcl's deterministic order."""
     try:
@@ -111,12 +151,28 @@ def select(entries: Sequence[DeviceEntry], spec: str | None) -> DeviceEntry:
         raise RuntimeError("no OpenCL device found: install a driver, e.g. "
                            "`pip install 'pyphongcl[pocl]'` for the PoCL CPU device")
     if spec is None or not spec.strip():
+        usable = [e for e in entries if cannot_compile(e) is None]
+        if not usable:
+            raise RuntimeError("no OpenCL device here can compile: "
+                               + "; ".join(f"{e.platform_index}:{e.device_index} "
+                                           f"{cannot_compile(e)}" for e in entries))
         for kind in ("gpu", "cpu"):
-            for e in entries:
+            for e in usable:
                 if e.kind == kind:
                     return e
-        return entries[0]
-    spec = spec.strip()
+        return usable[0]
+    return _usable(_match(entries, spec.strip()))
+
+
+def _usable(entry: DeviceEntry) -> DeviceEntry:
+    why = cannot_compile(entry)
+    if why is not None:
+        raise RuntimeError(f"OpenCL device {entry.platform_index}:{entry.device_index} "
+                           f"({entry.description}): {why}")
+    return entry
+
+
+def _match(entries: Sequence[DeviceEntry], spec: str) -> DeviceEntry:
     m = re.fullmatch(r"(\d+)(?::(\d+))?", spec)
     if m:
         pi, di = int(m.group(1)), int(m.group(2) or 0)
@@ -124,9 +180,9 @@ def select(entries: Sequence[DeviceEntry], spec: str | None) -> DeviceEntry:
             if (e.platform_index, e.device_index) == (pi, di):
                 return e
     elif spec.lower() in ("gpu", "cpu", "accelerator"):
-        for e in entries:
-            if e.kind == spec.lower():
-                return e
+        kind = [e for e in entries if e.kind == spec.lower()]
+        if kind:   # the first that compiles, else the first (its reason then raised)
+            return next((e for e in kind if cannot_compile(e) is None), kind[0])
     else:
         phrase, words = " ".join(spec.lower().split()), spec.lower().split()
         for match in (lambda d: phrase in d, lambda d: all(w in d for w in words)):
@@ -159,9 +215,10 @@ def describe_devices(spec: str | None = None) -> str:
     for e in entries:
         mark = "*" if chosen is not None and e == chosen else " "
         fp64 = "fp64" if "cl_khr_fp64" in e.device.extensions else "no-fp64"
+        why = cannot_compile(e)
         lines.append(f"{mark} {e.platform_index}:{e.device_index}  [{e.kind}, "
                      f"{e.device.max_compute_units} CU, {fp64}, target {target_for(e.device)}]  "
-                     f"{e.description}")
+                     f"{e.description}" + ("" if why is None else f"\n      cannot compile: {why}"))
     if not entries:
         lines.append("no OpenCL device found")
     lines.append(f"{ENV_VAR}={spec!r}" if spec else f"{ENV_VAR} unset: first GPU, else first CPU")
@@ -171,13 +228,25 @@ def describe_devices(spec: str | None = None) -> str:
 def queue_for(device: DeviceSpec) -> tuple[cl.Context, cl.CommandQueue]:
     """(context, queue) of Shader(device=...)."""
     if isinstance(device, cl.CommandQueue):
+        _check_given(device.device)
         return device.context, device
     if isinstance(device, cl.Context):
+        _check_given(device.devices[0])
         return device, cl.CommandQueue(device)
     if device is None or isinstance(device, str):
         device = choose_device(device)
     elif not isinstance(device, cl.Device):
         raise TypeError(f"device: expected None, a selection string, or a pyopencl "
                         f"Device, Context or CommandQueue, got {type(device).__name__}")
+    else:
+        _check_given(device)
     context = cl.Context([device])
     return context, cl.CommandQueue(context)
+
+
+def _check_given(device: cl.Device) -> None:
+    """A device the caller handed over: its `cannot_compile` reason as a ValueError."""
+    entry = DeviceEntry(-1, -1, device.platform, device)
+    why = cannot_compile(entry)
+    if why is not None:
+        raise ValueError(f"device: {entry.description}: {why}")

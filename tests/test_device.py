@@ -12,12 +12,15 @@ from pyphongcl import device as dm
 
 
 def fake(platforms):
-    """DeviceEntry list as list_devices builds it, from (name, version, [(dev, type)])."""
+    """DeviceEntry list as list_devices builds it, from (name, version, [(dev, type)]) or
+    (name, version, [(dev, type, device version)])."""
     plats = []
     for name, version, devs in platforms:
         p = SimpleNamespace(name=name, version=version)
-        p.devices = [SimpleNamespace(name=d, type=t, platform=p, extensions="cl_khr_fp64",
-                                     max_compute_units=2) for d, t in devs]
+        p.devices = [SimpleNamespace(name=d[0], type=d[1], platform=p, extensions="cl_khr_fp64",
+                                     max_compute_units=2,
+                                     version=d[2] if len(d) > 2 else "OpenCL 3.0")
+                     for d in devs]
         plats.append(p)
     ordered = sorted(plats, key=lambda p: dm.platform_sort_key(p.name, p.version))
     return [dm.DeviceEntry(pi, di, p, d) for pi, p in enumerate(ordered)
@@ -64,7 +67,7 @@ def test_no_devices_at_all():
 
 
 def test_real_listing_and_env(monkeypatch):
-    entries = dm.list_devices()
+    entries = [e for e in dm.list_devices() if dm.cannot_compile(e) is None]
     assert entries, "tests need an OpenCL device (pip install '.[pocl]')"
     monkeypatch.setenv(dm.ENV_VAR, f"{entries[-1].platform_index}:{entries[-1].device_index}")
     assert dm.choose_device() == entries[-1].device
@@ -93,3 +96,48 @@ def test_listing_shows_each_device_target():
     text = dm.describe_devices()
     for e in dm.list_devices():
         assert f"target {dm.target_for(e.device)}]" in text
+
+
+GENERIC = "OpenCL 3.0 PoCL HSTR: pthread-x86_64-unknown-linux-gnu-generic"
+BROKEN = [("Portable Computing Language", "OpenCL 3.0 PoCL 3.0-rc2 Linux, LLVM 14.0.6",
+           [("cpu-old", CPU, GENERIC)]),
+          ("Portable Computing Language", "OpenCL 3.0 PoCL 2.0 Linux", [("cpu-b", CPU)])]
+
+
+@pytest.fixture
+def no_generic_builds(monkeypatch):
+    """A PoCL that names its CPU 'generic' fails the probe build, as PoCL 3.0 (LLVM 14) does
+    on AMD Zen 4 and 5; every probe it makes recorded."""
+    probes = []
+    monkeypatch.setattr(dm, "_BUILDS", {})
+    monkeypatch.setattr(dm, "_builds", lambda device: probes.append(device.name) or False)
+    return probes
+
+
+def test_a_pocl_that_cannot_compile_for_this_cpu_is_skipped(no_generic_builds):
+    entries = fake(BROKEN)
+    assert [e.device.name for e in entries] == ["cpu-old", "cpu-b"]   # 3.0 sorts first
+    assert dm.select(entries, None).device.name == "cpu-b"
+    assert dm.select(entries, "cpu").device.name == "cpu-b"
+    assert dm.select(entries, "1:0").device.name == "cpu-b"
+    assert no_generic_builds == ["cpu-old"]   # probed once, and only the suspect device
+    with pytest.raises(RuntimeError, match=r"0:0 .*PoCL 3.0-rc2 \(LLVM 14.0.6\) does not know "
+                       r"this CPU.*apt install pocl-opencl-icd"):
+        dm.select(entries, "pocl 3.0")
+    with pytest.raises(RuntimeError, match="no OpenCL device here can compile"):
+        dm.select(entries[:1], None)
+
+
+def test_a_generic_pocl_that_builds_is_kept(monkeypatch):
+    monkeypatch.setattr(dm, "_BUILDS", {})
+    monkeypatch.setattr(dm, "_builds", lambda device: True)
+    assert dm.select(fake(BROKEN), None).device.name == "cpu-old"
+    assert dm.cannot_compile(fake(BROKEN)[0]) is None
+
+
+def test_the_real_devices_probe_builds():
+    """On this machine: every device the default rule may pick builds the empty kernel (the
+    probe is real, not only its suspicion)."""
+    for e in dm.list_devices():
+        if dm.cannot_compile(e) is None and e.kind == "cpu":
+            assert dm._builds(e.device)

@@ -201,14 +201,22 @@ def _srgb_decode_exact(c):
     return c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4
 
 
+def _same_formula(actual, desired):
+    """Equal to the last bit, but for the power: NumPy's float64 ** on AVX-512 hosts (its
+    SIMD pow) is within 1 ulp and not always Python's (libm's) rounding."""
+    desired = np.asarray(desired)
+    linear = desired * 12.92 <= 0.04045
+    np.testing.assert_array_equal(actual[linear], desired[linear])
+    np.testing.assert_array_max_ulp(actual, desired, maxulp=1)
+
+
 def test_srgb_to_linear_is_the_iec_formula():
     x = np.linspace(-0.1, 1.2, 1301)
-    np.testing.assert_array_equal(pp.srgb_to_linear(x), [_srgb_decode_exact(c) for c in x])
+    _same_formula(pp.srgb_to_linear(x), [_srgb_decode_exact(c) for c in x])
     u8 = np.arange(256, dtype=np.uint8)
-    np.testing.assert_array_equal(pp.srgb_to_linear(u8), [_srgb_decode_exact(k / 255) for k in range(256)])
+    _same_formula(pp.srgb_to_linear(u8), [_srgb_decode_exact(k / 255) for k in range(256)])
     u16 = np.array([0, 1, 2650, 2651, 32768, 65535], np.uint16)
-    np.testing.assert_array_equal(pp.srgb_to_linear(u16),
-                                  [_srgb_decode_exact(int(k) / 65535) for k in u16])
+    _same_formula(pp.srgb_to_linear(u16), [_srgb_decode_exact(int(k) / 65535) for k in u16])
     assert pp.srgb_to_linear(np.uint8(255)) == 1.0 and pp.srgb_to_linear(0.0) == 0.0
     # known value: sRGB 0.5 is 21.404% linear; 8-bit 128 is 21.586%
     assert abs(pp.srgb_to_linear(0.5) - 0.214041140) < 1e-9
