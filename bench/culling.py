@@ -293,8 +293,8 @@ def spread(values):
 
 
 def ispc_main(args, shader):
-    peer = Path(args.ispc)
-    binary = Path(args.ispc_binary) if args.ispc_binary else peer / "deferred_shading"
+    peer = Path(args.ispc).resolve()   # ISPC runs in a folder of its own (it writes images)
+    binary = (Path(args.ispc_binary) if args.ispc_binary else peer / "deferred_shading").resolve()
     if not binary.is_file():
         raise SystemExit(f"bench.culling --ispc: no ISPC binary at {binary}")
     mhz, mhz_from = (args.tsc_mhz, "--tsc-mhz") if args.tsc_mhz else tsc_mhz()

@@ -31,6 +31,40 @@ __kernel void resolve_ids(__global const int *src, const int has_src, const int 
     group_counters(scratch, 0, 0, id < 0 && i < npix, id, counters);
 }
 
+/* Bits of the input and output reals. PoCL calls isfinite, ilogb, ldexp and fmax out of line
+ * (a call per value, and a loop with calls is not vectorised): on the bits the planarize loop
+ * has none (960x600 normals, float64 in: 8.6 -> see the performance page). */
+#if defined(INPUT_FLOAT64)
+typedef long in_bits;
+#define IN_BITS(x) as_long(x)
+#define IN_REAL(b) as_double(b)
+#define IN_SHIFT 52
+#define IN_BIAS 1023L
+#else
+typedef int in_bits;
+#define IN_BITS(x) as_int(x)
+#define IN_REAL(b) as_float(b)
+#define IN_SHIFT 23
+#define IN_BIAS 127
+#endif
+#define IN_EXP(x) ((IN_BITS(x) >> IN_SHIFT) & (2 * IN_BIAS + 1))   /* biased; all ones: inf/NaN */
+#if defined(PRECISION_FLOAT64)
+#define REAL_FINITE(x) ((as_long(x) & 0x7ff0000000000000L) != 0x7ff0000000000000L)
+#else
+#define REAL_FINITE(x) ((as_int(x) & 0x7f800000) != 0x7f800000)
+#endif
+
+/* w / 2^ilogb(m), exactly as ldexp(w, -ilogb(m)) (m > 0 finite, the largest |w| of the pixel):
+ * a product with the power of two itself where 2^-e is a normal number (the result is then
+ * the correctly rounded one ldexp gives), else (m subnormal, or m >= 2^IN_BIAS) ldexp */
+static inline in_real scale_down(in_real w, in_real m)
+{
+    const in_bits b = IN_EXP(m);
+    if (b >= 1 && b <= 2 * IN_BIAS - 1)
+        return w * IN_REAL((in_bits)(2 * IN_BIAS - b) << IN_SHIFT);
+    return ldexp(w, -ilogb(m));
+}
+
 /* C channels per pixel -> C planes, minus `origin` (positions only, else 0). scale_pow2: divide
  * each pixel's vector by a power of two, exactly, so that its largest component is in [1, 2):
  * |v|^2 can then neither under- nor overflow in the shading kernel (normals of length 1e-20
@@ -51,7 +85,7 @@ __kernel void planarize(__global const in_real *src, const int channels, const i
         int finite = 1, negative = 0, positive = 0;
         for (int c = 0; c < channels; ++c) {
             in_real x = src[i * channels + c];
-            finite &= isfinite(x);
+            finite &= IN_EXP(x) != 2 * IN_BIAS + 1;
             negative |= x < 0;
             positive |= x > 0;
             w[c] = x - origin[c];
@@ -59,16 +93,18 @@ __kernel void planarize(__global const in_real *src, const int channels, const i
         /* scaled in the input type, before the rounding to real: a float64 normal of
          * length 1e300 still becomes a finite float32 direction */
         if (scale_pow2 && finite) {
-            in_real m = fmax(fabs(w[0]), fmax(fabs(w[1]), fabs(w[2])));
-            if (m > 0) {
-                int e = ilogb(m);
-                for (int c = 0; c < channels; ++c) w[c] = ldexp(w[c], -e);
+            in_real m = 0;
+            for (int c = 0; c < channels; ++c) {
+                const in_real a = w[c] < 0 ? -w[c] : w[c];
+                m = a > m ? a : m;
             }
+            if (m > 0)
+                for (int c = 0; c < channels; ++c) w[c] = scale_down(w[c], m);
         }
         /* a finite input beyond the real range becomes inf here: counted as non-finite */
         for (int c = 0; c < channels; ++c) {
             v[c] = (real)w[c];
-            finite &= isfinite(v[c]);
+            finite &= REAL_FINITE(v[c]);
         }
         if (!finite) {
             bad[i] = 1;
@@ -84,8 +120,10 @@ __kernel void planarize(__global const in_real *src, const int channels, const i
             }
             any_positive = positive;
             if (finite)
-                for (int c = 0; c < channels; ++c)
-                    max_bits = max(max_bits, as_int((float)fabs(v[c])));
+                for (int c = 0; c < channels; ++c) {   /* |v| as float32, its bits */
+                    const int bits = as_int((float)v[c]) & 0x7fffffff;
+                    max_bits = bits > max_bits ? bits : max_bits;
+                }
         }
     }
     if (i < plane)

@@ -151,16 +151,14 @@ def select(entries: Sequence[DeviceEntry], spec: str | None) -> DeviceEntry:
         raise RuntimeError("no OpenCL device found: install a driver, e.g. "
                            "`pip install 'pyphongcl[pocl]'` for the PoCL CPU device")
     if spec is None or not spec.strip():
-        usable = [e for e in entries if cannot_compile(e) is None]
-        if not usable:
-            raise RuntimeError("no OpenCL device here can compile: "
-                               + "; ".join(f"{e.platform_index}:{e.device_index} "
-                                           f"{cannot_compile(e)}" for e in entries))
-        for kind in ("gpu", "cpu"):
-            for e in usable:
-                if e.kind == kind:
+        # in order of preference, so that only the candidates before the choice are probed
+        for pick in (lambda e: e.kind == "gpu", lambda e: e.kind == "cpu", lambda e: True):
+            for e in entries:
+                if pick(e) and cannot_compile(e) is None:
                     return e
-        return usable[0]
+        raise RuntimeError("no OpenCL device here can compile: "
+                           + "; ".join(f"{e.platform_index}:{e.device_index} "
+                                       f"{cannot_compile(e)}" for e in entries))
     return _usable(_match(entries, spec.strip()))
 
 

@@ -39,6 +39,7 @@ directional light), a mesh's bounding box (mesh_lights), a G-buffer's valid posi
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 
@@ -378,11 +379,26 @@ def read_gbuffer_for_command(path, layer=None, material="auto", camera_position=
 # ---------------------------------------------------------------------------------------------
 # shade and write
 # ---------------------------------------------------------------------------------------------
-def shade_with_options(shader, gbuf, materials, lights, options, tolerance=None):
+def device_output(path, options, exposure=0.0, tonemap="clamp"):
+    """The `output=` of shade whose image write() puts in `path` as it is: "srgb8" or
+    "linear8" (options' encoding) for an 8-bit file with no exposure or tone map, in the fast
+    and float32 modes, whose float32 images the device encodes to exactly the host's bytes
+    (docs/output.md); else "float" (float64 and "auto" images are encoded on the host: the
+    device would round a float64 image to float32 first, and "auto" would choose its mode
+    a priori)."""
+    if (Path(path).suffix.lower() in io.EIGHT_BIT_SUFFIXES and exposure == 0.0
+            and tonemap == "clamp" and options.precision in ("fast", "float32")):
+        return "linear8" if options.encoding == "linear" else "srgb8"
+    return "float"
+
+
+def shade_with_options(shader, gbuf, materials, lights, options, tolerance=None,
+                       output="float"):
     """shader.shade with a frame's options: the (H, W, 3) image; `options`: a Shading (or an
     object with its attributes, such as a sequence's SceneData). materials None: the default
     material for every pixel. (The NumPy float64 shading is pyphongcl.reference.shade.)
-    tolerance: precision "auto"'s largest error (None: Shader.shade's default).
+    tolerance: precision "auto"'s largest error (None: Shader.shade's default); output: as
+    Shader.shade's (device_output).
     Several materials for a G-buffer file without a material index pass are a ValueError
     (GBuffer.check_materials)."""
     check = getattr(gbuf, "check_materials", None)
@@ -392,7 +408,7 @@ def shade_with_options(shader, gbuf, materials, lights, options, tolerance=None)
     return shader.shade(gbuf, materials, lights, ambient_light=options.ambient_light,
                         model=options.model, precision=options.precision,
                         background=options.background,
-                        energy_conserving=options.energy_conserving, **extra)
+                        energy_conserving=options.energy_conserving, output=output, **extra)
 
 
 def describe_precision(shader, options, tolerance=None):

@@ -128,6 +128,14 @@ def test_a_pocl_that_cannot_compile_for_this_cpu_is_skipped(no_generic_builds):
         dm.select(entries[:1], None)
 
 
+def test_the_default_choice_probes_no_device_after_it(no_generic_builds):
+    entries = fake(BROKEN[1:] + [
+        ("Portable Computing Language", "OpenCL 3.0 PoCL 1.0 Linux", [("cpu-old", CPU, GENERIC)])])
+    assert [e.device.name for e in entries] == ["cpu-b", "cpu-old"]
+    assert dm.select(entries, None).device.name == "cpu-b"
+    assert no_generic_builds == []
+
+
 def test_a_generic_pocl_that_builds_is_kept(monkeypatch):
     monkeypatch.setattr(dm, "_BUILDS", {})
     monkeypatch.setattr(dm, "_builds", lambda device: True)

@@ -151,7 +151,9 @@ def test_normal_lengths(shader, precision):
     m = pp.Material(ambient=(0.1, 0.1, 0.1), diffuse=(0.6, 0.6, 0.6), specular=(0.5, 0.5, 0.5),
                     shininess=20)
     ref = shader.shade(pixels(unit, V), m, lights, ambient_light=(1, 1, 1), precision=precision)
-    for scale in (1e-20, 1e-30, 1e20, 1e30):
+    # float64 normals beyond float32's range are scaled in float64 on the device, before the
+    # rounding (1e-310: a subnormal largest component; 1.7e308: one past 2^1023, both ldexp)
+    for scale in (1e-20, 1e-30, 1e20, 1e30, 1e-300, 1e300, 1e-310, 1.7e308):
         img = shader.shade(pixels(unit * scale, V), m, lights, ambient_light=(1, 1, 1),
                            precision=precision)
         assert_close(img, ref, precision, 20, what=f"|N| = {scale}")

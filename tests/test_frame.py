@@ -240,3 +240,17 @@ def test_tone_options_reach_write_image(tmp_path, monkeypatch):
                      "--tonemap", "reinhard", "--alpha"]) == 0
     assert calls[-1]["tonemap"] == "reinhard" and "exposure" not in calls[-1]
     np.testing.assert_array_equal(calls[-1]["alpha"], gbuf.valid_mask().astype(np.float32))
+
+
+@pytest.mark.parametrize("path, precision, encoding, tone, output", [
+    ("a.png", "fast", "srgb", {}, "srgb8"),
+    ("a.TIF", "float32", "linear", {}, "linear8"),
+    ("a.png", "float64", "srgb", {}, "float"),       # the device would round to float32 first
+    ("a.png", "auto", "srgb", {}, "float"),          # encoded outputs take auto's a-priori mode
+    ("a.exr", "fast", "srgb", {}, "float"),
+    ("a.png", "fast", "srgb", {"exposure": 0.5}, "float"),
+    ("a.png", "fast", "srgb", {"tonemap": "reinhard"}, "float")])
+def test_device_output_only_where_it_is_the_host_encoding(path, precision, encoding, tone,
+                                                          output):
+    options = frame.shading({}, precision=precision, linear=encoding == "linear")
+    assert frame.device_output(path, options, **tone) == output

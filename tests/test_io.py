@@ -837,3 +837,34 @@ def test_unsupported_suffix_lists_every_suffix_that_works(tmp_path):
         back = read_image(path)
         assert back.shape[:2] == (H, W)
         assert abs(float(back[..., :3].mean()) - (0.5 if ext == ".exr" else 188 / 255)) < 0.02
+
+
+def test_uint8_image_is_written_as_its_bytes(tmp_path):
+    """An image the device encoded (output="srgb8" / "linear8") goes to an 8-bit file as it is:
+    the same file as the float image's host encoding; never through the curve again."""
+    shader = pp.Shader()
+    g, mats, lights, _ = pp.scene.demo_scene(64, 40, lights=4)
+    img = shader.shade(g, mats, lights)
+    for output, encoding in (("srgb8", "srgb"), ("linear8", "linear")):
+        img8 = shader.shade(g, mats, lights, output=output)
+        for alpha in (None, g.valid_mask()):
+            write_image(tmp_path / "host.png", img, encoding=encoding, alpha=alpha)
+            write_image(tmp_path / "dev.png", img8, encoding=encoding, alpha=alpha)
+            host, dev = read_image(tmp_path / "host.png"), read_image(tmp_path / "dev.png")
+            assert host.shape[2] == (3 if alpha is None else 4)
+            np.testing.assert_array_equal(dev, host)
+    rgba = np.concatenate([img8, np.full(img8.shape[:2] + (1,), 128, np.uint8)], axis=-1)
+    write_image(tmp_path / "rgba.png", rgba)
+    np.testing.assert_array_equal(np.round(read_image(tmp_path / "rgba.png") * 255), rgba)
+
+
+@pytest.mark.parametrize("name, kw, match", [
+    ("a.exr", {}, "image: a.exr: a uint8 image holds encoded"),
+    ("a.png", {"exposure": 1.0}, "exposure: a uint8 image is encoded already"),
+    ("a.png", {"tonemap": "aces"}, "tonemap: a uint8 image is encoded already"),
+    ("a.png", {"aovs": {"depth": np.zeros((2, 3))}}, "aovs: a.png"),
+    ("a.jpg", {"alpha": np.ones((2, 3))}, "alpha: a.jpg: JPEG has no alpha")])
+def test_uint8_image_errors(tmp_path, name, kw, match):
+    with pytest.raises(ValueError, match=match):
+        write_image(tmp_path / name, np.zeros((2, 3, 3), np.uint8), **kw)
+    assert not (tmp_path / name).exists()

@@ -86,7 +86,11 @@ def _shade_and_write(args, shader, gbuf, materials, lights, options, steps, t0, 
     """`what`: the scene, its materials and lights as the summary line says them."""
     steps.step("shade")
     tolerance = frame.check_tolerance(args.precision, args.tolerance)
-    img = frame.shade_with_options(shader, gbuf, materials, lights, options, tolerance)
+    # an 8-bit file's bytes from the device where they are exactly the host's (3.5x less to
+    # read back, and no host sRGB curve: ~10-35 ms of a 960x600 render)
+    img = frame.shade_with_options(shader, gbuf, materials, lights, options, tolerance,
+                                   output=frame.device_output(args.output, options,
+                                                              args.exposure, args.tonemap))
     steps.step("write")
     frame.write(args.output, img, options, exposure=args.exposure, tonemap=args.tonemap,
                 alpha=frame.coverage(gbuf) if args.alpha else None)

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..color import linear_to_srgb, to_rgb8
-from ..tonemap import tone_map
+from ..tonemap import check_exposure, check_tonemap, tone_map
 from .oiio_files import _exr_spec, _oiio, _write_atomic
 
 #: the 8-bit formats write_image writes (every other suffix but .exr is refused)
@@ -80,6 +80,10 @@ def write_image(path: str | os.PathLike, image: ArrayLike, *, encoding: str = "s
     e.g. aovs={"depth": d, "albedo": kd} adds depth.V, albedo.R, albedo.G, albedo.B. AOVs are
     written as given (no exposure, tone map or clamp). Giving aovs for an 8-bit format raises
     ValueError (it cannot hold them).
+    A uint8 image holds 8-bit values already encoded (`shade(..., output="srgb8")`, or
+    "linear8" with encoding="linear", which here only tags the file): written as they are, to
+    8-bit formats only, with no exposure or tone map (a ValueError naming them, or the image
+    for .exr); alpha= is stored as above.
     Errors name the argument (image, encoding, exposure, tonemap, alpha, aovs, path).
     The file is written to a temporary name and renamed, so it is never left truncated.
     """
@@ -90,6 +94,8 @@ def write_image(path: str | os.PathLike, image: ArrayLike, *, encoding: str = "s
     if encoding not in ("srgb", "linear"):
         raise ValueError(f"encoding: expected 'srgb' or 'linear', got {encoding!r}")
     ext = check_suffix(path)
+    if img.dtype == np.uint8:
+        return _write_encoded(path, ext, img, encoding, exposure, tonemap, alpha, aovs)
     colour = tone_map(img[..., :3], tonemap, exposure)
     if alpha is not None:
         a = _coverage(alpha, img.shape)
@@ -100,10 +106,7 @@ def write_image(path: str | os.PathLike, image: ArrayLike, *, encoding: str = "s
         a = img[..., 3]
     else:
         a = None
-    if a is not None and ext in (".jpg", ".jpeg"):
-        what = "alpha" if alpha is not None else "image"
-        raise ValueError(f"{what}: {path.name}: JPEG has no alpha channel; write .png, .tif "
-                         f"or .exr, or drop the alpha")
+    _no_jpeg_alpha(path, ext, a is not None, alpha is not None)
     oiio = _oiio()
     if ext == ".exr":
         fmt = "half" if half else "float"
@@ -140,6 +143,42 @@ def write_image(path: str | os.PathLike, image: ArrayLike, *, encoding: str = "s
         spec = _exr_spec(oiio, names, formats, img.shape[:2])
         pixels = np.ascontiguousarray(np.stack(planes, axis=-1), dtype=np.float32)
     _write_atomic(oiio, path, spec, np.ascontiguousarray(pixels))
+    return path
+
+
+def _no_jpeg_alpha(path, ext, has_alpha, from_argument):
+    if has_alpha and ext in (".jpg", ".jpeg"):
+        raise ValueError(f"{'alpha' if from_argument else 'image'}: {path.name}: JPEG has no "
+                         "alpha channel; write .png, .tif or .exr, or drop the alpha")
+
+
+def _write_encoded(path, ext, img, encoding, exposure, tonemap, alpha, aovs):
+    """write_image of a uint8 image: its bytes as they are (an 8-bit format only)."""
+    if ext == ".exr":
+        raise ValueError(f"image: {path.name}: a uint8 image holds encoded 8-bit values; EXR "
+                         "stores linear floats: write the float image (output='float')")
+    if check_exposure(exposure) != 0.0 or check_tonemap(tonemap) != "clamp":
+        what = "exposure" if exposure != 0.0 else "tonemap"
+        raise ValueError(f"{what}: a uint8 image is encoded already: expose and tone map the "
+                         "float image instead")
+    if aovs:
+        raise ValueError(f"aovs: {path.name}: extra channels need an EXR file, not {ext}")
+    a = None
+    if alpha is not None:
+        a = to_rgb8(_coverage(alpha, img.shape))
+    elif img.shape[2] == 4:
+        a = img[..., 3]
+    _no_jpeg_alpha(path, ext, a is not None, alpha is not None)
+    planes = [img[..., :3]] if a is None else [img[..., :3], a[..., None]]
+    pixels = np.ascontiguousarray(np.concatenate(planes, axis=-1) if a is not None
+                                  else planes[0])
+    oiio = _oiio()
+    spec = oiio.ImageSpec(img.shape[1], img.shape[0], pixels.shape[2], "uint8")
+    if encoding == "srgb":
+        spec.attribute("oiio:ColorSpace", "sRGB")
+    if a is not None:
+        spec.attribute("oiio:UnassociatedAlpha", 1)
+    _write_atomic(oiio, path, spec, pixels)
     return path
 
 

@@ -275,10 +275,13 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
 
     def planarize(name, arr, channels, dst, dst_offset=0, scale_pow2=False, count_zero=False):
         origin = (0.0, 0.0, 0.0)
-        if is_device_array(arr):
-            buf, in_dtype = src_buffer(arr, None)
+        if is_device_array(arr) or (has_fp64 and np.asarray(arr).dtype == np.float64):
+            # read as they are (a float64 host array in place, on a CPU device), the origin
+            # subtracted and the rounding to the real type on the device, in the input type:
+            # the host pass over a float64 copy cost more than the kernel (960x600: ~10 ms)
+            buf, in_dtype = src_buffer(arr, None if is_device_array(arr) else np.float64)
             if name == "position":
-                origin = tuple(dev.origin)   # subtracted on the device, in the input type
+                origin = tuple(dev.origin)
         else:
             host = arr
             if name == "position":  # float64 shift on the host, then the real type
