@@ -169,12 +169,19 @@ def test_upload_reads_host_arrays_in_place_on_cpu(shader, sources):
     img = shader.shade(dev, MATS, LIGHTS)
     ref = pp.reference.shade(g, MATS, LIGHTS)
     np.testing.assert_allclose(img, ref, rtol=1e-4, atol=1e-5)
-    # float64 inputs for float32 planes: converted once on the host, that array used in place
+    # float64 inputs for float32 planes: read in place as they are where the device has fp64
+    # (it subtracts the origin and rounds), position included; else converted once on the
+    # host, that array used in place
     sources.clear()
-    g64 = pp.GBuffer(**{k: np.asarray(v, np.float64) if k != "material_id" else v
-                        for k, v in scene().items()}, camera_position=(0, 0, 5))
+    a64 = {k: np.asarray(v, np.float64) if k != "material_id" else v for k, v in scene().items()}
+    g64 = pp.GBuffer(**a64, camera_position=(0, 0, 5))
     shader.upload(g64, precision="float32")
-    assert all(_in_place(b) and b.hostbuf.dtype in (np.float32, np.int32) for _, b in sources)
+    assert len(sources) == 5 and all(_in_place(b) for _, b in sources)
+    if "cl_khr_fp64" in shader.device.extensions:
+        for arr in a64.values():
+            assert any(np.shares_memory(host, arr) for host, _ in sources)
+    else:
+        assert all(b.hostbuf.dtype in (np.float32, np.int32) for _, b in sources)
 
 
 def test_in_place_buffers_are_the_host_memory_on_pocl(shader):
