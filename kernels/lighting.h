@@ -235,21 +235,18 @@ static inline realv spec_s(const pixels *q, realv ndl, realv sdot, realv lx, rea
  * and S must never exceed 1. */
 static inline void add_light(sums *b, const pixels *q, real ir, real ig, real ib, realv ndl,
                              realv sdot, realv lx, realv ly, realv lz) {
-#if defined(__AVX512F__)
-    /* AVX-512: N.L > 0 is a mask register, the zero select a masked min */
-    const realv dif = WHERE(ndl > R(0), WHERE(ndl < R(1), ndl, R(1)), R(0));
-#else
-    /* elsewhere a max then a min (AVX2: not compare, blend, compare, and) */
+    /* a max then a min, and the specular's zero select on dif > 0 (= N.L > 0, NaN false):
+     * on AVX-512 too, where a masked min for dif and a second mask from N.L was one
+     * instruction fewer but 10% slower a light on Zen 5 (bench.ab, Phong n = 32) */
     const realv pos = POS(ndl);                        /* NaN -> 0 */
     const realv dif = WHERE(pos < R(1), pos, R(1));
-#endif
 #if defined(HAS_DIFFUSE)
     b->dr += ir * dif; b->dg += ig * dif; b->db += ib * dif;
 #endif
 #if defined(HAS_SPECULAR)
-    const realv s = WHERE(ndl > R(0), SPEC_WEIGHT(spec_s(q, ndl, sdot, lx, ly, lz), dif), R(0));
+    const realv s = WHERE(dif > R(0), SPEC_WEIGHT(spec_s(q, ndl, sdot, lx, ly, lz), dif), R(0));
     b->sr += ir * s; b->sg += ig * s; b->sb += ib * s;
-    EB_LIGHT(b, q, ir, ig, ib, s, EB_PEAK(ndl > R(0), SPEC_WEIGHT(R(1), dif)), sdot);
+    EB_LIGHT(b, q, ir, ig, ib, s, EB_PEAK(dif > R(0), SPEC_WEIGHT(R(1), dif)), sdot);
 #endif
 }
 
