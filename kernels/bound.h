@@ -107,13 +107,13 @@
 #endif
 
 /* |x| without a built-in (the light loop's path, kernels/common.h) */
-static inline realv eb_abs(realv x) { return WHERE(x < R(0), -x, x); }
-static inline realv eb_clamp01(realv x) { return POS(WHERE(x < R(1), x, R(1))); }
+INLINE realv eb_abs(realv x) { return WHERE(x < R(0), -x, x); }
+INLINE realv eb_clamp01(realv x) { return POS(WHERE(x < R(1), x, R(1))); }
 
 /* The spot factor's error, of cos_t = ct (computed) with the light's cos_outer co and
  * spot_scale sc, |P| = pn and inv = 1/d: smoothstep's rise over the input's interval, at
  * most its steepest slope there, 6 t (1 - t), times the interval's width in t */
-static inline realv eb_spot(realv ct, real co, real sc, realv pn, realv inv) {
+INLINE realv eb_spot(realv ct, real co, real sc, realv pn, realv inv) {
     const realv x = EB_U * (R(2) * pn * inv + R(1));
     const realv c0 = EB_RSQRT * eb_abs(ct) + R(10) * EB_U;
     realv sn = RC(1.25) - ct * ct + R(2) * (c0 + R(2) * x);
@@ -127,7 +127,7 @@ static inline realv eb_spot(realv ct, real co, real sc, realv pn, realv inv) {
 
 /* The linear falloff's error, of t = b - d a (computed, unclamped) at distance d: the
  * clamp's rise over t's interval (no error for the neutral a = 0, b = 1 of other lights) */
-static inline realv eb_linear(realv t, realv d, real a, real b, realv pn) {
+INLINE realv eb_linear(realv t, realv d, real a, real b, realv pn) {
     const realv dt = a * (d * (EB_RSQRT + R(8) * EB_U) + R(2) * EB_U * pn)
                      + (a != R(0) ? EB_U * b : R(0));
     return eb_clamp01(t + dt) - eb_clamp01(t - dt);

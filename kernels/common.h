@@ -24,6 +24,12 @@
 #error "exactly one PRECISION_* macro must be defined by the host"
 #endif
 
+/* What the light loops call: always inlined. `static inline` is only a hint, and LLVM 15
+ * (Debian's PoCL 3.1) kept ranged_light out of line in every tiled variant and add_light in
+ * some (1530 and 246 call sites in the 5088 shade kernels the tests build): a call passes the
+ * pixels' vectors and the light sums through memory every light. */
+#define INLINE static inline __attribute__((always_inline))
+
 #if defined(TARGET_GPU)
 /* gpu target (pyphongcl/variants.py): one pixel per work-item, scalars (real.h: LANES 1). A
  * GPU runs many work-items per SIMD unit and needs few registers each; LANES-wide vectors per

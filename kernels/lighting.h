@@ -17,7 +17,7 @@
 #if defined(SHININESS_INT)
 /* n is a compile-time integer 0..4096: binary powering, fully unrolled by the #if chain.
  * Exact up to one rounding per multiply (<= 13 squarings + 12 products). */
-static inline realv spec_pow(realv x, realv unused) {
+INLINE realv spec_pow(realv x, realv unused) {
     realv r = (realv)(R(1));
     realv p = x;
 #define POW_BIT(b) if ((SHININESS_INT >> (b)) & 1) r *= p; if ((SHININESS_INT >> ((b) + 1)) != 0) p *= p;
@@ -30,12 +30,12 @@ static inline realv spec_pow(realv x, realv unused) {
 /* float64 with a non-integer exponent: built-in exp2/log2 (accurate; slow, out of line on
  * PoCL). Not pow(): PoCL 3.0 and 3.1 return inf for some lanes of pow(double8, double8) in
  * this loop. x == 0 is masked as in pow_poly: 0 for n > 0, 1 for n = 0. */
-static inline realv spec_pow(realv x, realv n) {
+INLINE realv spec_pow(realv x, realv n) {
     realv p = exp2(n * log2(x));
     return WHERE(x > R(0), p, WHERE(n > R(0), R(0), R(1)));
 }
 #else
-static inline realv spec_pow(realv x, realv n) { return pow_poly(x, n); }
+INLINE realv spec_pow(realv x, realv n) { return pow_poly(x, n); }
 #endif
 
 /* ---- the light loops' helpers: static inline functions over small structs (after inlining
@@ -80,7 +80,7 @@ typedef struct {
 #endif
 } sums;
 
-static inline sums sums_zero(void) {
+INLINE sums sums_zero(void) {
     sums s;
     s.dr = R(0); s.dg = R(0); s.db = R(0); s.sr = R(0); s.sg = R(0); s.sb = R(0);
 #if defined(ERROR_BOUND)
@@ -94,7 +94,7 @@ static inline sums sums_zero(void) {
 #endif
     return s;
 }
-static inline void sums_add(sums *total, const sums *b) {
+INLINE void sums_add(sums *total, const sums *b) {
     total->dr += b->dr; total->dg += b->dg; total->db += b->db;
     total->sr += b->sr; total->sg += b->sg; total->sb += b->sb;
 #if defined(ERROR_BOUND)
@@ -130,7 +130,7 @@ static inline void sums_add(sums *total, const sums *b) {
 #else
 #define BLOCK_LEN 0x40000000
 #endif
-static inline int block_end(int k0, int count) {
+INLINE int block_end(int k0, int count) {
     return (count - k0 < BLOCK_LEN) ? count : k0 + BLOCK_LEN;
 }
 
@@ -152,7 +152,7 @@ static inline int block_end(int k0, int count) {
  * R.V = (2 (N.L) N - L).V = L.(2 (N.V) N - V): one dot product per light instead of L.V and
  * then 2 (N.L)(N.V) - L.V; Blinn-Phong (x, y, z).V. (V = 0: N.V reads -2, so Rv = -4 N and
  * R.V = -4 N.L, as 2 (N.L)(N.V) - L.V gave: base 0 for every lit light.) */
-static inline realv spec_dot(const pixels *q, realv x, realv y, realv z) {
+INLINE realv spec_dot(const pixels *q, realv x, realv y, realv z) {
 #if defined(MODEL_PHONG)
     return x * q->rx + y * q->ry + z * q->rz;
 #else
@@ -163,7 +163,7 @@ static inline realv spec_dot(const pixels *q, realv x, realv y, realv z) {
 /* The specular base before clamping from sdot = spec_dot(L) of unit L: Phong R.V = sdot,
  * Blinn-Phong N.H (|L+V|^2 = 2 + 2 L.V clamped at 0: rounding can make it slightly negative
  * near L = -V) */
-static inline realv spec_base(realv ndl, realv sdot, realv ndv) {
+INLINE realv spec_base(realv ndl, realv sdot, realv ndv) {
 #if defined(MODEL_PHONG)
     return sdot;
 #else
@@ -185,7 +185,7 @@ static inline realv spec_base(realv ndl, realv sdot, realv ndv) {
  * or N and H) instead of the eps of 1 - R.V near 1, so the error of n * d, and of S, grows as
  * sqrt(n) * eps instead of n * eps: S matters only where n theta^2 is O(1).
  * Precision note: d's error scales with the accuracy of L's normalisation (RSQRT) too. */
-static inline realv spec_complement(const pixels *q, realv ndl, realv lx, realv ly, realv lz) {
+INLINE realv spec_complement(const pixels *q, realv ndl, realv lx, realv ly, realv lz) {
 #if defined(MODEL_PHONG)
     const realv t = R(2) * ndl;
     const realv wx = t * q->nx - lx - q->vx, wy = t * q->ny - ly - q->vy;
@@ -200,7 +200,7 @@ static inline realv spec_complement(const pixels *q, realv ndl, realv lx, realv 
 }
 
 /* (1 - d)^n, d >= 0: 0 where 1 - d < FLT_MIN (R.V <= 0, or NaN) for n > 0, 1 for n = 0 */
-static inline realv spec_pow_1m(realv d, realv n) {
+INLINE realv spec_pow_1m(realv d, realv n) {
     const realv x = R(1) - d;
 #if defined(PRECISION_FLOAT64)
     /* log1p: accurate near x = 1 (OpenCL: 2 ulp), built-in as in the float64 spec_pow */
@@ -217,7 +217,7 @@ static inline realv spec_pow_1m(realv d, realv n) {
  * base is clamped to [0, 1]: rounding can push R.V or N.H above 1, and S must never exceed 1.
  * HIGH_N reads L's components (spec_complement); elsewhere they are unused and compiled away
  * (and sdot is unused with HIGH_N). */
-static inline realv spec_s(const pixels *q, realv ndl, realv sdot, realv lx, realv ly, realv lz) {
+INLINE realv spec_s(const pixels *q, realv ndl, realv sdot, realv lx, realv ly, realv lz) {
 #if defined(HIGH_N)
     return spec_pow_1m(spec_complement(q, ndl, lx, ly, lz), q->n);
 #else
@@ -233,7 +233,7 @@ static inline realv spec_s(const pixels *q, realv ndl, realv sdot, realv lx, rea
  * resolve (|L|^2 flushed to 0 while L is not) gives an inf or huge N.L; clamped, its
  * contribution stays within Ik*(kd + ks). The specular base is clamped to [0, 1]: rounding can push R.V or N.H above 1,
  * and S must never exceed 1. */
-static inline void add_light(sums *b, const pixels *q, real ir, real ig, real ib, realv ndl,
+INLINE void add_light(sums *b, const pixels *q, real ir, real ig, real ib, realv ndl,
                              realv sdot, realv lx, realv ly, realv lz) {
     /* a max then a min, and the specular's zero select on dif > 0 (= N.L > 0, NaN false):
      * on AVX-512 too, where a masked min for dif and a second mask from N.L was one
@@ -257,7 +257,7 @@ static inline void add_light(sums *b, const pixels *q, real ir, real ig, real ib
  * att multiplies inside the lit select, so a NaN att (d = 0 * inf at a light exactly on the
  * point, where N.L is NaN and lit is false anyway) never reaches the sums. In energy-
  * conserving mode the specular weight is the unattenuated N.L times att. */
-static inline void add_light_att_dot(sums *b, const pixels *q, __global const real *in,
+INLINE void add_light_att_dot(sums *b, const pixels *q, __global const real *in,
                                      int stride, realv ndl, realv sdot, realv lx, realv ly,
                                      realv lz, intv inr, realv att, realv att_err) {
     /* the range mask as a select on att, not an AND of two masks: for a mask AND of float16
@@ -293,7 +293,7 @@ static inline void add_light_att_dot(sums *b, const pixels *q, __global const re
 }
 
 /* add_light_att_dot given L.V = ldv instead of spec_dot(L) (kernels/shadow.h) */
-static inline void add_light_att(sums *b, const pixels *q, __global const real *in, int stride,
+INLINE void add_light_att(sums *b, const pixels *q, __global const real *in, int stride,
                                  realv ndl, realv ldv, realv lx, realv ly, realv lz, intv inr,
                                  realv att, realv att_err) {
 #if defined(MODEL_PHONG)
@@ -305,7 +305,7 @@ static inline void add_light_att(sums *b, const pixels *q, __global const real *
 }
 
 /* unranged point light k */
-static inline void point_light(sums *b, const pixels *q, LIGHT_MEM const real *pl, int count,
+INLINE void point_light(sums *b, const pixels *q, LIGHT_MEM const real *pl, int count,
                                int k) {
     const real lx = LROW(pl, count, PL_POS, k), ly = LROW(pl, count, PL_POS + 1, k);
     const real lz = LROW(pl, count, PL_POS + 2, k);
@@ -318,7 +318,7 @@ static inline void point_light(sums *b, const pixels *q, LIGHT_MEM const real *p
 }
 
 /* directional light k */
-static inline void dir_light(sums *b, const pixels *q, LIGHT_MEM const real *dl, int count,
+INLINE void dir_light(sums *b, const pixels *q, LIGHT_MEM const real *dl, int count,
                              int k) {
     const real lx = LROW(dl, count, DL_DIR, k), ly = LROW(dl, count, DL_DIR + 1, k);
     const real lz = LROW(dl, count, DL_DIR + 2, k);
@@ -339,7 +339,7 @@ static inline void dir_light(sums *b, const pixels *q, LIGHT_MEM const real *dl,
  * variant compiles in, RANGE_LINEAR, RANGE_INVSQ, HAS_SPOT; kernels/shadow.h: all three).
  * EB_ATT: *att_err gets att's absolute error (kernels/bound.h; the ramps' errors, the rest of
  * att relative); otherwise it is left as it is. */
-static inline realv light_att(const pixels *q, __global const real *rl, int count, int k,
+INLINE realv light_att(const pixels *q, __global const real *rl, int count, int k,
                               realv ux, realv uy, realv uz, realv d2, realv inv,
                               const int linear, const int invsq, const int spot,
                               realv *att_err) {
@@ -403,7 +403,7 @@ static inline realv light_att(const pixels *q, __global const real *rl, int coun
 #define ATT_SPOT 0
 #endif
 /* the terms this variant compiles in */
-static inline realv ranged_att(const pixels *q, __global const real *rl, int count, int k,
+INLINE realv ranged_att(const pixels *q, __global const real *rl, int count, int k,
                                realv ux, realv uy, realv uz, realv d2, realv inv,
                                realv *att_err) {
     return light_att(q, rl, count, k, ux, uy, uz, d2, inv, ATT_LINEAR, ATT_INVSQ, ATT_SPOT,
@@ -419,7 +419,7 @@ static inline realv ranged_att(const pixels *q, __global const real *rl, int cou
  * rsqrt) is skipped: every lane would add an exact 0 (not lit: N.L <= 0 or NaN; out of range:
  * att selected to 0), so the sums are the same bits. Most of a tile list's lights miss most
  * of its 16-pixel rows (ISPC's scene: 30% of the pairs). */
-static inline void ranged_light(sums *b, const pixels *q, __global const real *rl, int count,
+INLINE void ranged_light(sums *b, const pixels *q, __global const real *rl, int count,
                                 int k, const int masked, realv lane_off) {
     const realv ux = LROW(rl, count, RL_POS, k) - q->px;
     const realv uy = LROW(rl, count, RL_POS + 1, k) - q->py;
@@ -443,7 +443,7 @@ static inline void ranged_light(sums *b, const pixels *q, __global const real *r
  * registers; in ranged_light's own loop the compiler reloads the lit path's values on every
  * skipped light too. Brute force over many ranged lights skips most of them (ISPC's scene:
  * 97% of light-pixel pairs). */
-static inline int next_reaching(const pixels *q, __global const real *rl, int count, int k,
+INLINE int next_reaching(const pixels *q, __global const real *rl, int count, int k,
                                 int k1) {
     for (; k < k1; ++k) {
         const realv ux = LROW(rl, count, RL_POS, k) - q->px;
@@ -458,7 +458,7 @@ static inline int next_reaching(const pixels *q, __global const real *rl, int co
 }
 
 /* ranged lights [k0, k1), unmasked (the untiled loop): only those next_reaching finds */
-static inline void ranged_span(sums *b, const pixels *q, __global const real *rl, int count,
+INLINE void ranged_span(sums *b, const pixels *q, __global const real *rl, int count,
                                int k0, int k1) {
     for (int k = next_reaching(q, rl, count, k0, k1); k < k1;
          k = next_reaching(q, rl, count, k + 1, k1))
@@ -474,7 +474,7 @@ typedef struct {
     __global const int *list;   /* the tile's list (entries at tile * (capacity + LIST_PAD)) */
 } tile_span;
 
-static inline tile_span tile_span_of(int cnt, int capacity, int n_ranged,
+INLINE tile_span tile_span_of(int cnt, int capacity, int n_ranged,
                                      __global const int *list) {
     tile_span s;
     s.use_list = cnt <= capacity;
@@ -484,7 +484,7 @@ static inline tile_span tile_span_of(int cnt, int capacity, int n_ranged,
 }
 
 /* tile t of the culling pass's lists (kernels/cull.cl tile_lights) */
-static inline tile_span tile_lookup(__global const int *tile_count, __global const int *tile_list,
+INLINE tile_span tile_lookup(__global const int *tile_count, __global const int *tile_list,
                                     int t, int capacity, int n_ranged) {
     return tile_span_of(tile_count[t], capacity, n_ranged,
                         tile_list + t * (capacity + LIST_PAD));

@@ -37,14 +37,14 @@
  * clamped by the caller to a few thousand: x + 1.5 * 2^23 (2^52) rounds to an integer whose
  * low mantissa bits hold round(x). */
 #if LANES == 1
-static inline intv shadow_floor(realv x) { return (intv)floor(x); }
+INLINE intv shadow_floor(realv x) { return (intv)floor(x); }
 #else
 #if defined(PRECISION_FLOAT64)
 #define SHADOW_MAGIC RC(6755399441055744.0)
 #else
 #define SHADOW_MAGIC RC(12582912.0)
 #endif
-static inline intv shadow_floor(realv x) {
+INLINE intv shadow_floor(realv x) {
     const realv big = x + SHADOW_MAGIC;
     const intv r = AS_INTV(big) - AS_INTV((realv)(SHADOW_MAGIC));
     return WHERE(big - SHADOW_MAGIC > x, r - 1, r);
@@ -52,7 +52,7 @@ static inline intv shadow_floor(realv x) {
 #endif
 
 #if defined(__AVX2__) && LANES == 16 && !defined(PRECISION_FLOAT64)
-static inline realv shadow_gather(__global const float *t, intv at) {
+INLINE realv shadow_gather(__global const float *t, intv at) {
     const float8 all = as_float8((int8)(-1));
     return (float16)(__builtin_ia32_gatherd_ps256((float8)(0.0f), t, at.lo, all, 4),
                      __builtin_ia32_gatherd_ps256((float8)(0.0f), t, at.hi, all, 4));
@@ -61,13 +61,13 @@ static inline realv shadow_gather(__global const float *t, intv at) {
 #define shadow_gather(t, at) GATHER(t, at)
 #endif
 
-static inline intv shadow_clampi(intv i, int hi) {
+INLINE intv shadow_clampi(intv i, int hi) {
     i = WHERE(i < 0, (intv)(0), i);
     return WHERE(i > hi, (intv)(hi), i);
 }
 
 /* visibility of shadowed light k at the work-item's pixels (ndl: N.L, the lit lanes' > 0) */
-static inline realv shadow_visibility(const pixels *q, realv ndl, __global const real *sl,
+INLINE realv shadow_visibility(const pixels *q, realv ndl, __global const real *sl,
                                       int count, int k, __global const real *sf, int n_faces,
                                       __global const int *sfi, __global const float *depth) {
     const int f0 = (int)LROW(sl, count, SL_FACE0, k), nf = (int)LROW(sl, count, SL_FACES, k);
@@ -155,7 +155,7 @@ static inline realv shadow_visibility(const pixels *q, realv ndl, __global const
 /* shadowed light k: its RANGED_LIGHTS rows (from SL_RANGED) attenuate it as a ranged light
  * with every falloff term (a few lights: the neutral coefficients of the terms a light lacks
  * cost nothing that matters); its map's visibility multiplies that */
-static inline void shadow_light(sums *b, const pixels *q, __global const real *sl, int count,
+INLINE void shadow_light(sums *b, const pixels *q, __global const real *sl, int count,
                                 int k, __global const real *sf, int n_faces,
                                 __global const int *sfi, __global const float *depth) {
     __global const real *rl = sl + SL_RANGED * count;   /* RL_* rows of the same lights */
