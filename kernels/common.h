@@ -24,11 +24,17 @@
 #error "exactly one PRECISION_* macro must be defined by the host"
 #endif
 
-/* What the light loops call: always inlined. `static inline` is only a hint, and LLVM 15
- * (Debian's PoCL 3.1) kept ranged_light out of line in every tiled variant and add_light in
- * some (1530 and 246 call sites in the 5088 shade kernels the tests build): a call passes the
- * pixels' vectors and the light sums through memory every light. */
+/* What the light loops call: on the cpu target always inlined. `static inline` is only a
+ * hint, and LLVM 15 (Debian's PoCL 3.1) kept ranged_light out of line in every tiled variant
+ * and add_light in some (1530 and 246 call sites in the 5088 shade kernels the tests build):
+ * a call passes the pixels' vectors and the light sums through memory every light. GPU
+ * compilers inline these anyway, and forcing it there cost NVPTX registers (sm_90: 64 -> 72
+ * in the table_ranged variants, below the 32 warps .ci/registers holds). */
+#if defined(TARGET_GPU)
+#define INLINE static inline
+#else
 #define INLINE static inline __attribute__((always_inline))
+#endif
 
 #if defined(TARGET_GPU)
 /* gpu target (pyphongcl/variants.py): one pixel per work-item, scalars (real.h: LANES 1). A

@@ -129,7 +129,8 @@ def _builds(device: cl.Device) -> bool:
 
 
 def list_devices() -> list[DeviceEntry]:
-    """Every OpenCL device, as DeviceEntry, in pyphongcl's deterministic order."""
+    """Every OpenCL device, as DeviceEntry, in pyphongcl's deterministic order (those that cannot
+    compile included: `cannot_compile` says which)."""
     try:
         platforms = cl.get_platforms()
     except cl.Error:  # e.g. no ICD at all (PLATFORM_NOT_FOUND_KHR)
@@ -193,7 +194,9 @@ def _match(entries: Sequence[DeviceEntry], spec: str) -> DeviceEntry:
 
 
 def choose_device(spec: str | None = None) -> cl.Device:
-    """The pyopencl Device for `spec`; None reads PYPHONGCL_DEVICE, then the default rule."""
+    """The pyopencl Device for `spec`; None reads PYPHONGCL_DEVICE, then the default rule (the
+    first GPU, else the first CPU, of the devices that can compile: `cannot_compile`). A
+    RuntimeError names the fix where the device chosen, or every device, cannot compile."""
     if spec is None:
         spec = os.environ.get(ENV_VAR)
     return select(list_devices(), spec).device
