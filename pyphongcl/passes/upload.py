@@ -27,6 +27,7 @@ import numpy.typing as npt
 import pyopencl as cl
 
 from .. import _cl, spec
+from ..device import target_for
 from ..gbuffer import GBuffer, is_device_array
 from .._validate import plain
 from ..layout import (PIXEL_BITS, PIXEL_CHANNELS, PLANE_PAD, UPLOAD_COUNTERS,
@@ -238,6 +239,9 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
     out_t = "double" if dtype == np.float64 else "float"
     device = ctx.devices[0]
     has_fp64 = "cl_khr_fp64" in device.extensions
+    # 16 pixels a work-item in explicit vectors where the shading kernels take that shape too
+    # (kernels/gbuffer.cl planarize16: PoCL runs the one-pixel kernel scalar, 7-9 ns a pixel)
+    vectors = target_for(device) == "cpu"
     waits = list(wait_for or [])
     kept: list[cl.Buffer] = []  # host arrays read in place: alive until the kernels have run (the end, or make)
 
@@ -290,8 +294,10 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
         in_t = "double" if in_dtype == np.float64 else "float"
         program = spec.gbuffer(_MODE[in_t], _MODE[out_t])
         o = [np.dtype(in_dtype).type(x) for x in origin]
-        events.append(_cl.kernel(ctx, program, "planarize")(
-            q, plane, wait_for=events, src=buf, channels=channels, npix=npix, plane=plane,
+        assert channels in (1, 3)   # planarize16's two shapes
+        kernel, items = ("planarize16", plane // 16) if vectors else ("planarize", plane)
+        events.append(_cl.kernel(ctx, program, kernel)(
+            q, items, wait_for=events, src=buf, channels=channels, npix=npix, plane=plane,
             ox=o[0], oy=o[1], oz=o[2], scale_pow2=int(scale_pow2),
             count_zero=int(count_zero), ids=ids, dst=dst,
             dst_offset=dst_offset, bad=bad, counters=new_counters(name)))
