@@ -134,14 +134,17 @@ def culling(precision="float32"):
     return ProgramSpec("cull.cl", _real_defines(precision))
 
 
-def gbuffer(input="float32", output="float32"):
+def gbuffer(input="float32", output="float32", source="gbuffer.cl"):
     """kernels/gbuffer.cl (planarise, ids, scale, checks) reading `input` ("float32" or
-    "float64") and writing `output` planes."""
+    "float64") and writing `output` planes; source "gbuffer16.cl": its planarize16 (the CPU
+    devices' planarize, 16 pixels a work-item) for the same types."""
     for what, v in (("input", input), ("output", output)):
         if v not in ("float32", "float64"):
             raise ValueError(f"{what}: expected 'float32' or 'float64', got {v!r}")
+    if source not in ("gbuffer.cl", "gbuffer16.cl"):
+        raise ValueError(f"source: expected 'gbuffer.cl' or 'gbuffer16.cl', got {source!r}")
     defines = (("INPUT_FLOAT64", None),) if input == "float64" else ()
-    return ProgramSpec("gbuffer.cl", defines + _real_defines(output))
+    return ProgramSpec(source, defines + _real_defines(output))
 
 
 def raster(key64=True, coverage=False, pass_=None):

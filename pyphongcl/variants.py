@@ -282,6 +282,8 @@ def all_specs(target: str = "cpu") -> list[tuple[str, ProgramSpec]]:
     for i in ("float32", "float64"):
         for o in ("float32", "float64"):
             rows.append((f"gbuffer_{i}_{o}", spec_mod.gbuffer(i, o)))
+            if target == "cpu":
+                rows.append((f"gbuffer16_{i}_{o}", spec_mod.gbuffer(i, o, "gbuffer16.cl")))
     rows += [("raster_key64", spec_mod.raster(key64=True)),
              ("raster_key32_pass1", spec_mod.raster(key64=False, pass_=1)),
              ("raster_key32_pass2", spec_mod.raster(key64=False, pass_=2)),

@@ -1,7 +1,7 @@
 """The passes pyphongcl.Shader runs, each on the program layer (pyphongcl/_cl.py); kernels
 under kernels/:
 
-    upload.py         GBuffer -> DeviceGBuffer (planar layout, checks)     gbuffer.cl
+    upload.py         GBuffer -> DeviceGBuffer (planar layout, checks)     gbuffer.cl, gbuffer16.cl
     raster.py         MeshScene + Camera -> DeviceGBuffer (visibility)     raster/visibility.cl
       raster_visibility.py  the visibility launches, the resolve to host arrays
       raster_scene.py    the scene's device copy, the camera block         raster/convert.cl

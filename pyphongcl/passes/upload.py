@@ -240,7 +240,7 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
     device = ctx.devices[0]
     has_fp64 = "cl_khr_fp64" in device.extensions
     # 16 pixels a work-item in explicit vectors where the shading kernels take that shape too
-    # (kernels/gbuffer.cl planarize16: PoCL runs the one-pixel kernel scalar, 7-9 ns a pixel)
+    # (kernels/gbuffer16.cl planarize16: PoCL runs the one-pixel kernel scalar, 7-9 ns a pixel)
     vectors = target_for(device) == "cpu"
     waits = list(wait_for or [])
     kept: list[cl.Buffer] = []  # host arrays read in place: alive until the kernels have run (the end, or make)
@@ -292,7 +292,8 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
                 host = np.asarray(arr, np.float64) - dev.origin
             buf, in_dtype = src_buffer(host, dtype)
         in_t = "double" if in_dtype == np.float64 else "float"
-        program = spec.gbuffer(_MODE[in_t], _MODE[out_t])
+        program = spec.gbuffer(_MODE[in_t], _MODE[out_t],
+                               "gbuffer16.cl" if vectors else "gbuffer.cl")
         o = [np.dtype(in_dtype).type(x) for x in origin]
         assert channels in (1, 3)   # planarize16's two shapes
         kernel, items = ("planarize16", plane // 16) if vectors else ("planarize", plane)
