@@ -102,9 +102,9 @@ _BUILDS: dict[tuple[str, str, str], bool] = {}
 
 
 def cannot_compile(entry: DeviceEntry) -> str | None:
-    """Why `entry`'s device cannot build pyphongcl's kernels, or None. Checked (by building an
-    empty kernel, once a process) only for a PoCL device whose version names its CPU
-    "generic": see UNKNOWN_CPU_FIX."""
+    """Why `entry`'s device cannot build pyphongcl's kernels, or None (the fix, for the one
+    reason known, is UNKNOWN_CPU_FIX). Checked (by building an empty kernel, once a process)
+    only for a PoCL device whose version names its CPU "generic"."""
     version = str(getattr(entry.device, "version", "")).strip()
     if "pocl" not in entry.platform.version.lower() or not version.endswith("-generic"):
         return None
@@ -116,8 +116,7 @@ def cannot_compile(entry: DeviceEntry) -> str | None:
     pocl = re.search(r"PoCL \S+", entry.platform.version, re.IGNORECASE)
     llvm = re.search(r"LLVM [\d.]+", entry.platform.version)
     return (f"{pocl.group(0) if pocl else 'this PoCL'}{f' ({llvm.group(0)})' if llvm else ''}"
-            f" does not know this CPU (it names it 'generic') and cannot compile for it: "
-            f"{UNKNOWN_CPU_FIX}")
+            f" does not know this CPU (it names it 'generic') and cannot compile for it")
 
 
 def _builds(device: cl.Device) -> bool:
@@ -157,9 +156,9 @@ def select(entries: Sequence[DeviceEntry], spec: str | None) -> DeviceEntry:
             for e in entries:
                 if pick(e) and cannot_compile(e) is None:
                     return e
-        raise RuntimeError("no OpenCL device here can compile: "
-                           + "; ".join(f"{e.platform_index}:{e.device_index} "
-                                       f"{cannot_compile(e)}" for e in entries))
+        reasons = "; ".join(f"{e.platform_index}:{e.device_index}: {cannot_compile(e)}"
+                            for e in entries)
+        raise RuntimeError(f"no OpenCL device here can compile ({reasons}): {UNKNOWN_CPU_FIX}")
     return _usable(_match(entries, spec.strip()))
 
 
@@ -167,7 +166,7 @@ def _usable(entry: DeviceEntry) -> DeviceEntry:
     why = cannot_compile(entry)
     if why is not None:
         raise RuntimeError(f"OpenCL device {entry.platform_index}:{entry.device_index} "
-                           f"({entry.description}): {why}")
+                           f"({entry.description}): {why}: {UNKNOWN_CPU_FIX}")
     return entry
 
 
@@ -212,16 +211,23 @@ def describe_devices(spec: str | None = None) -> str:
         chosen = select(entries, spec)
     except RuntimeError as exc:
         chosen = None
-        lines.append(f"warning: {exc}".splitlines()[0])
+        text = str(exc).splitlines()[0]
+        if text.startswith("no OpenCL device here can compile"):   # each says why below
+            text = "no OpenCL device here can compile"
+        lines.append(f"warning: {text}")
+    unusable = False
     for e in entries:
         mark = "*" if chosen is not None and e == chosen else " "
         fp64 = "fp64" if "cl_khr_fp64" in e.device.extensions else "no-fp64"
         why = cannot_compile(e)
+        unusable |= why is not None
         lines.append(f"{mark} {e.platform_index}:{e.device_index}  [{e.kind}, "
                      f"{e.device.max_compute_units} CU, {fp64}, target {target_for(e.device)}]  "
                      f"{e.description}" + ("" if why is None else f"\n      cannot compile: {why}"))
     if not entries:
         lines.append("no OpenCL device found")
+    if unusable:
+        lines.append(f"cannot compile: {UNKNOWN_CPU_FIX}")
     lines.append(f"{ENV_VAR}={spec!r}" if spec else f"{ENV_VAR} unset: first GPU, else first CPU")
     return "\n".join(lines)
 
@@ -250,4 +256,4 @@ def _check_given(device: cl.Device) -> None:
     entry = DeviceEntry(-1, -1, device.platform, device)
     why = cannot_compile(entry)
     if why is not None:
-        raise ValueError(f"device: {entry.description}: {why}")
+        raise ValueError(f"device: {entry.description}: {why}: {UNKNOWN_CPU_FIX}")
