@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
+import warnings
 from collections.abc import Sequence
 from typing import Union
 
@@ -121,7 +122,9 @@ def cannot_compile(entry: DeviceEntry) -> str | None:
 
 def _builds(device: cl.Device) -> bool:
     try:
-        cl.Program(cl.Context([device]), "__kernel void probe(void) {}").build()
+        with warnings.catch_warnings():   # a build log on success is no news here
+            warnings.simplefilter("ignore", cl.CompilerWarning)
+            cl.Program(cl.Context([device]), "__kernel void probe(void) {}").build()
     except cl.Error:
         return False
     return True
