@@ -94,9 +94,14 @@ def write_image(path: str | os.PathLike, image: ArrayLike, *, encoding: str = "s
     if encoding not in ("srgb", "linear"):
         raise ValueError(f"encoding: expected 'srgb' or 'linear', got {encoding!r}")
     ext = check_suffix(path)
-    if img.dtype == np.uint8:
-        return _write_encoded(path, ext, img, encoding, exposure, tonemap, alpha, aovs)
-    colour = tone_map(img[..., :3], tonemap, exposure)
+    encoded = img.dtype == np.uint8   # 8-bit values as they are (e.g. shade(output="srgb8"))
+    if encoded and ext == ".exr":
+        raise ValueError(f"image: {path.name}: a uint8 image holds encoded 8-bit values; EXR "
+                         "stores linear floats: write the float image (output='float')")
+    if encoded and (check_exposure(exposure) != 0.0 or check_tonemap(tonemap) != "clamp"):
+        raise ValueError(f"{'exposure' if exposure != 0.0 else 'tonemap'}: a uint8 image is "
+                         "encoded already: expose and tone map the float image instead")
+    colour = img[..., :3] if encoded else tone_map(img[..., :3], tonemap, exposure)
     if alpha is not None:
         a = _coverage(alpha, img.shape)
         if ext == ".exr":
@@ -106,7 +111,10 @@ def write_image(path: str | os.PathLike, image: ArrayLike, *, encoding: str = "s
         a = img[..., 3]
     else:
         a = None
-    _no_jpeg_alpha(path, ext, a is not None, alpha is not None)
+    if a is not None and ext in (".jpg", ".jpeg"):
+        what = "alpha" if alpha is not None else "image"
+        raise ValueError(f"{what}: {path.name}: JPEG has no alpha channel; write .png, .tif "
+                         f"or .exr, or drop the alpha")
     oiio = _oiio()
     if ext == ".exr":
         fmt = "half" if half else "float"
@@ -118,9 +126,11 @@ def write_image(path: str | os.PathLike, image: ArrayLike, *, encoding: str = "s
         if aovs:
             raise ValueError(f"aovs: {path.name}: extra channels need an EXR file, not {ext}")
         fmt = "uint8"
-        if encoding == "srgb":
-            colour = linear_to_srgb(colour)
-        planes = [to_rgb8(colour)] if a is None else [to_rgb8(colour), to_rgb8(a)[..., None]]
+        if not encoded:
+            colour = to_rgb8(linear_to_srgb(colour) if encoding == "srgb" else colour)
+        if a is not None and a.dtype != np.uint8:
+            a = to_rgb8(a)
+        planes = [colour] if a is None else [colour, a[..., None]]
         pixels = np.ascontiguousarray(np.concatenate(planes, axis=-1))
     nchannels = pixels.shape[2]
     spec = oiio.ImageSpec(img.shape[1], img.shape[0], nchannels, fmt)
@@ -143,42 +153,6 @@ def write_image(path: str | os.PathLike, image: ArrayLike, *, encoding: str = "s
         spec = _exr_spec(oiio, names, formats, img.shape[:2])
         pixels = np.ascontiguousarray(np.stack(planes, axis=-1), dtype=np.float32)
     _write_atomic(oiio, path, spec, np.ascontiguousarray(pixels))
-    return path
-
-
-def _no_jpeg_alpha(path, ext, has_alpha, from_argument):
-    if has_alpha and ext in (".jpg", ".jpeg"):
-        raise ValueError(f"{'alpha' if from_argument else 'image'}: {path.name}: JPEG has no "
-                         "alpha channel; write .png, .tif or .exr, or drop the alpha")
-
-
-def _write_encoded(path, ext, img, encoding, exposure, tonemap, alpha, aovs):
-    """write_image of a uint8 image: its bytes as they are (an 8-bit format only)."""
-    if ext == ".exr":
-        raise ValueError(f"image: {path.name}: a uint8 image holds encoded 8-bit values; EXR "
-                         "stores linear floats: write the float image (output='float')")
-    if check_exposure(exposure) != 0.0 or check_tonemap(tonemap) != "clamp":
-        what = "exposure" if exposure != 0.0 else "tonemap"
-        raise ValueError(f"{what}: a uint8 image is encoded already: expose and tone map the "
-                         "float image instead")
-    if aovs:
-        raise ValueError(f"aovs: {path.name}: extra channels need an EXR file, not {ext}")
-    a = None
-    if alpha is not None:
-        a = to_rgb8(_coverage(alpha, img.shape))
-    elif img.shape[2] == 4:
-        a = img[..., 3]
-    _no_jpeg_alpha(path, ext, a is not None, alpha is not None)
-    planes = [img[..., :3]] if a is None else [img[..., :3], a[..., None]]
-    pixels = np.ascontiguousarray(np.concatenate(planes, axis=-1) if a is not None
-                                  else planes[0])
-    oiio = _oiio()
-    spec = oiio.ImageSpec(img.shape[1], img.shape[0], pixels.shape[2], "uint8")
-    if encoding == "srgb":
-        spec.attribute("oiio:ColorSpace", "sRGB")
-    if a is not None:
-        spec.attribute("oiio:UnassociatedAlpha", 1)
-    _write_atomic(oiio, path, spec, pixels)
     return path
 
 

@@ -33,6 +33,11 @@ from .._validate import plain
 from ..layout import (PIXEL_BITS, PIXEL_CHANNELS, PLANE_PAD, UPLOAD_COUNTERS,
                       pixel_plane_offsets)
 
+#: pixels a planarize16 work-item holds (kernels/gbuffer16.cl: float16 / double16); planes are
+#: padded to PLANE_PAD pixels, a multiple of it, so the launch covers every plane exactly
+PLANARIZE16_PIXELS = 16
+assert PLANE_PAD % PLANARIZE16_PIXELS == 0
+
 #: largest image: 10 per-pixel material planes of 2^27 pixels stay below 2^31 elements
 MAX_PIXELS = 2**27 - 64
 
@@ -296,7 +301,8 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
                                "gbuffer16.cl" if vectors else "gbuffer.cl")
         o = [np.dtype(in_dtype).type(x) for x in origin]
         assert channels in (1, 3)   # planarize16's two shapes
-        kernel, items = ("planarize16", plane // 16) if vectors else ("planarize", plane)
+        kernel, items = (("planarize16", plane // PLANARIZE16_PIXELS) if vectors
+                         else ("planarize", plane))
         events.append(_cl.kernel(ctx, program, kernel)(
             q, items, wait_for=events, src=buf, channels=channels, npix=npix, plane=plane,
             ox=o[0], oy=o[1], oz=o[2], scale_pow2=int(scale_pow2),
