@@ -41,6 +41,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import re
@@ -316,21 +317,24 @@ def build(context, device, spec, text):
         else:
             _log_build(prg, device, spec, options, quiet)
             return prg
-    if binaries is not None:
-        loads = binaries[0].check_entry(binaries[1], label)
-        cold = not loads if cold is None else cold and not loads
-    _tell_listeners(label, cold, "source")
-    try:
-        prg = _quiet_build(cl.Program(context, text), build_options,
-                           cache_dir=str(cache.pyopencl_dir()))
-    except cl.RuntimeError as exc:
-        fix = (f"\n(the driver's LLVM does not know this CPU: {device_mod.UNKNOWN_CPU_FIX})"
-               if "unknown target CPU" in str(exc) else "")
-        raise RuntimeError(f"building kernels/{spec.source} with "
-                           f"{' '.join(options)} failed:\n{exc}{fix}") from exc
-    _log_build(prg, device, spec, options, quiet)
-    if binaries is not None:
-        binaries[0].record_entry(binaries[1], label)
+    with contextlib.ExitStack() as held:
+        if binaries is not None:
+            # pyopencl's folder is checked, written and recorded with no other process between
+            held.enter_context(binaries[0].entry_lock(binaries[1]))
+            loads = binaries[0].check_entry(binaries[1], label)
+            cold = not loads if cold is None else cold and not loads
+        _tell_listeners(label, cold, "source")
+        try:
+            prg = _quiet_build(cl.Program(context, text), build_options,
+                               cache_dir=str(cache.pyopencl_dir()))
+        except cl.RuntimeError as exc:
+            fix = (f"\n(the driver's LLVM does not know this CPU: {device_mod.UNKNOWN_CPU_FIX})"
+                   if "unknown target CPU" in str(exc) else "")
+            raise RuntimeError(f"building kernels/{spec.source} with "
+                               f"{' '.join(options)} failed:\n{exc}{fix}") from exc
+        _log_build(prg, device, spec, options, quiet)
+        if binaries is not None:
+            binaries[0].record_entry(binaries[1], label)
     if guard is not None:
         guard.built(key, tag, since, label, tuple(signatures(text)))
         if binaries is None and guard.wants_binary(key, tag):

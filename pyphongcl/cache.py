@@ -35,7 +35,10 @@ first launch. Detection must therefore come before PoCL reads a file, and it doe
   rebuilds once);
 - pyopencl's binary cache (where it is used) is checked the same way: its folder for a build
   is known in advance (pyopencl's cache key), so a folder whose files differ from the record,
-  or that no record names, is removed before pyopencl reads it;
+  or that no record names, is removed before pyopencl reads it. The check, pyopencl's write
+  and the record hold a lock against other processes (`KernelCache.entry_lock`; a killed
+  holder frees it), and a folder missing from this process's view of the manifest is looked
+  up in the file again: two processes sharing the cache never remove each other's folders;
 - the invoker sqlite file is checked (`PRAGMA quick_check`) before pyopencl opens it, and
   removed when damaged (pyopencl makes a new one);
 - on PoCL, each recorded program's binary (clGetProgramInfo BINARIES, saved at its build in

@@ -5,6 +5,7 @@ reads a file, and the build key."""
 from __future__ import annotations
 
 import atexit
+import contextlib
 import fcntl
 import hashlib
 import json
@@ -20,8 +21,12 @@ from .cache_paths import _MANIFEST_VERSION, _LOCK, root, pocl_dir, pyopencl_dir,
 
 # -- PoCL's kernel cache ------------------------------------------------------------------------
 def _sha1(path):
-    with open(path, "rb") as f:
-        return hashlib.sha1(f.read()).hexdigest()
+    """The file's SHA-1, None when it is gone (another process removed its entry meanwhile)."""
+    try:
+        with open(path, "rb") as f:
+            return hashlib.sha1(f.read()).hexdigest()
+    except FileNotFoundError:
+        return None
 
 
 def _elf_ok(path):
@@ -283,23 +288,49 @@ class KernelCache:
                          if e not in known and _holds(self.dir / e / "program.bc", kernel_names)]
                 if len(found) != 1:
                     return
-                rec = {"tag": tag, "entry": found[0], "label": label,
-                       "files": self._hash(found[0], {})}
+                files = self._hash(found[0], {})
+                if files is None:
+                    return
+                rec = {"tag": tag, "entry": found[0], "label": label, "files": files}
                 self._write({key: rec})
             self.used[key] = rec
 
+    @contextlib.contextmanager
+    def entry_lock(self, entry):
+        """Hold the folder `entry` against other processes from `check_entry` to
+        `record_entry`: between pyopencl's write of a folder and its record, another process
+        would take it for a killed process's unrecorded one and remove it (seen with two test
+        workers on one cache). An fcntl lock on one of 16 files per cache: a killed holder
+        frees it, and most builds of other folders go on in parallel."""
+        stripe = hashlib.sha1(entry.encode()).hexdigest()[0]
+        path = self.path.parent / "locks" / f"{self.path.stem}-{stripe}.lock"
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            lock = open(path, "a")
+        except OSError as exc:   # a root that cannot be written: unguarded, as its records
+            log.debug("pyphongcl: cannot lock %s: %s", path, exc)
+            yield
+            return
+        with lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            yield
+
     def check_entry(self, entry, label):
         """Before a build whose cache folder `entry` is known in advance (pyopencl's binary
-        cache, `pyopencl_guard`): remove the folder unless its record vouches for it (a folder
-        nobody recorded may be a killed process's half-written one; it only costs a rebuild).
-        Such records are keyed by the folder's name. Returns whether a checked folder stays
-        (pyopencl then loads it)."""
+        cache, `pyopencl_guard`), inside `entry_lock(entry)`: remove the folder unless its
+        record vouches for it (a folder nobody recorded may be a killed process's half-written
+        one; it only costs a rebuild). Such records are keyed by the folder's name. Returns
+        whether a checked folder stays (pyopencl then loads it)."""
         with self.lock:
             self._load()
             path = self.dir / entry
-            rec = self.records.get(entry)
             if not path.is_dir():
                 return False
+            rec = self.records.get(entry)
+            if rec is None:
+                # another process may have recorded it since this one read the manifest
+                self.records = self._read()
+                rec = self.records.get(entry)
             bad = "not recorded" if rec is None else self._damaged(path, rec["files"])
             if bad is None:
                 self.used[entry] = rec
@@ -312,15 +343,21 @@ class KernelCache:
             return False
 
     def record_entry(self, entry, label):
-        """After that build: record the folder pyopencl wrote (if it wrote one)."""
+        """After that build, still inside `entry_lock(entry)`: record the folder pyopencl
+        wrote (if it wrote one)."""
         with self.lock:
             if entry in self.used or not (self.dir / entry).is_dir():
                 return
-            rec = {"tag": None, "entry": entry, "label": label, "files": self._hash(entry, {})}
+            files = self._hash(entry, {})
+            if files is None:
+                return
+            rec = {"tag": None, "entry": entry, "label": label, "files": files}
             self._write({entry: rec})
             self.used[entry] = rec
 
     def _hash(self, entry, known):
+        """{rel: [size, sha1]} of the entry's files (`known` ones of the same size kept), None
+        when a file vanished while it was read: the entry is being removed, nothing to record."""
         out = {}
         for rel, (size, _) in _files(self.dir / entry).items():
             if os.path.basename(rel) in _VOLATILE:
@@ -328,7 +365,10 @@ class KernelCache:
             if rel in known and known[rel][0] == size:
                 out[rel] = known[rel]
             else:
-                out[rel] = [size, _sha1(self.dir / entry / rel)]
+                digest = _sha1(self.dir / entry / rel)
+                if digest is None:
+                    return None
+                out[rel] = [size, digest]
         return out
 
     def flush(self):
@@ -338,7 +378,7 @@ class KernelCache:
             update = {}
             for key, rec in self.used.items():
                 files = self._hash(rec["entry"], rec["files"])
-                if files != rec["files"]:
+                if files is not None and files != rec["files"]:
                     update[key] = dict(rec, files=files)
             if update:
                 self._write(update)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from pyphongcl import cache
+from pyphongcl import cache, cache_entries
 
 ROOT = Path(__file__).resolve().parent.parent
 #: the smallest render that builds the G-buffer upload, the rsqrt probe and a shading program
@@ -192,6 +192,54 @@ def test_manifest_in_the_old_key_order_is_read(tmp_path, monkeypatch):
     fresh = cache.KernelCache(tmp_path / "pocl")
     fresh._load()
     assert fresh.records == records and fresh.path.read_text().startswith('{"version": 1, "sha1"')
+
+
+def _pyopencl_folder(directory, name):
+    (directory / name).mkdir(parents=True)
+    (directory / name / "binary").write_bytes(b"x" * 100)
+    (directory / name / "info").write_bytes(b"y" * 10)
+
+
+def test_a_folder_another_process_recorded_stays(tmp_path, monkeypatch):
+    """Two processes on one pyopencl cache (test workers): a folder the other one wrote and
+    recorded after this one read the manifest is loaded, not taken for a killed process's
+    unrecorded one and removed (what failed a CI run's rusticl tests)."""
+    monkeypatch.setenv(cache.ENV_ROOT, str(tmp_path / "root"))
+    mine, other = cache.KernelCache(tmp_path / "cl"), cache.KernelCache(tmp_path / "cl")
+    mine._load()
+    _pyopencl_folder(tmp_path / "cl", "e1")
+    other.record_entry("e1", "kernels/x.cl")
+    assert mine.check_entry("e1", "kernels/x.cl") is True
+    assert (tmp_path / "cl" / "e1" / "binary").exists()
+    # one nobody recorded is still removed
+    _pyopencl_folder(tmp_path / "cl", "e2")
+    assert mine.check_entry("e2", "kernels/x.cl") is False
+    assert not (tmp_path / "cl" / "e2").exists()
+
+
+def test_a_folder_that_vanishes_while_recorded_is_not_recorded(tmp_path, monkeypatch):
+    monkeypatch.setenv(cache.ENV_ROOT, str(tmp_path / "root"))
+    kc = cache.KernelCache(tmp_path / "cl")
+    _pyopencl_folder(tmp_path / "cl", "e1")
+    files = cache_entries._files
+    # listed, then gone before it is read: another process removed the folder meanwhile
+    monkeypatch.setattr(cache_entries, "_files",
+                        lambda entry: dict(files(entry), gone=(5, 0)))
+    kc.record_entry("e1", "kernels/x.cl")
+    assert kc._read() == {} and kc.used == {}
+
+
+def test_entry_lock_holds_off_another_holder(tmp_path, monkeypatch):
+    import fcntl
+    monkeypatch.setenv(cache.ENV_ROOT, str(tmp_path / "root"))
+    kc = cache.KernelCache(tmp_path / "cl")
+    with kc.entry_lock("e1"):
+        (path,) = (tmp_path / "root" / "locks").glob("*.lock")
+        with open(path, "a") as other:
+            with pytest.raises(BlockingIOError):
+                fcntl.flock(other, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    with open(path, "a") as other:
+        fcntl.flock(other, fcntl.LOCK_EX | fcntl.LOCK_NB)   # released
 
 
 def test_elf_check(tmp_path):
