@@ -152,6 +152,8 @@ class GBuffer:
         bad = np.zeros((self.height, self.width), dtype=bool)
         for _, arr in checked:
             fin = np.isfinite(arr)
+            if fin.all():   # the usual case, a fast reduce: no per-pixel mask to make
+                continue
             bad |= ~(fin.all(axis=-1) if arr.ndim == 3 else fin)
         if valid is not None:
             bad &= valid

@@ -51,9 +51,16 @@ class Camera:
         aspect = self.width / self.height
         xs = ((np.arange(self.width) + 0.5) / self.width * 2.0 - 1.0) * t * aspect
         ys = (1.0 - (np.arange(self.height) + 0.5) / self.height * 2.0) * t
-        d = (self.forward[None, None, :] + xs[None, :, None] * self.right[None, None, :]
-             + ys[:, None, None] * self.true_up[None, None, :])
-        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+        # one (H, W) plane a component, then one pass into the (H, W, 3) result: a third of
+        # the time of the broadcast (H, W, 3) temporaries, and the same operations in the
+        # same order (bit for bit forward + x right + y up, over sqrt(x^2 + y^2 + z^2))
+        planes = [self.forward[k] + xs[None, :] * self.right[k] + ys[:, None] * self.true_up[k]
+                  for k in range(3)]
+        length = np.sqrt(planes[0] * planes[0] + planes[1] * planes[1] + planes[2] * planes[2])
+        d = np.empty((self.height, self.width, 3))
+        for k in range(3):
+            np.divide(planes[k], length, out=d[..., k])
+        return d
 
 
 def _sphere_grid(count, seed):
@@ -140,23 +147,23 @@ def demo_gbuffer(width=640, height=400, spheres=9, seed=0, camera=None):
         camera = demo_camera(spheres, seed, width, height)
     o = camera.position
     d = camera.ray_directions()
-    t_hit = np.full(d.shape[:2], np.inf)
-    normal = np.zeros(d.shape)
-    mat = np.full(d.shape[:2], -1, dtype=np.int32)
-    # plane y = 0, seen from above
+    # plane y = 0, seen from above (whole-image selects: boolean-mask assignments into the
+    # (H, W, 3) normals took 4x as long)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = -o[1] / d[..., 1]
     hit = (t > 1e-6) & np.isfinite(t)
-    t_hit[hit] = t[hit]
-    normal[hit] = (0.0, 1.0, 0.0)
-    mat[hit] = 0
+    t_hit = np.where(hit, t, np.inf)
+    normal = np.zeros(d.shape)
+    normal[..., 1] = hit
+    mat = hit.astype(np.int32) - 1
     for i, (c, r) in enumerate(zip(centres, radii)):
         # only the pixels whose rays can reach it (the whole frame per sphere was most of a
         # first render's ray cast): the same hits, in views of the arrays
         rows, cols = _sphere_pixels(camera, c, r)
         hit = hit_sphere(o, d[rows, cols], c, r, t_hit[rows, cols], normal[rows, cols])
         mat[rows, cols][hit] = 1 + i % 5
-    position = o + np.where(np.isfinite(t_hit), t_hit, 0.0)[..., None] * d
+    position = np.multiply(np.where(np.isfinite(t_hit), t_hit, 0.0)[..., None], d)
+    position += o   # o + t d, in place
     return GBuffer(position=position, normal=normal, camera_position=o, material_id=mat), camera
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -48,6 +49,43 @@ def test_devices_command_via_module():
                          text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert "*" in res.stdout and "PYPHONGCL_DEVICE" in res.stdout
+
+
+_QUICK = """
+import atexit, sys, threading, time
+from pathlib import Path
+from pyphongcl.cli import exit_quickly
+out = Path(sys.argv[1])
+atexit.register(lambda: (out / "atexit").write_text("ran"))
+if sys.argv[2] == "thread":   # a non-daemon thread still working: the normal exit joins it
+    threading.Thread(target=lambda: (time.sleep(0.3), (out / "thread").write_text("done"))).start()
+sys.stdout.write("x" * 100)   # left in the buffer: flushed before the exit
+exit_quickly(int(sys.argv[3]))
+"""
+
+
+@pytest.mark.parametrize("mode, code", [("plain", 0), ("plain", 3), ("thread", 0)])
+def test_the_quick_exit_runs_exit_handlers_and_flushes(tmp_path, mode, code):
+    """The command's exit (cli.exit_quickly, skipping the interpreter's finalisation) keeps
+    the exit status, the buffered output and the atexit handlers (pyphongcl's cache records
+    among them), and leaves a process with a working thread to the normal exit."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}   # output buffered
+    res = subprocess.run([sys.executable, "-c", _QUICK, str(tmp_path), mode, str(code)],
+                         capture_output=True, text=True, timeout=60, env=env)
+    assert res.returncode == code, res.stderr
+    assert res.stdout == "x" * 100 and res.stderr == ""
+    assert (tmp_path / "atexit").read_text() == "ran"
+    assert mode != "thread" or (tmp_path / "thread").read_text() == "done"
+
+
+def test_command_exit_statuses_via_module(tmp_path):
+    bad = subprocess.run([sys.executable, "-m", "pyphongcl", "render", "--width", "0"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--width" in bad.stderr
+    missing = subprocess.run([sys.executable, "-m", "pyphongcl", "shade",
+                              str(tmp_path / "none.exr"), "-o", str(tmp_path / "x.png")],
+                             capture_output=True, text=True, timeout=120)
+    assert missing.returncode == 1 and "none.exr" in missing.stderr
 
 
 def test_bench_options_pass_through(capsys):

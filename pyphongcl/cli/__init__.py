@@ -31,12 +31,17 @@ sequences (render-sequence, shade-many), tools (devices, kernels, bench, cache);
 share in arguments.
 
 Exit codes: 0 success, 1 failure (message on stderr), 2 bad command line.
+The command's entry point is `run()` (main(), then a quick exit: see `exit_quickly`); `main`
+is the one to call from Python.
 """
 
 from __future__ import annotations
 
 import argparse
+import atexit
+import os
 import sys
+import threading
 
 from . import render, shade, tools
 from .arguments import DEFAULT_SIZE, TONEMAPS  # noqa: F401 (importable here before the split)
@@ -76,3 +81,32 @@ def main(argv=None):
     except (ValueError, TypeError, RuntimeError, OSError) as exc:
         print(f"pyphongcl {args.command}: error: {exc}", file=sys.stderr)
         return 1
+
+
+def run(argv=None):
+    """The `pyphongcl` and `python -m pyphongcl` entry point: main(argv), then exit_quickly."""
+    exit_quickly(main(argv))
+
+
+def exit_quickly(code):
+    """End the process with exit status `code` after the exit handlers (atexit: pyphongcl's
+    kernel-cache records, logging's flush) and a flush of stdout and stderr, skipping the
+    interpreter's finalisation: that took 45-50 ms of a 330 ms `pyphongcl render` (Zen 5),
+    most of it the OpenCL drivers' teardown (PoCL's and its LLVM's destructors, one set per
+    platform), none of it work a finished command needs. Where other non-daemon threads are
+    alive (the normal exit joins them) or the status is not an int, the normal exit."""
+    code = 0 if code is None else code
+    run_exit_handlers = getattr(atexit, "_run_exitfuncs", None)
+    joined = [t for t in threading.enumerate()
+              if t is not threading.main_thread() and not t.daemon and t.is_alive()]
+    if not isinstance(code, int) or joined or run_exit_handlers is None:
+        sys.exit(code)
+    run_exit_handlers()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            if stream is not None:
+                stream.flush()
+        except (OSError, ValueError):   # a closed pipe: Python's own exit says 120
+            code = code or 120
+    os._exit(code)
+

@@ -1,7 +1,5 @@
 """`python -m pyphongcl.cli`: the `pyphongcl` command."""
 
-import sys
+from . import run
 
-from . import main
-
-sys.exit(main())
+run()

@@ -33,6 +33,14 @@ def check_suffix(path: str | os.PathLike) -> str:
     return ext
 
 
+#: PNG: zlib level 5 with libpng's Sub and Up row filters only (libpng's 8 | 16 | 32 | 64 |
+#: 128 are None, Sub, Up, Average, Paeth). libpng's default (level 6, every filter tried on
+#: every row) took 36 ms of a 960x600 demo frame's 64 ms write; this takes 13-16 ms, and the
+#: files of the docs' ten renders and plots came out 0.93-1.06x the size (Zen 5, OpenImageIO 3.2)
+PNG_COMPRESSION_LEVEL = 5
+PNG_FILTERS = 16 | 32
+
+
 # component suffixes of the extra channels written by write_image(aovs=...), by channel count
 _AOV_SUFFIXES = {1: ("V",), 2: ("X", "Y"), 3: ("R", "G", "B"), 4: ("R", "G", "B", "A")}
 
@@ -59,7 +67,9 @@ def write_image(path: str | os.PathLike, image: ArrayLike, *, encoding: str = "s
     written as they are (float32 too).
     .png (and other 8-bit formats): encoding "srgb" (default) applies the sRGB curve after
     clamping to [0, 1]; "linear" writes to_rgb8 of the colour unchanged. NaN is written as 0,
-    +inf as 255, -inf as 0.
+    +inf as 255, -inf as 0. PNG files are compressed with zlib level 5 and the Sub and Up row
+    filters (PNG_COMPRESSION_LEVEL, PNG_FILTERS): 2-3x faster than libpng's default, about
+    its size.
 
     alpha: optional (H, W) (or (H, W, 1)) coverage for an (H, W, 3) image, bool or floats in
     [0, 1], e.g. gbuf.valid_mask(); written as a fourth channel A. The colour is taken as
@@ -139,6 +149,9 @@ def write_image(path: str | os.PathLike, image: ArrayLike, *, encoding: str = "s
     if fmt == "uint8" and a is not None:
         # the values are straight already: OpenImageIO must not divide them by alpha
         spec.attribute("oiio:UnassociatedAlpha", 1)
+    if ext == ".png":
+        spec.attribute("png:compressionLevel", PNG_COMPRESSION_LEVEL)
+        spec.attribute("png:filter", PNG_FILTERS)
     if ext == ".exr" and aovs:
         names = list(spec.channelnames)
         planes = [pixels[..., c] for c in range(nchannels)]
