@@ -22,7 +22,8 @@ truncated program.bc makes clCreateKernel fail and poisons the process (PoCL abo
 first launch. Detection must therefore come before PoCL reads a file, and it does:
 
 - every program is built with a tag define (`ProgramSpec.build_options(cache_tag=...)`) that
-  the manifest (root/manifest-*.json, one per PoCL cache directory) records with the PoCL entry
+  the manifest (root/manifest-*/, one per cache directory, its records in 256 shard files:
+  pyphongcl/cache_manifest.py) records with the PoCL entry
   the build wrote and each of its files' size and SHA-1. A build whose manifest record is
   missing gets a fresh tag, so PoCL compiles it anew: an entry nobody recorded (a killed
   process's, an older version's, a lost manifest's) is never loaded;
@@ -31,8 +32,8 @@ first launch. Detection must therefore come before PoCL reads a file, and it doe
   after the record (a kernel .so compiled for a new local size) are checked structurally (an
   ELF whose tables fit in the file). A mismatch removes the entry and the program is rebuilt
   under a new tag;
-- the manifest itself carries its own hash: a damaged manifest is discarded (every program
-  rebuilds once);
+- each manifest shard carries its own hash: a damaged one is discarded (the programs it
+  recorded rebuild once);
 - pyopencl's binary cache (where it is used) is checked the same way: its folder for a build
   is known in advance (pyopencl's cache key), so a folder whose files differ from the record,
   or that no record names, is removed before pyopencl reads it. The check, pyopencl's write
@@ -156,7 +157,10 @@ def clear():
             shutil.rmtree(d, ignore_errors=True)
             removed.append(d)
     for p in list(root().glob("manifest-*")) + _invoker_files():
-        _remove_sqlite(p) if p.suffix == ".sqlite" else p.unlink()
+        if p.is_dir():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            _remove_sqlite(p) if p.suffix == ".sqlite" else p.unlink()
         removed.append(p)
     with _LOCK:
         _KERNEL_CACHES.clear()

@@ -1,6 +1,6 @@
 """The checks of PoCL's and pyopencl's on-disk kernel caches (pyphongcl/cache.py's docstring
-says why and how): the manifest of each cache directory, the entry checks before the driver
-reads a file, and the build key."""
+says why and how): the entry checks before the driver reads a file, against the records of
+the manifest (pyphongcl/cache_manifest.py), and the build key."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ import atexit
 import contextlib
 import fcntl
 import hashlib
-import json
 import os
 import re
 import secrets
@@ -17,7 +16,8 @@ import struct
 import threading
 from pathlib import Path
 
-from .cache_paths import _MANIFEST_VERSION, _LOCK, root, pocl_dir, pyopencl_dir, repaired, log
+from .cache_manifest import Manifest
+from .cache_paths import _LOCK, root, pocl_dir, pyopencl_dir, repaired, log
 
 # -- PoCL's kernel cache ------------------------------------------------------------------------
 def _sha1(path):
@@ -60,9 +60,6 @@ def _files(entry):
     return out
 
 
-#: the manifest's head, before its body (KernelCache._read)
-_HEAD = re.compile(r'\{"version": (?P<version>\d+), "sha1": "(?P<sha1>[0-9a-f]{40})", "body": ')
-
 #: files PoCL rewrites on every use or that it does not load as code
 _VOLATILE = ("last_accessed", "build.log")
 
@@ -75,92 +72,24 @@ class KernelCache:
     def __init__(self, directory):
         self.dir = Path(directory)
         tag = hashlib.sha1(str(self.dir.resolve()).encode()).hexdigest()[:12]
-        self.path = root() / f"manifest-{tag}.json"
+        # key -> {"tag", "entry", "label", "files": {rel: [size, sha1]}, optional "binary":
+        # [size, sha1] of the program binary saved for that entry}
+        self.manifest = Manifest(self.dir, tag)
+        self.path = self.manifest.path
         #: the program binaries of this directory's recorded builds (`binary`)
         self.binaries = root() / "binaries" / tag
         self.lock = threading.Lock()
-        # key -> {"tag", "entry", "label", "files": {rel: [size, sha1]}, optional "binary":
-        # [size, sha1] of the program binary saved for that entry}
-        self.records = None
         self.used = {}           # key -> record, the programs this process built
-        self._old_order = False  # the file was read in the old key order (_read, _load)
-
-    # the manifest file: {"version", "sha1" of the body, "body": {"pocl_dir", "records"}}, the
-    # body as json.dumps(body, sort_keys=True) writes it, so its hash is checked on the text as
-    # read: serialising a read body again to check it took 150 ms of a first frame with a
-    # manifest of 8,700 programs (a test machine's; parsing it another 90)
-    def _read(self):
-        try:
-            text = self.path.read_text()
-            head = _HEAD.match(text)
-            if head is not None and text.endswith("}"):
-                body_text = text[head.end():-1]
-                if int(head["version"]) != _MANIFEST_VERSION or \
-                        hashlib.sha1(body_text.encode()).hexdigest() != head["sha1"]:
-                    raise ValueError("its hash does not match")
-                return dict(json.loads(body_text)["records"])
-            data = json.loads(text)   # written in another key order: checked by re-serialising
-            body = json.dumps(data["body"], sort_keys=True)
-            if data.get("version") != _MANIFEST_VERSION or \
-                    hashlib.sha1(body.encode()).hexdigest() != data["sha1"]:
-                raise ValueError("its hash does not match")
-            self._old_order = True
-            return dict(data["body"]["records"])
-        except FileNotFoundError:
-            return {}
-        except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
-            repaired(f"the kernel-cache manifest {self.path} was damaged ({exc}); "
-                     "rebuilding the kernels")
-            return {}
-
-    def _load(self):
-        """self.records from the file, once; one in the old key order is rewritten in the new
-        (its check is the slow one)."""
-        if self.records is None:
-            self.records = self._read()
-            if self._old_order:
-                self._write({})
 
     def _write(self, update):
-        """Merge `update` (key -> record or None to drop) into the file under a lock. A cache
-        root that cannot be written only loses the record (those programs rebuild next run)."""
-        try:
-            self._merge(update)
-        except OSError as exc:
-            log.debug("pyphongcl: cannot write %s: %s", self.path, exc)
-            if self.records is None:
-                self.records = {}
-            for k, rec in update.items():
-                if rec is None:
-                    self.records.pop(k, None)
-                else:
-                    self.records[k] = rec
-
-    def _merge(self, update):
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        with open(self.path.with_suffix(".lock"), "a") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-            records = self._read() if self.path.exists() else {}
-            for k, rec in update.items():
-                if rec is None:
-                    records.pop(k, None)
-                else:
-                    records[k] = rec
-            body = json.dumps({"pocl_dir": str(self.dir), "records": records}, sort_keys=True)
-            text = (f'{{"version": {_MANIFEST_VERSION}, '
-                    f'"sha1": "{hashlib.sha1(body.encode()).hexdigest()}", "body": {body}}}')
-            tmp = self.path.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_text(text)
-            os.replace(tmp, self.path)
-        self.records = records
+        self.manifest.write(update)
 
     def prepare(self, key, label):
         """(tag, cold): the tag to build `key` with, its recorded one when the recorded entry
         checks out (cold False: PoCL loads it), else a fresh one (cold True: PoCL compiles
         anew). A damaged entry is removed."""
         with self.lock:
-            self._load()
-            rec = self.records.get(key)
+            rec = self.manifest.get(key)
             if rec is not None:
                 entry = self.dir / rec["entry"]
                 # (the name's shape is checked: it is a path removed when damaged)
@@ -197,7 +126,7 @@ class KernelCache:
         None (a damaged file is removed: the program builds from source and saves a new one).
         Call after `prepare` found the entry sound: the binary is only valid with it."""
         with self.lock:
-            rec = self.records.get(key)
+            rec = self.manifest.get(key)
             if rec is None or "binary" not in rec:
                 return None
             path = self._binary_path(key, rec["tag"])
@@ -217,7 +146,7 @@ class KernelCache:
     def drop_binary(self, key, label, why):
         """The driver refused the saved binary of `key` (`why`): remove it, say so once."""
         with self.lock:
-            rec = self.records.get(key)
+            rec = self.manifest.get(key)
             if rec is not None and "binary" in rec:
                 self._drop_binary(key, rec)
                 repaired(f"the driver refused the saved binary of {label} ({why}); removed "
@@ -281,9 +210,10 @@ class KernelCache:
         several, when other processes build the same program at the same time: left
         unrecorded, the next run builds it again)."""
         with self.lock:
-            rec = self.records.get(key)
+            rec = self.manifest.get(key)
             if rec is None or rec["tag"] != tag:
-                known = {r["entry"] for r in self.records.values()}
+                # a cold build: every shard read, to know the entries other builds recorded
+                known = {r["entry"] for r in self.manifest.all().values()}
                 found = [e for e in _new_entries(self.dir, since_ns)
                          if e not in known and _holds(self.dir / e / "program.bc", kernel_names)]
                 if len(found) != 1:
@@ -303,7 +233,7 @@ class KernelCache:
         workers on one cache). An fcntl lock on one of 16 files per cache: a killed holder
         frees it, and most builds of other folders go on in parallel."""
         stripe = hashlib.sha1(entry.encode()).hexdigest()[0]
-        path = self.path.parent / "locks" / f"{self.path.stem}-{stripe}.lock"
+        path = self.path.parent / "locks" / f"{self.path.name}-{stripe}.lock"
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             lock = open(path, "a")
@@ -322,15 +252,13 @@ class KernelCache:
         one; it only costs a rebuild). Such records are keyed by the folder's name. Returns
         whether a checked folder stays (pyopencl then loads it)."""
         with self.lock:
-            self._load()
             path = self.dir / entry
             if not path.is_dir():
                 return False
-            rec = self.records.get(entry)
+            rec = self.manifest.get(entry)
             if rec is None:
                 # another process may have recorded it since this one read the manifest
-                self.records = self._read()
-                rec = self.records.get(entry)
+                rec = self.manifest.reload(entry)
             bad = "not recorded" if rec is None else self._damaged(path, rec["files"])
             if bad is None:
                 self.used[entry] = rec

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from pyphongcl import cache, cache_entries
+from pyphongcl import cache, cache_entries, cache_manifest
 
 ROOT = Path(__file__).resolve().parent.parent
 #: the smallest render that builds the G-buffer upload, the rsqrt probe and a shading program
@@ -43,11 +43,15 @@ def _render(xdg, out, forced=False):
 
 
 def _manifest(xdg, of="pocl"):
-    for path in (xdg / "pyphongcl").glob("manifest-*.json"):
+    records, found = {}, False
+    for path in (xdg / "pyphongcl").glob("manifest-*/??.json"):
         body = json.loads(path.read_text())["body"]
         if Path(body["pocl_dir"]).name == of:
-            return body["records"]
-    raise AssertionError(f"no manifest for {of}")
+            records.update(body["records"])
+            found = True
+    if not found:
+        raise AssertionError(f"no manifest for {of}")
+    return records
 
 
 def _good(base, forced=False):
@@ -161,37 +165,63 @@ def test_every_cache_damaged_at_once(good, tmp_path):
     _check(good, xdg, tmp_path, names=["rebuild"])
 
 
+def _keys_in_two_shards():
+    keys = [f"k{i}" for i in range(40)]
+    a = keys[0]
+    b = next(k for k in keys if cache_manifest.shard_of(k) != cache_manifest.shard_of(a))
+    return a, b
+
+
+def _rec(tag):
+    return {"tag": tag, "entry": "AA/B", "label": "x", "files": {}}
+
+
 def test_manifest_checks_its_own_hash(tmp_path, monkeypatch):
+    """Each shard carries its hash: a damaged one is discarded, the others stay."""
     monkeypatch.setenv(cache.ENV_ROOT, str(tmp_path / "root"))
+    a, b = _keys_in_two_shards()
     kc = cache.KernelCache(tmp_path / "pocl")
-    kc._write({"k": {"tag": "t", "entry": "AA/B", "label": "x", "files": {}}})
-    assert kc._read() == {"k": {"tag": "t", "entry": "AA/B", "label": "x", "files": {}}}
-    text = kc.path.read_text().replace('"t"', '"u"')
-    kc.path.write_text(text)
-    assert kc._read() == {}
+    kc._write({a: _rec("t"), b: _rec("t")})
+    assert cache.KernelCache(tmp_path / "pocl").manifest.all() == {a: _rec("t"), b: _rec("t")}
+    shard = kc.path / f"{cache_manifest.shard_of(a)}.json"
+    shard.write_text(shard.read_text().replace('"t"', '"u"'))
+    assert cache.KernelCache(tmp_path / "pocl").manifest.all() == {b: _rec("t")}
 
 
-def test_manifest_in_the_old_key_order_is_read(tmp_path, monkeypatch):
-    """A manifest written with its hash after the body (before the head was fixed) is still
-    read, checked by serialising its body again, and rewritten in the new order."""
+def test_a_record_is_read_from_its_shard_alone(tmp_path, monkeypatch):
+    """What a first frame gains: finding one program's record reads one shard, whatever the
+    number of programs recorded."""
+    monkeypatch.setenv(cache.ENV_ROOT, str(tmp_path / "root"))
+    records = {f"k{i}": _rec(str(i)) for i in range(2000)}
+    cache.KernelCache(tmp_path / "pocl")._write(records)
+    fresh = cache.KernelCache(tmp_path / "pocl").manifest
+    assert fresh.get("k7") == _rec("7") and list(fresh.shards) == [cache_manifest.shard_of("k7")]
+    assert len(list(fresh.path.glob("??.json"))) == 256 and fresh.all() == records
+
+
+@pytest.mark.parametrize("order", ["head first", "hash last"])
+def test_a_single_file_manifest_is_moved_into_shards(tmp_path, monkeypatch, order):
+    """An older pyphongcl's one-file manifest (either key order) is read, checked, moved into
+    the shards and removed: its programs stay warm."""
     import hashlib
     monkeypatch.setenv(cache.ENV_ROOT, str(tmp_path / "root"))
+    a, b = _keys_in_two_shards()
     kc = cache.KernelCache(tmp_path / "pocl")
-    records = {"k": {"tag": "t", "entry": "AA/B", "label": "x", "files": {}}}
+    records = {a: _rec("t"), b: _rec("s")}
     body = {"pocl_dir": str(kc.dir), "records": records}
-    digest = hashlib.sha1(json.dumps(body, sort_keys=True).encode()).hexdigest()
-    kc.path.parent.mkdir(parents=True, exist_ok=True)
-    kc.path.write_text(json.dumps({"version": 1, "body": body, "sha1": digest}))
-    assert kc._read() == records
-    kc.path.write_text(kc.path.read_text().replace('"t"', '"u"'))
-    assert kc._read() == {}
-    kc._write(records)
-    assert kc.path.read_text().startswith('{"version": 1, "sha1": "') and kc._read() == records
-    # a process's first look at an old-order file rewrites it (its check is the slow one)
-    kc.path.write_text(json.dumps({"version": 1, "body": body, "sha1": digest}))
+    text = json.dumps(body, sort_keys=True)
+    digest = hashlib.sha1(text.encode()).hexdigest()
+    single = kc.manifest.single_file
+    single.parent.mkdir(parents=True, exist_ok=True)
+    single.write_text(f'{{"version": 1, "sha1": "{digest}", "body": {text}}}'
+                      if order == "head first" else
+                      json.dumps({"version": 1, "body": body, "sha1": digest}))
+    assert kc.manifest.get(b) == _rec("s") and not single.exists()
+    assert cache.KernelCache(tmp_path / "pocl").manifest.all() == records
+    # a damaged one is dropped (its programs rebuild), said once
+    single.write_text(single.read_text().replace('"t"', '"u"') if single.exists() else "{")
     fresh = cache.KernelCache(tmp_path / "pocl")
-    fresh._load()
-    assert fresh.records == records and fresh.path.read_text().startswith('{"version": 1, "sha1"')
+    assert fresh.manifest.get(a) == _rec("t") and not single.exists()
 
 
 def _pyopencl_folder(directory, name):
@@ -206,7 +236,7 @@ def test_a_folder_another_process_recorded_stays(tmp_path, monkeypatch):
     unrecorded one and removed (what failed a CI run's rusticl tests)."""
     monkeypatch.setenv(cache.ENV_ROOT, str(tmp_path / "root"))
     mine, other = cache.KernelCache(tmp_path / "cl"), cache.KernelCache(tmp_path / "cl")
-    mine._load()
+    assert mine.manifest.get("e1") is None   # read before the other process records it
     _pyopencl_folder(tmp_path / "cl", "e1")
     other.record_entry("e1", "kernels/x.cl")
     assert mine.check_entry("e1", "kernels/x.cl") is True
@@ -226,7 +256,7 @@ def test_a_folder_that_vanishes_while_recorded_is_not_recorded(tmp_path, monkeyp
     monkeypatch.setattr(cache_entries, "_files",
                         lambda entry: dict(files(entry), gone=(5, 0)))
     kc.record_entry("e1", "kernels/x.cl")
-    assert kc._read() == {} and kc.used == {}
+    assert cache.KernelCache(tmp_path / "cl").manifest.all() == {} and kc.used == {}
 
 
 def test_entry_lock_holds_off_another_holder(tmp_path, monkeypatch):
