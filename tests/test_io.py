@@ -520,6 +520,27 @@ def test_png_srgb_and_linear(tmp_path):
         write_image(tmp_path / "x.png", img, encoding="gamma")
 
 
+def _png_chunks(path):
+    import struct
+    data, i, out = path.read_bytes(), 8, {}
+    while i < len(data):
+        (n,) = struct.unpack(">I", data[i:i + 4])
+        out[data[i + 4:i + 8].decode()] = data[i + 8:i + 8 + n]
+        i += 12 + n
+    return out
+
+
+def test_png_colour_tags(tmp_path):
+    """An sRGB PNG says so (sRGB chunk, gAMA 1/2.2); a linear one says gAMA 1.0, no sRGB."""
+    img = np.full((2, 3, 3), 0.5)
+    s = _png_chunks(write_image(tmp_path / "s.png", img))
+    assert s["sRGB"] == bytes([3]) and int.from_bytes(s["gAMA"], "big") == 45455
+    lin = _png_chunks(write_image(tmp_path / "l.png", img, encoding="linear"))
+    assert "sRGB" not in lin and int.from_bytes(lin["gAMA"], "big") == 100000
+    rgba = _png_chunks(write_image(tmp_path / "a.png", img, alpha=np.ones((2, 3))))
+    assert "sRGB" in rgba
+
+
 def test_exr_aovs(tmp_path):
     rng = np.random.default_rng(30)
     img = rng.uniform(0, 4, (H, W, 3))

@@ -66,7 +66,8 @@ def write_image(path: str | os.PathLike, image: ArrayLike, *, encoding: str = "s
     +-65504 are clamped to +-65504 with a RuntimeWarning saying how many; +-inf and NaN are
     written as they are (float32 too).
     .png (and other 8-bit formats): encoding "srgb" (default) applies the sRGB curve after
-    clamping to [0, 1]; "linear" writes to_rgb8 of the colour unchanged. NaN is written as 0,
+    clamping to [0, 1]; "linear" writes to_rgb8 of the colour unchanged (the file tagged
+    linear: a PNG's gAMA 1.0; an sRGB PNG has sRGB and gAMA 1/2.2 chunks). NaN is written as 0,
     +inf as 255, -inf as 0. PNG files are compressed with zlib level 5 and the Sub and Up row
     filters (PNG_COMPRESSION_LEVEL, PNG_FILTERS): 2-3x faster than libpng's default, about
     its size.
@@ -144,8 +145,13 @@ def write_image(path: str | os.PathLike, image: ArrayLike, *, encoding: str = "s
         pixels = np.ascontiguousarray(np.concatenate(planes, axis=-1))
     nchannels = pixels.shape[2]
     spec = oiio.ImageSpec(img.shape[1], img.shape[0], nchannels, fmt)
-    if fmt == "uint8" and encoding == "srgb":
+    if fmt == "uint8" and encoding == "linear":
+        spec.attribute("oiio:ColorSpace", "linear")   # PNG: gAMA 1.0, no sRGB chunk
+    elif fmt == "uint8" and ext != ".png":
         spec.attribute("oiio:ColorSpace", "sRGB")
+    # (a PNG is written with sRGB, gAMA and cHRM chunks unless told otherwise, the same
+    # bytes as when told "sRGB": telling it loads OpenImageIO's colour configuration, 14 ms
+    # of a process's first write; tests/test_io.py reads the chunks)
     if fmt == "uint8" and a is not None:
         # the values are straight already: OpenImageIO must not divide them by alpha
         spec.attribute("oiio:UnassociatedAlpha", 1)
