@@ -106,7 +106,9 @@ class Manifest:
                 else:
                     records[k] = rec
 
-    def _merge(self, update):
+    def _merge(self, update, keep=False):
+        """Write `update` into the shard files under the lock (keep: records already in a
+        file win over the update's)."""
         by_shard = {}
         for k, rec in update.items():
             by_shard.setdefault(shard_of(k), {})[k] = rec
@@ -119,7 +121,7 @@ class Manifest:
                 for k, rec in changes.items():
                     if rec is None:
                         records.pop(k, None)
-                    else:
+                    elif not (keep and k in records):
                         records[k] = rec
                 body = json.dumps({"pocl_dir": str(self.dir), "records": records},
                                   sort_keys=True)
@@ -140,8 +142,8 @@ class Manifest:
             return
         records = read_file(self.single_file)
         try:
-            if records:
-                self._merge(records)
+            if records:   # (a record another process wrote meanwhile is the newer one)
+                self._merge(records, keep=True)
             self.single_file.unlink(missing_ok=True)
             self.single_file.with_suffix(".lock").unlink(missing_ok=True)
         except OSError as exc:

@@ -216,12 +216,14 @@ def test_a_single_file_manifest_is_moved_into_shards(tmp_path, monkeypatch, orde
     single.write_text(f'{{"version": 1, "sha1": "{digest}", "body": {text}}}'
                       if order == "head first" else
                       json.dumps({"version": 1, "body": body, "sha1": digest}))
+    # a record another process already wrote in the shards is the newer one: it stays
+    cache.KernelCache(tmp_path / "pocl").manifest._merge({a: _rec("new")})
     assert kc.manifest.get(b) == _rec("s") and not single.exists()
-    assert cache.KernelCache(tmp_path / "pocl").manifest.all() == records
+    assert cache.KernelCache(tmp_path / "pocl").manifest.all() == {a: _rec("new"), b: _rec("s")}
     # a damaged one is dropped (its programs rebuild), said once
     single.write_text(single.read_text().replace('"t"', '"u"') if single.exists() else "{")
     fresh = cache.KernelCache(tmp_path / "pocl")
-    assert fresh.manifest.get(a) == _rec("t") and not single.exists()
+    assert fresh.manifest.get(a) == _rec("new") and not single.exists()
 
 
 def _pyopencl_folder(directory, name):
