@@ -460,14 +460,17 @@ def _host_planes(shader, dev, dtype=np.float32):
     return out
 
 
-@pytest.mark.parametrize("atomics", ["int64", "int32"])
-def test_device_gbuffer_matches_host_arrays(shader, sphere, atomics):
+@pytest.mark.parametrize("atomics, size", [("int64", (37, 23)), ("int32", (37, 23)),
+                                           ("int64", (100, 61))])
+def test_device_gbuffer_matches_host_arrays(shader, sphere, atomics, size):
     """to_host(), .depth and .triangle_id are rasterize_arrays' arrays, bit for bit; the
     planes hold the camera-relative positions, the normals scaled per pixel by a power of two,
-    and ids -1 on background and on every padding entry."""
+    and ids -1 on background and on every padding entry. Sizes: npix not a multiple of 16;
+    the planar resolve's blocks (54, 382) not filling its last work-group (its streaming
+    stores and the fence of each group's last work-item, on AVX CPUs)."""
     if atomics == "int64" and not has_int64_atomics(shader.device):
         pytest.skip("atomics int64: the device has no 64-bit atomics")
-    cam = Camera((0.4, 0.3, 3.5), (0.0, 0.0, 0.0), fov_y=50.0, width=37, height=23)  # npix % 16
+    cam = Camera((0.4, 0.3, 3.5), (0.0, 0.0, 0.0), fov_y=50.0, width=size[0], height=size[1])
     dev = rasterize(shader, sphere, cam, atomics=atomics)
     ref = rasterize_arrays(shader, sphere, cam, atomics=atomics)
     g = dev.to_host()

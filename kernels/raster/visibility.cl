@@ -468,8 +468,13 @@ typedef ulong8 key_t_v;
 #define AS_FV(x) as_float8(x)
 #define AS_UV(x) as_uint8(x)
 #define LOAD_U(p) vload8(0, p)
-#define STORE_F(v, p) vstore8(v, 0, p)
-#define STORE_I(v, p) vstore8(v, 0, p)
+/* Streaming stores (MOVNTPS: past the caches, no read of the line first): a one-triangle
+ * 1920x1080 resolve wrote its 55 MiB in 2.6-2.9 ms with ordinary stores, 1.0-1.6 ms so, and
+ * the shading that reads the planes next was not slowed at any size tried (Zen 5). They are
+ * weakly ordered: raster_resolve_planar's last work-item of each work-group fences them. */
+#define STORE_F(v, p) __builtin_nontemporal_store((v), (__global float8 *)(p))
+#define STORE_I(v, p) __builtin_nontemporal_store((v), (__global int8 *)(p))
+#define STREAM_FENCE() __builtin_ia32_sfence()
 #define LANE_INDEX ((iv)(0, 1, 2, 3, 4, 5, 6, 7))
 /* a[i] per lane; uniform (a constant at each call): every lane's i is i.s0, one load */
 static inline fv gather_f(__global const float *a, const uv i, const int uniform)
@@ -511,6 +516,7 @@ typedef key_t key_t_v;
 #define LOAD_U(p) (*(p))
 #define STORE_F(v, p) (*(p) = (v))
 #define STORE_I(v, p) (*(p) = (v))
+#define STREAM_FENCE()   /* ordinary stores: nothing to fence */
 #define LANE_INDEX 0
 #define gather_f(a, i, uniform) ((a)[i])
 #define gather_i(a, i, uniform) ((a)[i])
@@ -644,9 +650,11 @@ static void resolve_lanes(__global const key_t *keys, __global const float *tri,
 }
 
 /* the planar G-buffer the shading kernels read (pyphongcl/passes/upload.py's layout), written
- * directly: work-item g resolves pixels [RESOLVE_BLOCK g, RESOLVE_BLOCK (g + 1)) (the host
- * launches exactly plane / RESOLVE_BLOCK; the slack after the planes is
- * raster_resolve_counts' job).
+ * directly: work-item g < blocks (= plane / RESOLVE_BLOCK) resolves pixels
+ * [RESOLVE_BLOCK g, RESOLVE_BLOCK (g + 1)); the host rounds the launch up to whole work-groups,
+ * whose last work-item fences the group's streaming stores (a work-group runs on one CPU
+ * thread, its work-items in order; a fence a work-item made the resolve 3x slower than
+ * ordinary stores). The slack after the planes is raster_resolve_counts' job.
  *   position  3 planes of `plane` floats, camera-relative, + PLANE_PAD floats of slack (0)
  *   normal    3 planes; each pixel's normal divided by a power of two so that its largest
  *             component is in [1, 2) (kernels/gbuffer.cl planarize, bit for bit)
@@ -663,13 +671,17 @@ __kernel void raster_resolve_planar(__global const key_t *keys, __global const f
                                     __global const float *nrm, __global const int *material,
                                     __constant const float *cam, const int width,
                                     const int npix, const int plane, const uint row_magic,
-                                    const int row_shift, __global float *position,
-                                    __global float *normal, __global int *ids)
+                                    const int row_shift, const int blocks,
+                                    __global float *position, __global float *normal,
+                                    __global int *ids)
 {
     const int p0 = (int)get_global_id(0) * RESOLVE_BLOCK;
-    for (int i = 0; i < RESOLVE_BLOCK; i += RESOLVE_LANES)
-        resolve_lanes(keys, tri, nrm, material, cam, width, npix, plane, row_magic, row_shift,
-                      p0 + i, position, normal, ids);
+    if ((int)get_global_id(0) < blocks)
+        for (int i = 0; i < RESOLVE_BLOCK; i += RESOLVE_LANES)
+            resolve_lanes(keys, tri, nrm, material, cam, width, npix, plane, row_magic,
+                          row_shift, p0 + i, position, normal, ids);
+    if (get_local_id(0) == get_local_size(0) - 1)
+        STREAM_FENCE();
 }
 
 /* a textured scene's diffuse planes (3 of `plane` floats; 0 on background and padding), after

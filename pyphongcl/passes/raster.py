@@ -24,10 +24,11 @@ raster_gbuffer.py (RasterGBuffer, the result).
 kernels/phong.cl directly (camera-relative positions, origin = the camera position; normals
 scaled per pixel by a power of two; material ids, -1 on background and padding), and the key
 buffer stays behind for the depth and triangle ids. Its code is straight-line (8-lane vectors
-on AVX CPUs); raster_resolve_counts then resolves the rare cases it leaves as codes in the ids
-and fills four counters (largest material id, background present, non-finite values), the only
-thing that comes back to the host with, for the big-triangle launch, two more. The float64
-planes are widened from the float32 ones on first use (kernels/raster/convert.cl).
+and streaming stores on AVX CPUs, fenced once a work-group); raster_resolve_counts then
+resolves the rare cases it leaves as codes in the ids and fills four counters (largest material
+id, background present, non-finite values), the only thing that comes back to the host with,
+for the big-triangle launch, two more. The float64 planes are widened from the float32 ones on
+first use (kernels/raster/convert.cl).
 
 Per call, every buffer comes from the context's pool (pyphongcl._cl.buffers): a call after the
 first allocates nothing once the previous result is dropped.
@@ -170,13 +171,13 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
     e_zero = cl.enqueue_fill_buffer(q, counters, np.int32(0), 0, UPLOAD_COUNTERS.size * 4)
     magic, shift = row_divisor(f.width)
     k_res = _cl.kernel(ctx, f.options, "raster_resolve_planar")
-    # exactly plane / RESOLVE_BLOCK work-items (the kernel has no bounds test: straight-line
-    # code), in work-groups of a size that divides them
+    # plane / RESOLVE_BLOCK blocks, in whole work-groups of the kernel's size (the last
+    # work-item of each fences the group's streaming stores: no small groups)
     blocks = plane // RESOLVE_BLOCK
-    e_pix = k_res(q, blocks, wait_for=f.events, local=min(k_res.local_size, blocks & -blocks),
-                  keys=f.keys, tri=f.tri, nrm=sd.nrm, material=sd.mat, cam=f.cam,
-                  width=f.width, npix=npix, plane=plane, row_magic=magic, row_shift=shift,
-                  position=position, normal=normal, ids=ids)
+    e_pix = k_res(q, _cl.round_up(blocks, k_res.local_size), wait_for=f.events,
+                  local=k_res.local_size, keys=f.keys, tri=f.tri, nrm=sd.nrm, material=sd.mat,
+                  cam=f.cam, width=f.width, npix=npix, plane=plane, row_magic=magic,
+                  row_shift=shift, blocks=blocks, position=position, normal=normal, ids=ids)
     e_res = _cl.kernel(ctx, f.options, "raster_resolve_counts")(
         q, f.height, wait_for=[e_pix, e_zero], width=f.width, height=f.height, plane=plane,
         position=position, normal=normal, ids=ids, counters=counters)
