@@ -81,9 +81,6 @@ class KernelCache:
         self.lock = threading.Lock()
         self.used = {}           # key -> record, the programs this process built
 
-    def _write(self, update):
-        self.manifest.write(update)
-
     def prepare(self, key, label):
         """(tag, cold): the tag to build `key` with, its recorded one when the recorded entry
         checks out (cold False: PoCL loads it), else a fresh one (cold True: PoCL compiles
@@ -109,7 +106,7 @@ class KernelCache:
     def _forget(self, key, rec):
         """Drop the record of `key` and the binary saved with it (it refers to that entry)."""
         self._binary_path(key, rec["tag"]).unlink(missing_ok=True)
-        self._write({key: None})
+        self.manifest.write({key: None})
 
     # -- program binaries ------------------------------------------------------------------
     # Given the source, PoCL preprocesses it with clang (its cache key is the preprocessed
@@ -155,7 +152,7 @@ class KernelCache:
     def _drop_binary(self, key, rec):
         self._binary_path(key, rec["tag"]).unlink(missing_ok=True)
         rec = {k: v for k, v in rec.items() if k != "binary"}
-        self._write({key: rec})
+        self.manifest.write({key: rec})
         if key in self.used:
             self.used[key] = rec
 
@@ -182,7 +179,7 @@ class KernelCache:
                 log.debug("pyphongcl: cannot write %s: %s", path, exc)
                 return
             rec = dict(rec, binary=[len(data), hashlib.sha1(data).hexdigest()])
-            self._write({key: rec})
+            self.manifest.write({key: rec})
             self.used[key] = rec
 
     @staticmethod
@@ -222,7 +219,7 @@ class KernelCache:
                 if files is None:
                     return
                 rec = {"tag": tag, "entry": found[0], "label": label, "files": files}
-                self._write({key: rec})
+                self.manifest.write({key: rec})
             self.used[key] = rec
 
     @contextlib.contextmanager
@@ -265,7 +262,7 @@ class KernelCache:
                 return True
             shutil.rmtree(path, ignore_errors=True)
             if rec is not None:
-                self._write({entry: None})
+                self.manifest.write({entry: None})
                 repaired(f"pyopencl's cached build of {label} in {path} was damaged ({bad}); "
                          "removed it and rebuilt")
             return False
@@ -280,7 +277,7 @@ class KernelCache:
             if files is None:
                 return
             rec = {"tag": None, "entry": entry, "label": label, "files": files}
-            self._write({entry: rec})
+            self.manifest.write({entry: rec})
             self.used[entry] = rec
 
     def _hash(self, entry, known):
@@ -309,7 +306,7 @@ class KernelCache:
                 if files is not None and files != rec["files"]:
                     update[key] = dict(rec, files=files)
             if update:
-                self._write(update)
+                self.manifest.write(update)
                 self.used.update(update)
 
 

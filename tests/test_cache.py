@@ -181,7 +181,7 @@ def test_manifest_checks_its_own_hash(tmp_path, monkeypatch):
     monkeypatch.setenv(cache.ENV_ROOT, str(tmp_path / "root"))
     a, b = _keys_in_two_shards()
     kc = cache.KernelCache(tmp_path / "pocl")
-    kc._write({a: _rec("t"), b: _rec("t")})
+    kc.manifest.write({a: _rec("t"), b: _rec("t")})
     assert cache.KernelCache(tmp_path / "pocl").manifest.all() == {a: _rec("t"), b: _rec("t")}
     shard = kc.path / f"{cache_manifest.shard_of(a)}.json"
     shard.write_text(shard.read_text().replace('"t"', '"u"'))
@@ -193,7 +193,7 @@ def test_a_record_is_read_from_its_shard_alone(tmp_path, monkeypatch):
     number of programs recorded."""
     monkeypatch.setenv(cache.ENV_ROOT, str(tmp_path / "root"))
     records = {f"k{i}": _rec(str(i)) for i in range(2000)}
-    cache.KernelCache(tmp_path / "pocl")._write(records)
+    cache.KernelCache(tmp_path / "pocl").manifest.write(records)
     fresh = cache.KernelCache(tmp_path / "pocl").manifest
     assert fresh.get("k7") == _rec("7") and list(fresh.shards) == [cache_manifest.shard_of("k7")]
     assert len(list(fresh.path.glob("??.json"))) == 256 and fresh.all() == records

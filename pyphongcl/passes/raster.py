@@ -171,13 +171,13 @@ def rasterize(shader, scene, camera, *, near=None, atomics="auto", queue=None, w
     e_zero = cl.enqueue_fill_buffer(q, counters, np.int32(0), 0, UPLOAD_COUNTERS.size * 4)
     magic, shift = row_divisor(f.width)
     k_res = _cl.kernel(ctx, f.options, "raster_resolve_planar")
-    # plane / RESOLVE_BLOCK blocks, in whole work-groups of the kernel's size (the last
-    # work-item of each fences the group's streaming stores: no small groups)
+    # plane / RESOLVE_BLOCK blocks, rounded up by the call to whole work-groups of the
+    # kernel's size (the last work-item of each fences the group's streaming stores)
     blocks = plane // RESOLVE_BLOCK
-    e_pix = k_res(q, _cl.round_up(blocks, k_res.local_size), wait_for=f.events,
-                  local=k_res.local_size, keys=f.keys, tri=f.tri, nrm=sd.nrm, material=sd.mat,
-                  cam=f.cam, width=f.width, npix=npix, plane=plane, row_magic=magic,
-                  row_shift=shift, blocks=blocks, position=position, normal=normal, ids=ids)
+    e_pix = k_res(q, blocks, wait_for=f.events, keys=f.keys, tri=f.tri, nrm=sd.nrm,
+                  material=sd.mat, cam=f.cam, width=f.width, npix=npix, plane=plane,
+                  row_magic=magic, row_shift=shift, blocks=blocks, position=position,
+                  normal=normal, ids=ids)
     e_res = _cl.kernel(ctx, f.options, "raster_resolve_counts")(
         q, f.height, wait_for=[e_pix, e_zero], width=f.width, height=f.height, plane=plane,
         position=position, normal=normal, ids=ids, counters=counters)
