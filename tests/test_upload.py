@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pyopencl as cl
 import pytest
@@ -99,3 +101,25 @@ def test_sixteen_pixels_a_work_item_count_as_one(shader, monkeypatch, in_dtype):
                 _planes(shader, g, np.float32, vectors, monkeypatch)
             messages.append(str(err.value))
         assert messages[0] == messages[1] and "diffuse" in messages[0]
+
+
+@pytest.mark.parametrize("channel", ["position", "diffuse"])
+def test_finite_beyond_float32_says_so_at_float32_and_shades_at_float64(shader, channel):
+    """A finite float64 value past float32's range is inf in a float32 upload: the error
+    says that it may be such a value and which precision keeps it, with no NumPy overflow
+    warning from the cast before it; precision='float64' shades the pixel."""
+    pos = np.zeros((1, 2, 3))
+    pos[..., 2] = -1.0
+    nrm = np.zeros((1, 2, 3))
+    nrm[..., 2] = 1.0
+    diffuse = np.full((1, 2, 3), 0.5)
+    {"position": pos, "diffuse": diffuse}[channel][0, 0, 0] = 1e39
+    g = pp.GBuffer(position=pos, normal=nrm, diffuse=diffuse, camera_position=(0, 0, 5))
+    light = pp.PointLights([(0, 0, 1)], [(1, 1, 1)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        with pytest.raises(ValueError, match=rf"^{channel}: 1 non-finite pixel.*beyond "
+                                             r"float32's range.*precision='float64'"):
+            shader.shade(g, [pp.Material()], light, precision="float32")
+    img = shader.shade(g, [pp.Material()], light, precision="float64")
+    assert np.isfinite(img[0, 1]).all() and img[0, 1].max() > 0

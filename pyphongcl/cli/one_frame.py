@@ -17,10 +17,11 @@ class _Steps:
 
     def __init__(self, names, quiet):
         self.bar, self.started, self.name, self.compiled = None, False, "", 0
-        if not quiet:
+        # no bar where stderr is not a terminal (logs, pipes; tqdm's disable=None rule): there
+        # tqdm is not even imported (10 ms of a 300 ms render)
+        if not quiet and _is_terminal(sys.stderr):
             from tqdm import tqdm
 
-            # disable=None: no bar when stderr is not a terminal (logs, pipes)
             self.bar = tqdm(total=len(names), unit="step", leave=False, file=sys.stderr,
                             disable=None,
                             bar_format="{desc:<12} {bar} {n_fmt}/{total_fmt}")
@@ -50,6 +51,13 @@ class _Steps:
                 _cl.remove_build_listener(self._built)
             self.bar.update(self.bar.total - self.bar.n)
             self.bar.close()
+
+
+def _is_terminal(stream):
+    try:
+        return stream is not None and stream.isatty()
+    except (AttributeError, ValueError):   # no isatty, or a closed stream
+        return False
 
 
 def _check_output(path):

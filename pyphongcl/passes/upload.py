@@ -258,7 +258,10 @@ def _planarize(ctx, q, gbuf, dev, dtype, wait_for, on_host_copy):
                 raise ValueError(f"gbuffer: float64 device arrays need cl_khr_fp64, which "
                                  f"{device.name.strip()} lacks")
             return arr.data, arr.dtype
-        host = np.ascontiguousarray(arr, dtype=host_dtype)
+        # a finite float64 beyond float32's range becomes inf here, silently: the checks
+        # count it with the non-finite pixels, and their error says what it may have been
+        with np.errstate(over="ignore"):
+            host = np.ascontiguousarray(arr, dtype=host_dtype)
         if on_host_copy is not None:
             on_host_copy()
         return _host_source(ctx, host, kept), host.dtype
@@ -359,8 +362,11 @@ def _checked_planes(ctx, q, gbuf, dev, dtype, planes, counters, bad):
     if total_bad:
         first = next(n for n, v in nonfinite.items() if v)
         if gbuf.nonfinite_policy != "background":
+            beyond = ("" if dtype == np.float64 else
+                      ", or finite values beyond float32's range (|x| > 3.4e38), which "
+                      "precision='float64' keeps")
             raise ValueError(f"{first}: {nonfinite[first]} non-finite pixel(s) (NaN or "
-                             f"Inf) on non-background pixels")
+                             f"Inf{beyond}) on non-background pixels")
         _cl.kernel(ctx, spec.gbuffer(), "apply_bad")(
             q, dev.npix, bad=bad, npix=dev.npix, ids=planes["ids"]).wait()
         has_background = True
