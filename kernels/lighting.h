@@ -350,12 +350,16 @@ INLINE void directional_dir(light_dir *d, const pixels *q, LIGHT_MEM const real 
  * out-of-order core overlapped too little of the next light's (Zen 5, Phong fast n = 32: 16.8
  * cycles a light in an asm copy, where its 26 multiplies need 13 on the two FMA pipes; two
  * lights a step 15.0, three 15.0; bench.ab: 1.00-1.09x in the float cases tried, float64
- * Phong 1.07-1.20x, float64 Blinn-Phong 0.96-0.97x, the one loss). Elsewhere one light a
- * step: on AVX2 a float16 is already two independent halves, and an earlier two-light unroll
- * ran 0.79-0.98x on Zen 3 (docs' performance page); the gpu target holds one pixel a
- * work-item; PYPHONGCL_PORTABLE test builds take this path too. The block sums take the
+ * Phong 1.07-1.20x, float64 Blinn-Phong at n = 37.5 1.28x). Not for float64 Blinn-Phong
+ * with a compile-time integer exponent (SHININESS_INT): there the pairs ran 0.96-0.97x, and
+ * one light a step is 1.04x against them (bench.ab, n = 32 with and without background; the
+ * per-pixel, table and n = 37.5 variants keep the pairs). Elsewhere one light a step: on
+ * AVX2 a float16 is already two independent halves, and an earlier two-light unroll ran
+ * 0.79-0.98x on Zen 3 (docs' performance page); the gpu target holds one pixel a work-item;
+ * PYPHONGCL_PORTABLE test builds take this path too. The block sums take the
  * lights in the order k, k + 1 either way: the same bits. */
-#if defined(AVX512_CPU)   /* common.h */
+#if defined(AVX512_CPU) && \
+    !(defined(PRECISION_FLOAT64) && defined(MODEL_BLINN) && defined(SHININESS_INT))
 #define SUM_UNRANGED(total, q, n, dir, table, count)                                       \
     SUM_BLOCKS(total, n, k0_, k1_, {                                                       \
         int k = k0_;                                                                       \
