@@ -16,7 +16,10 @@ Point-light loop body (the `for k < n_point` loop, ADD_LIGHT/ADD_DIFFUSE/ADD_SPE
                                         device): 0 IEEE (float32 off AVX-512, float64):
                                         2 (sqrt, divide); 1 AVX-512 fast: 5 (0.5*x, one Newton
                                         step of 4: y*y, hx*(y*y), 1.5-(.), y*(.)); 2 AVX-512
-                                        float32: 9 (two steps); 3 bit-trick fast: 10 (two
+                                        float32 until 2026-12-24: 9 (two steps); 7 AVX-512
+                                        float32 since: 6 (y*y, x*(.)-1 as 2, y*e, (.)*-0.5+y
+                                        as 2: one step in correction form); 3 bit-trick
+                                        fast: 10 (two
                                         steps, the centring *1.0000023); 5 AVX fast: 6 (0.5*x,
                                         y*y, hx*(.), 0.5-(.), y*(.), y+(.)); 6 AVX float32: 10
                                         (a plain step, then that correction step)
@@ -77,7 +80,7 @@ PHONG_PIXEL = 7
 
 _COMMON = 3 + 5 + 6 + 6 + 6 + 6   # u, |u|^2, N.L, L.V, diffuse, specular accumulation
 #: by RSQRT_KIND (4: the built-in rsqrt, gpu target; 5 / 6: AVX without AVX-512)
-RSQRT_FLOPS = {0: 2, 1: 5, 2: 9, 3: 10, 4: 1, 5: 6, 6: 10}
+RSQRT_FLOPS = {0: 2, 1: 5, 2: 9, 3: 10, 4: 1, 5: 6, 6: 10, 7: 6}
 _DEFAULT_KIND = {"fast": 3, "float32": 0, "float64": 0}  # a device without AVX-512
 #: adds that fold one block's six sums (diffuse rgb, specular rgb) into the totals
 BLOCK_FLOPS = 6

@@ -94,8 +94,6 @@
 #define EB_RSQRT RC(1.8e-7)
 #elif RSQRT_KIND == 1
 #define EB_RSQRT RC(1.33e-7)
-#elif RSQRT_KIND == 2
-#define EB_RSQRT RC(1.22e-7)
 #elif RSQRT_KIND == 3
 #define EB_RSQRT RC(2.47e-6)
 #elif RSQRT_KIND == 4
@@ -104,6 +102,8 @@
 #define EB_RSQRT RC(2.92e-7)
 #elif RSQRT_KIND == 6
 #define EB_RSQRT RC(7.5e-8)
+#elif RSQRT_KIND == 7
+#define EB_RSQRT RC(8.94e-8)
 #endif
 
 /* |x| without a built-in (the light loop's path, kernels/common.h) */

@@ -99,7 +99,8 @@ static inline int any_lane(long8 m) {
  * On x86 AVX-512 (PoCL on such CPUs defines __AVX512F__) the hardware estimate vrsqrt14ps
  * (rel. error <= 2^-14) is refined by Newton steps y' = y (1.5 - 0.5 x y^2):
  *   fast:    1 step,  max 1.96 ulp (1.32e-7 rel.), 5 operations
- *   float32: 2 steps, max 1.53 ulp (1.2e-7 rel.); IEEE 1/sqrt(x) is 1.49 ulp (two roundings)
+ *   float32: 1 step in correction form (rsqrt_hw2), max 0.85 ulp (8.93e-8 rel.); IEEE
+ *            1/sqrt(x) is 1.49 ulp (two roundings)
  * On x86 with AVX but not AVX-512 (e.g. AMD Zen 2/3), the 8-lane estimate vrsqrtps on each
  * half (Intel documents rel. error <= 1.5 * 2^-12; Zen 3 measured 2.6e-4), the last step in
  * correction form y' = y + y (0.5 - 0.5 x y^2) (one rounding of a small correction):
@@ -124,17 +125,26 @@ static inline realv rsqrt_hw1(realv x) {
     realv hx = RC(0.5) * x, y = RSQRT_SEED(x);
     return NEWTON_RSQRT(y, hx);
 }
+/* float32: one Newton step in correction form, y + (y e) (-1/2) with e = x y^2 - 1, instead
+ * of two in product form. |e| <= 2^-13, so the step's truncation, -3/8 e^2 < 6e-9 relative, is
+ * a tenth of an ulp; what decides is rounding: e is exact but for that of y^2, and the final
+ * FMA adds a small correction to y with one rounding, where the product form's last factor
+ * (1.5 - ...) is rounded near 1 (steps of 2^-24 below, 2^-23 above: the old form's -0.2 ulp
+ * bias). Every float in [1, 4): max 0.85 ulp (8.93e-8 rel.), mean bias -7.6e-10 rel.; two
+ * product-form steps gave 1.53 ulp, -1.3e-8; IEEE 1/sqrt(x) gives 1.49 ulp. 4 operations,
+ * 4 deep, instead of 7, 6 deep: float32 kernels 1.11-1.22x (performance page). fast keeps
+ * rsqrt_hw1, one operation shallower (this form there: Phong n = 32 0.98x, Blinn-Phong 0.94x). */
 static inline realv rsqrt_hw2(realv x) {
-    realv hx = RC(0.5) * x, y = RSQRT_SEED(x);
-    y = NEWTON_RSQRT(y, hx);
-    return NEWTON_RSQRT(y, hx);
+    const realv y = RSQRT_SEED(x);
+    const realv e = x * (y * y) - RC(1.0);
+    return (y * e) * RC(-0.5) + y;
 }
 #if defined(PRECISION_FAST)
 #define RSQRT(x) rsqrt_hw1(x)
 #define RSQRT_KIND 1
 #else
 #define RSQRT(x) rsqrt_hw2(x)
-#define RSQRT_KIND 2
+#define RSQRT_KIND 7
 #endif
 #elif defined(__AVX__) && LANES == 16 && !defined(PRECISION_FLOAT64) && !defined(PYPHONGCL_PORTABLE)
 #define RSQRT_SEED(x) ((realv)(__builtin_ia32_rsqrtps256((x).lo), __builtin_ia32_rsqrtps256((x).hi)))

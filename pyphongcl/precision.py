@@ -6,7 +6,7 @@ Parameter table (per mode; every figure relative to the float64 reference of the
 | mode    | atol  | rtol  | n_rtol | sqrt_n_rtol | where the figures come from                      |
 |---------|-------|-------|--------|-------------|--------------------------------------------------|
 | float64 | 1e-14 | 1e-12 | 1e-15  | 5e-12       | eps = 1.1e-16; built-in exp2/log2/log1p <= 3 ulp |
-| float32 | 1e-6  | 1e-5  | 1e-6   | 1e-6        | 1/sqrt <= 1.53 ulp, pow polynomial 1.4e-7/1.9e-7 |
+| float32 | 1e-6  | 1e-5  | 1e-6   | 1e-6        | 1/sqrt <= 1.49 ulp, pow polynomial 1.4e-7/1.9e-7 |
 | fast    | 1e-5  | 1e-4  | 2e-5   | 1e-5        | rsqrt <= 2.5e-6 rel., polynomial 7.5e-6/2.9e-6   |
 | fast, accurate rsqrt | 1e-5 | 1e-4 | 2e-6 | 1e-5 | AVX-512 or AVX estimate + 1 step (1.3e-7, 2.9e-7) or the gpu target's built-in rsqrt (2 ulp) |
 

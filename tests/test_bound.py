@@ -50,7 +50,7 @@ def test_kernel_rsqrt_figures_cover_the_measured_ones():
     text = (ROOT / "kernels" / "bound.h").read_text()
     got = {int(k): float(v) for k, v in
            re.findall(r"RSQRT_KIND == (\d)\n#define EB_RSQRT RC\(([-0-9.e]+)\)", text)}
-    assert sorted(got) == [0, 1, 2, 3, 4, 5, 6]
+    assert sorted(got) == [0, 1, 3, 4, 5, 6, 7]
     for kind, (name, measured) in RSQRT_BOUNDS.items():
         assert got[kind] >= measured, name
     assert got[4] >= 2 * 2.0 ** -23   # the gpu target's built-in: OpenCL's 2 ulp

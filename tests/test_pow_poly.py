@@ -127,9 +127,10 @@ def test_pow_poly_error_bound(evaluate, precision, n):
 
 # kernels/common.h RSQRT_KIND -> (name, max relative error stated there)
 RSQRT_BOUNDS = {0: ("IEEE 1/sqrt", 9.0e-8), 1: ("vrsqrt14 + 1 Newton step", 1.33e-7),
-                2: ("vrsqrt14 + 2 Newton steps", 1.22e-7), 3: ("bit trick + 2 steps", 2.47e-6),
+                3: ("bit trick + 2 steps", 2.47e-6),
                 5: ("vrsqrtps + 1 step (correction form)", 2.92e-7),
-                6: ("vrsqrtps + 2 steps (the last in correction form)", 7.5e-8)}
+                6: ("vrsqrtps + 2 steps (the last in correction form)", 7.5e-8),
+                7: ("vrsqrt14 + 1 step in correction form", 8.94e-8)}
 
 
 @pytest.mark.parametrize("portable", [False, True])
@@ -137,7 +138,7 @@ RSQRT_BOUNDS = {0: ("IEEE 1/sqrt", 9.0e-8), 1: ("vrsqrt14 + 1 Newton step", 1.33
 def test_reciprocal_square_root(evaluate, precision, portable):
     # portable: the paths of devices without AVX-512 (GPUs, other CPUs), forced here
     kind = int(evaluate(precision, 4, [1.0], portable=portable)[0])
-    assert kind in ((1, 3, 5) if precision == "fast" else (0, 2, 6))
+    assert kind in ((1, 3, 5) if precision == "fast" else (0, 6, 7))
     if portable:
         assert kind == (3 if precision == "fast" else 0)
     x = np.concatenate([np.geomspace(1e-37, 1e37, 100001),
@@ -146,3 +147,16 @@ def test_reciprocal_square_root(evaluate, precision, portable):
     rel = np.abs(got * np.sqrt(x.astype(np.float64)) - 1)
     name, bound = RSQRT_BOUNDS[kind]
     assert rel.max() <= bound, f"{name}: {rel.max():.3g}"
+
+
+@pytest.mark.parametrize("precision", MODES)
+def test_reciprocal_square_root_every_float_in_1_4(evaluate, precision):
+    """Every float in [1, 4) (both exponent parities: any other input's relative error is one
+    of these), where the header's figures come from: the hardware estimates are tables, so a
+    sample can miss the worst input."""
+    kind = int(evaluate(precision, 4, [1.0])[0])
+    lo, hi = np.float32(1.0).view(np.int32), np.float32(4.0).view(np.int32)
+    x = np.arange(lo, hi, dtype=np.int32).view(np.float32)
+    rel = np.abs(evaluate(precision, 3, x) * np.sqrt(x.astype(np.float64)) - 1)
+    name, bound = RSQRT_BOUNDS[kind]
+    assert rel.max() <= bound, f"{name}: {rel.max():.4g}"

@@ -10,6 +10,7 @@ import pyopencl as cl
 import pytest
 
 import pyphongcl as pp
+from conftest import skip_float64_if_missing
 from pyphongcl.passes import upload as up
 
 
@@ -121,5 +122,6 @@ def test_finite_beyond_float32_says_so_at_float32_and_shades_at_float64(shader, 
         with pytest.raises(ValueError, match=rf"^{channel}: 1 non-finite pixel.*beyond "
                                              r"float32's range.*precision='float64'"):
             shader.shade(g, [pp.Material()], light, precision="float32")
+    skip_float64_if_missing(shader)
     img = shader.shade(g, [pp.Material()], light, precision="float64")
     assert np.isfinite(img[0, 1]).all() and img[0, 1].max() > 0
