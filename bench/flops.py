@@ -82,6 +82,11 @@ _COMMON = 3 + 5 + 6 + 6 + 6 + 6   # u, |u|^2, N.L, L.V, diffuse, specular accumu
 #: by RSQRT_KIND (4: the built-in rsqrt, gpu target; 5 / 6: AVX without AVX-512)
 RSQRT_FLOPS = {0: 2, 1: 5, 2: 9, 3: 10, 4: 1, 5: 6, 6: 10, 7: 6}
 _DEFAULT_KIND = {"fast": 3, "float32": 0, "float64": 0}  # a device without AVX-512
+#: the RSQRT_KINDs of an AVX CPU without AVX-512 (5, 6; float64 IEEE): counts by these are
+#: the same on every machine, so shares of the peak by them compare machines and kernel
+#: versions (the report's "%pk AVX" column; Phong n=32 fast 43, float32 47, n=37.5 65 and 77,
+#: float64 39 a light-pixel), where the device's own counts move with its rsqrt
+AVX_KINDS = {"fast": 5, "float32": 6, "float64": 0}
 #: adds that fold one block's six sums (diffuse rgb, specular rgb) into the totals
 BLOCK_FLOPS = 6
 

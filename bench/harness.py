@@ -260,7 +260,10 @@ def run(s, device=None, numpy_on=True, progress=True, log=print):
                                                        kinds.get(prec))[0],
                    flops_per_pixel=flops_mod.PER_PIXEL, flops_lower_bound=lower,
                    gflops=fl / t["kernel_s"] / 1e9,
-                   peak_fraction=fl / t["kernel_s"] / 1e9 / pk["gflops"], ref_stride=stride)
+                   peak_fraction=fl / t["kernel_s"] / 1e9 / pk["gflops"],
+                   peak_fraction_avx=lp * flops_mod.per_light(
+                       model, prec, variant.shininess_int, flops_mod.AVX_KINDS[prec])[0]
+                   / t["kernel_s"] / 1e9 / pk["gflops"], ref_stride=stride)
         if n_lights == 1:
             nbytes = bytes_per_frame(scene, variant, prec)
             rec.update(bytes_per_frame=nbytes, gbps=nbytes / t["kernel_s"] / 1e9,

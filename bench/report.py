@@ -16,7 +16,8 @@ def report(result):
                f"{pk['gflops']:.1f} GFLOP/s (float32 FMA), {pk['gbps']:.1f} GB/s (read)")
     headers = ["size", "lights", "model", "prec", "variant", "cold ms", "extra", "ms/frame",
                "min ms", "wall ms",
-               "shade ms", "G lp/s", "ns/lp", "GFLOP/s", "%peak", "x numpy", "max abs",
+               "shade ms", "G lp/s", "ns/lp", "GFLOP/s", "%peak", "%pk AVX", "x numpy",
+               "max abs",
                "mean abs", "max rel", "8b max", "8b %diff"]
     rows = []
     for r in result["cases"]:
@@ -29,14 +30,17 @@ def report(result):
                      fmt(r["shade_ms"], ".2f"),
                      fmt(r["glps"], ".3f"), fmt(r["ns_per_lp"], ".3f"),
                      lb + fmt(r["gflops"], ".1f"), lb + fmt(100 * r["peak_fraction"], ".1f"),
+                     lb + fmt(None if r.get("peak_fraction_avx") is None   # older runs
+                              else 100 * r["peak_fraction_avx"], ".1f"),
                      fmt(r.get("x_numpy"), ".0f"), fmt(r["max_abs"], ".1e"),
                      fmt(r["mean_abs"], ".1e"), fmt(r["max_rel"], ".1e"),
                      r["max_levels8"], fmt(100 * r["frac_diff8"], ".2f")])
     out.append("\nAll cases (ms/frame: kernel only, median; min ms: its fastest repeat; cold: "
                "first call, * = program already built; extra = cold - wall; ~ = flop count a "
-               "lower bound)")
+               "lower bound; %peak by this device's flop counts, %pk AVX by the light loop's "
+               "counts on an AVX CPU, the same on every machine: bench/flops.py AVX_KINDS)")
     out.append(format_table(headers, rows, right=[False] * 1 + [True] + [False] * 3
-                            + [True] * 16))
+                            + [True] * 17))
 
     # specialisation savings against the general kernel
     var_rows = [r for r in result["cases"] if "variants" in r["groups"]]
