@@ -15,11 +15,9 @@ Point-light loop body (the `for k < n_point` loop, ADD_LIGHT/ADD_DIFFUSE/ADD_SPE
     inv = RSQRT(|u|^2)                  by kernels/common.h RSQRT_KIND (rsqrt_kind() asks the
                                         device): 0 IEEE (float32 off AVX-512, float64):
                                         2 (sqrt, divide); 1 AVX-512 fast: 5 (0.5*x, one Newton
-                                        step of 4: y*y, hx*(y*y), 1.5-(.), y*(.)); 2 AVX-512
-                                        float32 until 2026-12-24: 9 (two steps); 7 AVX-512
-                                        float32 since: 6 (y*y, x*(.)-1 as 2, y*e, (.)*-0.5+y
-                                        as 2: one step in correction form); 3 bit-trick
-                                        fast: 10 (two
+                                        step of 4: y*y, hx*(y*y), 1.5-(.), y*(.)); 7 AVX-512
+                                        float32: 6 (one step in correction form: y*y, x*(.)-1
+                                        as 2, y*e, (.)*-0.5+y as 2); 3 bit-trick fast: 10 (two
                                         steps, the centring *1.0000023); 5 AVX fast: 6 (0.5*x,
                                         y*y, hx*(.), 0.5-(.), y*(.), y+(.)); 6 AVX float32: 10
                                         (a plain step, then that correction step)
@@ -80,7 +78,7 @@ PHONG_PIXEL = 7
 
 _COMMON = 3 + 5 + 6 + 6 + 6 + 6   # u, |u|^2, N.L, L.V, diffuse, specular accumulation
 #: by RSQRT_KIND (4: the built-in rsqrt, gpu target; 5 / 6: AVX without AVX-512)
-RSQRT_FLOPS = {0: 2, 1: 5, 2: 9, 3: 10, 4: 1, 5: 6, 6: 10, 7: 6}
+RSQRT_FLOPS = {0: 2, 1: 5, 3: 10, 4: 1, 5: 6, 6: 10, 7: 6}
 _DEFAULT_KIND = {"fast": 3, "float32": 0, "float64": 0}  # a device without AVX-512
 #: the RSQRT_KINDs of an AVX CPU without AVX-512 (5, 6; float64 IEEE): counts by these are
 #: the same on every machine, so shares of the peak by them compare machines and kernel

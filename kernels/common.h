@@ -120,10 +120,9 @@ static inline int any_lane(long8 m) {
 #endif
 #if defined(AVX512_CPU) && !defined(PRECISION_FLOAT64)
 #define RSQRT_SEED(x) __builtin_ia32_rsqrt14ps512_mask((x), (realv)(0.0f), (ushort)0xffff)
-#define NEWTON_RSQRT(y, hx) ((y) * (RC(1.5) - (hx) * (y) * (y)))
 static inline realv rsqrt_hw1(realv x) {
-    realv hx = RC(0.5) * x, y = RSQRT_SEED(x);
-    return NEWTON_RSQRT(y, hx);
+    const realv hx = RC(0.5) * x, y = RSQRT_SEED(x);
+    return y * (RC(1.5) - hx * y * y);
 }
 /* float32: one Newton step in correction form, y + (y e) (-1/2) with e = x y^2 - 1, instead
  * of two in product form. |e| <= 2^-13, so the step's truncation, -3/8 e^2 < 6e-9 relative, is
