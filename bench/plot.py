@@ -32,7 +32,7 @@ def plot(result, path):
 
     rows = [r for r in result["cases"] if "variants" in r["groups"]] or result["cases"]
     colours = {"fast": "tab:red", "float32": "tab:blue", "float64": "tab:green"}
-    markers = dict(zip(scenes.VARIANTS, "osD^v"))
+    markers = dict(zip(scenes.VARIANTS, "osD^vP"))
     fig, ax = plt.subplots(figsize=(8, 5.5))
     for r in rows:
         c = colours[r["precision"]]

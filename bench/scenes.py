@@ -40,13 +40,14 @@ BACKGROUND = (0.05, 0.06, 0.09)
 ONE_MATERIAL = dict(ambient=(0.2, 0.2, 0.2), diffuse=(0.6, 0.55, 0.5),
                     specular=(0.5, 0.5, 0.5))
 
-VARIANTS = ("n32", "n37.5", "n32+bg", "table", "pixel-n")
+VARIANTS = ("n32", "n37.5", "n32+bg", "table", "pixel-n", "n300.5")
 DESCRIPTIONS = {
     "n32": "one material, n=32 (integer: squaring), no ids/background",
     "n37.5": "one material, n=37.5 (polynomial pow), no ids/background",
     "n32+bg": "one material, n=32, ids with background (sky)",
     "table": "demo material table (6 materials), ids with background",
     "pixel-n": "one material, per-pixel shininess plane, no ids",
+    "n300.5": "one material, n=300.5 (high exponent: the complement's polynomial pow)",
 }
 
 
@@ -108,6 +109,8 @@ def make_scene(name, width, height):
         mats = [pp.Material(shininess=32.0, **ONE_MATERIAL)]
     elif name == "n37.5":
         mats = [pp.Material(shininess=37.5, **ONE_MATERIAL)]
+    elif name == "n300.5":
+        mats = [pp.Material(shininess=300.5, **ONE_MATERIAL)]
     elif name == "n32+bg":
         mats = [pp.Material(shininess=32.0, **ONE_MATERIAL)]
         arrays["material_id"] = np.where(ids >= 0, 0, -1).astype(np.int32)

@@ -270,16 +270,18 @@ static inline realv log2_1m(realv x, realv d) {
     return ef + u * LOG2_Q(u);
 }
 
+/* pow_poly's second half: exp2(y) for y = n log2(x), masked (kernels/lighting.h light_back
+ * runs it a stage after the log2). A subnormal x counts as 0 whether or not the
+ * device flushes denormals (-cl-denorms-are-zero is only a hint): log2_poly's range reduction
+ * needs a normal x, and a flushing device sees 0 there anyway, so every device computes the
+ * same. */
+static inline realv pow_poly_end(realv y, realv x, realv n) {
+    return WHERE(x >= FLT_MIN, exp2_poly(y), WHERE(n > R(0), R(0), R(1)));
+}
 /* x^n for x in [0, 1] and n >= 0, as exp2(n * log2(x)). x < FLT_MIN gives 0 (n > 0) or 1 (n = 0),
  * matching pow(0, n) (C99 F.9.4.4). Relative error <= ln2 * |n log2 x| * LOG2_REL_ERR +
  * EXP2_REL_ERR + the float32 rounding of n * log2 x (<= |n log2 x| * 2^-24 * ln 2). */
-static inline realv pow_poly(realv x, realv n) {
-    realv p = exp2_poly(n * log2_poly(x));
-    /* a subnormal x counts as 0 whether or not the device flushes denormals
-     * (-cl-denorms-are-zero is only a hint): log2_poly's range reduction needs a normal x, and
-     * a flushing device sees 0 there anyway, so every device computes the same */
-    return WHERE(x >= FLT_MIN, p, WHERE(n > R(0), R(0), R(1)));
-}
+static inline realv pow_poly(realv x, realv n) { return pow_poly_end(n * log2_poly(x), x, n); }
 #endif
 
 #endif /* PYPHONGCL_COMMON_H */

@@ -1,6 +1,7 @@
 /* The light terms of the shading kernel (kernels/phong.cl): per light kind, what one light adds
  * to the diffuse and specular sums of a work-item's LANES pixels, and the one blocked loop
- * that sums them (SUM_LIGHTS; SUM_UNRANGED, two lights a step on AVX-512).
+ * that sums them (SUM_LIGHTS; SUM_UNRANGED, software-pipelined or two lights a step on
+ * AVX-512).
  *
  * Inputs: a `pixels` (position, unit normal and view, N.V, the reflected view, the exponent),
  * the light tables (layout.h rows: PL_* point, DL_* directional, RL_* ranged lights), the
@@ -207,8 +208,7 @@ INLINE realv spec_pow_1m(realv d, realv n) {
     const realv p = exp2(n * (log1p(-d) * RC(1.44269504088896340736)));
     return WHERE(x > R(0), p, WHERE(n > R(0), R(0), R(1)));
 #else
-    const realv p = exp2_poly(n * log2_1m(x, d));
-    return WHERE(x >= FLT_MIN, p, WHERE(n > R(0), R(0), R(1)));
+    return pow_poly_end(n * log2_1m(x, d), x, n);
 #endif
 }
 #endif
@@ -227,27 +227,89 @@ INLINE realv spec_s(const pixels *q, realv ndl, realv sdot, realv lx, realv ly, 
 #endif
 }
 
-/* Accumulate one light of intensity (ir, ig, ib) given N.L and sdot = spec_dot(L) (L unit
- * length) into the block sums. NaN from degenerate geometry (L = 0) fails the N.L > 0 test
- * and is masked to an exact 0. N.L is clamped to 1: a light closer than float precision can
- * resolve (|L|^2 flushed to 0 while L is not) gives an inf or huge N.L; clamped, its
- * contribution stays within Ik*(kd + ks). The specular base is clamped to [0, 1]: rounding can push R.V or N.H above 1,
- * and S must never exceed 1. */
-INLINE void add_light(sums *b, const pixels *q, real ir, real ig, real ib, realv ndl,
-                             realv sdot, realv lx, realv ly, realv lz) {
+/* ---- one unranged light in three stages -------------------------------------------------
+ * add_light's work, split where the AVX-512 loop software-pipelines it (SUM_UNRANGED):
+ *   light_front  N.L clamped to [0, 1] (dif), the diffuse sums, the power's base x (clamped
+ *                to [0, 1]: rounding can push R.V or N.H above 1, and S must never exceed 1;
+ *                HIGH_N: x = 1 - d and the complement d)
+ *   light_mid    y = n log2(x) where the power is the polynomial one (POLY_POW), else the power
+ *   light_back   exp2(y) (POLY_POW), the lit mask, the specular sums
+ * A light's three stages in a row are add_light. */
+#if !defined(PRECISION_FLOAT64) && !defined(SHININESS_INT)
+#define POLY_POW   /* x^n = exp2(n log2 x) by kernels/common.h's polynomials */
+#endif
+typedef struct {
+    realv dif;         /* N.L clamped to [0, 1], NaN -> 0 */
+    realv x;           /* the power's base */
+#if defined(HIGH_N)
+    realv d;           /* its complement 1 - x, computed without cancellation */
+#endif
+    realv y;           /* light_mid's result */
+    realv sdot;        /* spec_dot(L), for EB_LIGHT (ERROR_BOUND builds) */
+    real ir, ig, ib;   /* intensity */
+} light_stages;
+
+INLINE void light_front(sums *b, light_stages *t, const pixels *q, real ir, real ig,
+                        real ib, realv ndl, realv sdot, realv lx, realv ly, realv lz) {
     /* a max then a min, and the specular's zero select on dif > 0 (= N.L > 0, NaN false):
      * on AVX-512 too, where a masked min for dif and a second mask from N.L was one
      * instruction fewer but 10% slower a light on Zen 5 (bench.ab, Phong n = 32) */
     const realv pos = POS(ndl);                        /* NaN -> 0 */
-    const realv dif = WHERE(pos < R(1), pos, R(1));
+    t->dif = WHERE(pos < R(1), pos, R(1));
 #if defined(HAS_DIFFUSE)
-    b->dr += ir * dif; b->dg += ig * dif; b->db += ib * dif;
+    b->dr += ir * t->dif; b->dg += ig * t->dif; b->db += ib * t->dif;
 #endif
+#if defined(HIGH_N)
+    t->d = spec_complement(q, ndl, lx, ly, lz);
+    t->x = R(1) - t->d;
+#else
+    const realv base = POS(spec_base(ndl, sdot, q->ndv));
+    t->x = WHERE(base < R(1), base, R(1));
+    (void)lx; (void)ly; (void)lz;
+#endif
+    t->sdot = sdot;
+    t->ir = ir; t->ig = ig; t->ib = ib;
+}
+
+INLINE void light_mid(light_stages *t, const pixels *q) {
+#if defined(POLY_POW) && defined(HIGH_N)
+    t->y = q->n * log2_1m(t->x, t->d);
+#elif defined(POLY_POW)
+    t->y = q->n * log2_poly(t->x);
+#elif defined(HIGH_N)
+    t->y = spec_pow_1m(t->d, q->n);
+#else
+    t->y = spec_pow(t->x, q->n);
+#endif
+}
+
+INLINE void light_back(sums *b, const light_stages *t, const pixels *q) {
 #if defined(HAS_SPECULAR)
-    const realv s = WHERE(dif > R(0), SPEC_WEIGHT(spec_s(q, ndl, sdot, lx, ly, lz), dif), R(0));
-    b->sr += ir * s; b->sg += ig * s; b->sb += ib * s;
-    EB_LIGHT(b, q, ir, ig, ib, s, EB_PEAK(dif > R(0), SPEC_WEIGHT(R(1), dif)), sdot);
+#if defined(POLY_POW)
+    const realv sp = pow_poly_end(t->y, t->x, q->n);
+#else
+    const realv sp = t->y;
 #endif
+    const realv s = WHERE(t->dif > R(0), SPEC_WEIGHT(sp, t->dif), R(0));
+    b->sr += t->ir * s; b->sg += t->ig * s; b->sb += t->ib * s;
+    EB_LIGHT(b, q, t->ir, t->ig, t->ib, s,
+             EB_PEAK(t->dif > R(0), SPEC_WEIGHT(R(1), t->dif)), t->sdot);
+#else
+    (void)b; (void)t; (void)q;
+#endif
+}
+
+/* Accumulate one light of intensity (ir, ig, ib) given N.L and sdot = spec_dot(L) (L unit
+ * length) into the block sums. NaN from degenerate geometry (L = 0) fails the N.L > 0 test
+ * and is masked to an exact 0. N.L is clamped to 1: a light closer than float precision can
+ * resolve (|L|^2 flushed to 0 while L is not) gives an inf or huge N.L; clamped, its
+ * contribution stays within Ik*(kd + ks). */
+INLINE void add_light(sums *b, const pixels *q, real ir, real ig, real ib, realv ndl,
+                             realv sdot, realv lx, realv ly, realv lz) {
+    light_stages t;
+    light_front(b, &t, q, ir, ig, ib, ndl, sdot, lx, ly, lz);
+    light_mid(&t, q);
+    light_back(b, &t, q);
 }
 
 /* The same with an attenuation att (distance falloff x spot cone) and a range mask inr; the
@@ -344,21 +406,67 @@ INLINE void directional_dir(light_dir *d, const pixels *q, LIGHT_MEM const real 
 
 /* The unranged lights' loop: dir(&d, q, table, count, k), then add_light_dir(&b, q, &d), for k
  * in [0, n) (SUM_LIGHTS), count the table's light count (n is 0 for a group without shaded
- * pixels). On AVX-512 CPUs two lights a step, both lights' terms before either's sums: there
- * a realv (float16, double8) is one register, a light's terms one chain (loads, L, rsqrt,
- * N.L, the clamps, the power, the sums) of ~60 cycles, and with one light a step the
- * out-of-order core overlapped too little of the next light's (Zen 5, Phong fast n = 32: 16.8
- * cycles a light in an asm copy, where its 26 multiplies need 13 on the two FMA pipes; two
- * lights a step 15.0, three 15.0; bench.ab: 1.00-1.09x in the float cases tried, float64
- * Phong 1.07-1.20x, float64 Blinn-Phong at n = 37.5 1.28x). Not for float64 Blinn-Phong
- * with a compile-time integer exponent (SHININESS_INT): there the pairs ran 0.96-0.97x, and
- * one light a step is 1.04x against them (bench.ab, n = 32 with and without background; the
- * per-pixel, table and n = 37.5 variants keep the pairs). Elsewhere one light a step: on
- * AVX2 a float16 is already two independent halves, and an earlier two-light unroll ran
- * 0.79-0.98x on Zen 3 (docs' performance page); the gpu target holds one pixel a work-item;
- * PYPHONGCL_PORTABLE test builds take this path too. The block sums take the
- * lights in the order k, k + 1 either way: the same bits. */
-#if defined(AVX512_CPU) && \
+ * pixels). Three forms, all adding the lights to the block sums in the order k, k + 1, ...
+ * with the same operations: the same bits.
+ *
+ * AVX-512 CPUs with the polynomial pow (POLY_POW): software-pipelined, light k's last stage,
+ * light k + 1's middle and light k + 2's first in one step (light_front, light_mid,
+ * light_back). There a realv (float16) is one register and a light's terms one dependent
+ * chain of ~110 cycles (loads, L, rsqrt, N.L, the clamps, log2, exp2, the sums): issued in
+ * program order, most of a light's ~80 instructions wait in the scheduler for their chain,
+ * and the out-of-order window held too few lights to fill the FMA pipes (Zen 5, Phong fast
+ * n = 37.5: ~32 cycles a light where its 32 multiplies and FMAs need 16). Split in three,
+ * each stage's inputs are ready when it issues (performance page: bench.ab against two
+ * lights a step). Two lights a step in this form ran 0.88-0.98x (more live registers); the
+ * two-stage split (light_mid in light_back) was 6-17% slower than three.
+ *
+ * Other AVX-512 builds (integer exponents, float64): two lights a step, both lights' terms
+ * before either's sums: with one light a step the core overlapped too little of the next
+ * light's chain (an asm copy of Phong fast n = 32: 16.8 cycles a light, two a step 15.0,
+ * three 15.0; bench.ab 1.00-1.09x in the float cases, float64 Phong 1.07-1.20x). The
+ * three-stage form is 0.95-0.98x there: a power by squaring is a short chain. Not for float64
+ * Blinn-Phong with a compile-time integer exponent (SHININESS_INT): there one light a step
+ * is 1.04x against the pairs (bench.ab, n = 32 with and without background).
+ *
+ * Elsewhere one light a step: on AVX2 a float16 is already two independent halves, and an
+ * earlier two-light unroll ran 0.79-0.98x on Zen 3 (docs' performance page); the gpu target
+ * holds one pixel a work-item; PYPHONGCL_PORTABLE test builds take this path too. */
+INLINE void light_front_dir(sums *b, light_stages *t, const pixels *q, const light_dir *d) {
+    light_front(b, t, q, d->ir, d->ig, d->ib, d->ndl, d->sdot, d->lx, d->ly, d->lz);
+}
+#if defined(AVX512_CPU) && defined(POLY_POW)
+/* t0: light k - 2 (awaiting light_back), t1: light k - 1 (awaiting light_mid); a block of
+ * one light takes add_light_dir */
+#define SUM_UNRANGED(total, q, n, dir, table, count)                                       \
+    SUM_BLOCKS(total, n, k0_, k1_, {                                                       \
+        int k = k0_;                                                                       \
+        light_dir d0;                                                                      \
+        if (k + 1 < k1_) {                                                                 \
+            light_stages t0;                                                               \
+            light_stages t1;                                                               \
+            dir(&d0, q, table, count, k);                                                  \
+            light_front_dir(&b, &t0, q, &d0);                                              \
+            dir(&d0, q, table, count, k + 1);                                              \
+            light_front_dir(&b, &t1, q, &d0);                                              \
+            light_mid(&t0, q);                                                             \
+            for (k += 2; k < k1_; ++k) {                                                   \
+                light_stages t2;                                                           \
+                dir(&d0, q, table, count, k);                                              \
+                light_back(&b, &t0, q);                                                    \
+                light_mid(&t1, q);                                                         \
+                light_front_dir(&b, &t2, q, &d0);                                          \
+                t0 = t1;                                                                   \
+                t1 = t2;                                                                   \
+            }                                                                              \
+            light_back(&b, &t0, q);                                                        \
+            light_mid(&t1, q);                                                             \
+            light_back(&b, &t1, q);                                                        \
+        } else if (k < k1_) {                                                              \
+            dir(&d0, q, table, count, k);                                                  \
+            add_light_dir(&b, q, &d0);                                                     \
+        }                                                                                  \
+    })
+#elif defined(AVX512_CPU) && \
     !(defined(PRECISION_FLOAT64) && defined(MODEL_BLINN) && defined(SHININESS_INT))
 #define SUM_UNRANGED(total, q, n, dir, table, count)                                       \
     SUM_BLOCKS(total, n, k0_, k1_, {                                                       \
