@@ -409,24 +409,21 @@ INLINE void directional_dir(light_dir *d, const pixels *q, LIGHT_MEM const real 
  * pixels). Three forms, all adding the lights to the block sums in the order k, k + 1, ...
  * with the same operations: the same bits.
  *
- * AVX-512 CPUs with the polynomial pow (POLY_POW): software-pipelined, light k's last stage,
- * light k + 1's middle and light k + 2's first in one step (light_front, light_mid,
- * light_back). There a realv (float16) is one register and a light's terms one dependent
- * chain of ~110 cycles (loads, L, rsqrt, N.L, the clamps, log2, exp2, the sums): issued in
- * program order, most of a light's ~80 instructions wait in the scheduler for their chain,
- * and the out-of-order window held too few lights to fill the FMA pipes (Zen 5, Phong fast
- * n = 37.5: ~32 cycles a light where its 32 multiplies and FMAs need 16). Split in three,
- * each stage's inputs are ready when it issues (performance page: bench.ab against two
- * lights a step). Two lights a step in this form ran 0.88-0.98x (more live registers); the
- * two-stage split (light_mid in light_back) was 6-17% slower than three.
- *
- * Other AVX-512 builds (integer exponents, float64): two lights a step, both lights' terms
- * before either's sums: with one light a step the core overlapped too little of the next
- * light's chain (an asm copy of Phong fast n = 32: 16.8 cycles a light, two a step 15.0,
- * three 15.0; bench.ab 1.00-1.09x in the float cases, float64 Phong 1.07-1.20x). The
- * three-stage form is 0.95-0.98x there: a power by squaring is a short chain. Not for float64
- * Blinn-Phong with a compile-time integer exponent (SHININESS_INT): there one light a step
- * is 1.04x against the pairs (bench.ab, n = 32 with and without background).
+ * On AVX-512 CPUs a realv (float16, double8) is one register and a light's terms one
+ * dependent chain: loads, L, rsqrt, N.L, the clamps, the power, the sums (~60 cycles with an
+ * integer exponent, ~110 with the polynomial pow). Issued in program order, most of a light's
+ * instructions wait in the scheduler for their chain, and the out-of-order window holds too
+ * few lights to fill the FMA pipes (Zen 5, Phong fast n = 37.5 one light a step: ~32 cycles a
+ * light where its 32 multiplies and FMAs need 16). So the loops are software-pipelined: each
+ * step issues stages of different lights, whose inputs the step before computed.
+ *   - Polynomial pow (POLY_POW): four stages, one light a step: light k's exp2 and specular
+ *     sums (light_back), k + 1's log2 (light_mid), k + 2's clamps and diffuse sums
+ *     (light_front), k + 3's loads, L and N.L (dir).
+ *   - Elsewhere (integer exponents, float64): two lights a step, the next two lights' dir
+ *     while this pair's light terms run.
+ * Performance page: the bench.ab figures of each form against the one before, and the forms
+ * tried and dropped (two lights a step with the four stages, more live registers: 0.88-0.98x;
+ * light_front a step ahead of the pairs instead of dir: 0.93-0.95x against dir).
  *
  * Elsewhere one light a step: on AVX2 a float16 is already two independent halves, and an
  * earlier two-light unroll ran 0.79-0.98x on Zen 3 (docs' performance page); the gpu target
@@ -435,52 +432,69 @@ INLINE void light_front_dir(sums *b, light_stages *t, const pixels *q, const lig
     light_front(b, t, q, d->ir, d->ig, d->ib, d->ndl, d->sdot, d->lx, d->ly, d->lz);
 }
 #if defined(AVX512_CPU) && defined(POLY_POW)
-/* t0: light k - 2 (awaiting light_back), t1: light k - 1 (awaiting light_mid); a block of
- * one light takes add_light_dir */
+/* in the loop, before light k: d0 holds light k - 1's dir, t1 light k - 2's front and t0
+ * light k - 3's mid; blocks of fewer than three lights take add_light_dir */
 #define SUM_UNRANGED(total, q, n, dir, table, count)                                       \
     SUM_BLOCKS(total, n, k0_, k1_, {                                                       \
         int k = k0_;                                                                       \
         light_dir d0;                                                                      \
-        if (k + 1 < k1_) {                                                                 \
+        if (k + 2 < k1_) {                                                                 \
             light_stages t0;                                                               \
             light_stages t1;                                                               \
+            light_stages t2;                                                               \
             dir(&d0, q, table, count, k);                                                  \
             light_front_dir(&b, &t0, q, &d0);                                              \
             dir(&d0, q, table, count, k + 1);                                              \
             light_front_dir(&b, &t1, q, &d0);                                              \
             light_mid(&t0, q);                                                             \
-            for (k += 2; k < k1_; ++k) {                                                   \
-                light_stages t2;                                                           \
-                dir(&d0, q, table, count, k);                                              \
+            dir(&d0, q, table, count, k + 2);                                              \
+            for (k += 3; k < k1_; ++k) {                                                   \
+                light_dir d1;                                                              \
+                dir(&d1, q, table, count, k);                                              \
                 light_back(&b, &t0, q);                                                    \
                 light_mid(&t1, q);                                                         \
                 light_front_dir(&b, &t2, q, &d0);                                          \
                 t0 = t1;                                                                   \
                 t1 = t2;                                                                   \
+                d0 = d1;                                                                   \
             }                                                                              \
             light_back(&b, &t0, q);                                                        \
             light_mid(&t1, q);                                                             \
+            light_front_dir(&b, &t2, q, &d0);                                              \
             light_back(&b, &t1, q);                                                        \
-        } else if (k < k1_) {                                                              \
-            dir(&d0, q, table, count, k);                                                  \
-            add_light_dir(&b, q, &d0);                                                     \
+            light_mid(&t2, q);                                                             \
+            light_back(&b, &t2, q);                                                        \
+        } else {                                                                           \
+            for (; k < k1_; ++k) {                                                         \
+                dir(&d0, q, table, count, k);                                              \
+                add_light_dir(&b, q, &d0);                                                 \
+            }                                                                              \
         }                                                                                  \
     })
-#elif defined(AVX512_CPU) && \
-    !(defined(PRECISION_FLOAT64) && defined(MODEL_BLINN) && defined(SHININESS_INT))
+#elif defined(AVX512_CPU)
+/* in the loop, before lights k and k + 1: d0 and d1 hold lights k - 2 and k - 1's dir */
 #define SUM_UNRANGED(total, q, n, dir, table, count)                                       \
     SUM_BLOCKS(total, n, k0_, k1_, {                                                       \
         int k = k0_;                                                                       \
-        for (; k + 1 < k1_; k += 2) {                                                      \
-            light_dir d0;   /* two declarations: a comma would split SUM_BLOCKS' argument */ \
-            light_dir d1;                                                                  \
+        light_dir d0;   /* one declaration a line: a comma would split SUM_BLOCKS' argument */ \
+        light_dir d1;                                                                      \
+        if (k + 1 < k1_) {                                                                 \
             dir(&d0, q, table, count, k);                                                  \
             dir(&d1, q, table, count, k + 1);                                              \
+            for (k += 2; k + 1 < k1_; k += 2) {                                            \
+                light_dir d2;                                                              \
+                light_dir d3;                                                              \
+                dir(&d2, q, table, count, k);                                              \
+                dir(&d3, q, table, count, k + 1);                                          \
+                add_light_dir(&b, q, &d0);                                                 \
+                add_light_dir(&b, q, &d1);                                                 \
+                d0 = d2;                                                                   \
+                d1 = d3;                                                                   \
+            }                                                                              \
             add_light_dir(&b, q, &d0);                                                     \
             add_light_dir(&b, q, &d1);                                                     \
         }                                                                                  \
         if (k < k1_) {                                                                     \
-            light_dir d0;                                                                  \
             dir(&d0, q, table, count, k);                                                  \
             add_light_dir(&b, q, &d0);                                                     \
         }                                                                                  \
