@@ -420,7 +420,9 @@ INLINE void directional_dir(light_dir *d, const pixels *q, LIGHT_MEM const real 
  *     sums (light_back), k + 1's log2 (light_mid), k + 2's clamps and diffuse sums
  *     (light_front), k + 3's loads, L and N.L (dir).
  *   - Elsewhere (integer exponents, float64): two lights a step, the next two lights' dir
- *     while this pair's light terms run.
+ *     while this pair's light terms run; float64 with an integer exponent, whose chain holds
+ *     a square root and a division, the next four lights' (the float modes ran 0.83-1.00x
+ *     with four, the float64 built-in pow 0.97-1.01x).
  * Performance page: the bench.ab figures of each form against the one before, and the forms
  * tried and dropped (two lights a step with the four stages, more live registers: 0.88-0.98x;
  * light_front a step ahead of the pairs instead of dir: 0.93-0.95x against dir).
@@ -469,6 +471,39 @@ INLINE void light_front_dir(sums *b, light_stages *t, const pixels *q, const lig
                 dir(&d0, q, table, count, k);                                              \
                 add_light_dir(&b, q, &d0);                                                 \
             }                                                                              \
+        }                                                                                  \
+    })
+#elif defined(AVX512_CPU) && defined(PRECISION_FLOAT64) && defined(SHININESS_INT)
+/* in the loop, before lights k and k + 1: d0..d3 hold lights k - 4 .. k - 1's dir */
+#define SUM_UNRANGED(total, q, n, dir, table, count)                                       \
+    SUM_BLOCKS(total, n, k0_, k1_, {                                                       \
+        int k = k0_;                                                                       \
+        light_dir d0;                                                                      \
+        light_dir d1;                                                                      \
+        light_dir d2;                                                                      \
+        light_dir d3;                                                                      \
+        if (k + 3 < k1_) {                                                                 \
+            dir(&d0, q, table, count, k);                                                  \
+            dir(&d1, q, table, count, k + 1);                                              \
+            dir(&d2, q, table, count, k + 2);                                              \
+            dir(&d3, q, table, count, k + 3);                                              \
+            for (k += 4; k + 1 < k1_; k += 2) {                                            \
+                light_dir d4;                                                              \
+                light_dir d5;                                                              \
+                dir(&d4, q, table, count, k);                                              \
+                dir(&d5, q, table, count, k + 1);                                          \
+                add_light_dir(&b, q, &d0);                                                 \
+                add_light_dir(&b, q, &d1);                                                 \
+                d0 = d2; d1 = d3; d2 = d4; d3 = d5;                                        \
+            }                                                                              \
+            add_light_dir(&b, q, &d0);                                                     \
+            add_light_dir(&b, q, &d1);                                                     \
+            add_light_dir(&b, q, &d2);                                                     \
+            add_light_dir(&b, q, &d3);                                                     \
+        }                                                                                  \
+        for (; k < k1_; ++k) {                                                             \
+            dir(&d0, q, table, count, k);                                                  \
+            add_light_dir(&b, q, &d0);                                                     \
         }                                                                                  \
     })
 #elif defined(AVX512_CPU)
