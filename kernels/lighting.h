@@ -425,7 +425,8 @@ INLINE void directional_dir(light_dir *d, const pixels *q, LIGHT_MEM const real 
  *     with four, the float64 built-in pow 0.97-1.01x).
  * Performance page: the bench.ab figures of each form against the one before, and the forms
  * tried and dropped (two lights a step with the four stages, more live registers: 0.88-0.98x;
- * light_front a step ahead of the pairs instead of dir: 0.93-0.95x against dir).
+ * light_front a step ahead of the pairs instead of dir: 0.93-0.95x against dir; the four
+ * stages for integer exponents: 0.90-0.96x against the pairs).
  *
  * Elsewhere one light a step: on AVX2 a float16 is already two independent halves, and an
  * earlier two-light unroll ran 0.79-0.98x on Zen 3 (docs' performance page); the gpu target
