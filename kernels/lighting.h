@@ -246,18 +246,19 @@ typedef struct {
 #endif
     realv y;           /* light_mid's result */
     realv sdot;        /* spec_dot(L), for EB_LIGHT (ERROR_BOUND builds) */
-    real ir, ig, ib;   /* intensity */
+    LIGHT_MEM const real *in;   /* intensity rgb at in[0], in[stride], in[2 * stride] */
+    int stride;
 } light_stages;
 
-INLINE void light_front(sums *b, light_stages *t, const pixels *q, real ir, real ig,
-                        real ib, realv ndl, realv sdot, realv lx, realv ly, realv lz) {
+INLINE void light_front(sums *b, light_stages *t, const pixels *q, LIGHT_MEM const real *in,
+                        int stride, realv ndl, realv sdot, realv lx, realv ly, realv lz) {
     /* a max then a min, and the specular's zero select on dif > 0 (= N.L > 0, NaN false):
      * on AVX-512 too, where a masked min for dif and a second mask from N.L was one
      * instruction fewer but 10% slower a light on Zen 5 (bench.ab, Phong n = 32) */
     const realv pos = POS(ndl);                        /* NaN -> 0 */
     t->dif = WHERE(pos < R(1), pos, R(1));
 #if defined(HAS_DIFFUSE)
-    b->dr += ir * t->dif; b->dg += ig * t->dif; b->db += ib * t->dif;
+    b->dr += in[0] * t->dif; b->dg += in[stride] * t->dif; b->db += in[2 * stride] * t->dif;
 #endif
 #if defined(HIGH_N)
     t->d = spec_complement(q, ndl, lx, ly, lz);
@@ -268,7 +269,7 @@ INLINE void light_front(sums *b, light_stages *t, const pixels *q, real ir, real
     (void)lx; (void)ly; (void)lz;
 #endif
     t->sdot = sdot;
-    t->ir = ir; t->ig = ig; t->ib = ib;
+    t->in = in; t->stride = stride;
 }
 
 INLINE void light_mid(light_stages *t, const pixels *q) {
@@ -291,8 +292,8 @@ INLINE void light_back(sums *b, const light_stages *t, const pixels *q) {
     const realv sp = t->y;
 #endif
     const realv s = WHERE(t->dif > R(0), SPEC_WEIGHT(sp, t->dif), R(0));
-    b->sr += t->ir * s; b->sg += t->ig * s; b->sb += t->ib * s;
-    EB_LIGHT(b, q, t->ir, t->ig, t->ib, s,
+    b->sr += t->in[0] * s; b->sg += t->in[t->stride] * s; b->sb += t->in[2 * t->stride] * s;
+    EB_LIGHT(b, q, t->in[0], t->in[t->stride], t->in[2 * t->stride], s,
              EB_PEAK(t->dif > R(0), SPEC_WEIGHT(R(1), t->dif)), t->sdot);
 #else
     (void)b; (void)t; (void)q;
@@ -304,10 +305,10 @@ INLINE void light_back(sums *b, const light_stages *t, const pixels *q) {
  * and is masked to an exact 0. N.L is clamped to 1: a light closer than float precision can
  * resolve (|L|^2 flushed to 0 while L is not) gives an inf or huge N.L; clamped, its
  * contribution stays within Ik*(kd + ks). */
-INLINE void add_light(sums *b, const pixels *q, real ir, real ig, real ib, realv ndl,
+INLINE void add_light(sums *b, const pixels *q, LIGHT_MEM const real *in, int stride, realv ndl,
                              realv sdot, realv lx, realv ly, realv lz) {
     light_stages t;
-    light_front(b, &t, q, ir, ig, ib, ndl, sdot, lx, ly, lz);
+    light_front(b, &t, q, in, stride, ndl, sdot, lx, ly, lz);
     light_mid(&t, q);
     light_back(b, &t, q);
 }
@@ -366,14 +367,20 @@ INLINE void add_light_att(sums *b, const pixels *q, __global const real *in, int
     add_light_att_dot(b, q, in, stride, ndl, sdot, lx, ly, lz, inr, att, att_err);
 }
 
-/* An unranged light's terms as add_light reads them: N.L, spec_dot(L), unit L, intensity */
+/* An unranged light's terms as add_light reads them: N.L, spec_dot(L), unit L, and where its
+ * intensity is: a pointer, read where the sums use it, not three values loaded with the
+ * position. The AVX-512 loops carry a light_dir a step or more (SUM_UNRANGED), and there three
+ * carried scalars were stored and reloaded every step (32 zmm registers were full): read at
+ * use, Phong 1.03-1.12x, Blinn-Phong fast 0.976-0.984x, Blinn-Phong float32/float64
+ * 0.995-0.997x, per-pixel n 1.085x (bench.ab, performance page). */
 typedef struct {
     realv ndl, sdot, lx, ly, lz;
-    real ir, ig, ib;
+    LIGHT_MEM const real *in;   /* intensity rgb at in[0], in[stride], in[2 * stride] */
+    int stride;
 } light_dir;
 
 INLINE void add_light_dir(sums *b, const pixels *q, const light_dir *d) {
-    add_light(b, q, d->ir, d->ig, d->ib, d->ndl, d->sdot, d->lx, d->ly, d->lz);
+    add_light(b, q, d->in, d->stride, d->ndl, d->sdot, d->lx, d->ly, d->lz);
 }
 
 /* unranged point light k, into *d (an out pointer, not a returned struct: a struct return is
@@ -388,8 +395,7 @@ INLINE void point_dir(light_dir *d, const pixels *q, LIGHT_MEM const real *pl, i
     d->ndl = (q->nx * ux + q->ny * uy + q->nz * uz) * inv;
     d->sdot = spec_dot(q, ux, uy, uz) * inv;
     d->lx = ux * inv; d->ly = uy * inv; d->lz = uz * inv;
-    d->ir = LROW(pl, count, PL_INTENSITY, k); d->ig = LROW(pl, count, PL_INTENSITY + 1, k);
-    d->ib = LROW(pl, count, PL_INTENSITY + 2, k);
+    d->in = pl + PL_INTENSITY * count + k; d->stride = count;
 }
 
 /* directional light k, into *d */
@@ -400,8 +406,7 @@ INLINE void directional_dir(light_dir *d, const pixels *q, LIGHT_MEM const real 
     d->lz = (realv)(LROW(dl, count, DL_DIR + 2, k));
     d->ndl = q->nx * d->lx + q->ny * d->ly + q->nz * d->lz;
     d->sdot = spec_dot(q, d->lx, d->ly, d->lz);
-    d->ir = LROW(dl, count, DL_INTENSITY, k); d->ig = LROW(dl, count, DL_INTENSITY + 1, k);
-    d->ib = LROW(dl, count, DL_INTENSITY + 2, k);
+    d->in = dl + DL_INTENSITY * count + k; d->stride = count;
 }
 
 /* The unranged lights' loop: dir(&d, q, table, count, k), then add_light_dir(&b, q, &d), for k
@@ -432,7 +437,7 @@ INLINE void directional_dir(light_dir *d, const pixels *q, LIGHT_MEM const real 
  * earlier two-light unroll ran 0.79-0.98x on Zen 3 (docs' performance page); the gpu target
  * holds one pixel a work-item; PYPHONGCL_PORTABLE test builds take this path too. */
 INLINE void light_front_dir(sums *b, light_stages *t, const pixels *q, const light_dir *d) {
-    light_front(b, t, q, d->ir, d->ig, d->ib, d->ndl, d->sdot, d->lx, d->ly, d->lz);
+    light_front(b, t, q, d->in, d->stride, d->ndl, d->sdot, d->lx, d->ly, d->lz);
 }
 #if defined(AVX512_CPU) && defined(POLY_POW)
 /* in the loop, before light k: d0 holds light k - 1's dir, t1 light k - 2's front and t0
