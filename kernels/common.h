@@ -256,7 +256,7 @@ static inline realv exp2_poly(realv y) {
 }
 #endif
 
-/* log2(x) for x = 1 - d, x in [0, 1] normal or 0 (HIGH_N, kernels/phong.cl spec_pow_1m): as
+/* log2(x) for x = 1 - d, x in [0, 1] normal or 0 (HIGH_N, kernels/lighting.h spec_mid): as
  * log2_poly, except that where x lies in [sqrt(1/2), sqrt(2)) (e = 0) the reduced argument
  * u = x - 1 is taken as -d, exactly, instead of from the rounded x. Precision: the rounding of
  * 1 - d costs up to 2^-24 absolute in x, i.e. n * 2^-24 relative in x^n (0.06 at n = 1e6);
@@ -270,11 +270,11 @@ static inline realv log2_1m(realv x, realv d) {
     return ef + u * LOG2_Q(u);
 }
 
-/* pow_poly's second half: exp2(y) for y = n log2(x), masked (kernels/lighting.h light_back
- * runs it a stage after the log2). A subnormal x counts as 0 whether or not the
- * device flushes denormals (-cl-denorms-are-zero is only a hint): log2_poly's range reduction
- * needs a normal x, and a flushing device sees 0 there anyway, so every device computes the
- * same. */
+/* pow_poly's second half: exp2(y) for y = n log2(x), masked (kernels/lighting.h spec_end;
+ * the AVX-512 loops run it a stage after the log2). A subnormal x counts as 0 whether or not
+ * the device flushes denormals (-cl-denorms-are-zero is only a hint): log2_poly's range
+ * reduction needs a normal x, and a flushing device sees 0 there anyway, so every device
+ * computes the same. */
 static inline realv pow_poly_end(realv y, realv x, realv n) {
     return WHERE(x >= FLT_MIN, exp2_poly(y), WHERE(n > R(0), R(0), R(1)));
 }

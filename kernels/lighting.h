@@ -192,7 +192,7 @@ INLINE realv spec_complement(const pixels *q, realv ndl, realv lx, realv ly, rea
     const realv wx = t * q->nx - lx - q->vx, wy = t * q->ny - ly - q->vy;
     const realv wz = t * q->nz - lz - q->vz;
 #else
-    /* |L + V| = 0 (L = -V): 0 * inf = NaN, and spec_pow_1m maps NaN to S = 0 (n > 0) */
+    /* |L + V| = 0 (L = -V): 0 * inf = NaN, which spec_mid / spec_end map to S = 0 (n > 0) */
     const realv hx = lx + q->vx, hy = ly + q->vy, hz = lz + q->vz;
     const realv ih = RSQRT(hx * hx + hy * hy + hz * hz);
     const realv wx = q->nx - hx * ih, wy = q->ny - hy * ih, wz = q->nz - hz * ih;
@@ -200,51 +200,90 @@ INLINE realv spec_complement(const pixels *q, realv ndl, realv lx, realv ly, rea
     return RC(0.5) * (wx * wx + wy * wy + wz * wz);
 }
 
-/* (1 - d)^n, d >= 0: 0 where 1 - d < FLT_MIN (R.V <= 0, or NaN) for n > 0, 1 for n = 0 */
+/* (1 - d)^n, d >= 0: 0 where 1 - d < FLT_MIN (R.V <= 0, or NaN) for n > 0, 1 for n = 0.
+ * float64 only: the float modes take log2_1m and pow_poly_end as two stages (spec_mid,
+ * spec_end) */
+#if defined(PRECISION_FLOAT64)
 INLINE realv spec_pow_1m(realv d, realv n) {
     const realv x = R(1) - d;
-#if defined(PRECISION_FLOAT64)
     /* log1p: accurate near x = 1 (OpenCL: 2 ulp), built-in as in the float64 spec_pow */
     const realv p = exp2(n * (log1p(-d) * RC(1.44269504088896340736)));
     return WHERE(x > R(0), p, WHERE(n > R(0), R(0), R(1)));
-#else
-    return pow_poly_end(n * log2_1m(x, d), x, n);
-#endif
 }
 #endif
-
-/* S before the lit mask, for unit L = (lx, ly, lz) with N.L = ndl, sdot = spec_dot(L). The
- * base is clamped to [0, 1]: rounding can push R.V or N.H above 1, and S must never exceed 1.
- * HIGH_N reads L's components (spec_complement); elsewhere they are unused and compiled away
- * (and sdot is unused with HIGH_N). */
-INLINE realv spec_s(const pixels *q, realv ndl, realv sdot, realv lx, realv ly, realv lz) {
-#if defined(HIGH_N)
-    return spec_pow_1m(spec_complement(q, ndl, lx, ly, lz), q->n);
-#else
-    realv base = POS(spec_base(ndl, sdot, q->ndv));
-    base = WHERE(base < R(1), base, R(1));
-    return spec_pow(base, q->n);
 #endif
-}
 
-/* ---- one unranged light in three stages -------------------------------------------------
- * add_light's work, split where the AVX-512 loop software-pipelines it (SUM_UNRANGED):
- *   light_front  N.L clamped to [0, 1] (dif), the diffuse sums, the power's base x (clamped
- *                to [0, 1]: rounding can push R.V or N.H above 1, and S must never exceed 1;
- *                HIGH_N: x = 1 - d and the complement d)
- *   light_mid    y = n log2(x) where the power is the polynomial one (POLY_POW), else the power
- *   light_back   exp2(y) (POLY_POW), the lit mask, the specular sums
- * A light's three stages in a row are add_light. */
+/* ---- S = x^n in three steps -----------------------------------------------------------
+ *   spec_argument  the power's base x from N.L and sdot = spec_dot(L), clamped to [0, 1]:
+ *                  rounding can push R.V or N.H above 1, and S must never exceed 1. HIGH_N:
+ *                  x = 1 - d with the complement d (spec_complement), from unit L's
+ *                  components, which are otherwise unused and compiled away (as sdot is
+ *                  with HIGH_N)
+ *   spec_mid       y = n log2(x) where the power is the polynomial one (POLY_POW), else S
+ *   spec_end       S from y: exp2(y) masked (POLY_POW), else y itself
+ * spec_s is the three in a row; the unranged AVX-512 loops run them a loop step apart
+ * (light_front / light_mid / light_back, SUM_UNRANGED). */
 #if !defined(PRECISION_FLOAT64) && !defined(SHININESS_INT)
 #define POLY_POW   /* x^n = exp2(n log2 x) by kernels/common.h's polynomials */
 #endif
 typedef struct {
-    realv dif;         /* N.L clamped to [0, 1], NaN -> 0 */
     realv x;           /* the power's base */
 #if defined(HIGH_N)
     realv d;           /* its complement 1 - x, computed without cancellation */
 #endif
-    realv y;           /* light_mid's result */
+} spec_arg;
+
+/* into *a (an out pointer, as point_dir's) */
+INLINE void spec_argument(spec_arg *a, const pixels *q, realv ndl, realv sdot, realv lx,
+                          realv ly, realv lz) {
+#if defined(HIGH_N)
+    a->d = spec_complement(q, ndl, lx, ly, lz);
+    a->x = R(1) - a->d;
+#else
+    const realv base = POS(spec_base(ndl, sdot, q->ndv));
+    a->x = WHERE(base < R(1), base, R(1));
+    (void)lx; (void)ly; (void)lz;
+#endif
+}
+
+INLINE realv spec_mid(const spec_arg *a, realv n) {
+#if defined(POLY_POW) && defined(HIGH_N)
+    return n * log2_1m(a->x, a->d);
+#elif defined(POLY_POW)
+    return n * log2_poly(a->x);
+#elif defined(HIGH_N)
+    return spec_pow_1m(a->d, n);   /* float64 (HIGH_N has no SHININESS_INT: variants.py) */
+#else
+    return spec_pow(a->x, n);
+#endif
+}
+
+INLINE realv spec_end(realv y, const spec_arg *a, realv n) {
+#if defined(POLY_POW)
+    return pow_poly_end(y, a->x, n);
+#else
+    (void)a; (void)n;
+    return y;
+#endif
+}
+
+/* S before the lit mask, for unit L = (lx, ly, lz) with N.L = ndl, sdot = spec_dot(L) */
+INLINE realv spec_s(const pixels *q, realv ndl, realv sdot, realv lx, realv ly, realv lz) {
+    spec_arg a;
+    spec_argument(&a, q, ndl, sdot, lx, ly, lz);
+    return spec_end(spec_mid(&a, q->n), &a, q->n);
+}
+
+/* ---- one unranged light in three stages -------------------------------------------------
+ * add_light's work, split where the AVX-512 loop software-pipelines it (SUM_UNRANGED):
+ *   light_front  N.L clamped to [0, 1] (dif), the diffuse sums, spec_argument
+ *   light_mid    spec_mid
+ *   light_back   spec_end, the lit mask, the specular sums
+ * A light's three stages in a row are add_light. */
+typedef struct {
+    realv dif;         /* N.L clamped to [0, 1], NaN -> 0 */
+    spec_arg a;        /* the power's argument */
+    realv y;           /* spec_mid's result */
     realv sdot;        /* spec_dot(L), for EB_LIGHT (ERROR_BOUND builds) */
     LIGHT_MEM const real *in;   /* intensity rgb at in[0], in[stride], in[2 * stride] */
     int stride;
@@ -260,37 +299,16 @@ INLINE void light_front(sums *b, light_stages *t, const pixels *q, LIGHT_MEM con
 #if defined(HAS_DIFFUSE)
     b->dr += in[0] * t->dif; b->dg += in[stride] * t->dif; b->db += in[2 * stride] * t->dif;
 #endif
-#if defined(HIGH_N)
-    t->d = spec_complement(q, ndl, lx, ly, lz);
-    t->x = R(1) - t->d;
-#else
-    const realv base = POS(spec_base(ndl, sdot, q->ndv));
-    t->x = WHERE(base < R(1), base, R(1));
-    (void)lx; (void)ly; (void)lz;
-#endif
+    spec_argument(&t->a, q, ndl, sdot, lx, ly, lz);
     t->sdot = sdot;
     t->in = in; t->stride = stride;
 }
 
-INLINE void light_mid(light_stages *t, const pixels *q) {
-#if defined(POLY_POW) && defined(HIGH_N)
-    t->y = q->n * log2_1m(t->x, t->d);
-#elif defined(POLY_POW)
-    t->y = q->n * log2_poly(t->x);
-#elif defined(HIGH_N)
-    t->y = spec_pow_1m(t->d, q->n);
-#else
-    t->y = spec_pow(t->x, q->n);
-#endif
-}
+INLINE void light_mid(light_stages *t, const pixels *q) { t->y = spec_mid(&t->a, q->n); }
 
 INLINE void light_back(sums *b, const light_stages *t, const pixels *q) {
 #if defined(HAS_SPECULAR)
-#if defined(POLY_POW)
-    const realv sp = pow_poly_end(t->y, t->x, q->n);
-#else
-    const realv sp = t->y;
-#endif
+    const realv sp = spec_end(t->y, &t->a, q->n);
     const realv s = WHERE(t->dif > R(0), SPEC_WEIGHT(sp, t->dif), R(0));
     b->sr += t->in[0] * s; b->sg += t->in[t->stride] * s; b->sb += t->in[2 * t->stride] * s;
     EB_LIGHT(b, q, t->in[0], t->in[t->stride], t->in[2 * t->stride], s,

@@ -170,7 +170,7 @@ PART void load_pixels(pixels *qp, __global const shade_uniforms *u, int g,
     /* V = 0 (the camera at the point, or a zero view vector; the upload's check sets
      * VIEW_ZERO where a valid pixel has one): no view direction, no specular. The classic
      * base then reads N.V = -2 (R.V = -4 N.L and N.L + N.V < 0 for every lit light, so POS
-     * gives base 0) and HIGH_N reads V = NaN (spec_pow_1m maps NaN to 0): S = 0 (1 for n = 0,
+     * gives base 0) and HIGH_N reads V = NaN (spec_mid and spec_end map NaN to 0): S = 0 (1 for n = 0,
      * as 0^0); nothing is added to the light loops (diffuse and the attenuations never read
      * V). */
     const intv has_view = (vx != R(0)) | (vy != R(0)) | (vz != R(0));
