@@ -648,6 +648,38 @@ INLINE realv ranged_att(const pixels *q, __global const real *rl, int count, int
                      att_err);
 }
 
+/* ranged_light's first half: light k's unnormalised L, d^2, N.L |L|, the range mask and the
+ * skip test (reach: some lane in range and in front) */
+typedef struct {
+    realv ux, uy, uz, d2, nu;
+    intv inr;
+    int reach;
+    __global const real *l;   /* the light's rows: l[row * count] */
+} ranged_geom;
+
+INLINE void ranged_geometry(ranged_geom *g, const pixels *q, __global const real *rl,
+                            int count, int k, const int masked, realv lane_off) {
+    g->l = rl + k;
+    g->ux = LROW(g->l, count, RL_POS, 0) - q->px;
+    g->uy = LROW(g->l, count, RL_POS + 1, 0) - q->py;
+    g->uz = LROW(g->l, count, RL_POS + 2, 0) - q->pz;
+    g->d2 = g->ux * g->ux + g->uy * g->uy + g->uz * g->uz;
+    g->nu = q->nx * g->ux + q->ny * g->uy + q->nz * g->uz;   /* N.L |L| */
+    g->inr = (masked ? g->d2 + lane_off : g->d2) <= LROW(g->l, count, RL_R2, 0);
+    g->reach = ANY(WHERE(g->inr, g->nu, R(-1)) > R(0));
+}
+
+/* ranged_light's second half, for a light that reaches */
+INLINE void ranged_terms(sums *b, const pixels *q, int count, const ranged_geom *g) {
+    const realv inv = RSQRT(g->d2);
+    const realv ndl = g->nu * inv;
+    const realv sdot = spec_dot(q, g->ux, g->uy, g->uz) * inv;
+    realv att_err = R(0);   /* EB_ATT only */
+    const realv att = ranged_att(q, g->l, count, 0, g->ux, g->uy, g->uz, g->d2, inv, &att_err);
+    add_light_att_dot(b, q, g->l + RL_INTENSITY * count, count, ndl, sdot, g->ux * inv,
+                      g->uy * inv, g->uz * inv, g->inr, att, att_err);
+}
+
 /* One ranged light k. The range test d^2 <= r^2 is on d^2 itself (no rsqrt error): beyond the
  * range exactly 0. masked (a compile-time constant at each call): lane_off is added to d^2
  * before the test (TILED: NaN on the lanes outside the current tile segment, so the test
@@ -659,22 +691,39 @@ INLINE realv ranged_att(const pixels *q, __global const real *rl, int count, int
  * of its 16-pixel rows (ISPC's scene: 30% of the pairs). */
 INLINE void ranged_light(sums *b, const pixels *q, __global const real *rl, int count,
                                 int k, const int masked, realv lane_off) {
-    const realv ux = LROW(rl, count, RL_POS, k) - q->px;
-    const realv uy = LROW(rl, count, RL_POS + 1, k) - q->py;
-    const realv uz = LROW(rl, count, RL_POS + 2, k) - q->pz;
-    const realv d2 = ux * ux + uy * uy + uz * uz;
-    const realv nu = q->nx * ux + q->ny * uy + q->nz * uz;   /* N.L |L| */
-    const intv inr = (masked ? d2 + lane_off : d2) <= LROW(rl, count, RL_R2, k);
-    if (!ANY(WHERE(inr, nu, R(-1)) > R(0)))
-        return;
-    const realv inv = RSQRT(d2);
-    const realv ndl = nu * inv;
-    const realv sdot = spec_dot(q, ux, uy, uz) * inv;
-    realv att_err = R(0);   /* EB_ATT only */
-    const realv att = ranged_att(q, rl, count, k, ux, uy, uz, d2, inv, &att_err);
-    add_light_att_dot(b, q, rl + RL_INTENSITY * count + k, count, ndl, sdot, ux * inv,
-                      uy * inv, uz * inv, inr, att, att_err);
+    ranged_geom g;
+    ranged_geometry(&g, q, rl, count, k, masked, lane_off);
+    if (g.reach)
+        ranged_terms(b, q, count, &g);
 }
+
+/* A tile list's ranged lights list[0 .. nl), unmasked: ranged_light of each (the tiled hot
+ * path). On AVX-512 CPUs software-pipelined: light k + 1's geometry and skip test issue
+ * before light k's terms, so the skip branch is decided a light early and the next light's
+ * loads overlap this one's chain (the same operations in the same order: the same bits).
+ * bench.ab, Zen 5: ISPC's scene's shading kernel 1.043-1.058x, the culled room with 1024
+ * lights 1.103x. Tried (performance page): two lights ahead 0.96-0.99x against one; the four
+ * stages of SUM_UNRANGED over the lights that reach 0.92x; an inner loop finding the next
+ * light that reaches 0.80x. */
+#if defined(AVX512_CPU)
+#define SUM_RANGED_LIST(total, q, rl, list, nl, count)                                     \
+    SUM_BLOCKS(total, nl, k0_, k1_, {                                                      \
+        ranged_geom g0;                                                                    \
+        ranged_geometry(&g0, q, rl, count, (list)[k0_], 0, R(0));                          \
+        for (int k = k0_ + 1; k < k1_; ++k) {                                              \
+            ranged_geom g1;                                                                \
+            ranged_geometry(&g1, q, rl, count, (list)[k], 0, R(0));                        \
+            if (g0.reach)                                                                  \
+                ranged_terms(&b, q, count, &g0);                                           \
+            g0 = g1;                                                                       \
+        }                                                                                  \
+        if (g0.reach)                                                                      \
+            ranged_terms(&b, q, count, &g0);                                               \
+    })
+#else
+#define SUM_RANGED_LIST(total, q, rl, list, nl, count)                                     \
+    SUM_LIGHTS(total, nl, k, ranged_light(&b, q, rl, count, (list)[k], 0, R(0)))
+#endif
 
 /* The first ranged light in [k, k1) that some lane has in range and in front (ranged_light's
  * skip test, unmasked), k1 if none. A loop of this test alone keeps its few values in

@@ -238,8 +238,7 @@ PART void sum_ranged_tiled(sums *total, const pixels *q, __global const shade_un
             /* the hot path: the whole group in one tile, its list (no lane mask); light
              * list[k] passed as its pointer, its rows then at fixed offsets (fewer
              * instructions a light in PoCL 3.0) */
-            SUM_LIGHTS(total, s.count, k,
-                       ranged_light(&b, q, rl + s.list[k], n_ranged, 0, 0, lane_off))
+            SUM_RANGED_LIST(total, q, rl, s.list, s.count, n_ranged);
         } else {
             SUM_LIGHTS(total, s.count, k,
                        ranged_light(&b, q, rl, n_ranged, s.use_list ? s.list[k] : k, 1,
