@@ -498,7 +498,10 @@ INLINE void light_front_dir(sums *b, light_stages *t, const pixels *q, const lig
         }                                                                                  \
     })
 #elif defined(AVX512_CPU) && defined(PRECISION_FLOAT64) && defined(SHININESS_INT)
-/* in the loop, before lights k and k + 1: d0..d3 hold lights k - 4 .. k - 1's dir */
+/* in the loop, before lights k and k + 1: d0..d3 hold lights k - 4 .. k - 1's dir. This loop
+ * and the next are written out, not one macro with the look-ahead as a parameter: with the
+ * carried dirs in an array LLVM schedules the same instructions otherwise, 0.94-0.98x
+ * (performance page) */
 #define SUM_UNRANGED(total, q, n, dir, table, count)                                       \
     SUM_BLOCKS(total, n, k0_, k1_, {                                                       \
         int k = k0_;                                                                       \
