@@ -111,9 +111,9 @@ static inline int any_lane(long8 m) {
  * IEEE 1/sqrt(x). x = +0 gives +inf or NaN (hardware) or a huge finite value (bit trick):
  * callers mask the result by their own tests (N.L > 0 fails on NaN; N.L is clamped to 1). */
 /* AVX512_CPU: the cpu target's AVX-512 paths, where a realv (float16, or double8 for
- * float64) is one zmm register: vrsqrt14ps here, exp2_poly's vscalefps, lighting.h's two
- * lights a step. PYPHONGCL_PORTABLE (tests only) selects the portable paths on an AVX or
- * AVX-512 CPU too. */
+ * float64) is one zmm register: vrsqrt14ps here, exp2_poly's vscalefps, lighting.h's
+ * software-pipelined loops (SUM_UNRANGED, SUM_RANGED_LIST). PYPHONGCL_PORTABLE (tests only)
+ * selects the portable paths on an AVX or AVX-512 CPU too. */
 #if defined(__AVX512F__) && !defined(PYPHONGCL_PORTABLE) && \
     ((LANES == 16 && !defined(PRECISION_FLOAT64)) || (LANES == 8 && defined(PRECISION_FLOAT64)))
 #define AVX512_CPU

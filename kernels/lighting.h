@@ -1,7 +1,7 @@
 /* The light terms of the shading kernel (kernels/phong.cl): per light kind, what one light adds
  * to the diffuse and specular sums of a work-item's LANES pixels, and the one blocked loop
- * that sums them (SUM_LIGHTS; SUM_UNRANGED, software-pipelined or two lights a step on
- * AVX-512).
+ * that sums them (SUM_LIGHTS; on AVX-512 software-pipelined: SUM_UNRANGED for point and
+ * directional lights, SUM_RANGED_LIST for a tile list's ranged lights).
  *
  * Inputs: a `pixels` (position, unit normal and view, N.V, the reflected view, the exponent),
  * the light tables (layout.h rows: PL_* point, DL_* directional, RL_* ranged lights), the
@@ -192,7 +192,8 @@ INLINE realv spec_complement(const pixels *q, realv ndl, realv lx, realv ly, rea
     const realv wx = t * q->nx - lx - q->vx, wy = t * q->ny - ly - q->vy;
     const realv wz = t * q->nz - lz - q->vz;
 #else
-    /* |L + V| = 0 (L = -V): 0 * inf = NaN, which spec_mid / spec_end map to S = 0 (n > 0) */
+    /* |L + V| = 0 (L = -V): 0 * inf = NaN, which spec_end (float64: spec_mid) maps to S = 0
+     * (n > 0) */
     const realv hx = lx + q->vx, hy = ly + q->vy, hz = lz + q->vz;
     const realv ih = RSQRT(hx * hx + hy * hy + hz * hz);
     const realv wx = q->nx - hx * ih, wy = q->ny - hy * ih, wz = q->nz - hz * ih;
@@ -200,9 +201,8 @@ INLINE realv spec_complement(const pixels *q, realv ndl, realv lx, realv ly, rea
     return RC(0.5) * (wx * wx + wy * wy + wz * wz);
 }
 
-/* (1 - d)^n, d >= 0: 0 where 1 - d < FLT_MIN (R.V <= 0, or NaN) for n > 0, 1 for n = 0.
- * float64 only: the float modes take log2_1m and pow_poly_end as two stages (spec_mid,
- * spec_end) */
+/* (1 - d)^n, d >= 0: 0 where 1 - d <= 0 (R.V <= 0, or NaN) for n > 0, 1 for n = 0. float64
+ * only: the float modes take log2_1m and pow_poly_end as two steps (spec_mid, spec_end) */
 #if defined(PRECISION_FLOAT64)
 INLINE realv spec_pow_1m(realv d, realv n) {
     const realv x = R(1) - d;
@@ -251,8 +251,10 @@ INLINE realv spec_mid(const spec_arg *a, realv n) {
     return n * log2_1m(a->x, a->d);
 #elif defined(POLY_POW)
     return n * log2_poly(a->x);
+#elif defined(HIGH_N) && defined(PRECISION_FLOAT64)
+    return spec_pow_1m(a->d, n);
 #elif defined(HIGH_N)
-    return spec_pow_1m(a->d, n);   /* float64 (HIGH_N has no SHININESS_INT: variants.py) */
+#error "HIGH_N with SHININESS_INT in a float mode (pyphongcl/variants.py never builds it)"
 #else
     return spec_pow(a->x, n);
 #endif
@@ -429,7 +431,7 @@ INLINE void directional_dir(light_dir *d, const pixels *q, LIGHT_MEM const real 
 
 /* The unranged lights' loop: dir(&d, q, table, count, k), then add_light_dir(&b, q, &d), for k
  * in [0, n) (SUM_LIGHTS), count the table's light count (n is 0 for a group without shaded
- * pixels). Three forms, all adding the lights to the block sums in the order k, k + 1, ...
+ * pixels). Four forms, all adding the lights to the block sums in the order k, k + 1, ...
  * with the same operations: the same bits.
  *
  * On AVX-512 CPUs a realv (float16, double8) is one register and a light's terms one
@@ -500,8 +502,9 @@ INLINE void light_front_dir(sums *b, light_stages *t, const pixels *q, const lig
 #elif defined(AVX512_CPU) && defined(PRECISION_FLOAT64) && defined(SHININESS_INT)
 /* in the loop, before lights k and k + 1: d0..d3 hold lights k - 4 .. k - 1's dir. This loop
  * and the next are written out, not one macro with the look-ahead as a parameter: with the
- * carried dirs in an array LLVM schedules the same instructions otherwise, 0.94-0.98x
- * (performance page) */
+ * carried dirs in an array LLVM schedules the same instructions otherwise, and this loop
+ * ran 0.96-0.98x (the next one at parity only with its next pair in loop locals;
+ * performance page) */
 #define SUM_UNRANGED(total, q, n, dir, table, count)                                       \
     SUM_BLOCKS(total, n, k0_, k1_, {                                                       \
         int k = k0_;                                                                       \
@@ -651,8 +654,16 @@ INLINE realv ranged_att(const pixels *q, __global const real *rl, int count, int
                      att_err);
 }
 
-/* ranged_light's first half: light k's unnormalised L, d^2, N.L |L|, the range mask and the
- * skip test (reach: some lane in range and in front) */
+/* Ranged light k's first half: its unnormalised L = u, d^2, N.L |L|, the range mask and the
+ * skip test (reach). The range test d^2 <= r^2 is on d^2 itself (no rsqrt error): beyond
+ * the range exactly 0. masked (a compile-time constant at each call): lane_off is added to
+ * d^2 before the test (TILED: NaN on the lanes outside the current tile segment, so the
+ * test fails and they get exactly nothing from this list; not +inf, which would pass inf <=
+ * r^2 = inf for an unbounded spot); unmasked, d^2 is tested as it is (no addition). A light
+ * that no lane has both in range and in front (N.u > 0, the sign of N.L before the rsqrt)
+ * is skipped: every lane would add an exact 0 (not lit: N.L <= 0 or NaN; out of range: att
+ * selected to 0), so the sums are the same bits. Most of a tile list's lights miss most of
+ * its 16-pixel rows (ISPC's scene: 30% of the pairs). */
 typedef struct {
     realv ux, uy, uz, d2, nu;
     intv inr;
@@ -683,15 +694,7 @@ INLINE void ranged_terms(sums *b, const pixels *q, int count, const ranged_geom 
                       g->uy * inv, g->uz * inv, g->inr, att, att_err);
 }
 
-/* One ranged light k. The range test d^2 <= r^2 is on d^2 itself (no rsqrt error): beyond the
- * range exactly 0. masked (a compile-time constant at each call): lane_off is added to d^2
- * before the test (TILED: NaN on the lanes outside the current tile segment, so the test
- * fails and they get exactly nothing from this list; not +inf, which would pass inf <= r^2 =
- * inf for an unbounded spot); unmasked, d^2 is tested as it is (no addition).
- * A light that no lane has both in range and in front (N.u > 0, the sign of N.L before the
- * rsqrt) is skipped: every lane would add an exact 0 (not lit: N.L <= 0 or NaN; out of range:
- * att selected to 0), so the sums are the same bits. Most of a tile list's lights miss most
- * of its 16-pixel rows (ISPC's scene: 30% of the pairs). */
+/* One ranged light k: ranged_geometry, then ranged_terms where it reaches */
 INLINE void ranged_light(sums *b, const pixels *q, __global const real *rl, int count,
                                 int k, const int masked, realv lane_off) {
     ranged_geom g;
@@ -712,10 +715,10 @@ INLINE void ranged_light(sums *b, const pixels *q, __global const real *rl, int 
 #define SUM_RANGED_LIST(total, q, rl, list, nl, count)                                     \
     SUM_BLOCKS(total, nl, k0_, k1_, {                                                      \
         ranged_geom g0;                                                                    \
-        ranged_geometry(&g0, q, rl, count, (list)[k0_], 0, R(0));                          \
+        ranged_geometry(&g0, q, rl, count, (list)[k0_], 0, (realv)(R(0)));                 \
         for (int k = k0_ + 1; k < k1_; ++k) {                                              \
             ranged_geom g1;                                                                \
-            ranged_geometry(&g1, q, rl, count, (list)[k], 0, R(0));                        \
+            ranged_geometry(&g1, q, rl, count, (list)[k], 0, (realv)(R(0)));               \
             if (g0.reach)                                                                  \
                 ranged_terms(&b, q, count, &g0);                                           \
             g0 = g1;                                                                       \
@@ -725,7 +728,7 @@ INLINE void ranged_light(sums *b, const pixels *q, __global const real *rl, int 
     })
 #else
 #define SUM_RANGED_LIST(total, q, rl, list, nl, count)                                     \
-    SUM_LIGHTS(total, nl, k, ranged_light(&b, q, rl, count, (list)[k], 0, R(0)))
+    SUM_LIGHTS(total, nl, k, ranged_light(&b, q, rl, count, (list)[k], 0, (realv)(R(0))))
 #endif
 
 /* The first ranged light in [k, k1) that some lane has in range and in front (ranged_light's

@@ -170,9 +170,9 @@ PART void load_pixels(pixels *qp, __global const shade_uniforms *u, int g,
     /* V = 0 (the camera at the point, or a zero view vector; the upload's check sets
      * VIEW_ZERO where a valid pixel has one): no view direction, no specular. The classic
      * base then reads N.V = -2 (R.V = -4 N.L and N.L + N.V < 0 for every lit light, so POS
-     * gives base 0) and HIGH_N reads V = NaN (spec_mid and spec_end map NaN to 0): S = 0 (1 for n = 0,
-     * as 0^0); nothing is added to the light loops (diffuse and the attenuations never read
-     * V). */
+     * gives base 0) and HIGH_N reads V = NaN (spec_end, float64: spec_mid, maps NaN to 0):
+     * S = 0 (1 for n = 0, as 0^0); nothing is added to the light loops (diffuse and the
+     * attenuations never read V). */
     const intv has_view = (vx != R(0)) | (vy != R(0)) | (vz != R(0));
 #if defined(HIGH_N)
     vx = WHERE(has_view, vx, (realv)(R(NAN)));
@@ -235,9 +235,8 @@ PART void sum_ranged_tiled(sums *total, const pixels *q, __global const shade_un
         const realv lane_off = WHERE(INT_MASK((lane_id >= l0) & (lane_id < l1)), R(0),
                                      (realv)(R(NAN)));
         if (s.use_list && l0 == 0 && l1 == LANES) {
-            /* the hot path: the whole group in one tile, its list (no lane mask); light
-             * list[k] passed as its pointer, its rows then at fixed offsets (fewer
-             * instructions a light in PoCL 3.0) */
+            /* the hot path: the whole group in one tile, its list, no lane mask
+             * (SUM_RANGED_LIST: software-pipelined on AVX-512) */
             SUM_RANGED_LIST(total, q, rl, s.list, s.count, n_ranged);
         } else {
             SUM_LIGHTS(total, s.count, k,
