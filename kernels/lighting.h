@@ -276,6 +276,18 @@ INLINE realv spec_s(const pixels *q, realv ndl, realv sdot, realv lx, realv ly, 
     return spec_end(spec_mid(&a, q->n), &a, q->n);
 }
 
+/* An unranged light's terms as add_light reads them: N.L, spec_dot(L), unit L, and where its
+ * intensity is: a pointer, read where the sums use it, not three values loaded with the
+ * position. The AVX-512 loops carry a light_dir a step or more (SUM_UNRANGED), and there three
+ * carried scalars were stored and reloaded every step (32 zmm registers were full): read at
+ * use, Phong 1.03-1.12x, Blinn-Phong fast 0.976-0.984x, Blinn-Phong float32/float64
+ * 0.995-0.997x, per-pixel n 1.085x (bench.ab, performance page). */
+typedef struct {
+    realv ndl, sdot, lx, ly, lz;
+    LIGHT_MEM const real *in;   /* intensity rgb at in[0], in[stride], in[2 * stride] */
+    int stride;
+} light_dir;
+
 /* ---- one unranged light in three stages -------------------------------------------------
  * add_light's work, split where the AVX-512 loop software-pipelines it (SUM_UNRANGED):
  *   light_front  N.L clamped to [0, 1] (dif), the diffuse sums, spec_argument
@@ -291,19 +303,19 @@ typedef struct {
     int stride;
 } light_stages;
 
-INLINE void light_front(sums *b, light_stages *t, const pixels *q, LIGHT_MEM const real *in,
-                        int stride, realv ndl, realv sdot, realv lx, realv ly, realv lz) {
+INLINE void light_front(sums *b, light_stages *t, const pixels *q, const light_dir *d) {
     /* a max then a min, and the specular's zero select on dif > 0 (= N.L > 0, NaN false):
      * on AVX-512 too, where a masked min for dif and a second mask from N.L was one
      * instruction fewer but 10% slower a light on Zen 5 (bench.ab, Phong n = 32) */
-    const realv pos = POS(ndl);                        /* NaN -> 0 */
+    const realv pos = POS(d->ndl);                     /* NaN -> 0 */
     t->dif = WHERE(pos < R(1), pos, R(1));
 #if defined(HAS_DIFFUSE)
-    b->dr += in[0] * t->dif; b->dg += in[stride] * t->dif; b->db += in[2 * stride] * t->dif;
+    b->dr += d->in[0] * t->dif; b->dg += d->in[d->stride] * t->dif;
+    b->db += d->in[2 * d->stride] * t->dif;
 #endif
-    spec_argument(&t->a, q, ndl, sdot, lx, ly, lz);
-    t->sdot = sdot;
-    t->in = in; t->stride = stride;
+    spec_argument(&t->a, q, d->ndl, d->sdot, d->lx, d->ly, d->lz);
+    t->sdot = d->sdot;
+    t->in = d->in; t->stride = d->stride;
 }
 
 INLINE void light_mid(light_stages *t, const pixels *q) { t->y = spec_mid(&t->a, q->n); }
@@ -320,15 +332,14 @@ INLINE void light_back(sums *b, const light_stages *t, const pixels *q) {
 #endif
 }
 
-/* Accumulate one light of intensity (ir, ig, ib) given N.L and sdot = spec_dot(L) (L unit
- * length) into the block sums. NaN from degenerate geometry (L = 0) fails the N.L > 0 test
- * and is masked to an exact 0. N.L is clamped to 1: a light closer than float precision can
- * resolve (|L|^2 flushed to 0 while L is not) gives an inf or huge N.L; clamped, its
- * contribution stays within Ik*(kd + ks). */
-INLINE void add_light(sums *b, const pixels *q, LIGHT_MEM const real *in, int stride, realv ndl,
-                             realv sdot, realv lx, realv ly, realv lz) {
+/* Accumulate one unranged light (its light_dir: N.L, sdot = spec_dot(L), unit L, intensity)
+ * into the block sums. NaN from degenerate geometry (L = 0) fails the N.L > 0 test and is
+ * masked to an exact 0. N.L is clamped to 1: a light closer than float precision can resolve
+ * (|L|^2 flushed to 0 while L is not) gives an inf or huge N.L; clamped, its contribution
+ * stays within Ik*(kd + ks). */
+INLINE void add_light(sums *b, const pixels *q, const light_dir *d) {
     light_stages t;
-    light_front(b, &t, q, in, stride, ndl, sdot, lx, ly, lz);
+    light_front(b, &t, q, d);
     light_mid(&t, q);
     light_back(b, &t, q);
 }
@@ -387,21 +398,7 @@ INLINE void add_light_att(sums *b, const pixels *q, __global const real *in, int
     add_light_att_dot(b, q, in, stride, ndl, sdot, lx, ly, lz, inr, att, att_err);
 }
 
-/* An unranged light's terms as add_light reads them: N.L, spec_dot(L), unit L, and where its
- * intensity is: a pointer, read where the sums use it, not three values loaded with the
- * position. The AVX-512 loops carry a light_dir a step or more (SUM_UNRANGED), and there three
- * carried scalars were stored and reloaded every step (32 zmm registers were full): read at
- * use, Phong 1.03-1.12x, Blinn-Phong fast 0.976-0.984x, Blinn-Phong float32/float64
- * 0.995-0.997x, per-pixel n 1.085x (bench.ab, performance page). */
-typedef struct {
-    realv ndl, sdot, lx, ly, lz;
-    LIGHT_MEM const real *in;   /* intensity rgb at in[0], in[stride], in[2 * stride] */
-    int stride;
-} light_dir;
 
-INLINE void add_light_dir(sums *b, const pixels *q, const light_dir *d) {
-    add_light(b, q, d->in, d->stride, d->ndl, d->sdot, d->lx, d->ly, d->lz);
-}
 
 /* unranged point light k, into *d (an out pointer, not a returned struct: a struct return is
  * an sret pointer, noalias, whose inlining leaves llvm.experimental.noalias.scope.decl calls
@@ -429,7 +426,7 @@ INLINE void directional_dir(light_dir *d, const pixels *q, LIGHT_MEM const real 
     d->in = dl + DL_INTENSITY * count + k; d->stride = count;
 }
 
-/* The unranged lights' loop: dir(&d, q, table, count, k), then add_light_dir(&b, q, &d), for k
+/* The unranged lights' loop: dir(&d, q, table, count, k), then add_light(&b, q, &d), for k
  * in [0, n) (SUM_LIGHTS), count the table's light count (n is 0 for a group without shaded
  * pixels). Four forms, all adding the lights to the block sums in the order k, k + 1, ...
  * with the same operations: the same bits.
@@ -456,12 +453,9 @@ INLINE void directional_dir(light_dir *d, const pixels *q, LIGHT_MEM const real 
  * Elsewhere one light a step: on AVX2 a float16 is already two independent halves, and an
  * earlier two-light unroll ran 0.79-0.98x on Zen 3 (docs' performance page); the gpu target
  * holds one pixel a work-item; PYPHONGCL_PORTABLE test builds take this path too. */
-INLINE void light_front_dir(sums *b, light_stages *t, const pixels *q, const light_dir *d) {
-    light_front(b, t, q, d->in, d->stride, d->ndl, d->sdot, d->lx, d->ly, d->lz);
-}
 #if defined(AVX512_CPU) && defined(POLY_POW)
 /* in the loop, before light k: d0 holds light k - 1's dir, t1 light k - 2's front and t0
- * light k - 3's mid; blocks of fewer than three lights take add_light_dir */
+ * light k - 3's mid; blocks of fewer than three lights take add_light */
 #define SUM_UNRANGED(total, q, n, dir, table, count)                                       \
     SUM_BLOCKS(total, n, k0_, k1_, {                                                       \
         int k = k0_;                                                                       \
@@ -471,9 +465,9 @@ INLINE void light_front_dir(sums *b, light_stages *t, const pixels *q, const lig
             light_stages t1;                                                               \
             light_stages t2;                                                               \
             dir(&d0, q, table, count, k);                                                  \
-            light_front_dir(&b, &t0, q, &d0);                                              \
+            light_front(&b, &t0, q, &d0);                                                  \
             dir(&d0, q, table, count, k + 1);                                              \
-            light_front_dir(&b, &t1, q, &d0);                                              \
+            light_front(&b, &t1, q, &d0);                                                  \
             light_mid(&t0, q);                                                             \
             dir(&d0, q, table, count, k + 2);                                              \
             for (k += 3; k < k1_; ++k) {                                                   \
@@ -481,21 +475,21 @@ INLINE void light_front_dir(sums *b, light_stages *t, const pixels *q, const lig
                 dir(&d1, q, table, count, k);                                              \
                 light_back(&b, &t0, q);                                                    \
                 light_mid(&t1, q);                                                         \
-                light_front_dir(&b, &t2, q, &d0);                                          \
+                light_front(&b, &t2, q, &d0);                                              \
                 t0 = t1;                                                                   \
                 t1 = t2;                                                                   \
                 d0 = d1;                                                                   \
             }                                                                              \
             light_back(&b, &t0, q);                                                        \
             light_mid(&t1, q);                                                             \
-            light_front_dir(&b, &t2, q, &d0);                                              \
+            light_front(&b, &t2, q, &d0);                                                  \
             light_back(&b, &t1, q);                                                        \
             light_mid(&t2, q);                                                             \
             light_back(&b, &t2, q);                                                        \
         } else {                                                                           \
             for (; k < k1_; ++k) {                                                         \
                 dir(&d0, q, table, count, k);                                              \
-                add_light_dir(&b, q, &d0);                                                 \
+                add_light(&b, q, &d0);                                                     \
             }                                                                              \
         }                                                                                  \
     })
@@ -522,18 +516,18 @@ INLINE void light_front_dir(sums *b, light_stages *t, const pixels *q, const lig
                 light_dir d5;                                                              \
                 dir(&d4, q, table, count, k);                                              \
                 dir(&d5, q, table, count, k + 1);                                          \
-                add_light_dir(&b, q, &d0);                                                 \
-                add_light_dir(&b, q, &d1);                                                 \
+                add_light(&b, q, &d0);                                                     \
+                add_light(&b, q, &d1);                                                     \
                 d0 = d2; d1 = d3; d2 = d4; d3 = d5;                                        \
             }                                                                              \
-            add_light_dir(&b, q, &d0);                                                     \
-            add_light_dir(&b, q, &d1);                                                     \
-            add_light_dir(&b, q, &d2);                                                     \
-            add_light_dir(&b, q, &d3);                                                     \
+            add_light(&b, q, &d0);                                                         \
+            add_light(&b, q, &d1);                                                         \
+            add_light(&b, q, &d2);                                                         \
+            add_light(&b, q, &d3);                                                         \
         }                                                                                  \
         for (; k < k1_; ++k) {                                                             \
             dir(&d0, q, table, count, k);                                                  \
-            add_light_dir(&b, q, &d0);                                                     \
+            add_light(&b, q, &d0);                                                         \
         }                                                                                  \
     })
 #elif defined(AVX512_CPU)
@@ -551,17 +545,17 @@ INLINE void light_front_dir(sums *b, light_stages *t, const pixels *q, const lig
                 light_dir d3;                                                              \
                 dir(&d2, q, table, count, k);                                              \
                 dir(&d3, q, table, count, k + 1);                                          \
-                add_light_dir(&b, q, &d0);                                                 \
-                add_light_dir(&b, q, &d1);                                                 \
+                add_light(&b, q, &d0);                                                     \
+                add_light(&b, q, &d1);                                                     \
                 d0 = d2;                                                                   \
                 d1 = d3;                                                                   \
             }                                                                              \
-            add_light_dir(&b, q, &d0);                                                     \
-            add_light_dir(&b, q, &d1);                                                     \
+            add_light(&b, q, &d0);                                                         \
+            add_light(&b, q, &d1);                                                         \
         }                                                                                  \
         if (k < k1_) {                                                                     \
             dir(&d0, q, table, count, k);                                                  \
-            add_light_dir(&b, q, &d0);                                                     \
+            add_light(&b, q, &d0);                                                         \
         }                                                                                  \
     })
 #else
@@ -569,7 +563,7 @@ INLINE void light_front_dir(sums *b, light_stages *t, const pixels *q, const lig
     SUM_LIGHTS(total, n, k, {                                                              \
         light_dir d0;                                                                      \
         dir(&d0, q, table, count, k);                                                      \
-        add_light_dir(&b, q, &d0);                                                         \
+        add_light(&b, q, &d0);                                                             \
     })
 #endif
 
@@ -739,12 +733,9 @@ INLINE void ranged_light(sums *b, const pixels *q, __global const real *rl, int 
 INLINE int next_reaching(const pixels *q, __global const real *rl, int count, int k,
                                 int k1) {
     for (; k < k1; ++k) {
-        const realv ux = LROW(rl, count, RL_POS, k) - q->px;
-        const realv uy = LROW(rl, count, RL_POS + 1, k) - q->py;
-        const realv uz = LROW(rl, count, RL_POS + 2, k) - q->pz;
-        const realv d2 = ux * ux + uy * uy + uz * uz;
-        const realv nu = q->nx * ux + q->ny * uy + q->nz * uz;
-        if (ANY(WHERE(d2 <= LROW(rl, count, RL_R2, k), nu, R(-1)) > R(0)))
+        ranged_geom g;
+        ranged_geometry(&g, q, rl, count, k, 0, (realv)(R(0)));
+        if (g.reach)
             break;
     }
     return k;
