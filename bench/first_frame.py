@@ -7,7 +7,8 @@ cache, against that process's import time plus its shading time (issue 20's targ
 
 One warm-up render first (it fills the cache when it is cold, and writes the .pyc files an
 installed package has), then --repeats rounds, each of four fresh processes run one after the
-other (so that the figures of a round share the machine's load):
+other, and a fifth, `python -c pass` (the interpreter's own start and exit), so that the
+figures of a round share the machine's load:
   total    wall clock of `python -m pyphongcl render -o TMP/demo.png [RENDER OPTIONS]`
            around the whole process, interpreter start and exit included
   import   `import pyphongcl.cli` (what the command imports before it parses its options),
@@ -23,13 +24,16 @@ other (so that the figures of a round share the machine's load):
            last frame (so the Shader's frame memo keeps the packed lights, as in a second
            frame)
 That third process also reports where the rest of its render went (in-process, ms): Shader()
-(device discovery and context), the demo G-buffer (the NumPy ray cast), the shadow maps
-(--shadows), the first shade call (program loading on top of the warm call), the image write,
-the render in all (without the benchmark's repeated calls); and how each program was made
-(`binary`: from its saved binary, `source`: the driver given the source; cold: compiled).
+(device discovery and context) and within it `cl.get_platforms()` (the OpenCL drivers'
+load), the demo G-buffer (the NumPy ray cast), the shadow maps (--shadows), the first shade
+call (program loading on top of the warm call), the image write and within it OpenImageIO's
+load, the render in all (without the benchmark's repeated calls); and how each program was
+made (`binary`: from its saved binary, `source`: the driver given the source; cold: compiled).
 
 Prints the medians and the ranges over the rounds, the ratio total / (import + shade) of the
-medians and its range over the rounds, the load average before and after, and the CPU.
+medians and its range over the rounds, what the target leaves for everything beside the
+import and the shading (0.5 x their sum) against what the render spent there, the load
+average before and after, and the CPU.
 PYTHONDONTWRITEBYTECODE is removed from the children's environment (an installed package
 imports from .pyc files).
 """
@@ -89,6 +93,10 @@ def shade_twice(*a, **k):
     return img
 
 frame.shade_with_options = shade_twice
+import pyopencl as cl
+from pyphongcl.io import images
+cl.get_platforms = timed("platforms", cl.get_platforms)   # device.py calls cl.get_platforms()
+images._oiio = timed("OpenImageIO load", images._oiio)     # the write's first step
 frame.demo_gbuffer = timed("demo G-buffer", frame.demo_gbuffer)
 frame.write = timed("write", frame.write)
 frame.attach_shadows = timed("shadow maps", frame.attach_shadows)
@@ -158,10 +166,11 @@ def measure(render_args, repeats=5, cache_dir=None, out_dir=None, tree=ROOT):
     target = ["-o", str(out_dir / "demo.png")] + list(render_args)
     _run(["-m", "pyphongcl", "render"] + target, env)          # warm-up
     rounds = {"total": [], "import": [], "shade": [], "ratio": [], "all imports": [],
-              "ratio (all imports)": []}
+              "ratio (all imports)": [], "interpreter": []}
     details = []
     for _ in range(repeats):
         total, _ = _run(["-m", "pyphongcl", "render"] + target, env)
+        rounds["interpreter"].append(_run(["-c", "pass"], env)[0])
         _, text = _run(["-c", _IMPORT], env)
         imported = float(text.strip().splitlines()[-1])
         _, text = _run(["-c", _SHADE] + target, env)
@@ -199,7 +208,15 @@ def report(rounds, details, load_before, load_after):
              f"  all imports of a render (python -X importtime: the lazy ones too) "
              f"{_span(rounds['all imports'])}; ratio total / (all imports + shade) per round "
              f"{_span(rounds['ratio (all imports)'], 1.0, '{:.2f}')}",
-             "  in the render's process (median ms):"]
+             f"  at 1.5x the render may spend 0.5 x (import + shade) = "
+             f"{500 * (med['import'] + med['shade']):.0f} ms beside its import and shading "
+             f"({500 * (med['all imports'] + med['shade']):.0f} against all imports); it spent "
+             f"{1000 * (med['total'] - med['import'] - med['shade']):.0f} "
+             f"there ({1000 * (med['total'] - med['all imports'] - med['shade']):.0f} beside all "
+             f"imports), of which "
+             f"the interpreter's start and exit (python -c pass) {_span(rounds['interpreter'])}",
+             "  in the render's process (median ms; platforms: cl.get_platforms() inside "
+             "Shader(); OpenImageIO load: inside the write):"]
     steps = sorted({k for d in details for k in d["steps"]})
     for name in steps:
         ms = statistics.median(d["steps"].get(name, 0.0) for d in details) * 1000
