@@ -52,6 +52,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 
+#: issue 20's bound on total / (import + shade)
+TARGET = 1.5
+
 _IMPORT = ("import time; t = time.perf_counter(); import pyphongcl.cli; "
            "print(time.perf_counter() - t)")
 
@@ -94,9 +97,12 @@ def shade_twice(*a, **k):
 
 frame.shade_with_options = shade_twice
 import pyopencl as cl
-from pyphongcl.io import images
 cl.get_platforms = timed("platforms", cl.get_platforms)   # device.py calls cl.get_platforms()
-images._oiio = timed("OpenImageIO load", images._oiio)     # the write's first step
+try:   # the write's first step (not in a pyphongcl before pyphongcl.io.images: --tree)
+    from pyphongcl.io import images
+    images._oiio = timed("OpenImageIO load", images._oiio)
+except (ImportError, AttributeError):
+    pass
 frame.demo_gbuffer = timed("demo G-buffer", frame.demo_gbuffer)
 frame.write = timed("write", frame.write)
 frame.attach_shadows = timed("shadow maps", frame.attach_shadows)
@@ -196,6 +202,7 @@ def _span(values, scale=1000.0, fmt="{:.0f}"):
 
 def report(rounds, details, load_before, load_after):
     med = {k: statistics.median(v) for k, v in rounds.items()}
+    slack = 1000 * (TARGET - 1)   # ms per second of import + shade the target leaves
     lines = [f"CPU: {cpu_name()}",
              f"load average (1 min) before {load_before:.2f}, after {load_after:.2f}",
              f"rounds: {len(rounds['total'])}; median (min-max), ms",
@@ -204,13 +211,13 @@ def report(rounds, details, load_before, load_after):
              f"  shade   {_span(rounds['shade'])}",
              f"  ratio   total / (import + shade) of the medians: "
              f"{med['total'] / (med['import'] + med['shade']):.2f}; per round "
-             f"{_span(rounds['ratio'], 1.0, '{:.2f}')} (target <= 1.5)",
+             f"{_span(rounds['ratio'], 1.0, '{:.2f}')} (target <= {TARGET:g})",
              f"  all imports of a render (python -X importtime: the lazy ones too) "
              f"{_span(rounds['all imports'])}; ratio total / (all imports + shade) per round "
              f"{_span(rounds['ratio (all imports)'], 1.0, '{:.2f}')}",
-             f"  at 1.5x the render may spend 0.5 x (import + shade) = "
-             f"{500 * (med['import'] + med['shade']):.0f} ms beside its import and shading "
-             f"({500 * (med['all imports'] + med['shade']):.0f} against all imports); it spent "
+             f"  at {TARGET:g}x the render may spend {TARGET - 1:g} x (import + shade) = "
+             f"{slack * (med['import'] + med['shade']):.0f} ms beside its import and shading "
+             f"({slack * (med['all imports'] + med['shade']):.0f} against all imports); it spent "
              f"{1000 * (med['total'] - med['import'] - med['shade']):.0f} "
              f"there ({1000 * (med['total'] - med['all imports'] - med['shade']):.0f} beside all "
              f"imports), of which "

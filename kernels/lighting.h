@@ -398,8 +398,6 @@ INLINE void add_light_att(sums *b, const pixels *q, __global const real *in, int
     add_light_att_dot(b, q, in, stride, ndl, sdot, lx, ly, lz, inr, att, att_err);
 }
 
-
-
 /* unranged point light k, into *d (an out pointer, not a returned struct: a struct return is
  * an sret pointer, noalias, whose inlining leaves llvm.experimental.noalias.scope.decl calls
  * that Oclgrind cannot run) */
