@@ -23,9 +23,10 @@ figures of a round share the machine's load:
            readback of a frame whose programs are built and whose inputs are those of the
            last frame (so the Shader's frame memo keeps the packed lights, as in a second
            frame)
-That third process also reports where the rest of its render went (in-process, ms): Shader()
-(device discovery and context) and within it `cl.get_platforms()` (the OpenCL drivers'
-load), the demo G-buffer (the NumPy ray cast), the shadow maps (--shadows), the first shade
+That third process also reports where the rest of its render went (in-process, ms): the
+argument parser (every subcommand's: each command builds them all), Shader() (device
+discovery and context) and within it `cl.get_platforms()` (the OpenCL drivers' load), the
+demo G-buffer (the NumPy ray cast), the shadow maps (--shadows), the first shade
 call (program loading on top of the warm call), the image write and within it OpenImageIO's
 load, the render in all (without the benchmark's repeated calls); and how each program was
 made (`binary`: from its saved binary, `source`: the driver given the source; cold: compiled).
@@ -107,6 +108,8 @@ frame.demo_gbuffer = timed("demo G-buffer", frame.demo_gbuffer)
 frame.write = timed("write", frame.write)
 frame.attach_shadows = timed("shadow maps", frame.attach_shadows)
 render._shader = timed("Shader()", render._shader)
+import pyphongcl.cli as cli   # main() calls the module's build_parser()
+cli.build_parser = timed("argument parser", cli.build_parser)
 status = main(["render"] + sys.argv[1:])
 # the render alone: the repeated shade calls are the benchmark's, not the command's
 out["render_s"] = time.perf_counter() - T1 - out["repeats_s"]

@@ -58,6 +58,8 @@ DEFAULT_AMBIENT = 0.25
 DEFAULT_BACKGROUND = (0.05, 0.06, 0.09)
 DEFAULT_MODEL = "blinn-phong"
 DEFAULT_PRECISION = "float32"
+#: frames of a sequence without a camera path (render-sequence --frames)
+DEFAULT_FRAMES = 64
 #: vertical fields of view (degrees) of the default cameras
 DEMO_FOV, MESH_FOV = 50.0, 45.0
 #: image formats of frames named by a format (sequences); PNG is 8-bit sRGB, EXR linear float

@@ -94,9 +94,8 @@ def _cmd_shade_many(args):
 
 def register_cli(subparsers):
     """Add the render-sequence and shade-many subcommands to an argparse subparsers object;
-    each sets func(args) -> exit code (0 ok, 1 failure)."""
-    from ..sequence import DEFAULT_FRAMES
-
+    each sets func(args) -> exit code (0 ok, 1 failure). It imports nothing of
+    pyphongcl.sequence: every command builds this parser, and only these two run a sequence."""
     r = subparsers.add_parser(
         "render-sequence", help="render a frame sequence (camera path / animated lights) "
         "on a Dask cluster",
@@ -105,7 +104,7 @@ def register_cli(subparsers):
     r.add_argument("scene", nargs="?", metavar="SCENE",
                    help="mesh file (OBJ, PLY, glTF, ...); default: the built-in demo scene")
     r.add_argument("--frames", type=_int_at_least(1), metavar="N",
-                   help=f"number of frames (default: --path's count, else {DEFAULT_FRAMES})")
+                   help=f"number of frames (default: --path's count, else {frame.DEFAULT_FRAMES})")
     r.add_argument("--path", metavar="FILE",
                    help='JSON {"frames": [{"camera": {...}, "lights": [...]}, ...]}: per-frame '
                    "camera and lights (default: an orbit around the scene)")

@@ -12,7 +12,7 @@ from ..config import parse_camera
 from ..meshes import load_scene
 from .sources import load_path, orbit
 
-DEFAULT_FRAMES = 64
+DEFAULT_FRAMES = fr.DEFAULT_FRAMES
 DEFAULT_AMBIENT = fr.DEFAULT_AMBIENT
 DEFAULT_BACKGROUND = fr.DEFAULT_BACKGROUND
 FORMATS = fr.FORMATS
