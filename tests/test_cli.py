@@ -330,26 +330,13 @@ def test_help_states_defaults(capsys):
         text = " ".join(capsys.readouterr().out.split())
         assert f"default: {default}" in text and "--device" in text
         assert "PYPHONGCL_DEVICE" in text and "--exposure" in text and "--alpha" in text
-
-
-_PARSER_ONLY = ("import sys, pyphongcl.cli as c; c.build_parser(); "
-                "print(sorted(m for m in sys.modules if m.startswith('pyphongcl.sequence')))")
-
-
-def test_the_parser_leaves_the_sequence_package_unimported(capsys):
-    # every command builds every subcommand's parser: render-sequence's must not cost a
-    # single-frame command the sequence package's imports (a first frame's time)
-    res = subprocess.run([sys.executable, "-c", _PARSER_ONLY], capture_output=True, text=True,
-                         timeout=120)
-    assert res.returncode == 0, res.stderr
-    assert res.stdout.strip() == "[]"
-    try:
-        cli.main(["render-sequence", "--help"])
-    except SystemExit as exc:
-        assert exc.code == 0
     from pyphongcl import sequence
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["render-sequence", "--help"])
+    assert exc.value.code == 0
     text = " ".join(capsys.readouterr().out.split())
     assert f"else {sequence.DEFAULT_FRAMES})" in text and sequence.DEFAULT_FRAMES == 64
+
 
 @pytest.mark.parametrize("argv, message", [
     (["render", "--width", "0"], "--width: must be >= 1"),

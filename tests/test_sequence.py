@@ -62,10 +62,17 @@ def _direct_demo(shader, cam, path, lights=None):
     return path.read_bytes()
 
 
-def test_import_pyphongcl_does_not_import_dask():
-    code = ("import sys, pyphongcl; bad = [m for m in ('dask', 'distributed', "
-            "'pyphongcl.sequence') if m in sys.modules]; assert not bad, bad; "
-            "import pyphongcl.sequence; assert 'distributed' not in sys.modules")
+@pytest.mark.parametrize("code", [
+    # import pyphongcl: no Dask, no sequence package; the sequence package: still no Dask
+    "import sys, pyphongcl; bad = [m for m in ('dask', 'distributed', 'pyphongcl.sequence') "
+    "if m in sys.modules]; assert not bad, bad; "
+    "import pyphongcl.sequence; assert 'distributed' not in sys.modules",
+    # every command builds every subcommand's parser: render-sequence's must not cost a
+    # single-frame command the sequence package's imports (a first frame's time)
+    "import sys, pyphongcl.cli as c; c.build_parser(); "
+    "bad = [m for m in sys.modules if m.startswith('pyphongcl.sequence')]; assert not bad, bad",
+], ids=["import pyphongcl", "the command parser"])
+def test_imports_stay_lazy(code):
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120)
     assert res.returncode == 0, res.stderr
